@@ -1,0 +1,476 @@
+//! The one configuration type for the task and the run, read from TOML.
+//!
+//! Every field has a built-in default (`Config::default()`), so every command runs without a file;
+//! a file only needs the fields it changes. Unknown fields are rejected, and [`Config::validate`]
+//! checks every value against its accepted range, naming the field in the error.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Why a configuration was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file named by the user.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The text is not valid TOML for this type (syntax, wrong type, unknown field).
+    #[error("invalid config {origin}: {message}")]
+    Parse {
+        /// File name, or `<inline>`.
+        origin: String,
+        /// The parser's message, which names the field and line.
+        message: String,
+    },
+    /// A value is outside its accepted range.
+    #[error("invalid config value `{field}` = {value}: expected {expected}")]
+    Invalid {
+        /// Dotted path of the field, e.g. `task.cube.mass`.
+        field: String,
+        /// The rejected value, as text.
+        value: String,
+        /// The accepted range or rule.
+        expected: String,
+    },
+}
+
+/// Top-level configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The simulated task.
+    pub task: TaskConfig,
+    /// Run-level settings.
+    pub run: RunConfig,
+}
+
+/// Run-level settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Seed of every random draw of the run (combined with each item's id).
+    pub seed: u64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self { seed: 0 }
+    }
+}
+
+/// The cube-lifting task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Control steps per episode.
+    pub horizon: u32,
+    /// Control rate (Hz).
+    pub control_hz: f32,
+    /// Physics substeps per control step (physics rate = control_hz × substeps).
+    pub substeps: u32,
+    /// Solver iterations per physics step.
+    pub solver_iterations: u32,
+    /// Gravity magnitude (m/s², pointing −z).
+    pub gravity: f32,
+    /// Contact natural frequency (Hz); see DESIGN.md on contact softness.
+    pub contact_hz: f32,
+    /// Contact damping ratio.
+    pub contact_damping: f32,
+    /// The cube and its initial distribution.
+    pub cube: CubeConfig,
+    /// The parallel-jaw gripper.
+    pub gripper: GripperConfig,
+    /// The reachable area and speed limits.
+    pub workspace: WorkspaceConfig,
+    /// Cube lift (above the table) that counts as success (m).
+    pub success_lift: f32,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 200,
+            control_hz: 20.0,
+            substeps: 12,
+            solver_iterations: 4,
+            gravity: 9.81,
+            contact_hz: 240.0,
+            contact_damping: 1.0,
+            cube: CubeConfig::default(),
+            gripper: GripperConfig::default(),
+            workspace: WorkspaceConfig::default(),
+            success_lift: 0.10,
+        }
+    }
+}
+
+impl TaskConfig {
+    /// Control period (s).
+    pub fn control_dt(&self) -> f32 {
+        1.0 / self.control_hz
+    }
+    /// Physics step (s).
+    pub fn physics_dt(&self) -> f32 {
+        1.0 / (self.control_hz * self.substeps as f32)
+    }
+}
+
+/// The cube and its initial pose distribution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CubeConfig {
+    /// Edge length (m).
+    pub size: f32,
+    /// Mass (kg).
+    pub mass: f32,
+    /// Friction coefficient.
+    pub friction: f32,
+    /// Initial x, y are uniform in centre ± this half-range (m).
+    pub area_half: [f32; 2],
+    /// Centre of the initial area (m).
+    pub area_center: [f32; 2],
+    /// Initial yaw uniform in ± this (degrees).
+    pub yaw_range_deg: f32,
+}
+
+impl Default for CubeConfig {
+    fn default() -> Self {
+        Self {
+            size: 0.05,
+            mass: 0.1,
+            friction: 1.0,
+            area_half: [0.10, 0.10],
+            area_center: [0.0, 0.0],
+            yaw_range_deg: 45.0,
+        }
+    }
+}
+
+/// The parallel-jaw gripper: a kinematic palm and two motorised fingers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperConfig {
+    /// Palm box full extents (m): across the jaws, across, vertical.
+    pub palm_size: [f32; 3],
+    /// Finger box full extents (m): thickness (along the jaw axis), width, length.
+    pub finger_size: [f32; 3],
+    /// Mass of each finger (kg).
+    pub finger_mass: f32,
+    /// Friction coefficient of the finger pads.
+    pub friction: f32,
+    /// Largest distance between the inner finger faces (m).
+    pub max_opening: f32,
+    /// Force limit of each finger motor (N).
+    pub max_force: f32,
+    /// Motor stiffness (N/m) and damping (N·s/m).
+    pub stiffness: f32,
+    /// Motor damping (N·s/m).
+    pub damping: f32,
+    /// Largest change of the opening target per control step (m).
+    pub opening_rate: f32,
+    /// Height of the fingertips below the end-effector point (m): the grasp centre sits this far
+    /// above the tips.
+    pub tip_below_ee: f32,
+}
+
+impl Default for GripperConfig {
+    fn default() -> Self {
+        Self {
+            palm_size: [0.12, 0.03, 0.02],
+            finger_size: [0.012, 0.025, 0.07],
+            finger_mass: 0.02,
+            friction: 1.0,
+            max_opening: 0.09,
+            max_force: 10.0,
+            stiffness: 2000.0,
+            damping: 20.0,
+            opening_rate: 0.012,
+            tip_below_ee: 0.012,
+        }
+    }
+}
+
+/// The reachable area and the speed limits of the end effector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorkspaceConfig {
+    /// Lower corner of the end-effector box (m).
+    pub min: [f32; 3],
+    /// Upper corner of the end-effector box (m).
+    pub max: [f32; 3],
+    /// Yaw range ± (degrees).
+    pub yaw_limit_deg: f32,
+    /// Largest translation per control step (m).
+    pub max_step: f32,
+    /// Largest yaw change per control step (degrees).
+    pub max_yaw_step_deg: f32,
+    /// Home pose of the end effector (m).
+    pub home: [f32; 3],
+    /// Home yaw (degrees).
+    pub home_yaw_deg: f32,
+}
+
+impl Default for WorkspaceConfig {
+    fn default() -> Self {
+        Self {
+            min: [-0.25, -0.25, 0.02],
+            max: [0.25, 0.25, 0.40],
+            yaw_limit_deg: 90.0,
+            max_step: 0.015,
+            max_yaw_step_deg: 6.0,
+            home: [0.0, 0.0, 0.25],
+            home_yaw_deg: 0.0,
+        }
+    }
+}
+
+/// Accumulates the first failed check, so validation code reads as a list of rules.
+struct Checker {
+    err: Option<ConfigError>,
+}
+
+impl Checker {
+    fn fail(&mut self, field: &str, value: String, expected: impl Into<String>) {
+        if self.err.is_none() {
+            self.err = Some(ConfigError::Invalid {
+                field: field.to_string(),
+                value,
+                expected: expected.into(),
+            });
+        }
+    }
+
+    /// `lo < v <= hi` (`lo` exclusive) or `lo <= v <= hi`, and finite.
+    fn range(&mut self, field: &str, v: f32, lo: f32, hi: f32, lo_exclusive: bool) {
+        let ok = v.is_finite() && if lo_exclusive { v > lo } else { v >= lo } && v <= hi;
+        if !ok {
+            let open = if lo_exclusive { "(" } else { "[" };
+            self.fail(
+                field,
+                format!("{v}"),
+                format!("a finite number in {open}{lo}, {hi}]"),
+            );
+        }
+    }
+
+    fn positive(&mut self, field: &str, v: f32, hi: f32) {
+        self.range(field, v, 0.0, hi, true);
+    }
+
+    fn int_range(&mut self, field: &str, v: u32, lo: u32, hi: u32) {
+        if v < lo || v > hi {
+            self.fail(
+                field,
+                v.to_string(),
+                format!("an integer in [{lo}, {hi}]"),
+            );
+        }
+    }
+}
+
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+impl Config {
+    /// Parses TOML text; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The built-in default, or the file if one is given.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Ok(Self::default()),
+        }
+    }
+
+    /// Canonical TOML text of this configuration (used for hashing and for provenance).
+    pub fn to_toml_string(&self) -> String {
+        // Serializing plain structs of numbers and arrays cannot fail.
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks every value against its accepted range; the first failure names its field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut c = Checker { err: None };
+        let t = &self.task;
+        c.int_range("task.horizon", t.horizon, 1, 100_000);
+        c.range("task.control_hz", t.control_hz, 1.0, 1000.0, false);
+        c.int_range("task.substeps", t.substeps, 1, 100);
+        c.int_range("task.solver_iterations", t.solver_iterations, 1, 64);
+        c.range("task.gravity", t.gravity, 0.0, 100.0, false);
+        c.positive("task.contact_hz", t.contact_hz, 10_000.0);
+        c.positive("task.contact_damping", t.contact_damping, 100.0);
+        c.positive("task.success_lift", t.success_lift, 1.0);
+
+        let cube = &t.cube;
+        c.positive("task.cube.size", cube.size, 0.5);
+        c.positive("task.cube.mass", cube.mass, 100.0);
+        c.range("task.cube.friction", cube.friction, 0.0, 10.0, false);
+        for i in 0..2 {
+            c.range(
+                &format!("task.cube.area_half[{i}]"),
+                cube.area_half[i],
+                0.0,
+                10.0,
+                false,
+            );
+            c.range(
+                &format!("task.cube.area_center[{i}]"),
+                cube.area_center[i],
+                -10.0,
+                10.0,
+                false,
+            );
+        }
+        c.range("task.cube.yaw_range_deg", cube.yaw_range_deg, 0.0, 180.0, false);
+
+        let g = &t.gripper;
+        for i in 0..3 {
+            c.positive(&format!("task.gripper.palm_size[{i}]"), g.palm_size[i], 1.0);
+            c.positive(&format!("task.gripper.finger_size[{i}]"), g.finger_size[i], 1.0);
+        }
+        c.positive("task.gripper.finger_mass", g.finger_mass, 10.0);
+        c.range("task.gripper.friction", g.friction, 0.0, 10.0, false);
+        c.positive("task.gripper.max_opening", g.max_opening, 1.0);
+        c.positive("task.gripper.max_force", g.max_force, 10_000.0);
+        c.positive("task.gripper.stiffness", g.stiffness, 1e7);
+        c.range("task.gripper.damping", g.damping, 0.0, 1e5, false);
+        c.positive("task.gripper.opening_rate", g.opening_rate, 1.0);
+        c.range(
+            "task.gripper.tip_below_ee",
+            g.tip_below_ee,
+            0.0,
+            g.finger_size[2].max(0.0),
+            false,
+        );
+        if g.max_opening.is_finite() && cube.size.is_finite() && g.max_opening <= cube.size {
+            c.fail(
+                "task.gripper.max_opening",
+                format!("{}", g.max_opening),
+                format!("more than task.cube.size ({}) so the cube fits", cube.size),
+            );
+        }
+
+        let w = &t.workspace;
+        for i in 0..3 {
+            let (lo, hi) = (w.min[i], w.max[i]);
+            c.range(&format!("task.workspace.min[{i}]"), lo, -10.0, 10.0, false);
+            c.range(&format!("task.workspace.max[{i}]"), hi, -10.0, 10.0, false);
+            if lo.is_finite() && hi.is_finite() && lo >= hi {
+                c.fail(
+                    &format!("task.workspace.max[{i}]"),
+                    format!("{hi}"),
+                    format!(
+                        "more than task.workspace.min[{i}] ({lo}): the workspace is empty along {}",
+                        AXES[i]
+                    ),
+                );
+            }
+            let h = w.home[i];
+            if !(h.is_finite() && h >= lo && h <= hi) {
+                c.fail(
+                    &format!("task.workspace.home[{i}]"),
+                    format!("{h}"),
+                    format!("a finite number inside the workspace [{lo}, {hi}]"),
+                );
+            }
+        }
+        c.range("task.workspace.yaw_limit_deg", w.yaw_limit_deg, 0.0, 180.0, true);
+        c.positive("task.workspace.max_step", w.max_step, 1.0);
+        c.positive("task.workspace.max_yaw_step_deg", w.max_yaw_step_deg, 180.0);
+        c.range(
+            "task.workspace.home_yaw_deg",
+            w.home_yaw_deg,
+            -w.yaw_limit_deg.abs(),
+            w.yaw_limit_deg.abs(),
+            false,
+        );
+        // The cube area must lie inside the reachable area, or the task is unsolvable by design.
+        for i in 0..2 {
+            let lo = cube.area_center[i] - cube.area_half[i];
+            let hi = cube.area_center[i] + cube.area_half[i];
+            if lo.is_finite() && hi.is_finite() && (lo < w.min[i] || hi > w.max[i]) {
+                c.fail(
+                    &format!("task.cube.area_half[{i}]"),
+                    format!("{}", cube.area_half[i]),
+                    format!(
+                        "a cube area [{lo}, {hi}] along {} inside the workspace [{}, {}]",
+                        AXES[i], w.min[i], w.max[i]
+                    ),
+                );
+            }
+        }
+        match c.err {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(text: &str) -> String {
+        match Config::from_toml_str(text, "<test>") {
+            Err(ConfigError::Invalid { field, .. }) => field,
+            other => panic!("expected Invalid, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn default_is_valid_and_round_trips() {
+        let d = Config::default();
+        d.validate().expect("default valid");
+        let back = Config::from_toml_str(&d.to_toml_string(), "<rt>").expect("round trip");
+        assert_eq!(back, d);
+        assert_eq!(Config::from_toml_str("", "<empty>").expect("empty"), d);
+    }
+
+    #[test]
+    fn each_bad_value_names_its_field() {
+        assert_eq!(field_of("[task.cube]\nmass = -1.0"), "task.cube.mass");
+        assert_eq!(field_of("[task.cube]\nsize = 0.0"), "task.cube.size");
+        assert_eq!(field_of("[task.cube]\nmass = nan"), "task.cube.mass");
+        assert_eq!(field_of("[task.gripper]\nmax_force = inf"), "task.gripper.max_force");
+        assert_eq!(field_of("[task]\ncontrol_hz = 0.0"), "task.control_hz");
+        assert_eq!(
+            field_of("[task.workspace]\nmin = [0.3, -0.25, 0.02]"),
+            "task.workspace.max[0]"
+        );
+        assert_eq!(field_of("[task.cube]\narea_half = [0.5, 0.1]"), "task.cube.area_half[0]");
+    }
+
+    #[test]
+    fn unknown_and_mistyped_fields_are_parse_errors() {
+        for text in ["[task]\nbogus = 1", "[task]\nhorizon = \"long\"", "[task"] {
+            assert!(matches!(
+                Config::from_toml_str(text, "<t>"),
+                Err(ConfigError::Parse { .. })
+            ));
+        }
+        let msg = Config::from_toml_str("[task.cube]\nmas = 1.0", "<t>")
+            .expect_err("unknown")
+            .to_string();
+        assert!(msg.contains("mas"), "{msg}");
+    }
+}

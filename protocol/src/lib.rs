@@ -1,0 +1,10 @@
+//! Types shared by every vfaug crate: the observation/action layout, the configuration, and the
+//! deterministic random streams. This crate is a leaf: it depends on nothing of ours.
+
+pub mod config;
+pub mod layout;
+pub mod rng;
+
+pub use config::{Config, ConfigError, TaskConfig};
+pub use layout::{ACTION_DIM, Action, LAYOUT_VERSION, OBS_DIM, Observation};
+pub use rng::{Domain, Rng};

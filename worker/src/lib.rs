@@ -1,0 +1,9 @@
+//! The work vfaug's workers do: the simulated cube-lifting task, its scripted controller, and
+//! (in later modules) the planner, the velocity field and rollouts.
+
+pub mod math;
+pub mod scripted;
+pub mod sim;
+
+pub use scripted::{EpisodeStats, ScriptedGrasp, ScriptedParams, run_scripted};
+pub use sim::{CubeLiftEnv, InitialState, Snapshot};
