@@ -1,1 +1,75 @@
-//! Integration tests live in `tests/tests/`.
+//! Helpers for the cross-process tests in `tests/tests/`: locating the built binaries and running
+//! them. The binaries are built by the test command (`cargo build --workspace --bins` first), so a
+//! test here runs exactly what a user runs.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// Path of a workspace binary in the same profile as this test (debug or release).
+pub fn bin(name: &str) -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target"));
+    let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
+    let p = target.join(profile).join(name);
+    assert!(
+        p.exists(),
+        "{} is missing: run `cargo build --workspace --bins` before the tests (see README)",
+        p.display()
+    );
+    p
+}
+
+/// Runs `vfaug` with `args` and returns its output.
+pub fn vfaug(args: &[&str]) -> Output {
+    Command::new(bin("vfaug"))
+        .args(args)
+        .output()
+        .expect("spawning vfaug")
+}
+
+/// The last stdout line that parses as a JSON object.
+pub fn last_json(out: &Output) -> serde_json::Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .unwrap_or_else(|| panic!("no JSON line in stdout:\n{text}\nstderr:\n{}", stderr(out)))
+}
+
+/// Standard error as text.
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A fresh temporary directory under the target dir, removed on drop.
+#[derive(Debug)]
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    /// Creates `target/test-tmp/<name>-<pid>-<n>`.
+    pub fn new(name: &str) -> Self {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static N: AtomicU32 = AtomicU32::new(0);
+        let base = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/test-tmp");
+        let p = base.join(format!(
+            "{name}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("creating temp dir");
+        Self(p)
+    }
+
+    /// A path inside the directory.
+    pub fn join(&self, f: &str) -> PathBuf {
+        self.0.join(f)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}

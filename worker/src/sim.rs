@@ -494,13 +494,35 @@ impl CubeLiftEnv {
         self.cfg.substeps
     }
 
-    /// Bare physics: sets the palm target and runs one `PhysicsPipeline::step`, nothing else.
-    /// Used by the benchmark to compare the environment's overhead against rapier alone.
-    pub fn bare_physics_step(&mut self, palm: Pose) {
-        if let Some(b) = self.physics.bodies.get_mut(self.h.palm) {
-            b.set_next_kinematic_position(palm);
+    /// The current finger-motor opening target (m).
+    pub fn opening_target(&self) -> f32 {
+        self.command.opening_target
+    }
+
+    /// Bare physics: sets the finger targets, then for each palm pose sets the kinematic target
+    /// and runs one `PhysicsPipeline::step`, nothing else. The benchmark replays a recorded
+    /// episode through this to compare the environment's overhead against rapier alone.
+    pub fn bare_control_step(&mut self, palm: &[Pose], opening_target: f32) {
+        self.set_finger_targets(opening_target);
+        for p in palm {
+            if let Some(b) = self.physics.bodies.get_mut(self.h.palm) {
+                b.set_next_kinematic_position(*p);
+            }
+            self.physics_step();
         }
-        self.physics_step();
+    }
+
+    /// The palm targets [`Self::step`] interpolates over the substeps of a move `from` → `to`.
+    pub fn substep_poses(&self, from: Pose, to: Pose) -> Vec<Pose> {
+        let n = self.cfg.substeps;
+        let (y0, y1) = (yaw_of(from.rotation), yaw_of(to.rotation));
+        (1..=n)
+            .map(|i| {
+                let s = i as f32 / n as f32;
+                let pos = from.translation + (to.translation - from.translation) * s;
+                Pose::from_parts(pos, quat_yaw(y0 + (y1 - y0) * s))
+            })
+            .collect()
     }
 }
 

@@ -1,0 +1,129 @@
+//! `vfaug bench`: performance as ratios measured in one run, reported as medians.
+//!
+//! `bench sim` times scripted episodes through [`CubeLiftEnv`] (controller, action clipping,
+//! substep interpolation, observations, penetration queries) against a replay of the very same
+//! episodes as bare `PhysicsPipeline::step` calls with the recorded palm and finger targets.
+//! Both sides are measured alternately, so machine noise hits them alike.
+
+use crate::cli::BenchSimArgs;
+use crate::progress;
+use rapier3d::math::Pose;
+use serde_json::json;
+use std::time::Instant;
+use vfaug_protocol::{Domain, Rng, TaskConfig};
+use vfaug_worker::{CubeLiftEnv, InitialState, ScriptedGrasp, ScriptedParams};
+
+/// The median of a non-empty sample (mean of the middle two for even sizes).
+pub fn median(xs: &mut [f64]) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
+/// One recorded episode: its start and, per control step, the palm substep targets and the
+/// finger-motor target.
+struct Recorded {
+    init: InitialState,
+    steps: Vec<(Vec<Pose>, f32)>,
+}
+
+fn episode_inits(cfg: &TaskConfig, n: u64) -> Vec<InitialState> {
+    (0..n)
+        .map(|i| InitialState::sample_home(cfg, &mut Rng::for_item(0, Domain::Sim, &[i])))
+        .collect()
+}
+
+/// Runs the scripted episodes through the environment; returns control steps run.
+fn run_env(env: &mut CubeLiftEnv, inits: &[InitialState], record: bool) -> (u64, Vec<Recorded>) {
+    let mut steps = 0;
+    let mut recs = Vec::new();
+    for init in inits {
+        env.reset(init);
+        let mut ctrl = ScriptedGrasp::new(ScriptedParams::default());
+        let mut rec = Recorded {
+            init: *init,
+            steps: Vec::new(),
+        };
+        while env.step_count() < env.config().horizon {
+            let before = env.palm_pose();
+            let a = ctrl.act(env);
+            env.step(&a);
+            if record {
+                let poses = env.substep_poses(before, env.palm_pose());
+                rec.steps.push((poses, env.opening_target()));
+            }
+            steps += 1;
+            if env.success() && env.ee_pos().z >= ScriptedParams::default().lift_z - 1e-3 {
+                break;
+            }
+        }
+        recs.push(rec);
+    }
+    (steps, recs)
+}
+
+fn run_bare(env: &mut CubeLiftEnv, recs: &[Recorded]) -> u64 {
+    let mut steps = 0;
+    for r in recs {
+        env.reset(&r.init);
+        for (poses, opening) in &r.steps {
+            env.bare_control_step(poses, *opening);
+            steps += 1;
+        }
+    }
+    steps
+}
+
+/// The `vfaug bench sim` command.
+pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
+    let cfg = crate::load_config(args.common.config.as_deref())?;
+    anyhow::ensure!(args.episodes > 0 && args.repeats > 0, "--episodes and --repeats must be ≥ 1");
+    let inits = episode_inits(&cfg.task, args.episodes);
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let (_, recs) = run_env(&mut env, &inits, true);
+    let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
+    let (mut env_rates, mut bare_rates, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..args.repeats {
+        let t = Instant::now();
+        let (n_env, _) = run_env(&mut env, &inits, false);
+        let env_rate = n_env as f64 / t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let n_bare = run_bare(&mut env, &recs);
+        let bare_rate = n_bare as f64 / t.elapsed().as_secs_f64();
+        env_rates.push(env_rate);
+        bare_rates.push(bare_rate);
+        ratios.push(env_rate / bare_rate);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let (env_m, bare_m, ratio_m) = (
+        median(&mut env_rates),
+        median(&mut bare_rates),
+        median(&mut ratios),
+    );
+    let physics_step_us = 1e6 / (bare_m * cfg.task.substeps as f64);
+    println!(
+        "bench sim: {} episodes × {} repeats; vfaug env {:.0} control steps/s, bare rapier {:.0} \
+         control steps/s ({:.1} µs a physics step); ratio {:.3} (median)",
+        args.episodes, args.repeats, env_m, bare_m, physics_step_us, ratio_m
+    );
+    if args.common.json {
+        crate::print_json(&json!({
+            "bench": "sim",
+            "episodes": args.episodes,
+            "repeats": args.repeats,
+            "env_control_steps_per_s": env_m,
+            "bare_control_steps_per_s": bare_m,
+            "physics_step_us": physics_step_us,
+            "ratio": ratio_m,
+        }))?;
+    }
+    Ok(())
+}
