@@ -84,7 +84,10 @@ fn run_bare(env: &mut CubeLiftEnv, recs: &[Recorded]) -> u64 {
 /// The `vfaug bench sim` command.
 pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
     let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(args.episodes > 0 && args.repeats > 0, "--episodes and --repeats must be ≥ 1");
+    anyhow::ensure!(
+        args.episodes > 0 && args.repeats > 0,
+        "--episodes and --repeats must be ≥ 1"
+    );
     let inits = episode_inits(&cfg.task, args.episodes);
     let mut env = CubeLiftEnv::new(&cfg.task);
     let (_, recs) = run_env(&mut env, &inits, true);

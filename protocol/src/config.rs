@@ -49,17 +49,11 @@ pub struct Config {
 }
 
 /// Run-level settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
     /// Seed of every random draw of the run (combined with each item's id).
     pub seed: u64,
-}
-
-impl Default for RunConfig {
-    fn default() -> Self {
-        Self { seed: 0 }
-    }
 }
 
 /// The cube-lifting task.
@@ -263,11 +257,7 @@ impl Checker {
 
     fn int_range(&mut self, field: &str, v: u32, lo: u32, hi: u32) {
         if v < lo || v > hi {
-            self.fail(
-                field,
-                v.to_string(),
-                format!("an integer in [{lo}, {hi}]"),
-            );
+            self.fail(field, v.to_string(), format!("an integer in [{lo}, {hi}]"));
         }
     }
 }
@@ -341,12 +331,22 @@ impl Config {
                 false,
             );
         }
-        c.range("task.cube.yaw_range_deg", cube.yaw_range_deg, 0.0, 180.0, false);
+        c.range(
+            "task.cube.yaw_range_deg",
+            cube.yaw_range_deg,
+            0.0,
+            180.0,
+            false,
+        );
 
         let g = &t.gripper;
         for i in 0..3 {
             c.positive(&format!("task.gripper.palm_size[{i}]"), g.palm_size[i], 1.0);
-            c.positive(&format!("task.gripper.finger_size[{i}]"), g.finger_size[i], 1.0);
+            c.positive(
+                &format!("task.gripper.finger_size[{i}]"),
+                g.finger_size[i],
+                1.0,
+            );
         }
         c.positive("task.gripper.finger_mass", g.finger_mass, 10.0);
         c.range("task.gripper.friction", g.friction, 0.0, 10.0, false);
@@ -371,7 +371,7 @@ impl Config {
         }
 
         let w = &t.workspace;
-        for i in 0..3 {
+        for (i, axis) in AXES.iter().enumerate() {
             let (lo, hi) = (w.min[i], w.max[i]);
             c.range(&format!("task.workspace.min[{i}]"), lo, -10.0, 10.0, false);
             c.range(&format!("task.workspace.max[{i}]"), hi, -10.0, 10.0, false);
@@ -380,8 +380,7 @@ impl Config {
                     &format!("task.workspace.max[{i}]"),
                     format!("{hi}"),
                     format!(
-                        "more than task.workspace.min[{i}] ({lo}): the workspace is empty along {}",
-                        AXES[i]
+                        "more than task.workspace.min[{i}] ({lo}): the workspace is empty along {axis}"
                     ),
                 );
             }
@@ -394,7 +393,13 @@ impl Config {
                 );
             }
         }
-        c.range("task.workspace.yaw_limit_deg", w.yaw_limit_deg, 0.0, 180.0, true);
+        c.range(
+            "task.workspace.yaw_limit_deg",
+            w.yaw_limit_deg,
+            0.0,
+            180.0,
+            true,
+        );
         c.positive("task.workspace.max_step", w.max_step, 1.0);
         c.positive("task.workspace.max_yaw_step_deg", w.max_yaw_step_deg, 180.0);
         c.range(
@@ -405,7 +410,7 @@ impl Config {
             false,
         );
         // The cube area must lie inside the reachable area, or the task is unsolvable by design.
-        for i in 0..2 {
+        for (i, axis) in AXES.iter().take(2).enumerate() {
             let lo = cube.area_center[i] - cube.area_half[i];
             let hi = cube.area_center[i] + cube.area_half[i];
             if lo.is_finite() && hi.is_finite() && (lo < w.min[i] || hi > w.max[i]) {
@@ -413,8 +418,8 @@ impl Config {
                     &format!("task.cube.area_half[{i}]"),
                     format!("{}", cube.area_half[i]),
                     format!(
-                        "a cube area [{lo}, {hi}] along {} inside the workspace [{}, {}]",
-                        AXES[i], w.min[i], w.max[i]
+                        "a cube area [{lo}, {hi}] along {axis} inside the workspace [{}, {}]",
+                        w.min[i], w.max[i]
                     ),
                 );
             }
@@ -451,13 +456,19 @@ mod tests {
         assert_eq!(field_of("[task.cube]\nmass = -1.0"), "task.cube.mass");
         assert_eq!(field_of("[task.cube]\nsize = 0.0"), "task.cube.size");
         assert_eq!(field_of("[task.cube]\nmass = nan"), "task.cube.mass");
-        assert_eq!(field_of("[task.gripper]\nmax_force = inf"), "task.gripper.max_force");
+        assert_eq!(
+            field_of("[task.gripper]\nmax_force = inf"),
+            "task.gripper.max_force"
+        );
         assert_eq!(field_of("[task]\ncontrol_hz = 0.0"), "task.control_hz");
         assert_eq!(
             field_of("[task.workspace]\nmin = [0.3, -0.25, 0.02]"),
             "task.workspace.max[0]"
         );
-        assert_eq!(field_of("[task.cube]\narea_half = [0.5, 0.1]"), "task.cube.area_half[0]");
+        assert_eq!(
+            field_of("[task.cube]\narea_half = [0.5, 0.1]"),
+            "task.cube.area_half[0]"
+        );
     }
 
     #[test]

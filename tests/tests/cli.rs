@@ -5,7 +5,15 @@ use vfaug_tests::{TempDir, last_json, stderr, vfaug};
 
 #[test]
 fn sim_reports_grasp_quality_as_json() {
-    let out = vfaug(&["sim", "--episodes", "30", "--seed", "7", "--json", "--quiet"]);
+    let out = vfaug(&[
+        "sim",
+        "--episodes",
+        "30",
+        "--seed",
+        "7",
+        "--json",
+        "--quiet",
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let j = last_json(&out);
     assert_eq!(j["episodes"], 30);
@@ -69,7 +77,10 @@ fn bad_config_non_positive_control_rate() {
 
 #[test]
 fn bad_config_nan_and_inf() {
-    rejected("[task.gripper]\nmax_force = nan\n", "task.gripper.max_force");
+    rejected(
+        "[task.gripper]\nmax_force = nan\n",
+        "task.gripper.max_force",
+    );
     rejected("[task.cube]\nfriction = inf\n", "task.cube.friction");
 }
 
@@ -119,4 +130,13 @@ fn default_config_prints_and_loads_back() {
         f.to_str().expect("utf-8"),
     ]);
     assert!(run.status.success(), "{}", stderr(&run));
+}
+
+/// A golden hash, committed: CI on another machine must reproduce this run bit for bit
+/// (rapier's `enhanced-determinism` plus our own transcendentals through libm).
+#[test]
+fn golden_state_hash_is_stable_across_machines() {
+    let out = vfaug(&["sim", "--episodes", "5", "--seed", "11", "--json", "-q"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(last_json(&out)["state_hash"], "577c9b94ad295527");
 }

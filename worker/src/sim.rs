@@ -243,8 +243,8 @@ impl CubeLiftEnv {
         let grip = finite_or_zero(action.grip).clamp(-1.0, 1.0);
         let commanded_opening = g.max_opening * 0.5 * (1.0 - grip);
         let rate = g.opening_rate;
-        let opening_target = prev.opening_target
-            + (commanded_opening - prev.opening_target).clamp(-rate, rate);
+        let opening_target =
+            prev.opening_target + (commanded_opening - prev.opening_target).clamp(-rate, rate);
         self.set_finger_targets(opening_target);
 
         let n = self.cfg.substeps;
@@ -580,9 +580,13 @@ fn build_world(cfg: &TaskConfig, init: &InitialState) -> (Physics, Handles) {
             .can_sleep(false),
     );
     p.colliders.insert_with_parent(
-        ColliderBuilder::cuboid(0.5 * g.palm_size[0], 0.5 * g.palm_size[1], 0.5 * g.palm_size[2])
-            .translation(Vector::new(0.0, 0.0, geom.palm_z))
-            .friction(g.friction),
+        ColliderBuilder::cuboid(
+            0.5 * g.palm_size[0],
+            0.5 * g.palm_size[1],
+            0.5 * g.palm_size[2],
+        )
+        .translation(Vector::new(0.0, 0.0, geom.palm_z))
+        .friction(g.friction),
         palm,
         &mut p.bodies,
     );

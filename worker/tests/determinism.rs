@@ -24,7 +24,10 @@ fn same_seed_same_hash_in_one_process() {
     assert_eq!(ha.state_hash, hb.state_hash);
     a.reset(&init(&cfg, 2));
     let hc = run_scripted(&mut a, ScriptedParams::default());
-    assert_ne!(ha.state_hash, hc.state_hash, "different cubes must give different states");
+    assert_ne!(
+        ha.state_hash, hc.state_hash,
+        "different cubes must give different states"
+    );
 }
 
 #[test]
@@ -72,7 +75,10 @@ fn teleported_cube_rests_at_its_new_pose() {
         env.step(&Default::default());
     }
     let p = env.cube_pose().translation;
-    assert!((p.x - 0.07).abs() < 1e-3 && (p.y + 0.05).abs() < 1e-3, "{p:?}");
+    assert!(
+        (p.x - 0.07).abs() < 1e-3 && (p.y + 0.05).abs() < 1e-3,
+        "{p:?}"
+    );
     assert!((env.cube_yaw() - 0.3).abs() < 1e-2);
     assert!(!env.success());
 }

@@ -20,7 +20,11 @@ fn scripted_grasp_quality_on_randomized_cubes() {
         slip = slip.max(s.max_slip);
         pen = pen.max(s.max_penetration);
     }
-    eprintln!("ok {ok}/{n} slip {:.2} mm pen {:.2} mm", slip * 1e3, pen * 1e3);
+    eprintln!(
+        "ok {ok}/{n} slip {:.2} mm pen {:.2} mm",
+        slip * 1e3,
+        pen * 1e3
+    );
     assert_eq!(ok, n as u32, "every scripted grasp must succeed");
     assert!(slip < 0.002, "slip {slip}");
     assert!(pen < 0.002, "penetration {pen}");
@@ -37,5 +41,8 @@ fn grasp_with_too_little_friction_drops_the_cube() {
     let mut rng = Rng::for_item(7, Domain::Sim, &[0]);
     env.reset(&InitialState::sample_home(&cfg, &mut rng));
     let s = run_scripted(&mut env, ScriptedParams::default());
-    assert!(!s.success, "a cube held below the Coulomb limit must slip out: {s:?}");
+    assert!(
+        !s.success,
+        "a cube held below the Coulomb limit must slip out: {s:?}"
+    );
 }
