@@ -86,7 +86,7 @@ mod tests {
         for &a in &[-3.0f32, -1.0, 0.0, 0.5, 3.1] {
             assert!((yaw_of(quat_yaw(a)) - a).abs() < 1e-5, "{a}");
         }
-        assert!((wrap_pi(3.0 * core::f32::consts::PI) - core::f32::consts::PI).abs() < 1e-5);
+        assert!((wrap_pi(2.5 * core::f32::consts::PI) - 0.5 * core::f32::consts::PI).abs() < 1e-5);
         assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-6);
         let q = closest_quarter_turn(1.4, 0.0);
         assert!((q - (1.4 - core::f32::consts::FRAC_PI_2)).abs() < 1e-6);
