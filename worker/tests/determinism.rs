@@ -82,3 +82,31 @@ fn teleported_cube_rests_at_its_new_pose() {
     assert!((env.cube_yaw() - 0.3).abs() < 1e-2);
     assert!(!env.success());
 }
+
+#[test]
+fn actions_are_clipped_to_speed_limits_and_workspace() {
+    use vfaug_protocol::Action;
+    let cfg = TaskConfig::default();
+    let w = &cfg.workspace;
+    let mut env = CubeLiftEnv::new(&cfg);
+    env.reset(&init(&cfg, 0));
+    let start = env.ee_pos();
+    env.step(&Action {
+        delta_pos: [1.0, 0.0, 0.0],
+        delta_yaw: 1.0,
+        grip: -1.0,
+    });
+    assert!(((env.ee_pos() - start).length() - w.max_step).abs() < 1e-6);
+    assert!((env.ee_yaw() - w.max_yaw_step_deg.to_radians()).abs() < 1e-6);
+    for _ in 0..100 {
+        env.step(&Action {
+            delta_pos: [1.0, -1.0, 1.0],
+            delta_yaw: f32::NAN,
+            grip: f32::INFINITY,
+        });
+    }
+    let p = env.ee_pos();
+    assert!((p.x - w.max[0]).abs() < 1e-6 && (p.y - w.min[1]).abs() < 1e-6);
+    assert!((p.z - w.max[2]).abs() < 1e-6);
+    assert!(env.ee_yaw().is_finite());
+}
