@@ -44,8 +44,84 @@ pub enum ConfigError {
 pub struct Config {
     /// The simulated task.
     pub task: TaskConfig,
+    /// The demonstration planner.
+    pub planner: PlannerConfig,
     /// Run-level settings.
     pub run: RunConfig,
+}
+
+/// An axis-aligned box obstacle on or above the table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxObstacle {
+    /// Centre (m).
+    pub center: [f32; 3],
+    /// Half extents (m).
+    pub half_extents: [f32; 3],
+}
+
+/// The trajectory optimizer behind the demonstrations, and the demonstration timing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Control step at which the gripper passes the pre-grasp pose above the cube.
+    pub t_pregrasp: u32,
+    /// Control step at which the gripper reaches the grasp pose (and holds it).
+    pub t_grasp: u32,
+    /// Control step at which the gripper starts closing.
+    pub t_close: u32,
+    /// Control steps over which the grip command ramps from open to closed.
+    pub close_ramp: u32,
+    /// Control step at which the lift starts.
+    pub t_lift_start: u32,
+    /// Control step at which the lift pose is reached (then held).
+    pub t_lift: u32,
+    /// Height of the pre-grasp pose above the grasp pose (m).
+    pub pregrasp_above: f32,
+    /// Height of the lift pose above the grasp pose (m).
+    pub lift_above: f32,
+    /// Control steps the lifted cube is held before a demonstration ends.
+    pub hold_steps: u32,
+    /// Weight of Σ‖ẍ‖² (per control step², scaled coordinates).
+    pub w_acc: f64,
+    /// Weight of Σ‖ẋ‖².
+    pub w_vel: f64,
+    /// Weight of Σ‖x⃛‖².
+    pub w_jerk: f64,
+    /// Metres per radian of yaw in the smoothness metric.
+    pub yaw_scale: f64,
+    /// Clearance kept from the table, the cube (before the grasp) and obstacles (m).
+    pub margin: f32,
+    /// Planned speed limit as a fraction of the workspace speed limit.
+    pub speed_fraction: f32,
+    /// Penalty continuation rounds (the hinge weight grows 10× a round).
+    pub penalty_rounds: u32,
+    /// Gauss-Newton iterations per round at most.
+    pub gn_iterations: u32,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            t_pregrasp: 45,
+            t_grasp: 58,
+            t_close: 60,
+            close_ramp: 6,
+            t_lift_start: 78,
+            t_lift: 100,
+            pregrasp_above: 0.08,
+            lift_above: 0.15,
+            hold_steps: 10,
+            w_acc: 1.0,
+            w_vel: 0.01,
+            w_jerk: 0.1,
+            yaw_scale: 0.05,
+            margin: 0.005,
+            speed_fraction: 0.9,
+            penalty_rounds: 5,
+            gn_iterations: 12,
+        }
+    }
 }
 
 /// Run-level settings.
@@ -82,6 +158,8 @@ pub struct TaskConfig {
     pub workspace: WorkspaceConfig,
     /// Cube lift (above the table) that counts as success (m).
     pub success_lift: f32,
+    /// Box obstacles the planner avoids (also placed in the scene).
+    pub obstacles: Vec<BoxObstacle>,
 }
 
 impl Default for TaskConfig {
@@ -98,6 +176,7 @@ impl Default for TaskConfig {
             gripper: GripperConfig::default(),
             workspace: WorkspaceConfig::default(),
             success_lift: 0.10,
+            obstacles: Vec::new(),
         }
     }
 }
@@ -424,6 +503,71 @@ impl Config {
                 );
             }
         }
+        for (i, o) in t.obstacles.iter().enumerate() {
+            for k in 0..3 {
+                c.range(
+                    &format!("task.obstacles[{i}].center[{k}]"),
+                    o.center[k],
+                    -10.0,
+                    10.0,
+                    false,
+                );
+                c.positive(
+                    &format!("task.obstacles[{i}].half_extents[{k}]"),
+                    o.half_extents[k],
+                    10.0,
+                );
+            }
+        }
+
+        let p = &self.planner;
+        let order = [
+            ("planner.t_pregrasp", p.t_pregrasp),
+            ("planner.t_grasp", p.t_grasp),
+            ("planner.t_close", p.t_close),
+            ("planner.t_lift_start", p.t_lift_start),
+            ("planner.t_lift", p.t_lift),
+        ];
+        let mut prev = ("the start (step 0)", 0u32);
+        for (name, v) in order {
+            let strict = name != "planner.t_close";
+            if (strict && v <= prev.1) || v < prev.1 {
+                c.fail(
+                    name,
+                    v.to_string(),
+                    format!("a step after {} ({})", prev.0, prev.1),
+                );
+            }
+            prev = (name, v);
+        }
+        if p.t_lift + p.hold_steps > t.horizon {
+            c.fail(
+                "planner.t_lift",
+                p.t_lift.to_string(),
+                format!(
+                    "t_lift + hold_steps ({}) within task.horizon ({})",
+                    p.t_lift + p.hold_steps,
+                    t.horizon
+                ),
+            );
+        }
+        c.int_range(
+            "planner.close_ramp",
+            p.close_ramp,
+            1,
+            p.t_lift_start.saturating_sub(p.t_close).max(1),
+        );
+        c.positive("planner.pregrasp_above", p.pregrasp_above, 1.0);
+        c.positive("planner.lift_above", p.lift_above, 1.0);
+        c.range("planner.w_acc", p.w_acc as f32, 0.0, 1e6, true);
+        c.range("planner.w_vel", p.w_vel as f32, 0.0, 1e6, false);
+        c.range("planner.w_jerk", p.w_jerk as f32, 0.0, 1e6, false);
+        c.positive("planner.yaw_scale", p.yaw_scale as f32, 10.0);
+        c.range("planner.margin", p.margin, 0.0, 0.1, false);
+        c.positive("planner.speed_fraction", p.speed_fraction, 1.0);
+        c.int_range("planner.penalty_rounds", p.penalty_rounds, 1, 20);
+        c.int_range("planner.gn_iterations", p.gn_iterations, 1, 200);
+
         match c.err {
             Some(e) => Err(e),
             None => Ok(()),

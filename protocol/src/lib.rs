@@ -5,6 +5,6 @@ pub mod config;
 pub mod layout;
 pub mod rng;
 
-pub use config::{Config, ConfigError, TaskConfig};
+pub use config::{BoxObstacle, Config, ConfigError, PlannerConfig, TaskConfig};
 pub use layout::{ACTION_DIM, Action, LAYOUT_VERSION, OBS_DIM, Observation};
 pub use rng::{Domain, Rng};

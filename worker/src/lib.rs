@@ -2,6 +2,7 @@
 //! (in later modules) the planner, the velocity field and rollouts.
 
 pub mod math;
+pub mod planner;
 pub mod scripted;
 pub mod sim;
 
