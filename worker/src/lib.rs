@@ -1,6 +1,7 @@
 //! The work vfaug's workers do: the simulated cube-lifting task, its scripted controller, and
 //! (in later modules) the planner, the velocity field and rollouts.
 
+pub mod demos;
 pub mod math;
 pub mod planner;
 pub mod scripted;

@@ -450,6 +450,31 @@ impl<'a> Solver<'a> {
     }
 }
 
+/// Smallest clearance of the gripper at waypoint `x`, step `t`, from the table and the
+/// obstacles active at `t`, with the name of the nearest one.
+pub fn clearance_at(p: &Problem, x: &Waypoint, t: usize) -> (f64, String) {
+    let mut best = (f64::INFINITY, String::new());
+    for sp in &p.spheres {
+        let (c, _) = sphere_world(x, sp);
+        if let Some(tz) = p.table_z {
+            let h = c[2] - sp.radius - tz;
+            if h < best.0 {
+                best = (h, "the table".into());
+            }
+        }
+        for o in &p.obstacles {
+            if t < o.active.0 || t >= o.active.1 {
+                continue;
+            }
+            let h = box_sdf(o, c).0 - sp.radius;
+            if h < best.0 {
+                best = (h, o.name.clone());
+            }
+        }
+    }
+    best
+}
+
 /// Checks that fixed waypoints are inside the workspace and clear of obstacles.
 fn check_fixed(p: &Problem) -> Result<(), PlanError> {
     for (t, x, which) in &p.fixed {
@@ -462,23 +487,15 @@ fn check_fixed(p: &Problem) -> Result<(), PlanError> {
                 });
             }
         }
-        for sp in &p.spheres {
-            let (c, _) = sphere_world(x, sp);
-            for o in &p.obstacles {
-                if *t < o.active.0 || *t >= o.active.1 {
-                    continue;
-                }
-                let h = box_sdf(o, c).0 - sp.radius;
-                if h < p.margin {
-                    return Err(PlanError::InCollision {
-                        which: which.clone(),
-                        step: *t,
-                        obstacle: o.name.clone(),
-                        clearance: h,
-                        margin: p.margin,
-                    });
-                }
-            }
+        let (h, obstacle) = clearance_at(p, x, *t);
+        if h < p.margin {
+            return Err(PlanError::InCollision {
+                which: which.clone(),
+                step: *t,
+                obstacle,
+                clearance: h,
+                margin: p.margin,
+            });
         }
     }
     Ok(())

@@ -6,7 +6,7 @@
 use crate::math::{closest_quarter_turn, wrap_pi};
 use crate::sim::CubeLiftEnv;
 use rapier3d::math::Vector;
-use vfaug_protocol::Action;
+use vfaug_protocol::{Action, TaskConfig};
 
 /// Phases of the scripted grasp.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,8 +57,7 @@ pub struct ScriptedGrasp {
 }
 
 /// The end-effector height at which the fingers straddle the cube's centre.
-pub fn grasp_height(env: &CubeLiftEnv) -> f32 {
-    let cfg = env.config();
+pub fn grasp_height(cfg: &TaskConfig) -> f32 {
     (0.5 * cfg.cube.size).max(cfg.workspace.min[2])
 }
 
@@ -82,7 +81,7 @@ impl ScriptedGrasp {
         let p = self.params;
         let ee = env.ee_pos();
         let cube = env.cube_pose().translation;
-        let grasp_z = grasp_height(env);
+        let grasp_z = grasp_height(env.config());
         let yaw_goal = closest_quarter_turn(env.cube_yaw(), env.ee_yaw());
         let dyaw = wrap_pi(yaw_goal - env.ee_yaw());
         let above = Vector::new(cube.x, cube.y, grasp_z + p.pregrasp_above);

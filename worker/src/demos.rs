@@ -1,0 +1,309 @@
+//! Motion-planned demonstrations: keyframes for the cube-lifting task, the trajectory optimizer
+//! of [`crate::planner`], and execution in physics with a tracking controller.
+//!
+//! The executed states, not the plan, are the demonstration. The timing follows DESIGN.md: the
+//! approach spans steps 0–`t_pregrasp` (passing the pre-grasp pose with speed, not stopping), the
+//! gripper reaches the grasp pose at `t_grasp`, closes from `t_close` over `close_ramp` steps,
+//! and lifts from `t_lift_start` to `t_lift`.
+
+use crate::math::closest_quarter_turn;
+use crate::planner::{self, Obstacle, PlanError, Problem, Solution, Sphere, Waypoint};
+use crate::scripted::grasp_height;
+use crate::sim::{CubeLiftEnv, InitialState};
+use std::time::Instant;
+use vfaug_protocol::demo_file::{DemoRecord, FailReason, InitArray};
+use vfaug_protocol::{Action, Config, Domain, Rng, TaskConfig};
+
+/// The gripper's collision model in the end-effector frame, fingers fully open: a chain of
+/// spheres along each finger and a row along the palm.
+pub fn gripper_spheres(task: &TaskConfig) -> Vec<Sphere> {
+    let g = &task.gripper;
+    let (t, w, len) = (
+        g.finger_size[0] as f64,
+        g.finger_size[1] as f64,
+        g.finger_size[2] as f64,
+    );
+    let r = 0.5 * t.max(w);
+    let x = 0.5 * g.max_opening as f64 + 0.5 * t;
+    let tip = -(g.tip_below_ee as f64);
+    let n = ((len - 2.0 * r) / r).ceil().max(1.0) as usize;
+    let mut out = Vec::new();
+    for side in [-1.0, 1.0] {
+        for k in 0..=n {
+            let z = tip + r + (len - 2.0 * r) * k as f64 / n as f64;
+            out.push(Sphere {
+                center: [side * x, 0.0, z],
+                radius: r,
+            });
+        }
+    }
+    let (px, py, pz) = (
+        g.palm_size[0] as f64,
+        g.palm_size[1] as f64,
+        g.palm_size[2] as f64,
+    );
+    let pr = 0.5 * py.max(pz);
+    let palm_z = tip + len + 0.5 * pz;
+    let m = ((px - 2.0 * pr) / (2.0 * pr)).ceil().max(1.0) as usize;
+    for k in 0..=m {
+        let xk = -0.5 * px + pr + (px - 2.0 * pr) * k as f64 / m as f64;
+        out.push(Sphere {
+            center: [xk, 0.0, palm_z],
+            radius: pr,
+        });
+    }
+    out
+}
+
+/// The grasp keyframes of one demonstration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keyframes {
+    /// Pre-grasp pose above the cube.
+    pub pregrasp: Waypoint,
+    /// Grasp pose (held from `t_grasp` to `t_lift_start`).
+    pub grasp: Waypoint,
+    /// Lift pose (held from `t_lift` on).
+    pub lift: Waypoint,
+}
+
+/// Keyframes for a cube at `cube_xy`, `cube_yaw`, approached from a start yaw.
+pub fn keyframes(cfg: &Config, cube_xy: [f32; 2], cube_yaw: f32, start_yaw: f32) -> Keyframes {
+    let p = &cfg.planner;
+    let yaw = closest_quarter_turn(cube_yaw, start_yaw) as f64;
+    let (x, y) = (cube_xy[0] as f64, cube_xy[1] as f64);
+    let z = grasp_height(&cfg.task) as f64;
+    Keyframes {
+        pregrasp: [x, y, z + p.pregrasp_above as f64, yaw],
+        grasp: [x, y, z, yaw],
+        lift: [x, y, z + p.lift_above as f64, yaw],
+    }
+}
+
+/// The grip command at control step `t`: open, a linear ramp to closed, closed.
+pub fn grip_command(cfg: &Config, t: u32) -> f32 {
+    let p = &cfg.planner;
+    if t < p.t_close {
+        -1.0
+    } else if t >= p.t_close + p.close_ramp {
+        1.0
+    } else {
+        -1.0 + 2.0 * (t - p.t_close + 1) as f32 / p.close_ramp as f32
+    }
+}
+
+/// The optimization problem of a grasp demonstration from `start`.
+pub fn grasp_problem(
+    cfg: &Config,
+    start: Waypoint,
+    cube_xy: [f32; 2],
+    cube_yaw: f32,
+) -> (Problem, Keyframes) {
+    let p = &cfg.planner;
+    let t = &cfg.task;
+    let k = keyframes(cfg, cube_xy, cube_yaw, start[3] as f32);
+    let end = (p.t_lift + p.hold_steps) as usize;
+    let mut fixed = vec![
+        (0, start, "start".to_string()),
+        (p.t_pregrasp as usize, k.pregrasp, "pre-grasp".to_string()),
+    ];
+    for s in p.t_grasp..=p.t_lift_start {
+        fixed.push((s as usize, k.grasp, "grasp".to_string()));
+    }
+    for s in p.t_lift as usize..=end {
+        fixed.push((s, k.lift, "lift".to_string()));
+    }
+    let w = &t.workspace;
+    let ylim = w.yaw_limit_deg.to_radians() as f64;
+    let half = 0.5 * t.cube.size as f64;
+    let mut obstacles = vec![Obstacle {
+        name: "the cube".into(),
+        center: [cube_xy[0] as f64, cube_xy[1] as f64, half],
+        half: [half; 3],
+        yaw: cube_yaw as f64,
+        // The fingers straddle the cube from the grasp on; before closing they must stay clear.
+        active: (0, p.t_close as usize),
+    }];
+    for (i, o) in t.obstacles.iter().enumerate() {
+        obstacles.push(Obstacle {
+            name: format!("task.obstacles[{i}]"),
+            center: o.center.map(f64::from),
+            half: o.half_extents.map(f64::from),
+            yaw: 0.0,
+            active: (0, end + 1),
+        });
+    }
+    let f = p.speed_fraction as f64;
+    let problem = Problem {
+        horizon: end,
+        fixed,
+        w_acc: p.w_acc,
+        w_vel: p.w_vel,
+        w_jerk: p.w_jerk,
+        yaw_scale: p.yaw_scale,
+        bounds: Some((
+            [w.min[0] as f64, w.min[1] as f64, w.min[2] as f64, -ylim],
+            [w.max[0] as f64, w.max[1] as f64, w.max[2] as f64, ylim],
+        )),
+        max_step: Some((
+            w.max_step as f64 * f,
+            (w.max_yaw_step_deg as f64).to_radians() * f,
+        )),
+        table_z: Some(0.0),
+        spheres: gripper_spheres(t),
+        obstacles,
+        margin: p.margin as f64,
+        rounds: p.penalty_rounds,
+        gn_iterations: p.gn_iterations,
+    };
+    (problem, k)
+}
+
+/// Plans a grasp demonstration.
+pub fn plan_grasp(
+    cfg: &Config,
+    start: Waypoint,
+    cube_xy: [f32; 2],
+    cube_yaw: f32,
+) -> Result<(Solution, Keyframes), PlanError> {
+    let (problem, k) = grasp_problem(cfg, start, cube_xy, cube_yaw);
+    planner::solve(&problem).map(|s| (s, k))
+}
+
+/// The outcome of one demonstration attempt.
+#[derive(Debug, Clone)]
+pub struct DemoOutcome {
+    /// The executed demonstration (also for failed executions), or why planning failed.
+    pub result: Result<DemoRecord, PlanError>,
+    /// Wall time spent planning (ms); not part of the deterministic output.
+    pub plan_ms: f64,
+    /// Gauss-Newton iterations.
+    pub iterations: u32,
+}
+
+impl DemoOutcome {
+    /// Why this demo is not kept, if it is not.
+    pub fn failure(&self) -> Option<FailReason> {
+        match &self.result {
+            Err(_) => Some(FailReason::Plan),
+            Ok(d) if !d.success => Some(FailReason::Execution),
+            Ok(_) => None,
+        }
+    }
+}
+
+/// The initial state of demo `id`: cube from the configured area; the end effector at home, or
+/// (random start) uniform in the workspace, clear of the cube and table by the planner margin.
+pub fn demo_initial_state(cfg: &Config, seed: u64, id: u64, random_start: bool) -> InitialState {
+    let t = &cfg.task;
+    let mut rng = Rng::for_item(seed, Domain::Demo, &[id, random_start as u64]);
+    let mut init = InitialState::sample_home(t, &mut rng);
+    if random_start {
+        let w = &t.workspace;
+        let (problem, _) = grasp_problem(cfg, [0.0; 4], init.cube_xy, init.cube_yaw);
+        for _ in 0..1000 {
+            let pos = [
+                rng.uniform(w.min[0], w.max[0]),
+                rng.uniform(w.min[1], w.max[1]),
+                rng.uniform(w.min[2], w.max[2]),
+            ];
+            let yaw = rng.around(0.0, t.cube.yaw_range_deg.to_radians());
+            let x = [pos[0] as f64, pos[1] as f64, pos[2] as f64, yaw as f64];
+            if planner::clearance_at(&problem, &x, 0).0 >= problem.margin {
+                init.ee_pos = pos;
+                init.ee_yaw = yaw;
+                break;
+            }
+        }
+    }
+    init
+}
+
+/// Flattens an initial state for the demo file.
+pub fn init_array(init: &InitialState) -> InitArray {
+    [
+        init.ee_pos[0],
+        init.ee_pos[1],
+        init.ee_pos[2],
+        init.ee_yaw,
+        init.opening,
+        init.cube_xy[0],
+        init.cube_xy[1],
+        init.cube_yaw,
+    ]
+}
+
+/// Plans and executes demo `id` of the run `seed`.
+pub fn generate_demo(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    seed: u64,
+    id: u64,
+    random_start: bool,
+) -> DemoOutcome {
+    let init = demo_initial_state(cfg, seed, id, random_start);
+    let start = [
+        init.ee_pos[0] as f64,
+        init.ee_pos[1] as f64,
+        init.ee_pos[2] as f64,
+        init.ee_yaw as f64,
+    ];
+    let t0 = Instant::now();
+    let planned = plan_grasp(cfg, start, init.cube_xy, init.cube_yaw);
+    let plan_ms = t0.elapsed().as_secs_f64() * 1e3;
+    match planned {
+        Err(e) => DemoOutcome {
+            result: Err(e),
+            plan_ms,
+            iterations: 0,
+        },
+        Ok((sol, _)) => {
+            let rec = execute(cfg, env, &init, &sol.waypoints, id);
+            DemoOutcome {
+                result: Ok(rec),
+                plan_ms,
+                iterations: sol.iterations,
+            }
+        }
+    }
+}
+
+/// Executes planned waypoints in physics with a tracking controller; records what happened.
+pub fn execute(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    init: &InitialState,
+    waypoints: &[Waypoint],
+    id: u64,
+) -> DemoRecord {
+    let mut obs = env.reset(init);
+    let steps = waypoints.len().saturating_sub(1);
+    let mut rec = DemoRecord {
+        id,
+        success: false,
+        init: init_array(init),
+        obs: Vec::with_capacity(steps),
+        actions: Vec::with_capacity(steps),
+    };
+    for (t, next) in waypoints.iter().skip(1).enumerate() {
+        let a = track(env, next, grip_command(cfg, t as u32));
+        rec.obs.push(obs.to_array());
+        rec.actions.push(a.to_array());
+        obs = env.step(&a);
+    }
+    rec.success = env.success();
+    rec
+}
+
+/// The tracking controller: the action that moves the end effector to the next waypoint.
+pub fn track(env: &CubeLiftEnv, next: &Waypoint, grip: f32) -> Action {
+    let ee = env.ee_pos();
+    Action {
+        delta_pos: [
+            next[0] as f32 - ee.x,
+            next[1] as f32 - ee.y,
+            next[2] as f32 - ee.z,
+        ],
+        delta_yaw: next[3] as f32 - env.ee_yaw(),
+        grip,
+    }
+}

@@ -1,0 +1,110 @@
+//! Planned demonstrations executed in physics: they lift the cube, meet their keyframes, keep
+//! their clearance, and are reproducible.
+
+use vfaug_protocol::{BoxObstacle, Config};
+use vfaug_worker::CubeLiftEnv;
+use vfaug_worker::demos::{demo_initial_state, generate_demo, plan_grasp};
+use vfaug_worker::planner::PlanError;
+
+fn run(cfg: &Config, random_start: bool, n: u64) -> (u64, Vec<f64>) {
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let mut ok = 0;
+    let mut ms = Vec::new();
+    for id in 0..n {
+        let out = generate_demo(cfg, &mut env, 5, id, random_start);
+        ms.push(out.plan_ms);
+        match &out.result {
+            Ok(d) if d.success => ok += 1,
+            Ok(_) => eprintln!("demo {id}: execution failed (lift {:.3})", env.cube_lift()),
+            Err(e) => eprintln!("demo {id}: {e}"),
+        }
+    }
+    ms.sort_by(f64::total_cmp);
+    eprintln!(
+        "random_start={random_start}: {ok}/{n}, plan ms median {:.2} max {:.2}",
+        ms[ms.len() / 2],
+        ms[ms.len() - 1]
+    );
+    (ok, ms)
+}
+
+#[test]
+fn home_start_demos_lift_the_cube() {
+    let (ok, _) = run(&Config::default(), false, 25);
+    assert!(ok >= 25, "{ok}/25");
+}
+
+#[test]
+fn random_start_demos_lift_the_cube() {
+    let (ok, _) = run(&Config::default(), true, 25);
+    assert!(ok >= 24, "{ok}/25");
+}
+
+#[test]
+fn executed_demo_meets_its_keyframes() {
+    let cfg = Config::default();
+    let p = &cfg.planner;
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    for id in 0..5 {
+        let init = demo_initial_state(&cfg, 9, id, id % 2 == 1);
+        let start = [
+            init.ee_pos[0] as f64,
+            init.ee_pos[1] as f64,
+            init.ee_pos[2] as f64,
+            init.ee_yaw as f64,
+        ];
+        let (sol, k) = plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw).expect("plans");
+        let d = vfaug_worker::demos::execute(&cfg, &mut env, &init, &sol.waypoints, id);
+        assert!(d.success);
+        // obs[t] is the state at step t: ee_pos is obs[0..3], yaw from (cos, sin) at obs[3..5].
+        for (t, key) in [
+            (p.t_pregrasp, k.pregrasp),
+            (p.t_grasp, k.grasp),
+            (p.t_lift, k.lift),
+        ] {
+            let o = d.obs[t as usize];
+            let dist = ((o[0] as f64 - key[0]).powi(2)
+                + (o[1] as f64 - key[1]).powi(2)
+                + (o[2] as f64 - key[2]).powi(2))
+            .sqrt();
+            let yaw = (o[4] as f64).atan2(o[3] as f64);
+            assert!(dist < 1e-3, "demo {id} step {t}: {dist} m off the keyframe");
+            assert!(
+                (yaw - key[3]).abs() < 1f64.to_radians(),
+                "demo {id} step {t}: yaw {yaw} vs {}",
+                key[3]
+            );
+        }
+        assert!(
+            sol.min_clearance >= p.margin as f64 - 1e-9,
+            "{}",
+            sol.min_clearance
+        );
+    }
+}
+
+#[test]
+fn obstacle_over_the_cube_makes_the_request_infeasible() {
+    let mut cfg = Config::default();
+    let init = demo_initial_state(&cfg, 1, 0, false);
+    cfg.task.obstacles.push(BoxObstacle {
+        center: [init.cube_xy[0], init.cube_xy[1], 0.12],
+        half_extents: [0.05, 0.05, 0.02],
+    });
+    let start = [0.0, 0.0, 0.25, 0.0];
+    match plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw) {
+        Err(PlanError::InCollision { obstacle, .. }) => {
+            assert_eq!(obstacle, "task.obstacles[0]")
+        }
+        other => panic!("expected InCollision, got {other:?}"),
+    }
+}
+
+#[test]
+fn demo_plans_are_deterministic() {
+    let cfg = Config::default();
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let a = generate_demo(&cfg, &mut env, 3, 7, true).result.expect("plans");
+    let b = generate_demo(&cfg, &mut env, 3, 7, true).result.expect("plans");
+    assert_eq!(a, b);
+}
