@@ -130,3 +130,54 @@ pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// The `vfaug bench plan` command: planning time per demonstration, both start modes.
+pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
+    use vfaug_worker::demos::{demo_initial_state, plan_grasp};
+    let cfg = crate::load_config(args.common.config.as_deref())?;
+    anyhow::ensure!(args.count > 0, "--count must be at least 1");
+    let pb = progress::bar(2 * args.count, "plans", args.common.quiet);
+    let mut report = serde_json::Map::new();
+    for random_start in [false, true] {
+        let mut ms = Vec::new();
+        let mut iters = Vec::new();
+        let mut failed = 0;
+        for id in 0..args.count {
+            let init = demo_initial_state(&cfg, cfg.run.seed, id, random_start);
+            let start = [
+                init.ee_pos[0] as f64,
+                init.ee_pos[1] as f64,
+                init.ee_pos[2] as f64,
+                init.ee_yaw as f64,
+            ];
+            let t = Instant::now();
+            let r = plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw);
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+            match r {
+                Ok((s, _)) => iters.push(s.iterations as f64),
+                Err(_) => failed += 1,
+            }
+            pb.inc(1);
+        }
+        let mode = if random_start { "random" } else { "home" };
+        let (med, p95) = (
+            crate::demos::quantile(&ms, 0.5),
+            crate::demos::quantile(&ms, 0.95),
+        );
+        let it = median(&mut iters);
+        pb.println(format!(
+            "bench plan ({mode} start): {} plans, median {med:.2} ms, p95 {p95:.2} ms, \
+             median {it} Gauss-Newton iterations, {failed} infeasible",
+            args.count
+        ));
+        report.insert(
+            mode.to_string(),
+            json!({"plan_ms_median": med, "plan_ms_p95": p95, "iterations_median": it, "infeasible": failed}),
+        );
+    }
+    pb.finish_and_clear();
+    if args.common.json {
+        crate::print_json(&serde_json::Value::Object(report))?;
+    }
+    Ok(())
+}

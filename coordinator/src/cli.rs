@@ -31,6 +31,8 @@ pub struct Common {
 pub enum Command {
     /// Run scripted grasp episodes on randomized cube poses and report grasp quality.
     Sim(SimArgs),
+    /// Plan motion-planned demonstrations and execute them in physics.
+    Demos(DemosArgs),
     /// Benchmarks (ratios measured in one run).
     Bench {
         /// What to benchmark.
@@ -55,11 +57,47 @@ pub struct SimArgs {
     pub common: Common,
 }
 
+/// `vfaug demos`.
+#[derive(Debug, Args)]
+pub struct DemosArgs {
+    /// Demonstrations to plan (the failed ones are counted and reported, not kept).
+    #[arg(long, default_value_t = 200)]
+    pub count: u64,
+    /// Start each demo from a pose uniform in the workspace (the "rnd" baseline).
+    #[arg(long)]
+    pub random_start: bool,
+    /// Run seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output file.
+    #[arg(long, default_value = "out/demos.bin")]
+    pub out: PathBuf,
+    /// Replace the output file if it exists.
+    #[arg(long)]
+    pub force: bool,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
 /// `vfaug bench ...`.
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Scripted episodes through the environment vs. bare `PhysicsPipeline::step` on the same scene.
     Sim(BenchSimArgs),
+    /// Planning time per demonstration (median, p95), both start modes.
+    Plan(BenchPlanArgs),
+}
+
+/// `vfaug bench plan`.
+#[derive(Debug, Args)]
+pub struct BenchPlanArgs {
+    /// Demonstrations planned per start mode.
+    #[arg(long, default_value_t = 200)]
+    pub count: u64,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// `vfaug bench sim`.

@@ -3,6 +3,8 @@
 
 pub mod bench;
 pub mod cli;
+pub mod demos;
+pub mod output;
 pub mod progress;
 pub mod sim;
 

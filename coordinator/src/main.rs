@@ -3,15 +3,17 @@
 
 use clap::Parser;
 use vfaug_coordinator::cli::{BenchCommand, Cli, Command};
-use vfaug_coordinator::{EXIT_CONFIG, bench, sim};
+use vfaug_coordinator::{EXIT_CONFIG, bench, demos, sim};
 use vfaug_protocol::{Config, ConfigError};
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Sim(a) => sim::cmd(a),
+        Command::Demos(a) => demos::cmd(a),
         Command::Bench { what } => match what {
             BenchCommand::Sim(a) => bench::sim(a),
+            BenchCommand::Plan(a) => bench::plan(a),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());

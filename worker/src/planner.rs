@@ -478,14 +478,14 @@ pub fn clearance_at(p: &Problem, x: &Waypoint, t: usize) -> (f64, String) {
 /// Checks that fixed waypoints are inside the workspace and clear of obstacles.
 fn check_fixed(p: &Problem) -> Result<(), PlanError> {
     for (t, x, which) in &p.fixed {
-        if let Some((lo, hi)) = p.bounds {
-            if (0..DIM).any(|d| x[d] < lo[d] - 1e-9 || x[d] > hi[d] + 1e-9) {
-                return Err(PlanError::OutsideWorkspace {
-                    which: which.clone(),
-                    step: *t,
-                    pose: *x,
-                });
-            }
+        if let Some((lo, hi)) = p.bounds
+            && (0..DIM).any(|d| x[d] < lo[d] - 1e-9 || x[d] > hi[d] + 1e-9)
+        {
+            return Err(PlanError::OutsideWorkspace {
+                which: which.clone(),
+                step: *t,
+                pose: *x,
+            });
         }
         let (h, obstacle) = clearance_at(p, x, *t);
         if h < p.margin {

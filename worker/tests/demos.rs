@@ -104,7 +104,11 @@ fn obstacle_over_the_cube_makes_the_request_infeasible() {
 fn demo_plans_are_deterministic() {
     let cfg = Config::default();
     let mut env = CubeLiftEnv::new(&cfg.task);
-    let a = generate_demo(&cfg, &mut env, 3, 7, true).result.expect("plans");
-    let b = generate_demo(&cfg, &mut env, 3, 7, true).result.expect("plans");
+    let a = generate_demo(&cfg, &mut env, 3, 7, true)
+        .result
+        .expect("plans");
+    let b = generate_demo(&cfg, &mut env, 3, 7, true)
+        .result
+        .expect("plans");
     assert_eq!(a, b);
 }

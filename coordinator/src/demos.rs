@@ -1,0 +1,109 @@
+//! `vfaug demos`: plan demonstrations, execute them in physics, keep the successful ones.
+
+use crate::cli::DemosArgs;
+use crate::{output, progress};
+use anyhow::Context;
+use serde_json::json;
+use std::time::Instant;
+use vfaug_protocol::Config;
+use vfaug_protocol::demo_file::DemoSet;
+use vfaug_worker::CubeLiftEnv;
+use vfaug_worker::demos::generate_demo;
+
+/// What a demo run produced, besides the set itself.
+#[derive(Debug, Clone)]
+pub struct DemoStats {
+    /// Planning wall time per demo (ms), in id order.
+    pub plan_ms: Vec<f64>,
+}
+
+/// Plans and executes demos `0..count` of the run `seed`.
+pub fn build_demo_set(
+    cfg: &Config,
+    seed: u64,
+    count: u64,
+    random_start: bool,
+    mut on_done: impl FnMut(),
+) -> (DemoSet, DemoStats) {
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let mut set = DemoSet {
+        config_toml: cfg.to_toml_string(),
+        seed,
+        random_start,
+        planned: count as u32,
+        failed: Vec::new(),
+        demos: Vec::new(),
+    };
+    let mut plan_ms = Vec::with_capacity(count as usize);
+    for id in 0..count {
+        let out = generate_demo(cfg, &mut env, seed, id, random_start);
+        plan_ms.push(out.plan_ms);
+        match (out.failure(), out.result) {
+            (Some(reason), _) => set.failed.push((id, reason)),
+            (None, Ok(d)) => set.demos.push(d),
+            (None, Err(_)) => unreachable!("a plan error is a failure"),
+        }
+        on_done();
+    }
+    (set, DemoStats { plan_ms })
+}
+
+/// The p-quantile (nearest rank) of a sample.
+pub fn quantile(xs: &[f64], p: f64) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    v[k - 1]
+}
+
+/// The `vfaug demos` command.
+pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
+    let cfg = crate::load_config(args.common.config.as_deref())?;
+    anyhow::ensure!(args.count > 0, "--count must be at least 1");
+    output::check_writable(&args.out, args.force)?;
+    let seed = args.seed.unwrap_or(cfg.run.seed);
+    let pb = progress::bar(args.count, "demos", args.common.quiet);
+    let t0 = Instant::now();
+    let (set, stats) = build_demo_set(&cfg, seed, args.count, args.random_start, || pb.inc(1));
+    pb.finish_and_clear();
+    let bytes = set.to_bytes();
+    vfaug_protocol::demo_file::write_atomic(&args.out, &bytes)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let secs = t0.elapsed().as_secs_f64();
+    let ok = set.demos.len();
+    let rate = ok as f64 / args.count as f64;
+    let (med, p95) = (
+        quantile(&stats.plan_ms, 0.5),
+        quantile(&stats.plan_ms, 0.95),
+    );
+    let mode = if args.random_start { "random" } else { "home" };
+    println!(
+        "{} demos planned ({mode} start, seed {seed}): {ok} succeeded in physics ({:.1} %); \
+         planning median {med:.2} ms, p95 {p95:.2} ms; wrote {} in {secs:.1} s",
+        args.count,
+        100.0 * rate,
+        args.out.display()
+    );
+    for (id, reason) in &set.failed {
+        println!("  not kept: demo {id} ({reason:?})");
+    }
+    if args.common.json {
+        crate::print_json(&json!({
+            "planned": args.count,
+            "succeeded": ok,
+            "success_rate": rate,
+            "plan_ms_median": med,
+            "plan_ms_p95": p95,
+            "failed": set.failed.iter().map(|(id, r)| json!({"id": id, "reason": format!("{r:?}")})).collect::<Vec<_>>(),
+            "random_start": args.random_start,
+            "seed": seed,
+            "out": args.out.display().to_string(),
+            "sha256": output::sha256_hex(&bytes),
+            "seconds": secs,
+        }))?;
+    }
+    Ok(())
+}
