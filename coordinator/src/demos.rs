@@ -6,7 +6,7 @@ use anyhow::Context;
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::Config;
-use vfaug_protocol::demo_file::DemoSet;
+use vfaug_protocol::episodes::EpisodeSet;
 use vfaug_worker::CubeLiftEnv;
 use vfaug_worker::demos::generate_demo;
 
@@ -17,32 +17,57 @@ pub struct DemoStats {
     pub plan_ms: Vec<f64>,
 }
 
-/// Plans and executes demos `0..count` of the run `seed`.
+/// How many demos to plan: exactly `Planned(n)` attempts, or attempts in id order until
+/// `Kept(n)` have succeeded (at most `limit` attempts).
+#[derive(Debug, Clone, Copy)]
+pub enum DemoCount {
+    /// Plan ids `0..n`.
+    Planned(u64),
+    /// Plan ids 0, 1, ... until `n` succeed, giving up after `limit` attempts.
+    Kept {
+        /// Successful demos wanted.
+        n: u64,
+        /// Attempts at most.
+        limit: u64,
+    },
+}
+
+/// Plans and executes demos of the run `seed` in id order.
 pub fn build_demo_set(
     cfg: &Config,
     seed: u64,
-    count: u64,
+    count: DemoCount,
     random_start: bool,
     mut on_done: impl FnMut(),
-) -> (DemoSet, DemoStats) {
+) -> (EpisodeSet, DemoStats) {
     let mut env = CubeLiftEnv::new(&cfg.task);
-    let mut set = DemoSet {
+    let mut set = EpisodeSet {
         config_toml: cfg.to_toml_string(),
         seed,
-        random_start,
-        planned: count as u32,
-        failed: Vec::new(),
-        demos: Vec::new(),
+        attempted: 0,
+        rejected: Vec::new(),
+        episodes: Vec::new(),
     };
-    let mut plan_ms = Vec::with_capacity(count as usize);
-    for id in 0..count {
+    let mut plan_ms = Vec::new();
+    let mut id = 0;
+    loop {
+        let more = match count {
+            DemoCount::Planned(n) => id < n,
+            DemoCount::Kept { n, limit } => (set.episodes.len() as u64) < n && id < limit,
+        };
+        if !more {
+            break;
+        }
         let out = generate_demo(cfg, &mut env, seed, id, random_start);
         plan_ms.push(out.plan_ms);
+        let eid = vfaug_worker::demos::demo_episode_id(id, random_start);
         match (out.failure(), out.result) {
-            (Some(reason), _) => set.failed.push((id, reason)),
-            (None, Ok(d)) => set.demos.push(d),
+            (Some(reason), _) => set.rejected.push((eid, reason)),
+            (None, Ok(d)) => set.episodes.push(d),
             (None, Err(_)) => unreachable!("a plan error is a failure"),
         }
+        set.attempted += 1;
+        id += 1;
         on_done();
     }
     (set, DemoStats { plan_ms })
@@ -67,13 +92,19 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let pb = progress::bar(args.count, "demos", args.common.quiet);
     let t0 = Instant::now();
-    let (set, stats) = build_demo_set(&cfg, seed, args.count, args.random_start, || pb.inc(1));
+    let (set, stats) = build_demo_set(
+        &cfg,
+        seed,
+        DemoCount::Planned(args.count),
+        args.random_start,
+        || pb.inc(1),
+    );
     pb.finish_and_clear();
     let bytes = set.to_bytes();
-    vfaug_protocol::demo_file::write_atomic(&args.out, &bytes)
+    vfaug_protocol::episodes::write_atomic(&args.out, &bytes)
         .with_context(|| format!("writing {}", args.out.display()))?;
     let secs = t0.elapsed().as_secs_f64();
-    let ok = set.demos.len();
+    let ok = set.episodes.len();
     let rate = ok as f64 / args.count as f64;
     let (med, p95) = (
         quantile(&stats.plan_ms, 0.5),
@@ -87,8 +118,8 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
         100.0 * rate,
         args.out.display()
     );
-    for (id, reason) in &set.failed {
-        println!("  not kept: demo {id} ({reason:?})");
+    for (id, reason) in &set.rejected {
+        println!("  not kept: demo {} ({reason:?})", id.demo_id);
     }
     if args.common.json {
         crate::print_json(&json!({
@@ -97,7 +128,7 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
             "success_rate": rate,
             "plan_ms_median": med,
             "plan_ms_p95": p95,
-            "failed": set.failed.iter().map(|(id, r)| json!({"id": id, "reason": format!("{r:?}")})).collect::<Vec<_>>(),
+            "failed": set.rejected.iter().map(|(id, r)| json!({"id": id.demo_id, "reason": format!("{r:?}")})).collect::<Vec<_>>(),
             "random_start": args.random_start,
             "seed": seed,
             "out": args.out.display().to_string(),

@@ -2,7 +2,7 @@
 //! deterministic random streams. This crate is a leaf: it depends on nothing of ours.
 
 pub mod config;
-pub mod demo_file;
+pub mod episodes;
 pub mod layout;
 pub mod rng;
 

@@ -11,7 +11,7 @@ use crate::planner::{self, Obstacle, PlanError, Problem, Solution, Sphere, Waypo
 use crate::scripted::grasp_height;
 use crate::sim::{CubeLiftEnv, InitialState};
 use std::time::Instant;
-use vfaug_protocol::demo_file::{DemoRecord, FailReason, InitArray};
+use vfaug_protocol::episodes::{Episode, EpisodeId, FailReason, InitArray, Source};
 use vfaug_protocol::{Action, Config, Domain, Rng, TaskConfig};
 
 /// The gripper's collision model in the end-effector frame, fingers fully open: a chain of
@@ -173,7 +173,7 @@ pub fn plan_grasp(
 #[derive(Debug, Clone)]
 pub struct DemoOutcome {
     /// The executed demonstration (also for failed executions), or why planning failed.
-    pub result: Result<DemoRecord, PlanError>,
+    pub result: Result<Episode, PlanError>,
     /// Wall time spent planning (ms); not part of the deterministic output.
     pub plan_ms: f64,
     /// Gauss-Newton iterations.
@@ -257,7 +257,13 @@ pub fn generate_demo(
             iterations: 0,
         },
         Ok((sol, _)) => {
-            let rec = execute(cfg, env, &init, &sol.waypoints, id);
+            let rec = execute(
+                cfg,
+                env,
+                &init,
+                &sol.waypoints,
+                demo_episode_id(id, random_start),
+            );
             DemoOutcome {
                 result: Ok(rec),
                 plan_ms,
@@ -267,17 +273,30 @@ pub fn generate_demo(
     }
 }
 
+/// The episode id of demo `id`: source `Demo` from the home pose, `Rnd` from a random start.
+pub fn demo_episode_id(id: u64, random_start: bool) -> EpisodeId {
+    EpisodeId {
+        source: if random_start {
+            Source::Rnd
+        } else {
+            Source::Demo
+        },
+        demo_id: id,
+        k: 0,
+    }
+}
+
 /// Executes planned waypoints in physics with a tracking controller; records what happened.
 pub fn execute(
     cfg: &Config,
     env: &mut CubeLiftEnv,
     init: &InitialState,
     waypoints: &[Waypoint],
-    id: u64,
-) -> DemoRecord {
+    id: EpisodeId,
+) -> Episode {
     let mut obs = env.reset(init);
     let steps = waypoints.len().saturating_sub(1);
-    let mut rec = DemoRecord {
+    let mut rec = Episode {
         id,
         success: false,
         init: init_array(init),

@@ -541,7 +541,8 @@ impl Command {
     }
 }
 
-/// Builds the scene, always inserting bodies in the same order (table, cube, palm, fingers).
+/// Builds the scene, always inserting bodies in the same order (table, cube, palm, fingers,
+/// obstacles).
 fn build_world(cfg: &TaskConfig, init: &InitialState) -> (Physics, Handles) {
     let mut p = Physics::empty();
     let g = &cfg.gripper;
@@ -624,6 +625,15 @@ fn build_world(cfg: &TaskConfig, init: &InitialState) -> (Physics, Handles) {
             .contacts_enabled(false);
         joints.push(p.impulse_joints.insert(palm, body, joint, true));
         fingers[i] = body;
+    }
+    // Configured obstacles are fixed boxes, inserted last so the core scene's order never changes.
+    for o in &cfg.obstacles {
+        let body = p
+            .bodies
+            .insert(RigidBodyBuilder::fixed().translation(Vector::from(o.center)));
+        let [hx, hy, hz] = o.half_extents;
+        p.colliders
+            .insert_with_parent(ColliderBuilder::cuboid(hx, hy, hz), body, &mut p.bodies);
     }
     let h = Handles {
         table,

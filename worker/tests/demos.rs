@@ -54,7 +54,8 @@ fn executed_demo_meets_its_keyframes() {
             init.ee_yaw as f64,
         ];
         let (sol, k) = plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw).expect("plans");
-        let d = vfaug_worker::demos::execute(&cfg, &mut env, &init, &sol.waypoints, id);
+        let eid = vfaug_worker::demos::demo_episode_id(id, id % 2 == 1);
+        let d = vfaug_worker::demos::execute(&cfg, &mut env, &init, &sol.waypoints, eid);
         assert!(d.success);
         // obs[t] is the state at step t: ee_pos is obs[0..3], yaw from (cos, sin) at obs[3..5].
         for (t, key) in [

@@ -1,14 +1,15 @@
-//! The demonstration file: executed demos (observation–action sequences) with their provenance.
+//! Episode files: executed episodes (observation–action sequences) with their provenance.
 //!
-//! A simple versioned little-endian binary format, checksummed with SHA-256, written to a
-//! temporary name and renamed when complete. Layout:
+//! The demonstration file of `vfaug demos` and the dataset file of `vfaug generate`/`augment`
+//! share this format: a simple versioned little-endian binary, checksummed with SHA-256, written
+//! to a temporary name and renamed when complete. Layout:
 //!
 //! ```text
-//! magic "VFAUGDEM" | format version u32 | layout version u32 | obs dim u32 | action dim u32
-//! config length u32 | config TOML bytes | run seed u64 | random start u8
-//! planned u32 | failed count u32 | failed: (id u64, reason u8)*
-//! demo count u32 | demos: (id u64 | success u8 | init [f32; 8] | steps u32 |
-//!                          obs [f32; steps × obs dim] | actions [f32; steps × action dim])*
+//! magic "VFAUGEPS" | format version u32 | layout version u32 | obs dim u32 | action dim u32
+//! config length u32 | config TOML bytes | run seed u64
+//! attempted u32 | rejected count u32 | rejected: (source u8, demo id u64, k u32, reason u8)*
+//! episode count u32 | episodes: (source u8 | demo id u64 | k u32 | success u8 | init [f32; 8] |
+//!                     steps u32 | obs [f32; steps × obs dim] | actions [f32; steps × action dim])*
 //! SHA-256 of everything above (32 bytes)
 //! ```
 //!
@@ -19,13 +20,13 @@ use sha2::{Digest, Sha256};
 use std::io::Write;
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"VFAUGDEM";
+const MAGIC: &[u8; 8] = b"VFAUGEPS";
 /// Version of this file format.
-pub const DEMO_FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 1;
 
-/// Why a demonstration file could not be read or written.
+/// Why an episode file could not be read or written.
 #[derive(Debug, thiserror::Error)]
-pub enum DemoFileError {
+pub enum EpisodeFileError {
     /// I/O on the named file failed.
     #[error("{path}: {source}")]
     Io {
@@ -35,7 +36,7 @@ pub enum DemoFileError {
         source: std::io::Error,
     },
     /// The content is not a valid demonstration file.
-    #[error("{path}: not a valid vfaug demo file: {reason}")]
+    #[error("{path}: not a valid vfaug episode file: {reason}")]
     Invalid {
         /// The file.
         path: String,
@@ -44,24 +45,77 @@ pub enum DemoFileError {
     },
 }
 
-/// Why a planned demonstration was not kept.
+/// Why an attempted episode was not kept.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
 pub enum FailReason {
     /// The planner found no feasible trajectory.
     Plan = 0,
-    /// The trajectory executed in physics did not lift the cube.
+    /// The episode executed in physics did not lift the cube.
     Execution = 1,
+}
+
+impl FailReason {
+    fn from_u8(x: u8) -> Option<Self> {
+        match x {
+            0 => Some(Self::Plan),
+            1 => Some(Self::Execution),
+            _ => None,
+        }
+    }
+}
+
+/// Where an episode comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[repr(u8)]
+pub enum Source {
+    /// A planned demonstration from the home pose.
+    Demo = 0,
+    /// A velocity-field rollout from a perturbed start around a demonstration.
+    Field = 1,
+    /// A planned demonstration from a random start (the "rnd" baseline).
+    Rnd = 2,
+}
+
+impl Source {
+    fn from_u8(x: u8) -> Option<Self> {
+        match x {
+            0 => Some(Self::Demo),
+            1 => Some(Self::Field),
+            2 => Some(Self::Rnd),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name used in summaries and exports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Demo => "demo",
+            Self::Field => "field",
+            Self::Rnd => "rnd",
+        }
+    }
+}
+
+/// Identifies an attempted episode: source, demonstration id and rollout index k.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct EpisodeId {
+    /// Where it comes from.
+    pub source: Source,
+    /// The demonstration (for field rollouts: the one it recovers to).
+    pub demo_id: u64,
+    /// Rollout index around the demonstration (0 for demonstrations).
+    pub k: u32,
 }
 
 /// The start of an episode in flat form: ee position (3), ee yaw, gripper opening, cube x, y, yaw.
 pub type InitArray = [f32; 8];
 
-/// One executed demonstration.
+/// One executed episode.
 #[derive(Debug, Clone, PartialEq)]
-pub struct DemoRecord {
-    /// Demo id (its random stream is (run seed, id)).
-    pub id: u64,
+pub struct Episode {
+    /// Source, demonstration id and k (its random stream derives from these and the run seed).
+    pub id: EpisodeId,
     /// The executed episode lifted the cube.
     pub success: bool,
     /// The initial state.
@@ -72,30 +126,44 @@ pub struct DemoRecord {
     pub actions: Vec<[f32; ACTION_DIM]>,
 }
 
-/// A set of demonstrations and their provenance.
+/// A set of episodes and their provenance.
 #[derive(Debug, Clone, PartialEq)]
-pub struct DemoSet {
+pub struct EpisodeSet {
     /// The configuration they were generated with (TOML).
     pub config_toml: String,
     /// Run seed.
     pub seed: u64,
-    /// Starts sampled uniformly in the workspace (the "rnd" baseline) instead of the home pose.
-    pub random_start: bool,
-    /// Demonstrations planned.
-    pub planned: u32,
-    /// Planned demonstrations not kept, with the reason.
-    pub failed: Vec<(u64, FailReason)>,
-    /// The kept (successful) demonstrations, in id order.
-    pub demos: Vec<DemoRecord>,
+    /// Episodes attempted.
+    pub attempted: u32,
+    /// Attempted episodes not kept, with the reason.
+    pub rejected: Vec<(EpisodeId, FailReason)>,
+    /// The kept episodes, in canonical order (source, demo id, k).
+    pub episodes: Vec<Episode>,
 }
 
-impl DemoSet {
+fn put_id(b: &mut Vec<u8>, id: &EpisodeId) {
+    b.push(id.source as u8);
+    b.extend_from_slice(&id.demo_id.to_le_bytes());
+    b.extend_from_slice(&id.k.to_le_bytes());
+}
+
+impl EpisodeSet {
+    /// Episodes of one source.
+    pub fn of_source(&self, source: Source) -> impl Iterator<Item = &Episode> {
+        self.episodes.iter().filter(move |e| e.id.source == source)
+    }
+
+    /// Transitions (control steps) in all episodes.
+    pub fn transitions(&self) -> usize {
+        self.episodes.iter().map(|e| e.actions.len()).sum()
+    }
+
     /// Encodes the set, checksum included.
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::new();
         b.extend_from_slice(MAGIC);
         for v in [
-            DEMO_FORMAT_VERSION,
+            FORMAT_VERSION,
             LAYOUT_VERSION,
             OBS_DIM as u32,
             ACTION_DIM as u32,
@@ -105,16 +173,15 @@ impl DemoSet {
         b.extend_from_slice(&(self.config_toml.len() as u32).to_le_bytes());
         b.extend_from_slice(self.config_toml.as_bytes());
         b.extend_from_slice(&self.seed.to_le_bytes());
-        b.push(self.random_start as u8);
-        b.extend_from_slice(&self.planned.to_le_bytes());
-        b.extend_from_slice(&(self.failed.len() as u32).to_le_bytes());
-        for (id, r) in &self.failed {
-            b.extend_from_slice(&id.to_le_bytes());
+        b.extend_from_slice(&self.attempted.to_le_bytes());
+        b.extend_from_slice(&(self.rejected.len() as u32).to_le_bytes());
+        for (id, r) in &self.rejected {
+            put_id(&mut b, id);
             b.push(*r as u8);
         }
-        b.extend_from_slice(&(self.demos.len() as u32).to_le_bytes());
-        for d in &self.demos {
-            b.extend_from_slice(&d.id.to_le_bytes());
+        b.extend_from_slice(&(self.episodes.len() as u32).to_le_bytes());
+        for d in &self.episodes {
+            put_id(&mut b, &d.id);
             b.push(d.success as u8);
             for v in d.init {
                 b.extend_from_slice(&v.to_le_bytes());
@@ -133,8 +200,8 @@ impl DemoSet {
     }
 
     /// Decodes and verifies a set; `path` names the source in errors.
-    pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, DemoFileError> {
-        let bad = |reason: String| DemoFileError::Invalid {
+    pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, EpisodeFileError> {
+        let bad = |reason: String| EpisodeFileError::Invalid {
             path: path.to_string(),
             reason,
         };
@@ -151,9 +218,9 @@ impl DemoSet {
             path,
         };
         let version = r.u32()?;
-        if version != DEMO_FORMAT_VERSION {
+        if version != FORMAT_VERSION {
             return Err(bad(format!(
-                "format version {version}, this build reads {DEMO_FORMAT_VERSION}"
+                "format version {version}, this build reads {FORMAT_VERSION}"
             )));
         }
         let (layout, od, ad) = (r.u32()?, r.u32()?, r.u32()?);
@@ -167,23 +234,20 @@ impl DemoSet {
         let config_toml = String::from_utf8(r.take(n)?.to_vec())
             .map_err(|_| bad("config text is not UTF-8".into()))?;
         let seed = r.u64()?;
-        let random_start = r.u8()? != 0;
-        let planned = r.u32()?;
-        let n_failed = r.u32()? as usize;
-        let mut failed = Vec::with_capacity(n_failed.min(1 << 20));
-        for _ in 0..n_failed {
-            let id = r.u64()?;
-            let reason = match r.u8()? {
-                0 => FailReason::Plan,
-                1 => FailReason::Execution,
-                x => return Err(bad(format!("unknown failure reason {x}"))),
-            };
-            failed.push((id, reason));
+        let attempted = r.u32()?;
+        let n_rejected = r.u32()? as usize;
+        let mut rejected = Vec::with_capacity(n_rejected.min(1 << 20));
+        for _ in 0..n_rejected {
+            let id = r.id()?;
+            let x = r.u8()?;
+            let reason =
+                FailReason::from_u8(x).ok_or_else(|| bad(format!("unknown failure reason {x}")))?;
+            rejected.push((id, reason));
         }
-        let n_demos = r.u32()? as usize;
-        let mut demos = Vec::with_capacity(n_demos.min(1 << 16));
-        for _ in 0..n_demos {
-            let id = r.u64()?;
+        let n_episodes = r.u32()? as usize;
+        let mut episodes = Vec::with_capacity(n_episodes.min(1 << 16));
+        for _ in 0..n_episodes {
+            let id = r.id()?;
             let success = r.u8()? != 0;
             let mut init = [0.0; 8];
             for v in &mut init {
@@ -206,7 +270,7 @@ impl DemoSet {
                 }
                 actions.push(a);
             }
-            demos.push(DemoRecord {
+            episodes.push(Episode {
                 id,
                 success,
                 init,
@@ -216,28 +280,27 @@ impl DemoSet {
         }
         if r.at != body.len() {
             return Err(bad(format!(
-                "{} unexpected bytes after the last demo",
+                "{} unexpected bytes after the last episode",
                 body.len() - r.at
             )));
         }
         Ok(Self {
             config_toml,
             seed,
-            random_start,
-            planned,
-            failed,
-            demos,
+            attempted,
+            rejected,
+            episodes,
         })
     }
 
     /// Writes the set to `path` atomically (temporary name, then rename).
-    pub fn write(&self, path: &Path) -> Result<(), DemoFileError> {
+    pub fn write(&self, path: &Path) -> Result<(), EpisodeFileError> {
         write_atomic(path, &self.to_bytes())
     }
 
     /// Reads and verifies a set from `path`.
-    pub fn read(path: &Path) -> Result<Self, DemoFileError> {
-        let bytes = std::fs::read(path).map_err(|source| DemoFileError::Io {
+    pub fn read(path: &Path) -> Result<Self, EpisodeFileError> {
+        let bytes = std::fs::read(path).map_err(|source| EpisodeFileError::Io {
             path: path.display().to_string(),
             source,
         })?;
@@ -247,8 +310,8 @@ impl DemoSet {
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
 /// reader never sees a partial file and a failed write leaves any old file intact.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DemoFileError> {
-    let io = |source| DemoFileError::Io {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EpisodeFileError> {
+    let io = |source| EpisodeFileError::Io {
         path: path.display().to_string(),
         source,
     };
@@ -276,9 +339,9 @@ struct Reader<'a> {
 }
 
 impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], DemoFileError> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], EpisodeFileError> {
         if self.at + n > self.b.len() {
-            return Err(DemoFileError::Invalid {
+            return Err(EpisodeFileError::Invalid {
                 path: self.path.to_string(),
                 reason: format!("ends early at byte {}", self.at),
             });
@@ -287,22 +350,34 @@ impl<'a> Reader<'a> {
         self.at += n;
         Ok(s)
     }
-    fn arr<const N: usize>(&mut self) -> Result<[u8; N], DemoFileError> {
+    fn arr<const N: usize>(&mut self) -> Result<[u8; N], EpisodeFileError> {
         let mut a = [0u8; N];
         a.copy_from_slice(self.take(N)?);
         Ok(a)
     }
-    fn u8(&mut self) -> Result<u8, DemoFileError> {
+    fn u8(&mut self) -> Result<u8, EpisodeFileError> {
         Ok(self.take(1)?[0])
     }
-    fn u32(&mut self) -> Result<u32, DemoFileError> {
+    fn u32(&mut self) -> Result<u32, EpisodeFileError> {
         Ok(u32::from_le_bytes(self.arr()?))
     }
-    fn u64(&mut self) -> Result<u64, DemoFileError> {
+    fn u64(&mut self) -> Result<u64, EpisodeFileError> {
         Ok(u64::from_le_bytes(self.arr()?))
     }
-    fn f32(&mut self) -> Result<f32, DemoFileError> {
+    fn f32(&mut self) -> Result<f32, EpisodeFileError> {
         Ok(f32::from_le_bytes(self.arr()?))
+    }
+    fn id(&mut self) -> Result<EpisodeId, EpisodeFileError> {
+        let x = self.u8()?;
+        let source = Source::from_u8(x).ok_or_else(|| EpisodeFileError::Invalid {
+            path: self.path.to_string(),
+            reason: format!("unknown episode source {x} at byte {}", self.at - 1),
+        })?;
+        Ok(EpisodeId {
+            source,
+            demo_id: self.u64()?,
+            k: self.u32()?,
+        })
     }
 }
 
@@ -310,23 +385,26 @@ impl<'a> Reader<'a> {
 mod tests {
     use super::*;
 
-    fn sample() -> DemoSet {
-        DemoSet {
+    fn id(source: Source, demo_id: u64, k: u32) -> EpisodeId {
+        EpisodeId { source, demo_id, k }
+    }
+
+    fn sample() -> EpisodeSet {
+        EpisodeSet {
             config_toml: "[run]\nseed = 3\n".into(),
             seed: 3,
-            random_start: true,
-            planned: 3,
-            failed: vec![(1, FailReason::Execution)],
-            demos: vec![
-                DemoRecord {
-                    id: 0,
+            attempted: 3,
+            rejected: vec![(id(Source::Field, 1, 2), FailReason::Execution)],
+            episodes: vec![
+                Episode {
+                    id: id(Source::Rnd, 0, 0),
                     success: true,
                     init: [0.1; 8],
                     obs: vec![[0.5; OBS_DIM]; 3],
                     actions: vec![[0.25; ACTION_DIM]; 3],
                 },
-                DemoRecord {
-                    id: 2,
+                Episode {
+                    id: id(Source::Field, 2, 1),
                     success: true,
                     init: [0.2; 8],
                     obs: vec![[1.5; OBS_DIM]; 2],
@@ -340,20 +418,20 @@ mod tests {
     fn round_trip() {
         let s = sample();
         let b = s.to_bytes();
-        assert_eq!(DemoSet::from_bytes(&b, "t").expect("decodes"), s);
+        assert_eq!(EpisodeSet::from_bytes(&b, "t").expect("decodes"), s);
     }
 
     #[test]
     fn truncated_and_corrupted_files_are_rejected() {
         let b = sample().to_bytes();
         let short = &b[..b.len() - 10];
-        let e = DemoSet::from_bytes(short, "short.bin").expect_err("truncated");
+        let e = EpisodeSet::from_bytes(short, "short.bin").expect_err("truncated");
         assert!(e.to_string().contains("short.bin"), "{e}");
         let mut flipped = b.clone();
         flipped[40] ^= 1;
-        let e = DemoSet::from_bytes(&flipped, "x").expect_err("corrupted");
+        let e = EpisodeSet::from_bytes(&flipped, "x").expect_err("corrupted");
         assert!(e.to_string().contains("checksum"), "{e}");
-        let e = DemoSet::from_bytes(b"hello world, not a demo file at all!!!!!", "y")
+        let e = EpisodeSet::from_bytes(b"hello world, not a demo file at all!!!!!", "y")
             .expect_err("garbage");
         assert!(e.to_string().contains("header"), "{e}");
     }
