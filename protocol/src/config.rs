@@ -46,6 +46,8 @@ pub struct Config {
     pub task: TaskConfig,
     /// The demonstration planner.
     pub planner: PlannerConfig,
+    /// The corrective velocity field and its perturbed starts.
+    pub field: FieldConfig,
     /// Run-level settings.
     pub run: RunConfig,
 }
@@ -297,6 +299,66 @@ impl Default for WorkspaceConfig {
             max_yaw_step_deg: 6.0,
             home: [0.0, 0.0, 0.25],
             home_yaw_deg: 0.0,
+        }
+    }
+}
+
+/// The corrective velocity field ẋ = −α∇d(x) + ḟ(s) and the perturbed starts it recovers from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FieldConfig {
+    /// Attraction gain α (1/s): the share of the offset closed per second.
+    pub alpha: f32,
+    /// Forward search window of the phase (control steps).
+    pub window: u32,
+    /// Metres per radian of yaw in the distance metric.
+    pub yaw_scale: f32,
+    /// Weight of the gripper opening in the phase metric (m per m).
+    pub grip_scale: f32,
+    /// Preference for nominal progress (one step a step) in the phase search (m per step);
+    /// it only decides where the reference stands still (hold-and-close).
+    pub progress_scale: f32,
+    /// Largest attraction per control step (m).
+    pub max_attraction: f32,
+    /// Speed cap as a fraction of the workspace speed limit.
+    pub speed_fraction: f32,
+    /// The gripper may close only within this distance of the reference (m).
+    pub capture_tol: f32,
+    /// ... and within this yaw error (degrees).
+    pub capture_yaw_deg: f32,
+    /// Perturbation radius range around the demonstration (m).
+    pub radius: [f32; 2],
+    /// Yaw perturbation range ± (degrees).
+    pub yaw_perturb_deg: f32,
+    /// Share of starts uniform in the workspace (the rest are around the demonstration).
+    pub uniform_share: f32,
+    /// Latest phase at which a start around the demonstration is taken, as steps before
+    /// `planner.t_grasp`.
+    pub phase_before_grasp: u32,
+    /// Control steps a rollout may take at most.
+    pub max_steps: u32,
+    /// Control steps the lifted cube must be held before a rollout ends.
+    pub hold_steps: u32,
+}
+
+impl Default for FieldConfig {
+    fn default() -> Self {
+        Self {
+            alpha: 6.0,
+            window: 12,
+            yaw_scale: 0.05,
+            grip_scale: 1.0,
+            progress_scale: 0.0005,
+            max_attraction: 0.01,
+            speed_fraction: 1.0,
+            capture_tol: 0.008,
+            capture_yaw_deg: 5.0,
+            radius: [0.01, 0.10],
+            yaw_perturb_deg: 30.0,
+            uniform_share: 0.0,
+            phase_before_grasp: 5,
+            max_steps: 200,
+            hold_steps: 10,
         }
     }
 }
@@ -567,6 +629,51 @@ impl Config {
         c.positive("planner.speed_fraction", p.speed_fraction, 1.0);
         c.int_range("planner.penalty_rounds", p.penalty_rounds, 1, 20);
         c.int_range("planner.gn_iterations", p.gn_iterations, 1, 200);
+
+        let f = &self.field;
+        c.range("field.alpha", f.alpha, 0.0, 1000.0, true);
+        if f.alpha.is_finite() && f.alpha * t.control_dt() > 1.0 {
+            c.fail(
+                "field.alpha",
+                format!("{}", f.alpha),
+                format!(
+                    "at most task.control_hz ({}) so a step never overshoots",
+                    t.control_hz
+                ),
+            );
+        }
+        c.int_range("field.window", f.window, 1, 1000);
+        c.positive("field.yaw_scale", f.yaw_scale, 10.0);
+        c.range("field.grip_scale", f.grip_scale, 0.0, 100.0, false);
+        c.range("field.progress_scale", f.progress_scale, 0.0, 1.0, false);
+        c.positive("field.max_attraction", f.max_attraction, 1.0);
+        c.positive("field.speed_fraction", f.speed_fraction, 1.0);
+        c.positive("field.capture_tol", f.capture_tol, 1.0);
+        c.positive("field.capture_yaw_deg", f.capture_yaw_deg, 180.0);
+        c.range("field.radius[0]", f.radius[0], 0.0, 1.0, false);
+        c.range(
+            "field.radius[1]",
+            f.radius[1],
+            f.radius[0].max(0.0),
+            1.0,
+            false,
+        );
+        c.range(
+            "field.yaw_perturb_deg",
+            f.yaw_perturb_deg,
+            0.0,
+            180.0,
+            false,
+        );
+        c.range("field.uniform_share", f.uniform_share, 0.0, 1.0, false);
+        c.int_range(
+            "field.phase_before_grasp",
+            f.phase_before_grasp,
+            1,
+            self.planner.t_grasp.max(1),
+        );
+        c.int_range("field.max_steps", f.max_steps, 1, 100_000);
+        c.int_range("field.hold_steps", f.hold_steps, 0, 10_000);
 
         match c.err {
             Some(e) => Err(e),

@@ -2,6 +2,7 @@
 //! (in later modules) the planner, the velocity field and rollouts.
 
 pub mod demos;
+pub mod field;
 pub mod math;
 pub mod planner;
 pub mod scripted;
