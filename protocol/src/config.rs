@@ -324,6 +324,9 @@ pub struct FieldConfig {
     pub speed_fraction: f32,
     /// The gripper may close only within this distance of the reference (m).
     pub capture_tol: f32,
+    /// Before the grasp, motion that brings the gripper closer to the cube than this is removed
+    /// (m).
+    pub clearance: f32,
     /// ... and within this yaw error (degrees).
     pub capture_yaw_deg: f32,
     /// Perturbation radius range around the demonstration (m).
@@ -352,6 +355,7 @@ impl Default for FieldConfig {
             max_attraction: 0.01,
             speed_fraction: 1.0,
             capture_tol: 0.008,
+            clearance: 0.01,
             capture_yaw_deg: 5.0,
             radius: [0.01, 0.10],
             yaw_perturb_deg: 30.0,
@@ -649,6 +653,7 @@ impl Config {
         c.positive("field.max_attraction", f.max_attraction, 1.0);
         c.positive("field.speed_fraction", f.speed_fraction, 1.0);
         c.positive("field.capture_tol", f.capture_tol, 1.0);
+        c.range("field.clearance", f.clearance, 0.0, 0.1, false);
         c.positive("field.capture_yaw_deg", f.capture_yaw_deg, 180.0);
         c.range("field.radius[0]", f.radius[0], 0.0, 1.0, false);
         c.range(

@@ -25,12 +25,19 @@
 //! reference: the gripper never closes in mid-air away from the cube, and the phase (which
 //! includes the opening) waits at the start of the closing until the grasp pose is reached.
 //!
+//! **Cube clearance.** Before the grasp closes, the part of the command that would drive a
+//! gripper sphere (the planner's collision model) closer to the cube than `clearance` is
+//! removed (a velocity filter in the spirit of a control barrier function). Without it a start
+//! displaced low beside the cube is pulled straight at the reference and knocks the cube over.
+//!
 //! **Object-relative.** Until the gripper starts closing, τ is expressed in the cube's frame at
 //! the demonstration's start and re-anchored to the cube's current pose (yaw taken modulo a
 //! quarter turn, the cube's symmetry), so a cube nudged during recovery still gets a consistent
 //! field. From the closing on, the anchor is frozen: the cube then moves with the gripper.
 
+use crate::demos::gripper_spheres;
 use crate::math::{closest_quarter_turn, wrap_pi};
+use crate::planner::{Obstacle, Sphere, box_sdf, sphere_world};
 use vfaug_protocol::episodes::Episode;
 use vfaug_protocol::{Action, FieldConfig, Observation, TaskConfig};
 
@@ -154,6 +161,8 @@ pub struct VelocityField {
     /// True until the first query after `set_phase`: the phase may stay where it was set.
     fresh: bool,
     anchor: Anchor,
+    spheres: Vec<Sphere>,
+    cube_half: f64,
 }
 
 /// Decomposes an observation: end-effector pose, opening, cube xy and yaw.
@@ -188,6 +197,35 @@ impl VelocityField {
             phase: 0.0,
             fresh: true,
             anchor: Anchor { xy: c0, yaw: yaw0 },
+            spheres: gripper_spheres(task),
+            cube_half: 0.5 * task.cube.size as f64,
+        }
+    }
+
+    /// Removes from `v` every component that drives a gripper sphere within `clearance` of the
+    /// cube further toward it.
+    fn keep_clear(&self, x: Pose4, cube: [f32; 3], cube_yaw: f32, v: &mut [f32; 3]) {
+        let cube = Obstacle {
+            name: String::new(),
+            center: cube.map(f64::from),
+            half: [self.cube_half; 3],
+            yaw: cube_yaw as f64,
+            active: (0, 1),
+        };
+        let xw = x.map(f64::from);
+        for sp in &self.spheres {
+            let (c, _) = sphere_world(&xw, sp);
+            let (sd, n) = box_sdf(&cube, c);
+            if sd - sp.radius >= self.p.clearance as f64 {
+                continue;
+            }
+            let n = n.map(|c| c as f32);
+            let vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
+            if vn < 0.0 {
+                for k in 0..3 {
+                    v[k] -= vn * n[k];
+                }
+            }
         }
     }
 
@@ -354,6 +392,9 @@ impl VelocityField {
             v.iter_mut().for_each(|c| *c *= self.max_step / nv);
         }
         let vyaw = (f[3] - k * e[3]).clamp(-self.max_yaw_step, self.max_yaw_step);
+        if (s as usize) < self.r.j_close {
+            self.keep_clear(x, obs.cube_pos, cube_yaw, &mut v);
+        }
 
         let pos_err = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
         let distance = (pos_err * pos_err + (self.p.yaw_scale * e[3]).powi(2)).sqrt();

@@ -5,6 +5,7 @@ pub mod demos;
 pub mod field;
 pub mod math;
 pub mod planner;
+pub mod rollout;
 pub mod scripted;
 pub mod sim;
 

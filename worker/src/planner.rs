@@ -155,7 +155,7 @@ const FEASIBLE_TOL: f64 = 1e-6;
 const BAND: usize = 3 * DIM + (DIM - 1);
 
 /// Signed distance from point `p` to a yawed box, and its gradient (world frame).
-fn box_sdf(o: &Obstacle, p: [f64; 3]) -> (f64, [f64; 3]) {
+pub fn box_sdf(o: &Obstacle, p: [f64; 3]) -> (f64, [f64; 3]) {
     let (s, c) = (libm::sin(o.yaw), libm::cos(o.yaw));
     let d = [p[0] - o.center[0], p[1] - o.center[1], p[2] - o.center[2]];
     // Into the box frame (rotate by −yaw).
@@ -200,7 +200,7 @@ fn box_sdf(o: &Obstacle, p: [f64; 3]) -> (f64, [f64; 3]) {
 }
 
 /// World position of a sphere centre at waypoint `x`, and d(centre)/d(yaw).
-fn sphere_world(x: &Waypoint, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
+pub fn sphere_world(x: &Waypoint, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
     let (s, c) = (libm::sin(x[3]), libm::cos(x[3]));
     let l = sp.center;
     let w = [

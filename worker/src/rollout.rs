@@ -1,0 +1,247 @@
+//! Perturbed starts around a demonstration and velocity-field rollouts from them (Algorithm 1).
+//!
+//! Rollout (demo, k) draws everything from `Rng::for_item(seed, Rollout, [demo id, k])`, so the
+//! data never depends on which worker ran it, or when. Two kinds of start:
+//!
+//! * **around** τ: a phase j before the grasp; the demo's world state at j restored by
+//!   deterministic replay of its actions (bit-identical to the demo at j); the end effector then
+//!   displaced by a random offset (radius and yaw ranges from the config), clear of the cube and
+//!   table;
+//! * **uniform**: the demo's initial world, the end effector uniform in the workspace (clear of
+//!   the cube and table), the phase found by a global search.
+
+use crate::demos::gripper_spheres;
+use crate::field::VelocityField;
+use crate::planner::{self, Obstacle, Problem};
+use crate::sim::{CubeLiftEnv, InitialState};
+use vfaug_protocol::episodes::{Episode, EpisodeId, Source};
+use vfaug_protocol::{Config, Domain, Rng};
+
+/// How a rollout's start was drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartKind {
+    /// Displaced around the demonstration at a phase before the grasp.
+    Around,
+    /// Uniform in the workspace.
+    Uniform,
+}
+
+/// A perturbed start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerturbedStart {
+    /// How it was drawn.
+    pub kind: StartKind,
+    /// The demonstration step whose world state it starts from.
+    pub demo_step: u32,
+    /// End-effector position (m).
+    pub ee_pos: [f32; 3],
+    /// End-effector yaw (rad).
+    pub ee_yaw: f32,
+}
+
+/// One rollout's result.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    /// The recorded episode (kept in the dataset only if it succeeded).
+    pub episode: Episode,
+    /// Its start.
+    pub start: PerturbedStart,
+    /// Distance to the reference at each step (m, position + scaled yaw).
+    pub distance: Vec<f32>,
+}
+
+/// The demo's initial state, as recorded in the demo file.
+pub fn demo_init(demo: &Episode) -> InitialState {
+    let a = demo.init;
+    InitialState {
+        ee_pos: [a[0], a[1], a[2]],
+        ee_yaw: a[3],
+        opening: a[4],
+        cube_xy: [a[5], a[6]],
+        cube_yaw: a[7],
+    }
+}
+
+/// Restores the demonstration's world state at step `j` by replaying its actions.
+pub fn replay_to(env: &mut CubeLiftEnv, demo: &Episode, j: usize) {
+    env.reset(&demo_init(demo));
+    for a in demo.actions.iter().take(j) {
+        env.step(&vfaug_protocol::Action::from_array(a));
+    }
+}
+
+/// Gripper clearance from the cube (at its current pose) and the table, for a teleport.
+fn clear_at(cfg: &Config, env: &CubeLiftEnv, pos: [f32; 3], yaw: f32) -> bool {
+    let t = &cfg.task;
+    let cube = env.cube_pose().translation;
+    let half = 0.5 * t.cube.size as f64;
+    let mut obstacles = vec![Obstacle {
+        name: "the cube".into(),
+        center: [cube.x as f64, cube.y as f64, cube.z as f64],
+        half: [half; 3],
+        yaw: env.cube_yaw() as f64,
+        active: (0, 1),
+    }];
+    for o in &t.obstacles {
+        obstacles.push(Obstacle {
+            name: String::new(),
+            center: o.center.map(f64::from),
+            half: o.half_extents.map(f64::from),
+            yaw: 0.0,
+            active: (0, 1),
+        });
+    }
+    let probe = Problem {
+        horizon: 1,
+        fixed: Vec::new(),
+        w_acc: 1.0,
+        w_vel: 0.0,
+        w_jerk: 0.0,
+        yaw_scale: 1.0,
+        bounds: None,
+        max_step: None,
+        table_z: Some(0.0),
+        spheres: gripper_spheres(t),
+        obstacles,
+        margin: cfg.planner.margin as f64,
+        rounds: 1,
+        gn_iterations: 1,
+    };
+    let x = [pos[0] as f64, pos[1] as f64, pos[2] as f64, yaw as f64];
+    planner::clearance_at(&probe, &x, 0).0 >= probe.margin
+}
+
+/// A unit vector uniform on the sphere.
+fn unit_vector(rng: &mut Rng) -> [f32; 3] {
+    loop {
+        let v = [
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+        ];
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if n > 1e-3 && n <= 1.0 {
+            return [v[0] / n, v[1] / n, v[2] / n];
+        }
+    }
+}
+
+/// Draws the start of rollout (demo, k), puts the environment there and returns it.
+pub fn perturbed_start(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    field: &mut VelocityField,
+    demo: &Episode,
+    rng: &mut Rng,
+) -> PerturbedStart {
+    let f = &cfg.field;
+    let w = &cfg.task.workspace;
+    let uniform = rng.unit() < f.uniform_share as f64;
+    let ylim = w.yaw_limit_deg.to_radians();
+    if uniform {
+        replay_to(env, demo, 0);
+        let mut start = None;
+        for _ in 0..1000 {
+            let pos = [
+                rng.uniform(w.min[0], w.max[0]),
+                rng.uniform(w.min[1], w.max[1]),
+                rng.uniform(w.min[2], w.max[2]),
+            ];
+            let yaw = rng.around(0.0, cfg.task.cube.yaw_range_deg.to_radians());
+            if clear_at(cfg, env, pos, yaw) {
+                start = Some((pos, yaw));
+                break;
+            }
+        }
+        let (pos, yaw) = start.unwrap_or((w.home, w.home_yaw_deg.to_radians()));
+        env.teleport_ee(pos, yaw);
+        field.global_phase(&env.observe());
+        return PerturbedStart {
+            kind: StartKind::Uniform,
+            demo_step: 0,
+            ee_pos: pos,
+            ee_yaw: yaw,
+        };
+    }
+    let latest = cfg.planner.t_grasp.saturating_sub(f.phase_before_grasp);
+    let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
+    replay_to(env, demo, j as usize);
+    let base = env.ee_pos();
+    let base_yaw = env.ee_yaw();
+    let mut chosen = None;
+    for _ in 0..1000 {
+        let r = rng.uniform(f.radius[0], f.radius[1]);
+        let u = unit_vector(rng);
+        let pos = [
+            (base.x + r * u[0]).clamp(w.min[0], w.max[0]),
+            (base.y + r * u[1]).clamp(w.min[1], w.max[1]),
+            (base.z + r * u[2]).clamp(w.min[2], w.max[2]),
+        ];
+        let yaw = (base_yaw + rng.around(0.0, f.yaw_perturb_deg.to_radians())).clamp(-ylim, ylim);
+        if clear_at(cfg, env, pos, yaw) {
+            chosen = Some((pos, yaw));
+            break;
+        }
+    }
+    let (pos, yaw) = chosen.unwrap_or((base.to_array(), base_yaw));
+    env.teleport_ee(pos, yaw);
+    field.set_phase(j as f32);
+    PerturbedStart {
+        kind: StartKind::Around,
+        demo_step: j,
+        ee_pos: pos,
+        ee_yaw: yaw,
+    }
+}
+
+/// Runs rollout k around `demo`: perturbed start, then the field until the reference's end has
+/// been held (`field.hold_steps`) or `field.max_steps`.
+pub fn rollout(cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, seed: u64, k: u32) -> Rollout {
+    let mut rng = Rng::for_item(seed, Domain::Rollout, &[demo.id.demo_id, k as u64]);
+    let mut field = VelocityField::new(demo, &cfg.field, &cfg.task);
+    let start = perturbed_start(cfg, env, &mut field, demo, &mut rng);
+    let cube = env.cube_pose();
+    let id = EpisodeId {
+        source: Source::Field,
+        demo_id: demo.id.demo_id,
+        k,
+    };
+    let mut ep = Episode {
+        id,
+        success: false,
+        init: [
+            start.ee_pos[0],
+            start.ee_pos[1],
+            start.ee_pos[2],
+            start.ee_yaw,
+            env.opening(),
+            cube.translation.x,
+            cube.translation.y,
+            env.cube_yaw(),
+        ],
+        obs: Vec::new(),
+        actions: Vec::new(),
+    };
+    let mut distance = Vec::new();
+    let mut obs = env.observe();
+    let mut at_end_for = 0;
+    for _ in 0..cfg.field.max_steps {
+        let c = field.act(&obs);
+        ep.obs.push(obs.to_array());
+        ep.actions.push(c.action.to_array());
+        distance.push(c.distance);
+        obs = env.step(&c.action);
+        if field.at_end() {
+            at_end_for += 1;
+            if at_end_for >= cfg.field.hold_steps.max(1) {
+                break;
+            }
+        }
+    }
+    ep.success = env.success();
+    Rollout {
+        episode: ep,
+        start,
+        distance,
+    }
+}
