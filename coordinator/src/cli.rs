@@ -33,6 +33,16 @@ pub enum Command {
     Sim(SimArgs),
     /// Plan motion-planned demonstrations and execute them in physics.
     Demos(DemosArgs),
+    /// Velocity-field rollouts from perturbed starts around demonstrations.
+    Augment(AugmentArgs),
+    /// Build a dataset from the built-in (or given) configuration: the main job.
+    Generate(GenerateArgs),
+    /// Figures.
+    Plot {
+        /// Which figure.
+        #[command(subcommand)]
+        what: PlotCommand,
+    },
     /// Benchmarks (ratios measured in one run).
     Bench {
         /// What to benchmark.
@@ -80,6 +90,95 @@ pub struct DemosArgs {
     pub common: Common,
 }
 
+/// `vfaug augment`.
+#[derive(Debug, Args)]
+pub struct AugmentArgs {
+    /// Demonstration file written by `vfaug demos`.
+    #[arg(long, value_name = "FILE")]
+    pub demos: PathBuf,
+    /// Rollouts attempted around each demonstration (failed ones are counted, not kept).
+    #[arg(long, value_name = "K")]
+    pub per_demo: Option<u32>,
+    /// Rollouts to keep in all, attempted in canonical order (demo i mod n, k = i / n).
+    #[arg(long, value_name = "M")]
+    pub total: Option<u64>,
+    /// Run seed (default: the demo file's seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output dataset file (demonstrations + kept rollouts).
+    #[arg(long, default_value = "out/augmented.vfe")]
+    pub out: PathBuf,
+    /// Replace the output file if it exists.
+    #[arg(long)]
+    pub force: bool,
+    /// Shared options (`--config` overrides the configuration stored in the demo file).
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// The paper's datasets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Variant {
+    /// 200 planned demonstrations from the home pose.
+    WoAug,
+    /// The same 200 demonstrations + 500 velocity-field rollouts.
+    WAug,
+    /// 700 planned demonstrations from random starts.
+    Rnd,
+}
+
+impl Variant {
+    /// The name used in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::WoAug => "w/o aug",
+            Self::WAug => "w/ aug",
+            Self::Rnd => "rnd",
+        }
+    }
+}
+
+/// `vfaug generate`.
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Which dataset.
+    #[arg(long, value_enum, default_value_t = Variant::WAug)]
+    pub variant: Variant,
+    /// Run seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output directory (holds dataset.vfe and summary.json).
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// Replace an existing dataset in the output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug plot ...`.
+#[derive(Debug, Subcommand)]
+pub enum PlotCommand {
+    /// Fig. 1: demonstration (blue) and field-rollout (red) end-effector paths.
+    Trajectories(PlotTrajectoriesArgs),
+}
+
+/// `vfaug plot trajectories`.
+#[derive(Debug, Args)]
+pub struct PlotTrajectoriesArgs {
+    /// Dataset file (from `vfaug generate` or `vfaug augment`).
+    #[arg(long, value_name = "FILE")]
+    pub dataset: PathBuf,
+    /// Output PNG file.
+    #[arg(long, default_value = "fig1.png")]
+    pub out: PathBuf,
+    /// Demonstrations shown (the first N, with all their rollouts).
+    #[arg(long, default_value_t = 6)]
+    pub demos: usize,
+}
+
 /// `vfaug bench ...`.
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -87,6 +186,22 @@ pub enum BenchCommand {
     Sim(BenchSimArgs),
     /// Planning time per demonstration (median, p95), both start modes.
     Plan(BenchPlanArgs),
+    /// Cost of one velocity-field evaluation as a fraction of one control step of physics.
+    Field(BenchFieldArgs),
+}
+
+/// `vfaug bench field`.
+#[derive(Debug, Args)]
+pub struct BenchFieldArgs {
+    /// Demonstrations (each gives one recorded rollout to replay).
+    #[arg(long, default_value_t = 20)]
+    pub demos: u64,
+    /// Measurements (the median is reported).
+    #[arg(long, default_value_t = 7)]
+    pub repeats: u32,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// `vfaug bench plan`.

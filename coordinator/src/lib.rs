@@ -1,10 +1,12 @@
 //! The `vfaug` command line: each subcommand is a function here, `main.rs` only parses and maps
 //! errors to exit codes.
 
+pub mod augment;
 pub mod bench;
 pub mod cli;
 pub mod demos;
 pub mod output;
+pub mod plot;
 pub mod progress;
 pub mod sim;
 

@@ -2,8 +2,8 @@
 //! (2 for configuration errors, 1 for everything else).
 
 use clap::Parser;
-use vfaug_coordinator::cli::{BenchCommand, Cli, Command};
-use vfaug_coordinator::{EXIT_CONFIG, bench, demos, sim};
+use vfaug_coordinator::cli::{BenchCommand, Cli, Command, PlotCommand};
+use vfaug_coordinator::{EXIT_CONFIG, augment, bench, demos, plot, sim};
 use vfaug_protocol::{Config, ConfigError};
 
 fn main() {
@@ -11,9 +11,15 @@ fn main() {
     let result = match &cli.command {
         Command::Sim(a) => sim::cmd(a),
         Command::Demos(a) => demos::cmd(a),
+        Command::Augment(a) => augment::augment_cmd(a),
+        Command::Generate(a) => augment::generate_cmd(a),
+        Command::Plot { what } => match what {
+            PlotCommand::Trajectories(a) => plot::trajectories_cmd(a),
+        },
         Command::Bench { what } => match what {
             BenchCommand::Sim(a) => bench::sim(a),
             BenchCommand::Plan(a) => bench::plan(a),
+            BenchCommand::Field(a) => bench::field(a),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());

@@ -48,6 +48,8 @@ pub struct Config {
     pub planner: PlannerConfig,
     /// The corrective velocity field and its perturbed starts.
     pub field: FieldConfig,
+    /// Dataset sizes of `vfaug generate`.
+    pub dataset: DatasetConfig,
     /// Run-level settings.
     pub run: RunConfig,
 }
@@ -299,6 +301,28 @@ impl Default for WorkspaceConfig {
             max_yaw_step_deg: 6.0,
             home: [0.0, 0.0, 0.25],
             home_yaw_deg: 0.0,
+        }
+    }
+}
+
+/// Dataset sizes of the paper's three datasets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DatasetConfig {
+    /// Successful planned demonstrations from the home pose ("w/o aug", and the base of "w/ aug").
+    pub demos: u64,
+    /// Successful field rollouts added for "w/ aug".
+    pub rollouts: u64,
+    /// Successful planned demonstrations from random starts ("rnd").
+    pub rnd_demos: u64,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        Self {
+            demos: 200,
+            rollouts: 500,
+            rnd_demos: 700,
         }
     }
 }
@@ -679,6 +703,22 @@ impl Config {
         );
         c.int_range("field.max_steps", f.max_steps, 1, 100_000);
         c.int_range("field.hold_steps", f.hold_steps, 0, 10_000);
+        let d = &self.dataset;
+        for (name, v) in [
+            ("dataset.demos", d.demos),
+            ("dataset.rnd_demos", d.rnd_demos),
+        ] {
+            if !(1..=1_000_000).contains(&v) {
+                c.fail(name, v.to_string(), "an integer in [1, 1000000]");
+            }
+        }
+        if d.rollouts > 10_000_000 {
+            c.fail(
+                "dataset.rollouts",
+                d.rollouts.to_string(),
+                "an integer in [0, 10000000]",
+            );
+        }
 
         match c.err {
             Some(e) => Err(e),

@@ -6,6 +6,8 @@ pub mod episodes;
 pub mod layout;
 pub mod rng;
 
-pub use config::{BoxObstacle, Config, ConfigError, FieldConfig, PlannerConfig, TaskConfig};
+pub use config::{
+    BoxObstacle, Config, ConfigError, DatasetConfig, FieldConfig, PlannerConfig, TaskConfig,
+};
 pub use layout::{ACTION_DIM, Action, LAYOUT_VERSION, OBS_DIM, Observation};
 pub use rng::{Domain, Rng};

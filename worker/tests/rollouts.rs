@@ -4,7 +4,7 @@ use vfaug_protocol::Config;
 use vfaug_protocol::episodes::Episode;
 use vfaug_worker::CubeLiftEnv;
 use vfaug_worker::demos::generate_demo;
-use vfaug_worker::rollout::rollout;
+use vfaug_worker::rollout::{StartKind, rollout};
 
 fn demos(cfg: &Config, env: &mut CubeLiftEnv, n: u64) -> Vec<Episode> {
     (0..n)
@@ -13,31 +13,86 @@ fn demos(cfg: &Config, env: &mut CubeLiftEnv, n: u64) -> Vec<Episode> {
         .collect()
 }
 
+/// Perturbed starts within 10 cm around τ: the distance shrinks after a short transient and
+/// at least 95 % of rollouts lift the cube. (`vfaug augment --per-demo 5` on 200 demos runs the
+/// 1,000-start version; see the issue note.)
 #[test]
 fn rollouts_around_demos_converge_and_succeed() {
     let cfg = Config::default();
+    assert_eq!(cfg.field.radius, [0.01, 0.10]);
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let demos = demos(&cfg, &mut env, 20);
+    let (mut ok, mut n, mut shrunk) = (0, 0, 0);
+    for d in &demos {
+        for k in 0..5 {
+            let r = rollout(&cfg, &mut env, d, 1, k);
+            assert_eq!(r.start.kind, StartKind::Around);
+            n += 1;
+            ok += r.episode.success as u32;
+            // After a transient of 20 steps the distance to τ is down to a fifth (or < 1 mm).
+            let (d0, d20) = (r.distance[0], r.distance[20.min(r.distance.len() - 1)]);
+            if d20 <= (0.2 * d0).max(1e-3) {
+                shrunk += 1;
+            } else {
+                eprintln!("demo {} k {k}: distance {d0:.4} -> {d20:.4}", d.id.demo_id);
+            }
+        }
+    }
+    eprintln!("success {ok}/{n}, shrunk {shrunk}/{n}");
+    assert!(ok as f64 >= 0.95 * n as f64, "success {ok}/{n}");
+    assert!(shrunk as f64 >= 0.95 * n as f64, "shrunk {shrunk}/{n}");
+}
+
+#[test]
+fn uniform_starts_find_their_phase_and_mostly_succeed() {
+    let mut cfg = Config::default();
+    cfg.field.uniform_share = 1.0;
     let mut env = CubeLiftEnv::new(&cfg.task);
     let demos = demos(&cfg, &mut env, 10);
     let (mut ok, mut n) = (0, 0);
     for d in &demos {
-        for k in 0..6 {
-            let r = rollout(&cfg, &mut env, d, 1, k);
+        for k in 0..3 {
+            let r = rollout(&cfg, &mut env, d, 2, k);
+            assert_eq!(r.start.kind, StartKind::Uniform);
             n += 1;
             ok += r.episode.success as u32;
-            if !r.episode.success {
-                eprintln!(
-                    "demo {} k {k}: {:?} steps {} d0 {:.3} dmax {:.3} dend {:.3} lift {:.3}",
-                    d.id.demo_id,
-                    r.start,
-                    r.episode.obs.len(),
-                    r.distance[0],
-                    r.distance.iter().cloned().fold(0.0, f32::max),
-                    r.distance.last().unwrap_or(&0.0),
-                    env.cube_lift()
-                );
-            }
         }
     }
-    eprintln!("{ok}/{n}");
-    assert!(ok as f64 >= 0.95 * n as f64, "{ok}/{n}");
+    eprintln!("uniform starts: {ok}/{n}");
+    assert!(ok as f64 >= 0.7 * n as f64, "{ok}/{n}");
+}
+
+#[test]
+fn rollout_depends_only_on_seed_demo_and_k() {
+    let cfg = Config::default();
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let demos = demos(&cfg, &mut env, 3);
+    let a = rollout(&cfg, &mut env, &demos[2], 9, 4).episode;
+    // Run something else in between: nothing carries over.
+    let _ = rollout(&cfg, &mut env, &demos[0], 9, 1);
+    let mut fresh = CubeLiftEnv::new(&cfg.task);
+    let b = rollout(&cfg, &mut fresh, &demos[2], 9, 4).episode;
+    assert_eq!(a, b);
+    let c = rollout(&cfg, &mut fresh, &demos[2], 9, 5).episode;
+    assert_ne!(a.obs[0], c.obs[0], "another k draws another start");
+}
+
+/// Regression: a start displaced low beside the cube used to be pulled straight at the
+/// reference and knock the cube over (demo 1, k 0 of seed 1); the clearance filter prevents it.
+#[test]
+fn low_start_beside_the_cube_does_not_knock_it_over() {
+    let cfg = Config::default();
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let d = generate_demo(&cfg, &mut env, 1, 1, false)
+        .result
+        .expect("plans");
+    let r = rollout(&cfg, &mut env, &d, 1, 0);
+    assert!(r.episode.success, "{:?}", r.start);
+    let mut off = cfg.clone();
+    off.field.clearance = 0.0;
+    let r = rollout(&off, &mut env, &d, 1, 0);
+    assert!(
+        !r.episode.success,
+        "without the filter this start knocks the cube over"
+    );
 }

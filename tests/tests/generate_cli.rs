@@ -1,0 +1,158 @@
+//! `vfaug generate`, `augment` and `plot trajectories` end to end on a small configuration.
+
+use vfaug_tests::{TempDir, last_json, stderr, vfaug};
+
+/// A small dataset so the test stays quick: 6 demos + 10 rollouts.
+const SMALL: &str = "[dataset]\ndemos = 6\nrollouts = 10\nrnd_demos = 5\n";
+
+fn generate(dir: &TempDir, name: &str, extra: &[&str]) -> serde_json::Value {
+    generate_seeded(dir, name, "11", extra)
+}
+
+fn generate_seeded(dir: &TempDir, name: &str, seed: &str, extra: &[&str]) -> serde_json::Value {
+    let cfg = dir.join("small.toml");
+    std::fs::write(&cfg, SMALL).expect("write config");
+    let out = dir.join(name);
+    let mut args = vec![
+        "generate",
+        "--seed",
+        seed,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--config",
+        cfg.to_str().expect("utf-8"),
+        "--json",
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    let o = vfaug(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    last_json(&o)
+}
+
+#[test]
+fn generate_is_byte_identical_for_the_same_seed() {
+    let dir = TempDir::new("generate");
+    let a = generate(&dir, "a", &[]);
+    let b = generate(&dir, "b", &[]);
+    assert_eq!(a["trajectories"], 16);
+    assert_eq!(a["by_source"]["demo"], 6);
+    assert_eq!(a["by_source"]["field"], 10);
+    assert!(a["transitions"].as_u64().expect("transitions") > 16 * 50);
+    assert!(a["seconds"].as_f64().expect("seconds") > 0.0);
+    assert_eq!(a["sha256"], b["sha256"]);
+    let fa = std::fs::read(dir.join("a/dataset.vfe")).expect("a");
+    assert_eq!(fa, std::fs::read(dir.join("b/dataset.vfe")).expect("b"));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("a/summary.json")).expect("summary"))
+            .expect("summary is JSON");
+    assert_eq!(summary["sha256"], a["sha256"]);
+    // Another seed, another dataset.
+    let c = generate_seeded(&dir, "c", "12", &[]);
+    assert_ne!(a["sha256"], c["sha256"]);
+}
+
+#[test]
+fn generate_variants_have_their_sources() {
+    let dir = TempDir::new("variants");
+    let wo = generate(&dir, "wo", &["--variant", "wo-aug"]);
+    assert_eq!(wo["trajectories"], 6);
+    assert_eq!(wo["by_source"]["field"], 0);
+    let rnd = generate(&dir, "rnd", &["--variant", "rnd"]);
+    assert_eq!(rnd["trajectories"], 5);
+    assert_eq!(rnd["by_source"]["rnd"], 5);
+}
+
+#[test]
+fn augment_adds_rollouts_to_a_demo_file_and_plot_draws_them() {
+    let dir = TempDir::new("augment");
+    let demos = dir.join("demos.bin");
+    let d = vfaug(&[
+        "demos",
+        "--count",
+        "4",
+        "--out",
+        demos.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(d.status.success(), "{}", stderr(&d));
+    let out = dir.join("aug.vfe");
+    let a = vfaug(&[
+        "augment",
+        "--demos",
+        demos.to_str().expect("utf-8"),
+        "--per-demo",
+        "3",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--json",
+        "-q",
+    ]);
+    assert!(a.status.success(), "{}", stderr(&a));
+    let j = last_json(&a);
+    assert_eq!(j["rollouts_attempted"], 12);
+    let kept = j["rollouts_kept"].as_u64().expect("kept");
+    assert!(kept >= 11, "{j}");
+    assert_eq!(j["trajectories"].as_u64().expect("n"), 4 + kept);
+    let png = dir.join("fig1.png");
+    let p = vfaug(&[
+        "plot",
+        "trajectories",
+        "--dataset",
+        out.to_str().expect("utf-8"),
+        "--out",
+        png.to_str().expect("utf-8"),
+    ]);
+    assert!(p.status.success(), "{}", stderr(&p));
+    let bytes = std::fs::read(&png).expect("png");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(
+        bytes.len() > 20_000,
+        "a figure with content: {} bytes",
+        bytes.len()
+    );
+}
+
+#[test]
+fn augment_rejects_bad_input() {
+    let dir = TempDir::new("augment-bad");
+    let bogus = dir.join("bogus.bin");
+    std::fs::write(
+        &bogus,
+        b"not a demo file, just some bytes to fill the header",
+    )
+    .expect("w");
+    let o = vfaug(&[
+        "augment",
+        "--demos",
+        bogus.to_str().expect("utf-8"),
+        "--total",
+        "3",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("bogus.bin"), "{}", stderr(&o));
+    let missing = vfaug(&["augment", "--demos", "/nonexistent/d.bin", "--total", "3"]);
+    assert!(!missing.status.success());
+    assert!(stderr(&missing).contains("/nonexistent/d.bin"));
+    let demos = dir.join("demos.bin");
+    let d = vfaug(&[
+        "demos",
+        "--count",
+        "1",
+        "--out",
+        demos.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(d.status.success());
+    let both = vfaug(&[
+        "augment",
+        "--demos",
+        demos.to_str().expect("utf-8"),
+        "--total",
+        "3",
+        "--per-demo",
+        "2",
+    ]);
+    assert!(!both.status.success());
+    assert!(stderr(&both).contains("exactly one"), "{}", stderr(&both));
+}
