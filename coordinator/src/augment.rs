@@ -1,58 +1,36 @@
 //! `vfaug augment` and `vfaug generate`: velocity-field rollouts around demonstrations, and the
-//! paper's three datasets ("w/o aug", "w/ aug", "rnd").
+//! paper's three datasets ("w/o aug", "w/ aug", "rnd"), streamed into an MCAP file.
 
 use crate::cli::{AugmentArgs, GenerateArgs, Variant};
-use crate::demos::{DemoCount, build_demo_set};
+use crate::demos::build_demo_set;
+use crate::exec::{ExecStats, Executor, Target};
+use crate::mcap_io::{DatasetCounts, DatasetWriter, Provenance};
 use crate::{output, progress};
 use anyhow::Context;
 use serde_json::json;
+use std::path::Path;
 use std::time::Instant;
 use vfaug_protocol::Config;
-use vfaug_protocol::episodes::{Episode, EpisodeId, EpisodeSet, FailReason, Source};
-use vfaug_worker::CubeLiftEnv;
-use vfaug_worker::rollout::{Rollout, StartKind, rollout};
+use vfaug_protocol::episodes::{Episode, EpisodeSet};
+use vfaug_worker::job::{ItemResult, JobKind};
 
-/// How many rollouts to attempt or keep.
-#[derive(Debug, Clone, Copy)]
-pub enum RolloutCount {
-    /// Attempt k = 0..K around every demonstration.
-    PerDemo(u32),
-    /// Attempt in canonical order (demo i mod n, k = i / n) until `n` are kept, at most `limit`.
-    Total {
-        /// Rollouts to keep.
-        n: u64,
-        /// Attempts at most.
-        limit: u64,
-    },
-}
-
-/// Statistics of a batch of rollouts.
+/// Acceptance and convergence statistics of a batch of rollouts.
 #[derive(Debug, Clone, Default)]
 pub struct RolloutStats {
-    /// Attempted, kept (successful), by start kind: (around attempted, around kept, uniform
-    /// attempted, uniform kept).
+    /// (around attempted, around kept, uniform attempted, uniform kept).
     pub by_kind: [u64; 4],
-    /// Distance to the reference at the start, and after 10, 20 and 40 steps, per rollout.
+    /// Distance to the reference at the start and after 10, 20 and 40 steps, per rollout.
     pub distances: Vec<[f32; 4]>,
 }
 
 impl RolloutStats {
-    fn add(&mut self, r: &Rollout) {
-        let base = if r.start.kind == StartKind::Around {
-            0
-        } else {
-            2
-        };
+    /// Counts one rollout result.
+    pub fn add(&mut self, r: &ItemResult) {
+        let Some(info) = r.rollout else { return };
+        let base = if info.uniform { 2 } else { 0 };
         self.by_kind[base] += 1;
-        self.by_kind[base + 1] += r.episode.success as u64;
-        let at = |t: usize| {
-            r.distance
-                .get(t)
-                .or(r.distance.last())
-                .copied()
-                .unwrap_or(0.0)
-        };
-        self.distances.push([at(0), at(10), at(20), at(40)]);
+        self.by_kind[base + 1] += r.outcome.is_ok() as u64;
+        self.distances.push(info.distance);
     }
 
     /// Attempted and kept.
@@ -62,102 +40,73 @@ impl RolloutStats {
             self.by_kind[1] + self.by_kind[3],
         )
     }
+
+    /// Prints the acceptance and convergence summary; returns it as JSON.
+    pub fn report(&self) -> serde_json::Value {
+        let (att, ok) = self.totals();
+        let rate = |a: u64, k: u64| if a == 0 { f64::NAN } else { k as f64 / a as f64 };
+        let med = |col: usize| {
+            let mut v: Vec<f64> = self.distances.iter().map(|d| d[col] as f64).collect();
+            crate::bench::median(&mut v)
+        };
+        let b = self.by_kind;
+        println!(
+            "rollouts: {ok}/{att} kept ({:.1} %); around τ {}/{}, uniform {}/{}; median distance \
+             to τ {:.1} mm at the start, {:.1} after 10 steps, {:.1} after 20, {:.1} after 40",
+            100.0 * rate(att, ok),
+            b[1],
+            b[0],
+            b[3],
+            b[2],
+            1e3 * med(0),
+            1e3 * med(1),
+            1e3 * med(2),
+            1e3 * med(3)
+        );
+        json!({
+            "rollouts_attempted": att,
+            "rollouts_kept": ok,
+            "acceptance_rate": rate(att, ok),
+            "around": {"attempted": b[0], "kept": b[1], "rate": rate(b[0], b[1])},
+            "uniform": {"attempted": b[2], "kept": b[3], "rate": rate(b[2], b[3])},
+            "distance_median_mm": [1e3 * med(0), 1e3 * med(1), 1e3 * med(2), 1e3 * med(3)],
+        })
+    }
 }
 
-/// Runs rollouts around `demos` (in canonical order) and returns (kept, rejected, stats).
-pub fn run_rollouts(
+/// Runs rollouts around `demos` on `exec`, writing each kept one to `out` as it arrives.
+pub fn stream_rollouts(
     cfg: &Config,
+    exec: &mut dyn Executor,
     demos: &[Episode],
     seed: u64,
-    count: RolloutCount,
+    target: Target,
+    out: &mut DatasetWriter,
     mut on_done: impl FnMut(bool),
-) -> (Vec<Episode>, Vec<(EpisodeId, FailReason)>, RolloutStats) {
-    let mut env = CubeLiftEnv::new(&cfg.task);
-    let mut kept = Vec::new();
-    let mut rejected = Vec::new();
+) -> anyhow::Result<(RolloutStats, ExecStats)> {
     let mut stats = RolloutStats::default();
-    let n = demos.len() as u64;
-    if n == 0 {
-        return (kept, rejected, stats);
-    }
-    let mut i = 0u64;
-    loop {
-        let (demo, k) = match count {
-            RolloutCount::PerDemo(kk) => {
-                if i >= n * kk as u64 {
-                    break;
-                }
-                // Per demo, all k together: order (demo, k).
-                (&demos[(i / kk as u64) as usize], (i % kk as u64) as u32)
-            }
-            RolloutCount::Total { n: want, limit } => {
-                if kept.len() as u64 >= want || i >= limit {
-                    break;
-                }
-                (&demos[(i % n) as usize], (i / n) as u32)
-            }
-        };
-        let r = rollout(cfg, &mut env, demo, seed, k);
+    let kind = JobKind::Rollouts {
+        demos: demos.to_vec(),
+    };
+    let exec_stats = exec.run(cfg, seed, &kind, target, &mut |r| {
         stats.add(&r);
-        let ok = r.episode.success;
-        if ok {
-            kept.push(r.episode);
-        } else {
-            rejected.push((r.episode.id, FailReason::Execution));
+        let ok = r.outcome.is_ok();
+        if let Ok(ep) = &r.outcome {
+            out.write(ep)?;
         }
         on_done(ok);
-        i += 1;
-    }
-    // Canonical order in the file: (source, demo id, k).
-    kept.sort_by_key(|e| e.id);
-    rejected.sort_by_key(|r| r.0);
-    (kept, rejected, stats)
+        Ok(())
+    })?;
+    Ok((stats, exec_stats))
 }
 
-/// Prints the acceptance and convergence summary of a rollout batch; returns its JSON.
-fn report_rollouts(stats: &RolloutStats) -> serde_json::Value {
-    let (att, ok) = stats.totals();
-    let rate = |a: u64, k: u64| {
-        if a == 0 {
-            f64::NAN
-        } else {
-            k as f64 / a as f64
-        }
-    };
-    let med = |col: usize| {
-        let mut v: Vec<f64> = stats.distances.iter().map(|d| d[col] as f64).collect();
-        crate::bench::median(&mut v)
-    };
-    let b = stats.by_kind;
-    println!(
-        "rollouts: {ok}/{att} kept ({:.1} %); around τ {}/{}, uniform {}/{}; median distance to τ \
-         {:.1} mm at the start, {:.1} after 10 steps, {:.1} after 20, {:.1} after 40",
-        100.0 * rate(att, ok),
-        b[1],
-        b[0],
-        b[3],
-        b[2],
-        1e3 * med(0),
-        1e3 * med(1),
-        1e3 * med(2),
-        1e3 * med(3)
-    );
-    json!({
-        "rollouts_attempted": att,
-        "rollouts_kept": ok,
-        "acceptance_rate": rate(att, ok),
-        "around": {"attempted": b[0], "kept": b[1], "rate": rate(b[0], b[1])},
-        "uniform": {"attempted": b[2], "kept": b[3], "rate": rate(b[2], b[3])},
-        "distance_median_mm": [1e3 * med(0), 1e3 * med(1), 1e3 * med(2), 1e3 * med(3)],
-    })
-}
-
-/// Builds and writes an episode set; returns (sha256 hex, bytes written).
-fn write_set(set: &EpisodeSet, path: &std::path::Path) -> anyhow::Result<(String, usize)> {
-    let bytes = set.to_bytes();
-    vfaug_protocol::episodes::write_atomic(path, &bytes)
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok((output::sha256_hex(&bytes), bytes.len()))
+/// SHA-256 of a file, streamed.
+pub fn sha256_file(path: &Path) -> anyhow::Result<String> {
+    use sha2::{Digest, Sha256};
+    let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut h = Sha256::new();
+    std::io::copy(&mut f, &mut h).with_context(|| format!("reading {}", path.display()))?;
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// The `vfaug augment` command.
@@ -169,49 +118,71 @@ pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
     };
     output::check_writable(&args.out, args.force)?;
     let seed = args.seed.unwrap_or(demos.seed);
-    let count = match (args.per_demo, args.total) {
-        (Some(k), None) => RolloutCount::PerDemo(k),
-        (None, Some(n)) => RolloutCount::Total { n, limit: 20 * n },
-        _ => anyhow::bail!("give exactly one of --per-demo K or --total M"),
-    };
     anyhow::ensure!(
         !demos.episodes.is_empty(),
         "{} holds no demonstrations",
         args.demos.display()
     );
-    let len = match count {
-        RolloutCount::PerDemo(k) => k as u64 * demos.episodes.len() as u64,
-        RolloutCount::Total { n, .. } => n,
+    let n = demos.episodes.len() as u64;
+    let target = match (args.per_demo, args.total) {
+        // Items are k-major (k = i / n), so the first n·K items are k = 0..K around every demo.
+        (Some(k), None) => Target::Attempts(k as u64 * n),
+        (None, Some(m)) => Target::Kept {
+            n: m,
+            limit: 20 * m,
+        },
+        _ => anyhow::bail!("give exactly one of --per-demo K or --total M"),
+    };
+    let mut exec = args.pool.executor(&cfg)?;
+    let len = match target {
+        Target::Attempts(a) => a,
+        Target::Kept { n, .. } => n,
     };
     let pb = progress::bar(len, "rollouts", args.common.quiet);
     let t0 = Instant::now();
-    let (kept, rejected, stats) = run_rollouts(&cfg, &demos.episodes, seed, count, |ok| {
-        if ok || matches!(count, RolloutCount::PerDemo(_)) {
-            pb.inc(1)
-        }
-    });
+    let mut w = DatasetWriter::create(
+        &args.out,
+        Provenance {
+            seed,
+            config_toml: cfg.to_toml_string(),
+        },
+        cfg.task.control_dt(),
+    )?;
+    for d in &demos.episodes {
+        w.write(d)?;
+    }
+    let per_attempt = matches!(target, Target::Attempts(_));
+    let (stats, es) = stream_rollouts(
+        &cfg,
+        exec.as_mut(),
+        &demos.episodes,
+        seed,
+        target,
+        &mut w,
+        |ok| {
+            if ok || per_attempt {
+                pb.inc(1)
+            }
+        },
+    )?;
     pb.finish_and_clear();
-    let (att, _) = stats.totals();
-    let mut set = demos.clone();
-    set.config_toml = cfg.to_toml_string();
-    set.attempted += att as u32;
-    set.rejected.extend(rejected);
-    set.rejected.sort_by_key(|r| r.0);
-    set.episodes.extend(kept);
-    set.episodes.sort_by_key(|e| e.id);
-    let (sha, _) = write_set(&set, &args.out)?;
+    drop(exec);
+    let counts = w.finish()?;
     let secs = t0.elapsed().as_secs_f64();
-    let mut j = report_rollouts(&stats);
+    let sha = sha256_file(&args.out)?;
+    let mut j = stats.report();
     println!(
         "wrote {} ({} trajectories, {} transitions) in {secs:.1} s",
         args.out.display(),
-        set.episodes.len(),
-        set.transitions()
+        counts.episodes(),
+        counts.transitions
     );
     if args.common.json {
-        j["trajectories"] = json!(set.episodes.len());
-        j["transitions"] = json!(set.transitions());
+        j["trajectories"] = json!(counts.episodes());
+        j["transitions"] = json!(counts.transitions);
         j["seconds"] = json!(secs);
+        j["workers"] = json!(es.workers_started);
+        j["redispatched"] = json!(es.redispatched);
         j["sha256"] = json!(sha);
         j["out"] = json!(args.out.display().to_string());
         crate::print_json(&j)?;
@@ -219,31 +190,50 @@ pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Builds the dataset of a variant from a configuration; returns the set and a JSON summary.
+/// What `generate` produced.
+#[derive(Debug, Clone)]
+pub struct Generated {
+    /// Counts written.
+    pub counts: DatasetCounts,
+    /// JSON summary (without timing).
+    pub summary: serde_json::Value,
+    /// Executor statistics, summed over the phases.
+    pub exec: ExecStats,
+}
+
+/// Builds the dataset of a variant on `exec` and streams it into `path`.
 pub fn build_variant(
     cfg: &Config,
+    exec: &mut dyn Executor,
     seed: u64,
     variant: Variant,
+    path: &Path,
     quiet: bool,
-) -> (EpisodeSet, serde_json::Value) {
+) -> anyhow::Result<Generated> {
     let d = &cfg.dataset;
     let (n_demos, random) = match variant {
         Variant::WoAug | Variant::WAug => (d.demos, false),
         Variant::Rnd => (d.rnd_demos, true),
     };
     let pb = progress::bar(n_demos, "demos", quiet);
-    let (mut set, _) = build_demo_set(
+    let (set, mut es, _) = build_demo_set(
         cfg,
+        exec,
         seed,
-        DemoCount::Kept {
+        Target::Kept {
             n: n_demos,
             limit: 2 * n_demos + 10,
         },
         random,
         || pb.inc(1),
-    );
+    )?;
     pb.finish_and_clear();
-    let demos_kept = set.episodes.len();
+    let demos_kept = set.episodes.len() as u64;
+    anyhow::ensure!(
+        demos_kept == n_demos,
+        "only {demos_kept} of {n_demos} demonstrations succeeded in {} attempts",
+        set.attempted
+    );
     println!(
         "demos: {demos_kept} kept of {} planned ({} start)",
         set.attempted,
@@ -251,72 +241,101 @@ pub fn build_variant(
     );
     let mut summary = json!({
         "variant": variant.name(),
+        "seed": seed,
         "demos_planned": set.attempted,
         "demos_kept": demos_kept,
     });
+    let mut w = DatasetWriter::create(
+        path,
+        Provenance {
+            seed,
+            config_toml: cfg.to_toml_string(),
+        },
+        cfg.task.control_dt(),
+    )?;
+    for ep in &set.episodes {
+        w.write(ep)?;
+    }
     if variant == Variant::WAug {
         let pb = progress::bar(d.rollouts, "rollouts", quiet);
-        let demos = set.episodes.clone();
-        let (kept, rejected, stats) = run_rollouts(
-            cfg,
-            &demos,
-            seed,
-            RolloutCount::Total {
-                n: d.rollouts,
-                limit: 20 * d.rollouts,
-            },
-            |ok| {
-                if ok {
-                    pb.inc(1)
-                }
-            },
-        );
+        let target = Target::Kept {
+            n: d.rollouts,
+            limit: 20 * d.rollouts,
+        };
+        let (stats, res) = stream_rollouts(cfg, exec, &set.episodes, seed, target, &mut w, |ok| {
+            if ok {
+                pb.inc(1)
+            }
+        })?;
         pb.finish_and_clear();
-        let rj = report_rollouts(&stats);
-        set.attempted += stats.totals().0 as u32;
-        set.rejected.extend(rejected);
-        set.episodes.extend(kept);
-        summary["rollouts"] = rj;
+        es.redispatched += res.redispatched;
+        es.workers_started = es.workers_started.max(res.workers_started);
+        es.rejected_messages += res.rejected_messages;
+        let kept = stats.totals().1;
+        anyhow::ensure!(
+            kept == d.rollouts,
+            "only {kept} of {} rollouts succeeded in {} attempts",
+            d.rollouts,
+            stats.totals().0
+        );
+        summary["rollouts"] = stats.report();
     }
-    set.rejected.sort_by_key(|r| r.0);
-    set.episodes.sort_by_key(|e| e.id);
-    (set, summary)
+    let counts = w.finish()?;
+    Ok(Generated {
+        counts,
+        summary,
+        exec: es,
+    })
 }
 
 /// The `vfaug generate` command (the README's main job).
 pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     let cfg = crate::load_config(args.common.config.as_deref())?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
-    let data_path = args.out.join("dataset.vfe");
+    let data_path = args.out.join("dataset.mcap");
     output::check_writable(&data_path, args.force)?;
+    let mut exec = args.pool.executor(&cfg)?;
+    let workers = exec.workers();
     let t0 = Instant::now();
-    let (set, mut summary) = build_variant(&cfg, seed, args.variant, args.common.quiet);
-    let (sha, size) = write_set(&set, &data_path)?;
+    let g = build_variant(
+        &cfg,
+        exec.as_mut(),
+        seed,
+        args.variant,
+        &data_path,
+        args.common.quiet,
+    )?;
+    drop(exec);
     let secs = t0.elapsed().as_secs_f64();
-    let count = |s: Source| set.of_source(s).count();
-    summary["seed"] = json!(seed);
-    summary["trajectories"] = json!(set.episodes.len());
-    summary["by_source"] = json!({
-        "demo": count(Source::Demo),
-        "field": count(Source::Field),
-        "rnd": count(Source::Rnd),
-    });
-    summary["transitions"] = json!(set.transitions());
+    let sha = sha256_file(&data_path)?;
+    let c = &g.counts;
+    let mut summary = g.summary;
+    summary["trajectories"] = json!(c.episodes());
+    summary["by_source"] = json!({"demo": c.by_source[0], "field": c.by_source[1], "rnd": c.by_source[2]});
+    summary["transitions"] = json!(c.transitions);
     summary["seconds"] = json!(secs);
+    summary["transitions_per_s"] = json!(c.transitions as f64 / secs.max(1e-9));
+    summary["workers"] = json!(workers);
+    summary["redispatched"] = json!(g.exec.redispatched);
+    summary["rejected_messages"] = json!(g.exec.rejected_messages);
     summary["sha256"] = json!(sha);
-    summary["bytes"] = json!(size);
     summary["dataset"] = json!(data_path.display().to_string());
     let text = serde_json::to_string_pretty(&summary).context("encoding the summary")?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("summary.json"), text.as_bytes())?;
     println!(
         "generate ({}): {} trajectories ({} demo, {} field, {} rnd), {} transitions in {secs:.1} s \
-         -> {} (sha256 {})",
+         on {} -> {} (sha256 {})",
         args.variant.name(),
-        set.episodes.len(),
-        count(Source::Demo),
-        count(Source::Field),
-        count(Source::Rnd),
-        set.transitions(),
+        c.episodes(),
+        c.by_source[0],
+        c.by_source[1],
+        c.by_source[2],
+        c.transitions,
+        if workers == 0 {
+            "this process".to_string()
+        } else {
+            format!("{workers} workers")
+        },
         data_path.display(),
         &sha[..12]
     );

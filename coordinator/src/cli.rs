@@ -26,6 +26,17 @@ pub struct Common {
     pub quiet: bool,
 }
 
+/// Where the work runs.
+#[derive(Debug, Args, Clone)]
+pub struct PoolArgs {
+    /// Worker processes (default: the number of cores).
+    #[arg(long, value_name = "N", conflicts_with = "in_process")]
+    pub workers: Option<usize>,
+    /// Run the same code in this process, without workers (the reference for determinism).
+    #[arg(long)]
+    pub in_process: bool,
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -85,6 +96,9 @@ pub struct DemosArgs {
     /// Replace the output file if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
@@ -106,11 +120,14 @@ pub struct AugmentArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Output dataset file (demonstrations + kept rollouts).
-    #[arg(long, default_value = "out/augmented.vfe")]
+    #[arg(long, default_value = "out/augmented.mcap")]
     pub out: PathBuf,
     /// Replace the output file if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
     /// Shared options (`--config` overrides the configuration stored in the demo file).
     #[command(flatten)]
     pub common: Common,
@@ -147,12 +164,15 @@ pub struct GenerateArgs {
     /// Run seed (default: the config's `run.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Output directory (holds dataset.vfe and summary.json).
+    /// Output directory (holds dataset.mcap and summary.json).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
     /// Replace an existing dataset in the output directory.
     #[arg(long)]
     pub force: bool,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,

@@ -1,46 +1,24 @@
 //! `vfaug demos`: plan demonstrations, execute them in physics, keep the successful ones.
 
 use crate::cli::DemosArgs;
+use crate::exec::{ExecStats, Executor, Target};
 use crate::{output, progress};
 use anyhow::Context;
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::Config;
 use vfaug_protocol::episodes::EpisodeSet;
-use vfaug_worker::CubeLiftEnv;
-use vfaug_worker::demos::generate_demo;
+use vfaug_worker::job::JobKind;
 
-/// What a demo run produced, besides the set itself.
-#[derive(Debug, Clone)]
-pub struct DemoStats {
-    /// Planning wall time per demo (ms), in id order.
-    pub plan_ms: Vec<f64>,
-}
-
-/// How many demos to plan: exactly `Planned(n)` attempts, or attempts in id order until
-/// `Kept(n)` have succeeded (at most `limit` attempts).
-#[derive(Debug, Clone, Copy)]
-pub enum DemoCount {
-    /// Plan ids `0..n`.
-    Planned(u64),
-    /// Plan ids 0, 1, ... until `n` succeed, giving up after `limit` attempts.
-    Kept {
-        /// Successful demos wanted.
-        n: u64,
-        /// Attempts at most.
-        limit: u64,
-    },
-}
-
-/// Plans and executes demos of the run `seed` in id order.
+/// Plans and executes demos of the run `seed` in id order on `exec`.
 pub fn build_demo_set(
     cfg: &Config,
+    exec: &mut dyn Executor,
     seed: u64,
-    count: DemoCount,
+    target: Target,
     random_start: bool,
     mut on_done: impl FnMut(),
-) -> (EpisodeSet, DemoStats) {
-    let mut env = CubeLiftEnv::new(&cfg.task);
+) -> anyhow::Result<(EpisodeSet, ExecStats, Vec<f64>)> {
     let mut set = EpisodeSet {
         config_toml: cfg.to_toml_string(),
         seed,
@@ -49,28 +27,18 @@ pub fn build_demo_set(
         episodes: Vec::new(),
     };
     let mut plan_ms = Vec::new();
-    let mut id = 0;
-    loop {
-        let more = match count {
-            DemoCount::Planned(n) => id < n,
-            DemoCount::Kept { n, limit } => (set.episodes.len() as u64) < n && id < limit,
-        };
-        if !more {
-            break;
-        }
-        let out = generate_demo(cfg, &mut env, seed, id, random_start);
-        plan_ms.push(out.plan_ms);
-        let eid = vfaug_worker::demos::demo_episode_id(id, random_start);
-        match (out.failure(), out.result) {
-            (Some(reason), _) => set.rejected.push((eid, reason)),
-            (None, Ok(d)) => set.episodes.push(d),
-            (None, Err(_)) => unreachable!("a plan error is a failure"),
-        }
+    let kind = JobKind::Demos { random_start };
+    let stats = exec.run(cfg, seed, &kind, target, &mut |r| {
+        plan_ms.push(r.plan_ms);
         set.attempted += 1;
-        id += 1;
+        match r.outcome {
+            Ok(ep) => set.episodes.push(ep),
+            Err(reason) => set.rejected.push((r.id, reason)),
+        }
         on_done();
-    }
-    (set, DemoStats { plan_ms })
+        Ok(())
+    })?;
+    Ok((set, stats, plan_ms))
 }
 
 /// The p-quantile (nearest rank) of a sample.
@@ -90,26 +58,26 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.count > 0, "--count must be at least 1");
     output::check_writable(&args.out, args.force)?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
+    let mut exec = args.pool.executor(&cfg)?;
     let pb = progress::bar(args.count, "demos", args.common.quiet);
     let t0 = Instant::now();
-    let (set, stats) = build_demo_set(
+    let (set, stats, plan_ms) = build_demo_set(
         &cfg,
+        exec.as_mut(),
         seed,
-        DemoCount::Planned(args.count),
+        Target::Attempts(args.count),
         args.random_start,
         || pb.inc(1),
-    );
+    )?;
     pb.finish_and_clear();
+    drop(exec);
     let bytes = set.to_bytes();
     vfaug_protocol::episodes::write_atomic(&args.out, &bytes)
         .with_context(|| format!("writing {}", args.out.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     let ok = set.episodes.len();
     let rate = ok as f64 / args.count as f64;
-    let (med, p95) = (
-        quantile(&stats.plan_ms, 0.5),
-        quantile(&stats.plan_ms, 0.95),
-    );
+    let (med, p95) = (quantile(&plan_ms, 0.5), quantile(&plan_ms, 0.95));
     let mode = if args.random_start { "random" } else { "home" };
     println!(
         "{} demos planned ({mode} start, seed {seed}): {ok} succeeded in physics ({:.1} %); \
@@ -131,6 +99,8 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
             "failed": set.rejected.iter().map(|(id, r)| json!({"id": id.demo_id, "reason": format!("{r:?}")})).collect::<Vec<_>>(),
             "random_start": args.random_start,
             "seed": seed,
+            "workers": stats.workers_started,
+            "redispatched": stats.redispatched,
             "out": args.out.display().to_string(),
             "sha256": output::sha256_hex(&bytes),
             "seconds": secs,

@@ -5,6 +5,8 @@ pub mod augment;
 pub mod bench;
 pub mod cli;
 pub mod demos;
+pub mod exec;
+pub mod mcap_io;
 pub mod output;
 pub mod plot;
 pub mod progress;

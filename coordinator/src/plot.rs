@@ -6,7 +6,7 @@ use crate::cli::PlotTrajectoriesArgs;
 use anyhow::Context;
 use plotters::prelude::*;
 use std::path::PathBuf;
-use vfaug_protocol::episodes::{Episode, EpisodeSet, Source};
+use vfaug_protocol::episodes::{Episode, Source};
 
 /// Font files tried in order (the DejaVu fonts Debian ships); `VFAUG_FONT` overrides.
 const FONT_PATHS: [&str; 3] = [
@@ -77,11 +77,10 @@ fn path(e: &Episode, a: usize, b: usize) -> Vec<(f64, f64)> {
 
 /// The `vfaug plot trajectories` command.
 pub fn trajectories_cmd(args: &PlotTrajectoriesArgs) -> anyhow::Result<()> {
-    let set = EpisodeSet::read(&args.dataset)?;
+    let episodes = crate::mcap_io::load_episodes(&args.dataset)?;
     crate::output::check_writable(&args.out, true)?;
     register_font()?;
-    let demo_ids: Vec<u64> = set
-        .episodes
+    let demo_ids: Vec<u64> = episodes
         .iter()
         .filter(|e| e.id.source != Source::Field)
         .map(|e| e.id.demo_id)
@@ -92,8 +91,7 @@ pub fn trajectories_cmd(args: &PlotTrajectoriesArgs) -> anyhow::Result<()> {
         "{} holds no demonstrations to plot",
         args.dataset.display()
     );
-    let shown: Vec<&Episode> = set
-        .episodes
+    let shown: Vec<&Episode> = episodes
         .iter()
         .filter(|e| demo_ids.contains(&e.id.demo_id))
         .collect();

@@ -41,8 +41,8 @@ fn generate_is_byte_identical_for_the_same_seed() {
     assert!(a["transitions"].as_u64().expect("transitions") > 16 * 50);
     assert!(a["seconds"].as_f64().expect("seconds") > 0.0);
     assert_eq!(a["sha256"], b["sha256"]);
-    let fa = std::fs::read(dir.join("a/dataset.vfe")).expect("a");
-    assert_eq!(fa, std::fs::read(dir.join("b/dataset.vfe")).expect("b"));
+    let fa = std::fs::read(dir.join("a/dataset.mcap")).expect("a");
+    assert_eq!(fa, std::fs::read(dir.join("b/dataset.mcap")).expect("b"));
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("a/summary.json")).expect("summary"))
             .expect("summary is JSON");
@@ -76,7 +76,7 @@ fn augment_adds_rollouts_to_a_demo_file_and_plot_draws_them() {
         "-q",
     ]);
     assert!(d.status.success(), "{}", stderr(&d));
-    let out = dir.join("aug.vfe");
+    let out = dir.join("aug.mcap");
     let a = vfaug(&[
         "augment",
         "--demos",

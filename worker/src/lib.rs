@@ -3,6 +3,7 @@
 
 pub mod demos;
 pub mod field;
+pub mod job;
 pub mod math;
 pub mod planner;
 pub mod rollout;

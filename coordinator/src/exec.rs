@@ -1,0 +1,114 @@
+//! Executors: who computes a job's items. The in-process executor runs them one after another in
+//! this process; the pool (`crate::pool`) shards them over worker processes. Both hand results
+//! to the caller in canonical index order, so the output is the same bit for bit.
+
+use vfaug_protocol::Config;
+use vfaug_worker::CubeLiftEnv;
+use vfaug_worker::job::{ItemResult, JobKind, run_item};
+
+/// How many items to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// Items `0..n`, whatever their outcome.
+    Attempts(u64),
+    /// Items 0, 1, ... until `n` have been kept (succeeded), or `limit` attempted.
+    Kept {
+        /// Kept items wanted.
+        n: u64,
+        /// Attempts at most.
+        limit: u64,
+    },
+}
+
+impl Target {
+    /// The largest number of items this target can need.
+    pub fn max_items(&self) -> u64 {
+        match *self {
+            Target::Attempts(n) => n,
+            Target::Kept { limit, .. } => limit,
+        }
+    }
+
+    /// Whether the prefix seen so far already meets the target.
+    pub fn met(&self, attempted: u64, kept: u64) -> bool {
+        match *self {
+            Target::Attempts(n) => attempted >= n,
+            Target::Kept { n, limit } => kept >= n || attempted >= limit,
+        }
+    }
+}
+
+/// What running a job took.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ExecStats {
+    /// Items handed to the caller.
+    pub attempted: u64,
+    /// Of those, kept.
+    pub kept: u64,
+    /// Shards dispatched again after a worker died or hung.
+    pub redispatched: u64,
+    /// Worker processes started in all (restarts included); 0 in-process.
+    pub workers_started: u64,
+    /// Messages rejected by validation (malformed, superseded attempt, other run).
+    pub rejected_messages: u64,
+}
+
+/// Something that runs jobs.
+pub trait Executor {
+    /// Runs items of `kind` in canonical order until `target` is met, passing each result to
+    /// `sink` in index order.
+    fn run(
+        &mut self,
+        cfg: &Config,
+        seed: u64,
+        kind: &JobKind,
+        target: Target,
+        sink: &mut dyn FnMut(ItemResult) -> anyhow::Result<()>,
+    ) -> anyhow::Result<ExecStats>;
+
+    /// Number of worker processes (0 in-process).
+    fn workers(&self) -> usize;
+}
+
+/// Runs items in this process, one after another.
+#[derive(Debug, Default)]
+pub struct InProcess;
+
+impl Executor for InProcess {
+    fn run(
+        &mut self,
+        cfg: &Config,
+        seed: u64,
+        kind: &JobKind,
+        target: Target,
+        sink: &mut dyn FnMut(ItemResult) -> anyhow::Result<()>,
+    ) -> anyhow::Result<ExecStats> {
+        let mut env = CubeLiftEnv::new(&cfg.task);
+        let mut stats = ExecStats::default();
+        if let JobKind::Rollouts { demos } = kind
+            && demos.is_empty()
+        {
+            return Ok(stats);
+        }
+        while !target.met(stats.attempted, stats.kept) {
+            let r = run_item(cfg, &mut env, seed, kind, stats.attempted);
+            stats.attempted += 1;
+            stats.kept += r.outcome.is_ok() as u64;
+            sink(r)?;
+        }
+        Ok(stats)
+    }
+
+    fn workers(&self) -> usize {
+        0
+    }
+}
+
+impl crate::cli::PoolArgs {
+    /// The executor these options ask for.
+    pub fn executor(&self, cfg: &Config) -> anyhow::Result<Box<dyn Executor>> {
+        let _ = cfg;
+        // The process pool lands in `crate::pool`; until then every run is in-process.
+        Ok(Box::new(InProcess))
+    }
+}

@@ -1,0 +1,531 @@
+//! The MCAP dataset: a streaming writer (episodes in canonical order, written as they are
+//! merged, so memory does not grow with the dataset) and a reader that decodes it back.
+//!
+//! Layout (see docs/dataset.md): ros2msg schemas with CDR (little-endian) messages, so Python's
+//! `mcap` + `mcap-ros2-support` and Foxglove decode them without a converter.
+//!
+//! * `/vfaug/episode` (`vfaug_msgs/msg/Episode`): one message per episode, at its first step —
+//!   index, source (demo/field/rnd), demo id, k, seed, success, length, initial state.
+//! * `/vfaug/step` (`vfaug_msgs/msg/Step`): one message per control step — episode index, step,
+//!   the named observation fields and the action fields.
+//! * Metadata record `vfaug`: format and layout versions, seed, configuration (TOML) and its
+//!   SHA-256, field names, counts by source.
+//!
+//! Time base: simulated time. Episodes follow each other on one clock, 50 ms a control step with
+//! a 1 s gap between episodes, so Foxglove plays them one after another.
+
+use anyhow::Context;
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Compression, WriteOptions, Writer};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use vfaug_protocol::episodes::{Episode, EpisodeId, Source};
+use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
+use vfaug_protocol::{Action, Observation};
+
+/// Version of the MCAP dataset layout.
+pub const DATASET_VERSION: u32 = 1;
+/// Topic of the per-episode messages.
+pub const EPISODE_TOPIC: &str = "/vfaug/episode";
+/// Topic of the per-step messages.
+pub const STEP_TOPIC: &str = "/vfaug/step";
+const GAP_NS: u64 = 1_000_000_000;
+
+fn ros2_type(len: usize) -> String {
+    if len == 1 {
+        "float32".into()
+    } else {
+        format!("float32[{len}]")
+    }
+}
+
+/// The ros2msg definition of `vfaug_msgs/msg/Step`, generated from the layouts.
+pub fn step_schema() -> String {
+    let mut s = String::from(
+        "# One control step of an episode: the observation before it and the action taken.\n\
+         uint32 episode\nuint32 step\nvfaug_msgs/Observation observation\nvfaug_msgs/Action action\n",
+    );
+    s.push_str("================================================================================\n");
+    s.push_str("MSG: vfaug_msgs/Observation\n");
+    for (name, _, len) in Observation::FIELDS {
+        s.push_str(&format!("{} {name}\n", ros2_type(len)));
+    }
+    s.push_str("================================================================================\n");
+    s.push_str("MSG: vfaug_msgs/Action\n");
+    for (name, _, len) in Action::FIELDS {
+        s.push_str(&format!("{} {name}\n", ros2_type(len)));
+    }
+    s
+}
+
+/// The ros2msg definition of `vfaug_msgs/msg/Episode`.
+pub const EPISODE_SCHEMA: &str = "# One episode's metadata.\n\
+uint32 index\n\
+string source\n\
+uint64 demo_id\n\
+uint32 k\n\
+uint64 seed\n\
+bool success\n\
+uint32 length\n\
+# ee position (3), ee yaw, gripper opening, cube x, y, yaw at the start\n\
+float32[8] init\n";
+
+/// A little-endian CDR encoder (alignment relative to the end of the 4-byte encapsulation).
+struct Cdr(Vec<u8>);
+
+impl Cdr {
+    fn new() -> Self {
+        Self(vec![0x00, 0x01, 0x00, 0x00])
+    }
+    fn align(&mut self, n: usize) {
+        while (self.0.len() - 4) % n != 0 {
+            self.0.push(0);
+        }
+    }
+    fn u32(&mut self, v: u32) {
+        self.align(4);
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.align(8);
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f32s(&mut self, v: &[f32]) {
+        self.align(4);
+        for x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    fn bool(&mut self, v: bool) {
+        self.0.push(v as u8);
+    }
+    fn string(&mut self, s: &str) {
+        self.u32(s.len() as u32 + 1);
+        self.0.extend_from_slice(s.as_bytes());
+        self.0.push(0);
+    }
+}
+
+/// A CDR decoder matching [`Cdr`].
+struct CdrReader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> CdrReader<'a> {
+    fn new(b: &'a [u8]) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            b.len() >= 4 && b[..2] == [0x00, 0x01],
+            "not a little-endian CDR message"
+        );
+        Ok(Self { b, at: 4 })
+    }
+    fn align(&mut self, n: usize) {
+        while (self.at - 4) % n != 0 {
+            self.at += 1;
+        }
+    }
+    fn take(&mut self, n: usize) -> anyhow::Result<&'a [u8]> {
+        anyhow::ensure!(self.at + n <= self.b.len(), "message ends early");
+        let s = &self.b[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn u32(&mut self) -> anyhow::Result<u32> {
+        self.align(4);
+        Ok(u32::from_le_bytes(self.take(4)?.try_into()?))
+    }
+    fn u64(&mut self) -> anyhow::Result<u64> {
+        self.align(8);
+        Ok(u64::from_le_bytes(self.take(8)?.try_into()?))
+    }
+    fn f32s(&mut self, out: &mut [f32]) -> anyhow::Result<()> {
+        self.align(4);
+        for v in out.iter_mut() {
+            *v = f32::from_le_bytes(self.take(4)?.try_into()?);
+        }
+        Ok(())
+    }
+    fn bool(&mut self) -> anyhow::Result<bool> {
+        Ok(self.take(1)?[0] != 0)
+    }
+    fn string(&mut self) -> anyhow::Result<String> {
+        let n = self.u32()? as usize;
+        anyhow::ensure!(n >= 1, "string without terminator");
+        let s = self.take(n)?;
+        Ok(String::from_utf8(s[..n - 1].to_vec())?)
+    }
+}
+
+/// Provenance stored in the dataset's metadata record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Provenance {
+    /// Run seed.
+    pub seed: u64,
+    /// The configuration (TOML).
+    pub config_toml: String,
+}
+
+/// Counts of a written dataset.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DatasetCounts {
+    /// Episodes by source: demo, field, rnd.
+    pub by_source: [u64; 3],
+    /// Control steps (transitions) in all.
+    pub transitions: u64,
+}
+
+impl DatasetCounts {
+    /// Episodes in all.
+    pub fn episodes(&self) -> u64 {
+        self.by_source.iter().sum()
+    }
+}
+
+/// Streams episodes into an MCAP file under a temporary name; `finish` renames it into place.
+pub struct DatasetWriter {
+    w: Writer<BufWriter<File>>,
+    tmp: PathBuf,
+    path: PathBuf,
+    episode_ch: u16,
+    step_ch: u16,
+    seq: u32,
+    clock_ns: u64,
+    dt_ns: u64,
+    prov: Provenance,
+    counts: DatasetCounts,
+}
+
+impl std::fmt::Debug for DatasetWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DatasetWriter")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+fn source_name(s: Source) -> &'static str {
+    s.name()
+}
+
+impl DatasetWriter {
+    /// Starts a dataset at `path` (written as a hidden temporary file beside it).
+    pub fn create(path: &Path, prov: Provenance, control_dt: f32) -> anyhow::Result<Self> {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "dataset.mcap".into());
+        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        // mcap 0.24 writes the summary's repeated schemas and channels in HashMap order, which
+        // differs from run to run; they are optional (readers find them in the chunks), so they
+        // are left out to keep the file byte-identical for the same data.
+        let opts = WriteOptions::new()
+            .repeat_schemas(false)
+            .repeat_channels(false)
+            .compression(Some(Compression::Lz4))
+            .profile("vfaug")
+            .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
+        let mut w = Writer::with_options(BufWriter::new(file), opts)?;
+        let step_schema = w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
+        let ep_schema = w.add_schema("vfaug_msgs/msg/Episode", "ros2msg", EPISODE_SCHEMA.as_bytes())?;
+        let none = BTreeMap::new();
+        let episode_ch = w.add_channel(ep_schema, EPISODE_TOPIC, "cdr", &none)?;
+        let step_ch = w.add_channel(step_schema, STEP_TOPIC, "cdr", &none)?;
+        Ok(Self {
+            w,
+            tmp,
+            path: path.to_path_buf(),
+            episode_ch,
+            step_ch,
+            seq: 0,
+            clock_ns: 0,
+            dt_ns: (control_dt as f64 * 1e9).round() as u64,
+            prov,
+            counts: DatasetCounts::default(),
+        })
+    }
+
+    fn msg(&mut self, channel: u16, t: u64, data: &[u8]) -> anyhow::Result<()> {
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: self.seq,
+            log_time: t,
+            publish_time: t,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        self.w.write_to_known_channel(&header, data)?;
+        Ok(())
+    }
+
+    /// Appends one episode (call in canonical order).
+    pub fn write(&mut self, ep: &Episode) -> anyhow::Result<()> {
+        let index = self.counts.episodes() as u32;
+        let t0 = self.clock_ns;
+        let mut c = Cdr::new();
+        c.u32(index);
+        c.string(source_name(ep.id.source));
+        c.u64(ep.id.demo_id);
+        c.u32(ep.id.k);
+        c.u64(self.prov.seed);
+        c.bool(ep.success);
+        c.u32(ep.actions.len() as u32);
+        c.f32s(&ep.init);
+        self.msg(self.episode_ch, t0, &c.0)?;
+        for (t, (o, a)) in ep.obs.iter().zip(&ep.actions).enumerate() {
+            let mut c = Cdr::new();
+            c.u32(index);
+            c.u32(t as u32);
+            c.f32s(o);
+            c.f32s(a);
+            self.msg(self.step_ch, t0 + t as u64 * self.dt_ns, &c.0)?;
+        }
+        self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
+        self.counts.by_source[ep.id.source as usize] += 1;
+        self.counts.transitions += ep.actions.len() as u64;
+        Ok(())
+    }
+
+    /// Counts so far.
+    pub fn counts(&self) -> &DatasetCounts {
+        &self.counts
+    }
+
+    /// Writes the metadata record and the summary, then renames the file into place.
+    pub fn finish(mut self) -> anyhow::Result<DatasetCounts> {
+        let mut m = BTreeMap::new();
+        let c = &self.counts;
+        let fields = |f: &[(&str, usize, usize)]| {
+            f.iter()
+                .map(|(n, _, l)| format!("{n}:{l}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        for (k, v) in [
+            ("dataset_version", DATASET_VERSION.to_string()),
+            ("layout_version", LAYOUT_VERSION.to_string()),
+            ("seed", self.prov.seed.to_string()),
+            ("config_toml", self.prov.config_toml.clone()),
+            (
+                "config_sha256",
+                crate::output::sha256_hex(self.prov.config_toml.as_bytes()),
+            ),
+            ("observation_fields", fields(&Observation::FIELDS)),
+            ("action_fields", fields(&Action::FIELDS)),
+            ("episodes", c.episodes().to_string()),
+            ("episodes_demo", c.by_source[0].to_string()),
+            ("episodes_field", c.by_source[1].to_string()),
+            ("episodes_rnd", c.by_source[2].to_string()),
+            ("transitions", c.transitions.to_string()),
+            ("control_dt_ns", self.dt_ns.to_string()),
+        ] {
+            m.insert(k.to_string(), v);
+        }
+        self.w.write_metadata(&Metadata {
+            name: "vfaug".into(),
+            metadata: m,
+        })?;
+        self.w.finish()?;
+        let file = self
+            .w
+            .into_inner()
+            .into_inner()
+            .map_err(|e| anyhow::anyhow!("flushing {}: {}", self.tmp.display(), e.error()))?;
+        file.sync_all()
+            .with_context(|| format!("syncing {}", self.tmp.display()))?;
+        std::fs::rename(&self.tmp, &self.path)
+            .with_context(|| format!("renaming into {}", self.path.display()))?;
+        Ok(self.counts)
+    }
+
+    /// Drops the temporary file (on abort).
+    pub fn abort(self) {
+        let tmp = self.tmp.clone();
+        drop(self);
+        let _ = std::fs::remove_file(tmp);
+    }
+}
+
+/// A dataset read back from an MCAP file.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// Provenance from the metadata record.
+    pub provenance: Provenance,
+    /// The metadata record.
+    pub metadata: BTreeMap<String, String>,
+    /// Episodes in file order.
+    pub episodes: Vec<Episode>,
+}
+
+/// Reads and decodes a dataset written by [`DatasetWriter`], checking its structure.
+pub fn read_dataset(path: &Path) -> anyhow::Result<Dataset> {
+    let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    decode_dataset(&buf).with_context(|| format!("{} is not a valid vfaug dataset", path.display()))
+}
+
+fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
+    let summary = mcap::Summary::read(buf)?.context("no summary section")?;
+    let mut metadata = BTreeMap::new();
+    for idx in &summary.metadata_indexes {
+        let m = mcap::read::metadata(buf, idx)?;
+        if m.name == "vfaug" {
+            metadata = m.metadata;
+        }
+    }
+    anyhow::ensure!(!metadata.is_empty(), "no `vfaug` metadata record");
+    let version: u32 = metadata
+        .get("dataset_version")
+        .context("no dataset_version")?
+        .parse()?;
+    anyhow::ensure!(
+        version == DATASET_VERSION,
+        "dataset version {version}, this build reads {DATASET_VERSION}"
+    );
+    let seed = metadata.get("seed").context("no seed")?.parse()?;
+    let config_toml = metadata.get("config_toml").cloned().unwrap_or_default();
+    let mut episodes: Vec<Episode> = Vec::new();
+    let mut expected_len = Vec::new();
+    for msg in mcap::MessageStream::new(buf)? {
+        let msg = msg?;
+        let mut r = CdrReader::new(&msg.data)?;
+        match msg.channel.topic.as_str() {
+            EPISODE_TOPIC => {
+                let index = r.u32()? as usize;
+                anyhow::ensure!(index == episodes.len(), "episode {index} out of order");
+                let source = match r.string()?.as_str() {
+                    "demo" => Source::Demo,
+                    "field" => Source::Field,
+                    "rnd" => Source::Rnd,
+                    other => anyhow::bail!("episode {index}: unknown source {other:?}"),
+                };
+                let demo_id = r.u64()?;
+                let k = r.u32()?;
+                let _seed = r.u64()?;
+                let success = r.bool()?;
+                let len = r.u32()? as usize;
+                let mut init = [0.0; 8];
+                r.f32s(&mut init)?;
+                episodes.push(Episode {
+                    id: EpisodeId {
+                        source,
+                        demo_id,
+                        k,
+                    },
+                    success,
+                    init,
+                    obs: Vec::with_capacity(len),
+                    actions: Vec::with_capacity(len),
+                });
+                expected_len.push(len);
+            }
+            STEP_TOPIC => {
+                let e = r.u32()? as usize;
+                let t = r.u32()? as usize;
+                let ep = episodes
+                    .get_mut(e)
+                    .with_context(|| format!("step of unknown episode {e}"))?;
+                anyhow::ensure!(t == ep.obs.len(), "episode {e}: step {t} out of order");
+                let mut o = [0.0; OBS_DIM];
+                let mut a = [0.0; ACTION_DIM];
+                r.f32s(&mut o)?;
+                r.f32s(&mut a)?;
+                anyhow::ensure!(
+                    o.iter().chain(&a).all(|v| v.is_finite()),
+                    "episode {e} step {t}: non-finite value"
+                );
+                ep.obs.push(o);
+                ep.actions.push(a);
+            }
+            other => anyhow::bail!("unexpected topic {other}"),
+        }
+    }
+    for (i, (ep, len)) in episodes.iter().zip(&expected_len).enumerate() {
+        anyhow::ensure!(
+            ep.actions.len() == *len,
+            "episode {i}: {} steps, its header says {len}",
+            ep.actions.len()
+        );
+    }
+    let n: usize = metadata
+        .get("episodes")
+        .context("no episode count")?
+        .parse()?;
+    anyhow::ensure!(
+        n == episodes.len(),
+        "{} episodes, the metadata says {n}",
+        episodes.len()
+    );
+    Ok(Dataset {
+        provenance: Provenance { seed, config_toml },
+        metadata,
+        episodes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(source: Source, demo_id: u64, k: u32, n: usize) -> Episode {
+        Episode {
+            id: EpisodeId {
+                source,
+                demo_id,
+                k,
+            },
+            success: true,
+            init: [0.5; 8],
+            obs: (0..n).map(|t| [t as f32 * 0.25; OBS_DIM]).collect(),
+            actions: (0..n).map(|t| [-(t as f32); ACTION_DIM]).collect(),
+        }
+    }
+
+    #[test]
+    fn write_then_read_back() {
+        let dir = std::env::temp_dir().join(format!("vfaug-mcap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("d.mcap");
+        let prov = Provenance {
+            seed: 4,
+            config_toml: "[run]\nseed = 4\n".into(),
+        };
+        let mut w = DatasetWriter::create(&path, prov.clone(), 0.05).expect("create");
+        let eps = vec![ep(Source::Demo, 0, 0, 3), ep(Source::Field, 0, 1, 5)];
+        for e in &eps {
+            w.write(e).expect("write");
+        }
+        assert!(!path.exists(), "nothing under the final name before finish");
+        let c = w.finish().expect("finish");
+        assert_eq!(c.transitions, 8);
+        let d = read_dataset(&path).expect("read");
+        assert_eq!(d.episodes, eps);
+        assert_eq!(d.provenance, prov);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn schema_names_every_field() {
+        let s = step_schema();
+        for (name, _, _) in Observation::FIELDS.iter().chain(Action::FIELDS.iter()) {
+            assert!(s.contains(name), "{name}");
+        }
+    }
+}
+
+/// Episodes of a dataset (MCAP) or a demo file (`.vfe` episode file), told apart by magic bytes.
+pub fn load_episodes(path: &Path) -> anyhow::Result<Vec<Episode>> {
+    let mut magic = [0u8; 8];
+    {
+        use std::io::Read;
+        let mut f =
+            File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let _ = f.read(&mut magic);
+    }
+    if &magic == b"\x89MCAP0\r\n" {
+        Ok(read_dataset(path)?.episodes)
+    } else {
+        Ok(vfaug_protocol::episodes::EpisodeSet::read(path)?.episodes)
+    }
+}

@@ -1,0 +1,113 @@
+//! Units of work: what a worker (a pool process or the in-process executor) computes for one item.
+//!
+//! A job is a numbered sequence of items. Item `i` of a demonstration job is demo id `i`; item
+//! `i` of a rollout job is rollout k = i / n around demonstration i mod n (n demonstrations), so
+//! every demonstration gets its k-th rollout before any gets its (k+1)-th. Every item's result
+//! depends only on (config, seed, job, i), which is what makes the dataset independent of the
+//! worker count and of the fault schedule.
+
+use crate::CubeLiftEnv;
+use crate::demos::{demo_episode_id, generate_demo};
+use crate::rollout::{StartKind, rollout};
+use vfaug_protocol::Config;
+use vfaug_protocol::episodes::{Episode, EpisodeId, FailReason, Source};
+
+/// What a job computes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobKind {
+    /// Planned demonstrations; `random_start` for the "rnd" baseline.
+    Demos {
+        /// Start uniform in the workspace instead of the home pose.
+        random_start: bool,
+    },
+    /// Velocity-field rollouts around these demonstrations.
+    Rollouts {
+        /// The reference demonstrations, in canonical order.
+        demos: Vec<Episode>,
+    },
+}
+
+/// The result of one item.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ItemResult {
+    /// The item's index in its job.
+    pub index: u64,
+    /// The episode's identity.
+    pub id: EpisodeId,
+    /// The successful episode, to be kept; or why it is not kept.
+    pub outcome: Result<Episode, FailReason>,
+    /// Wall time spent planning (ms; demonstrations only). Reported, never written to a file.
+    pub plan_ms: f64,
+    /// For rollouts: how the start was drawn and how the distance to τ evolved.
+    pub rollout: Option<RolloutInfo>,
+}
+
+/// Reporting details of a rollout (not part of the dataset).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutInfo {
+    /// The start was uniform in the workspace (else around τ).
+    pub uniform: bool,
+    /// Distance to τ at the start and after 10, 20 and 40 steps (m).
+    pub distance: [f32; 4],
+}
+
+/// The episode id item `index` of `kind` will have (known before running it).
+pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
+    match kind {
+        JobKind::Demos { random_start } => demo_episode_id(index, *random_start),
+        JobKind::Rollouts { demos } => {
+            let n = demos.len().max(1) as u64;
+            EpisodeId {
+                source: Source::Field,
+                demo_id: demos[(index % n) as usize].id.demo_id,
+                k: (index / n) as u32,
+            }
+        }
+    }
+}
+
+/// Computes item `index` of a job.
+pub fn run_item(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    seed: u64,
+    kind: &JobKind,
+    index: u64,
+) -> ItemResult {
+    let id = item_id(kind, index);
+    let mut plan_ms = 0.0;
+    let mut info = None;
+    let outcome = match kind {
+        JobKind::Demos { random_start } => {
+            let out = generate_demo(cfg, env, seed, index, *random_start);
+            plan_ms = out.plan_ms;
+            match out.result {
+                Err(_) => Err(FailReason::Plan),
+                Ok(ep) if ep.success => Ok(ep),
+                Ok(_) => Err(FailReason::Execution),
+            }
+        }
+        JobKind::Rollouts { demos } => {
+            let n = demos.len() as u64;
+            let demo = &demos[(index % n) as usize];
+            let r = rollout(cfg, env, demo, seed, (index / n) as u32);
+            let at = |t: usize| r.distance.get(t).or(r.distance.last()).copied().unwrap_or(0.0);
+            info = Some(RolloutInfo {
+                uniform: r.start.kind == StartKind::Uniform,
+                distance: [at(0), at(10), at(20), at(40)],
+            });
+            if r.episode.success {
+                Ok(r.episode)
+            } else {
+                Err(FailReason::Execution)
+            }
+        }
+    };
+    ItemResult {
+        index,
+        id,
+        outcome,
+        plan_ms,
+        rollout: info,
+    }
+}
