@@ -44,7 +44,13 @@ impl RolloutStats {
     /// Prints the acceptance and convergence summary; returns it as JSON.
     pub fn report(&self) -> serde_json::Value {
         let (att, ok) = self.totals();
-        let rate = |a: u64, k: u64| if a == 0 { f64::NAN } else { k as f64 / a as f64 };
+        let rate = |a: u64, k: u64| {
+            if a == 0 {
+                f64::NAN
+            } else {
+                k as f64 / a as f64
+            }
+        };
         let med = |col: usize| {
             let mut v: Vec<f64> = self.distances.iter().map(|d| d[col] as f64).collect();
             crate::bench::median(&mut v)
@@ -311,7 +317,8 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     let c = &g.counts;
     let mut summary = g.summary;
     summary["trajectories"] = json!(c.episodes());
-    summary["by_source"] = json!({"demo": c.by_source[0], "field": c.by_source[1], "rnd": c.by_source[2]});
+    summary["by_source"] =
+        json!({"demo": c.by_source[0], "field": c.by_source[1], "rnd": c.by_source[2]});
     summary["transitions"] = json!(c.transitions);
     summary["seconds"] = json!(secs);
     summary["transitions_per_s"] = json!(c.transitions as f64 / secs.max(1e-9));

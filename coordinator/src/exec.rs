@@ -105,10 +105,17 @@ impl Executor for InProcess {
 }
 
 impl crate::cli::PoolArgs {
-    /// The executor these options ask for.
+    /// The executor these options ask for: the pool (default: one worker per core), or
+    /// in-process.
     pub fn executor(&self, cfg: &Config) -> anyhow::Result<Box<dyn Executor>> {
-        let _ = cfg;
-        // The process pool lands in `crate::pool`; until then every run is in-process.
-        Ok(Box::new(InProcess))
+        if self.in_process {
+            return Ok(Box::new(InProcess));
+        }
+        let n = self
+            .workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        anyhow::ensure!(n >= 1, "--workers must be at least 1");
+        let pool = crate::pool::Pool::start(cfg, crate::pool::PoolOptions::new(n))?;
+        Ok(Box::new(pool))
     }
 }

@@ -47,12 +47,16 @@ pub fn step_schema() -> String {
         "# One control step of an episode: the observation before it and the action taken.\n\
          uint32 episode\nuint32 step\nvfaug_msgs/Observation observation\nvfaug_msgs/Action action\n",
     );
-    s.push_str("================================================================================\n");
+    s.push_str(
+        "================================================================================\n",
+    );
     s.push_str("MSG: vfaug_msgs/Observation\n");
     for (name, _, len) in Observation::FIELDS {
         s.push_str(&format!("{} {name}\n", ros2_type(len)));
     }
-    s.push_str("================================================================================\n");
+    s.push_str(
+        "================================================================================\n",
+    );
     s.push_str("MSG: vfaug_msgs/Action\n");
     for (name, _, len) in Action::FIELDS {
         s.push_str(&format!("{} {name}\n", ros2_type(len)));
@@ -80,7 +84,7 @@ impl Cdr {
         Self(vec![0x00, 0x01, 0x00, 0x00])
     }
     fn align(&mut self, n: usize) {
-        while (self.0.len() - 4) % n != 0 {
+        while !(self.0.len() - 4).is_multiple_of(n) {
             self.0.push(0);
         }
     }
@@ -123,7 +127,7 @@ impl<'a> CdrReader<'a> {
         Ok(Self { b, at: 4 })
     }
     fn align(&mut self, n: usize) {
-        while (self.at - 4) % n != 0 {
+        while !(self.at - 4).is_multiple_of(n) {
             self.at += 1;
         }
     }
@@ -229,8 +233,13 @@ impl DatasetWriter {
             .profile("vfaug")
             .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
         let mut w = Writer::with_options(BufWriter::new(file), opts)?;
-        let step_schema = w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
-        let ep_schema = w.add_schema("vfaug_msgs/msg/Episode", "ros2msg", EPISODE_SCHEMA.as_bytes())?;
+        let step_schema =
+            w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
+        let ep_schema = w.add_schema(
+            "vfaug_msgs/msg/Episode",
+            "ros2msg",
+            EPISODE_SCHEMA.as_bytes(),
+        )?;
         let none = BTreeMap::new();
         let episode_ch = w.add_channel(ep_schema, EPISODE_TOPIC, "cdr", &none)?;
         let step_ch = w.add_channel(step_schema, STEP_TOPIC, "cdr", &none)?;
@@ -408,11 +417,7 @@ fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
                 let mut init = [0.0; 8];
                 r.f32s(&mut init)?;
                 episodes.push(Episode {
-                    id: EpisodeId {
-                        source,
-                        demo_id,
-                        k,
-                    },
+                    id: EpisodeId { source, demo_id, k },
                     success,
                     init,
                     obs: Vec::with_capacity(len),
@@ -464,17 +469,28 @@ fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
     })
 }
 
+/// Episodes of a dataset (MCAP) or a demo file (`.vfe` episode file), told apart by magic bytes.
+pub fn load_episodes(path: &Path) -> anyhow::Result<Vec<Episode>> {
+    let mut magic = [0u8; 8];
+    {
+        use std::io::Read;
+        let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let _ = f.read(&mut magic);
+    }
+    if &magic == b"\x89MCAP0\r\n" {
+        Ok(read_dataset(path)?.episodes)
+    } else {
+        Ok(vfaug_protocol::episodes::EpisodeSet::read(path)?.episodes)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn ep(source: Source, demo_id: u64, k: u32, n: usize) -> Episode {
         Episode {
-            id: EpisodeId {
-                source,
-                demo_id,
-                k,
-            },
+            id: EpisodeId { source, demo_id, k },
             success: true,
             init: [0.5; 8],
             obs: (0..n).map(|t| [t as f32 * 0.25; OBS_DIM]).collect(),
@@ -511,21 +527,5 @@ mod tests {
         for (name, _, _) in Observation::FIELDS.iter().chain(Action::FIELDS.iter()) {
             assert!(s.contains(name), "{name}");
         }
-    }
-}
-
-/// Episodes of a dataset (MCAP) or a demo file (`.vfe` episode file), told apart by magic bytes.
-pub fn load_episodes(path: &Path) -> anyhow::Result<Vec<Episode>> {
-    let mut magic = [0u8; 8];
-    {
-        use std::io::Read;
-        let mut f =
-            File::open(path).with_context(|| format!("opening {}", path.display()))?;
-        let _ = f.read(&mut magic);
-    }
-    if &magic == b"\x89MCAP0\r\n" {
-        Ok(read_dataset(path)?.episodes)
-    } else {
-        Ok(vfaug_protocol::episodes::EpisodeSet::read(path)?.episodes)
     }
 }

@@ -5,6 +5,7 @@ pub mod config;
 pub mod episodes;
 pub mod layout;
 pub mod rng;
+pub mod wire;
 
 pub use config::{
     BoxObstacle, Config, ConfigError, DatasetConfig, FieldConfig, PlannerConfig, TaskConfig,

@@ -91,7 +91,13 @@ pub fn run_item(
             let n = demos.len() as u64;
             let demo = &demos[(index % n) as usize];
             let r = rollout(cfg, env, demo, seed, (index / n) as u32);
-            let at = |t: usize| r.distance.get(t).or(r.distance.last()).copied().unwrap_or(0.0);
+            let at = |t: usize| {
+                r.distance
+                    .get(t)
+                    .or(r.distance.last())
+                    .copied()
+                    .unwrap_or(0.0)
+            };
             info = Some(RolloutInfo {
                 uniform: r.start.kind == StartKind::Uniform,
                 distance: [at(0), at(10), at(20), at(40)],

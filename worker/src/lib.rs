@@ -3,9 +3,11 @@
 
 pub mod demos;
 pub mod field;
+pub mod ipc;
 pub mod job;
 pub mod math;
 pub mod planner;
+pub mod pool_worker;
 pub mod rollout;
 pub mod scripted;
 pub mod sim;

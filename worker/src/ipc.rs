@@ -1,0 +1,257 @@
+//! The pool's iceoryx2 services, defined once for the coordinator (which creates them) and the
+//! workers (which open them).
+//!
+//! Per-run isolation: every run has its own `global.prefix`, which also names the /dev/shm files,
+//! so two runs never meet and a stale process of an earlier run cannot reach this one. Per worker
+//! slot and incarnation (a restart is a new incarnation) there is an order channel, a result
+//! channel and a wake-up event; all workers share one event service that wakes the coordinator,
+//! with the slot as event id (also the heartbeat).
+//!
+//! The defaults of iceoryx2 lose data (safe overflow overwrites the oldest sample); here overflow
+//! is off and publishers retry until delivered, with a backpressure handler that gives up after a
+//! deadline so a worker blocked on a dead coordinator does not hang forever.
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::time::Duration;
+use vfaug_protocol::wire::{OrderHeader, ResultHeader, STEP_BYTES};
+use vfaug_protocol::{Config as VfaugConfig, layout::ACTION_DIM};
+
+/// The iceoryx2 service type of the pool.
+pub type Ipc = ipc::Service;
+/// Order channel factory.
+pub type OrdersService = publish_subscribe::PortFactory<Ipc, [u8], OrderHeader>;
+/// Result channel factory.
+pub type ResultsService = publish_subscribe::PortFactory<Ipc, [u8], ResultHeader>;
+/// Order publisher (coordinator side).
+pub type OrderPublisher = Publisher<Ipc, [u8], OrderHeader>;
+/// Order subscriber (worker side).
+pub type OrderSubscriber = Subscriber<Ipc, [u8], OrderHeader>;
+/// Result publisher (worker side).
+pub type ResultPublisher = Publisher<Ipc, [u8], ResultHeader>;
+/// Result subscriber (coordinator side).
+pub type ResultSubscriber = Subscriber<Ipc, [u8], ResultHeader>;
+
+/// Errors of the pool's transport.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx {
+        /// What was being done.
+        what: String,
+        /// The error.
+        detail: String,
+    },
+}
+
+/// Wraps an iceoryx2 error with what was being done.
+pub fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
+    let what = what.into();
+    move |e| IpcError::Iceoryx {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Sizes shared by both sides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PoolSizes {
+    /// Worker slots (event ids 1..=slots wake the coordinator).
+    pub slots: usize,
+    /// Items per shard.
+    pub shard_size: usize,
+    /// Longest episode in control steps.
+    pub max_steps: usize,
+    /// Orders a worker may have queued.
+    pub order_buffer: usize,
+    /// Results the coordinator may have queued from one worker before it blocks.
+    pub result_buffer: usize,
+}
+
+impl PoolSizes {
+    /// Sizes for a configuration.
+    pub fn new(cfg: &VfaugConfig, slots: usize, shard_size: usize, result_buffer: usize) -> Self {
+        let p = &cfg.planner;
+        let max_steps = (cfg.task.horizon as usize)
+            .max(cfg.field.max_steps as usize)
+            .max((p.t_lift + p.hold_steps) as usize + 1);
+        Self {
+            slots,
+            shard_size,
+            max_steps,
+            order_buffer: 4,
+            result_buffer,
+        }
+    }
+    /// Largest order payload: a rollout shard carries up to `shard_size` reference demos.
+    pub fn order_bytes(&self) -> usize {
+        self.shard_size * (48 + self.max_steps * STEP_BYTES) + 64
+    }
+    /// Largest result payload: one episode.
+    pub fn result_bytes(&self) -> usize {
+        self.max_steps * STEP_BYTES + 4 * ACTION_DIM
+    }
+}
+
+/// The iceoryx2 configuration of a run: its own prefix.
+pub fn run_config(prefix: &str) -> Result<Config, IpcError> {
+    let mut c = Config::default();
+    c.global.prefix = FileName::new(prefix.as_bytes()).map_err(ice("run prefix"))?;
+    Ok(c)
+}
+
+/// Creates a node named `name` under the run's configuration. Signal handling stays with the
+/// process (iceoryx2 would otherwise swallow SIGINT/SIGTERM).
+pub fn node(cfg: &Config, name: &str) -> Result<Node<Ipc>, IpcError> {
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(ice("node name"))?)
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(ice(format!("creating node {name}")))
+}
+
+fn service_name(s: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(s).map_err(ice(format!("service name {s}")))
+}
+
+/// Name prefix of a worker incarnation's services.
+pub fn worker_tag(slot: usize, generation: u32) -> String {
+    format!("vfaug/w{slot}.{generation}")
+}
+
+/// The order channel of a worker incarnation (`create` on the coordinator, else `open`).
+pub fn orders_service(
+    node: &Node<Ipc>,
+    tag: &str,
+    sizes: &PoolSizes,
+    create: bool,
+) -> Result<OrdersService, IpcError> {
+    let b = node
+        .service_builder(&service_name(&format!("{tag}/orders"))?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<OrderHeader>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(sizes.order_buffer)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(0)
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(4);
+    if create {
+        b.create().map_err(ice("creating the order service"))
+    } else {
+        b.open().map_err(ice("opening the order service"))
+    }
+}
+
+/// The result channel of a worker incarnation.
+pub fn results_service(
+    node: &Node<Ipc>,
+    tag: &str,
+    sizes: &PoolSizes,
+    create: bool,
+) -> Result<ResultsService, IpcError> {
+    let b = node
+        .service_builder(&service_name(&format!("{tag}/results"))?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<ResultHeader>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(sizes.result_buffer)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(0)
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(4);
+    if create {
+        b.create().map_err(ice("creating the result service"))
+    } else {
+        b.open().map_err(ice("opening the result service"))
+    }
+}
+
+/// The wake-up event of a worker incarnation (coordinator → worker).
+pub fn wake_service(
+    node: &Node<Ipc>,
+    tag: &str,
+    create: bool,
+) -> Result<event::PortFactory<Ipc>, IpcError> {
+    let b = node
+        .service_builder(&service_name(&format!("{tag}/wake"))?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(1)
+        .max_nodes(4);
+    if create {
+        b.create().map_err(ice("creating the wake event"))
+    } else {
+        b.open().map_err(ice("opening the wake event"))
+    }
+}
+
+/// The coordinator's wake-up event, shared by all workers (event id = slot + 1).
+pub fn coordinator_service(
+    node: &Node<Ipc>,
+    sizes: &PoolSizes,
+    create: bool,
+) -> Result<event::PortFactory<Ipc>, IpcError> {
+    let b = node
+        .service_builder(&service_name("vfaug/coordinator")?)
+        .event()
+        // Killed workers keep their notifier until their node is cleaned up: leave room.
+        .max_notifiers(4 * sizes.slots + 16)
+        .max_listeners(1)
+        .max_nodes(4 * sizes.slots + 16)
+        .event_id_max_value(sizes.slots + 1);
+    if create {
+        b.create().map_err(ice("creating the coordinator event"))
+    } else {
+        b.open().map_err(ice("opening the coordinator event"))
+    }
+}
+
+/// A publisher that never overwrites: static slices of `max_len` bytes, retry until delivered,
+/// giving up after `give_up` (then `send` fails with `UnableToDeliver`).
+pub fn publisher<H: Default + std::fmt::Debug + ZeroCopySend>(
+    svc: &publish_subscribe::PortFactory<Ipc, [u8], H>,
+    max_len: usize,
+    give_up: Duration,
+) -> Result<Publisher<Ipc, [u8], H>, IpcError> {
+    svc.publisher_builder()
+        .initial_max_slice_len(max_len)
+        .allocation_strategy(AllocationStrategy::Static)
+        .max_loaned_samples(2)
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .set_backpressure_handler(move |info: &BackpressureInfo| {
+            if info.elapsed_time > give_up {
+                BackpressureAction::DiscardDataAndFail
+            } else {
+                BackpressureAction::Retry
+            }
+        })
+        .create()
+        .map_err(ice("creating a publisher"))
+}
+
+/// Removes every /dev/shm file of a run prefix (the `global_mgmt` segment stays behind otherwise)
+/// and the prefixed files under iceoryx2's root directory.
+pub fn remove_run_files(prefix: &str) {
+    let remove_in = |dir: &std::path::Path| {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    };
+    remove_in(std::path::Path::new("/dev/shm"));
+    let root = std::path::Path::new("/tmp/iceoryx2");
+    remove_in(root);
+    remove_in(&root.join("services"));
+    remove_in(&root.join("nodes"));
+}
