@@ -277,6 +277,7 @@ pub fn build_variant(
         es.redispatched += res.redispatched;
         es.workers_started = es.workers_started.max(res.workers_started);
         es.rejected_messages += res.rejected_messages;
+        es.stale_messages += res.stale_messages;
         let kept = stats.totals().1;
         anyhow::ensure!(
             kept == d.rollouts,
@@ -302,6 +303,7 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     output::check_writable(&data_path, args.force)?;
     let mut exec = args.pool.executor(&cfg)?;
     let workers = exec.workers();
+    let run_prefix = exec.run_prefix();
     let t0 = Instant::now();
     let g = build_variant(
         &cfg,
@@ -325,6 +327,11 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     summary["workers"] = json!(workers);
     summary["redispatched"] = json!(g.exec.redispatched);
     summary["rejected_messages"] = json!(g.exec.rejected_messages);
+    summary["stale_messages"] = json!(g.exec.stale_messages);
+    summary["workers_started"] = json!(g.exec.workers_started);
+    if let Some(p) = run_prefix {
+        summary["run_prefix"] = json!(p);
+    }
     summary["sha256"] = json!(sha);
     summary["dataset"] = json!(data_path.display().to_string());
     let text = serde_json::to_string_pretty(&summary).context("encoding the summary")?;

@@ -49,8 +49,10 @@ pub struct ExecStats {
     pub redispatched: u64,
     /// Worker processes started in all (restarts included); 0 in-process.
     pub workers_started: u64,
-    /// Messages rejected by validation (malformed, superseded attempt, other run).
+    /// Messages rejected by validation (malformed, another run or wire version).
     pub rejected_messages: u64,
+    /// Valid messages ignored as stale (a superseded attempt, a job already finished).
+    pub stale_messages: u64,
 }
 
 /// Something that runs jobs.
@@ -68,6 +70,11 @@ pub trait Executor {
 
     /// Number of worker processes (0 in-process).
     fn workers(&self) -> usize;
+
+    /// The iceoryx2 prefix of the run's shared-memory files, if there are any.
+    fn run_prefix(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Runs items in this process, one after another.

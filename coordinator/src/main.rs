@@ -30,6 +30,11 @@ fn main() {
         eprintln!("error: {e:#}");
         let code = if e.downcast_ref::<ConfigError>().is_some() {
             EXIT_CONFIG
+        } else if e
+            .downcast_ref::<vfaug_coordinator::pool::Interrupted>()
+            .is_some()
+        {
+            130
         } else {
             1
         };

@@ -190,7 +190,8 @@ impl DatasetCounts {
 
 /// Streams episodes into an MCAP file under a temporary name; `finish` renames it into place.
 pub struct DatasetWriter {
-    w: Writer<BufWriter<File>>,
+    /// `None` once finished; dropping an unfinished writer removes the temporary file.
+    w: Option<Writer<BufWriter<File>>>,
     tmp: PathBuf,
     path: PathBuf,
     episode_ch: u16,
@@ -244,7 +245,7 @@ impl DatasetWriter {
         let episode_ch = w.add_channel(ep_schema, EPISODE_TOPIC, "cdr", &none)?;
         let step_ch = w.add_channel(step_schema, STEP_TOPIC, "cdr", &none)?;
         Ok(Self {
-            w,
+            w: Some(w),
             tmp,
             path: path.to_path_buf(),
             episode_ch,
@@ -265,7 +266,10 @@ impl DatasetWriter {
             publish_time: t,
         };
         self.seq = self.seq.wrapping_add(1);
-        self.w.write_to_known_channel(&header, data)?;
+        self.w
+            .as_mut()
+            .context("the dataset writer is finished")?
+            .write_to_known_channel(&header, data)?;
         Ok(())
     }
 
@@ -332,13 +336,13 @@ impl DatasetWriter {
         ] {
             m.insert(k.to_string(), v);
         }
-        self.w.write_metadata(&Metadata {
+        let mut w = self.w.take().context("the dataset writer is finished")?;
+        w.write_metadata(&Metadata {
             name: "vfaug".into(),
             metadata: m,
         })?;
-        self.w.finish()?;
-        let file = self
-            .w
+        w.finish()?;
+        let file = w
             .into_inner()
             .into_inner()
             .map_err(|e| anyhow::anyhow!("flushing {}: {}", self.tmp.display(), e.error()))?;
@@ -346,14 +350,16 @@ impl DatasetWriter {
             .with_context(|| format!("syncing {}", self.tmp.display()))?;
         std::fs::rename(&self.tmp, &self.path)
             .with_context(|| format!("renaming into {}", self.path.display()))?;
-        Ok(self.counts)
+        Ok(self.counts.clone())
     }
+}
 
-    /// Drops the temporary file (on abort).
-    pub fn abort(self) {
-        let tmp = self.tmp.clone();
-        drop(self);
-        let _ = std::fs::remove_file(tmp);
+impl Drop for DatasetWriter {
+    fn drop(&mut self) {
+        // Unfinished (an error or an interrupt): nothing may remain, not even the temporary.
+        if self.w.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
     }
 }
 

@@ -49,7 +49,8 @@ pub struct PoolOptions {
 }
 
 impl PoolOptions {
-    /// Defaults for `workers` processes; `VFAUG_TEST_CONSUMER_DELAY_MS` sets the test throttle.
+    /// Defaults for `workers` processes. Environment overrides (for tests):
+    /// `VFAUG_TEST_CONSUMER_DELAY_MS` (a slow consumer), `VFAUG_HANG_TIMEOUT_MS`.
     pub fn new(workers: usize) -> Self {
         let consumer_delay = std::env::var("VFAUG_TEST_CONSUMER_DELAY_MS")
             .ok()
@@ -59,7 +60,10 @@ impl PoolOptions {
             workers: workers.max(1),
             shard_size: 4,
             inflight: 2,
-            hang_timeout: Duration::from_secs(3),
+            hang_timeout: std::env::var("VFAUG_HANG_TIMEOUT_MS")
+                .ok()
+                .and_then(|v| v.parse::<u64>().ok())
+                .map_or(Duration::from_secs(3), Duration::from_millis),
             start_timeout: Duration::from_secs(20),
             result_buffer: if consumer_delay.is_some() { 2 } else { 16 },
             consumer_delay,
@@ -644,11 +648,16 @@ impl Executor for Pool {
         out.kept = kept;
         out.redispatched -= before.redispatched;
         out.rejected_messages -= before.rejected_messages;
+        out.stale_messages -= before.stale_messages;
         Ok(out)
     }
 
     fn workers(&self) -> usize {
         self.slots.len()
+    }
+
+    fn run_prefix(&self) -> Option<String> {
+        Some(self.prefix.clone())
     }
 }
 
@@ -660,7 +669,7 @@ impl Pool {
         let local = match h.shard.checked_sub(st.base) {
             Some(l) if l < st.n_shards => l,
             _ => {
-                self.stats.rejected_messages += 1;
+                self.stats.stale_messages += 1;
                 return;
             }
         };
@@ -670,7 +679,7 @@ impl Pool {
             .iter()
             .any(|&(sh, a)| sh == h.shard && a == h.attempt);
         if current != Some(h.attempt) || !owned || st.committed.contains_key(&local) {
-            self.stats.rejected_messages += 1;
+            self.stats.stale_messages += 1;
             return;
         }
         let (first, count) = st.shard_range(local, s);

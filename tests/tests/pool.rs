@@ -1,0 +1,274 @@
+//! The worker pool between real processes over iceoryx2: the same dataset for any worker count
+//! and any fault schedule (SIGKILL, SIGSTOP), backpressure instead of drops, isolation between
+//! runs, and clean exits (no processes, no shared-memory files) — also when the coordinator is
+//! killed.
+
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+use vfaug_protocol::{Domain, Rng};
+use vfaug_tests::{TempDir, alive, bin, children_named, last_json, run_files, signal, stderr};
+
+/// Big enough that faults land mid-run: 24 demos + 96 rollouts.
+const CONFIG: &str = "[dataset]\ndemos = 24\nrollouts = 96\n";
+
+/// Writes the config once per directory. (Rewriting it for every run let a starting run read
+/// a file another test had just truncated: an empty config is the valid default, 700
+/// trajectories, and a "different" dataset.)
+fn config_file(dir: &TempDir) -> String {
+    let p = dir.join("pool.toml");
+    if !p.exists() {
+        let tmp = dir.join(".pool.toml.tmp");
+        std::fs::write(&tmp, CONFIG).expect("config");
+        std::fs::rename(&tmp, &p).expect("config");
+    }
+    p.display().to_string()
+}
+
+fn generate_cmd(dir: &TempDir, name: &str, extra: &[&str]) -> Command {
+    let mut c = Command::new(bin("vfaug"));
+    c.args([
+        "generate",
+        "--seed",
+        "21",
+        "--config",
+        &config_file(dir),
+        "--out",
+        dir.join(name).to_str().expect("utf-8"),
+        "--json",
+        "-q",
+    ])
+    .args(extra)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
+    c
+}
+
+fn finish(child: Child) -> (Output, serde_json::Value) {
+    let out = child.wait_with_output().expect("wait");
+    assert!(out.status.success(), "generate failed: {}", stderr(&out));
+    let j = last_json(&out);
+    (out, j)
+}
+
+/// The fault-free in-process reference, computed once.
+fn reference() -> &'static str {
+    static REF: OnceLock<String> = OnceLock::new();
+    REF.get_or_init(|| {
+        let dir = TempDir::new("pool-ref");
+        let child = generate_cmd(&dir, "ref", &["--in-process"])
+            .spawn()
+            .expect("spawn");
+        let (_, j) = finish(child);
+        assert_eq!(j["trajectories"], 120);
+        j["sha256"].as_str().expect("sha").to_string()
+    })
+}
+
+fn assert_clean(j: &serde_json::Value, workers_seen: &[u32]) {
+    let prefix = j["run_prefix"].as_str().expect("run_prefix");
+    let left = run_files(prefix);
+    assert!(left.is_empty(), "files of the run remain: {left:?}");
+    for &pid in workers_seen {
+        assert!(!alive(pid), "worker {pid} outlived its run");
+    }
+}
+
+/// Runs `generate` on the pool, calling `during(coordinator pid, elapsed)` every 20 ms while
+/// it runs; returns its JSON and every worker pid seen.
+fn run_pool(
+    dir: &TempDir,
+    name: &str,
+    extra: &[&str],
+    envs: &[(&str, &str)],
+    mut during: impl FnMut(u32, Duration, &[u32]),
+) -> (serde_json::Value, Vec<u32>) {
+    let mut cmd = generate_cmd(dir, name, extra);
+    for (k, v) in envs {
+        cmd.env(k, v);
+    }
+    let mut child = cmd.spawn().expect("spawn");
+    let pid = child.id();
+    let t0 = Instant::now();
+    let mut seen = Vec::new();
+    while child.try_wait().expect("try_wait").is_none() {
+        let now = children_named(pid, "vfaug-worker");
+        for p in &now {
+            if !seen.contains(p) {
+                seen.push(*p);
+            }
+        }
+        during(pid, t0.elapsed(), &now);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (_, j) = finish(child);
+    (j, seen)
+}
+
+#[test]
+fn same_sha256_in_process_and_with_1_2_4_workers() {
+    let want = reference();
+    let dir = TempDir::new("pool-counts");
+    for w in ["1", "2", "4"] {
+        let (j, seen) = run_pool(&dir, &format!("w{w}"), &["--workers", w], &[], |_, _, _| {});
+        assert_eq!(j["sha256"], want, "workers {w}");
+        assert_eq!(j["workers"], w.parse::<u64>().expect("n"));
+        assert_eq!(j["redispatched"], 0);
+        assert_eq!(j["rejected_messages"], 0);
+        assert!(j["transitions_per_s"].as_f64().expect("rate") > 0.0);
+        assert_clean(&j, &seen);
+    }
+}
+
+#[test]
+fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
+    let want = reference();
+    let dir = TempDir::new("pool-kill");
+    let mut rng = Rng::for_item(1, Domain::Eval, &[99]);
+    let mut at: Vec<u64> = (0..4).map(|_| 150 + (rng.unit() * 1200.0) as u64).collect();
+    at.sort_unstable();
+    let mut kills = 0;
+    let (j, seen) = run_pool(&dir, "k", &["--workers", "3"], &[], |_, t, workers| {
+        if kills < at.len() && t.as_millis() as u64 >= at[kills] && !workers.is_empty() {
+            let victim = workers[(rng.unit() * workers.len() as f64) as usize % workers.len()];
+            signal(victim, "KILL");
+            kills += 1;
+        }
+    });
+    eprintln!("killed {kills} workers; summary {j}");
+    assert!(kills >= 2, "the run ended before the faults ({kills})");
+    assert_eq!(j["sha256"], want, "same dataset despite {kills} SIGKILLs");
+    assert!(j["redispatched"].as_u64().expect("n") >= 1, "{j}");
+    assert!(j["workers_started"].as_u64().expect("n") >= 3 + 1);
+    assert_clean(&j, &seen);
+}
+
+#[test]
+fn worker_sigstop_hang_is_detected_and_redispatched() {
+    let want = reference();
+    let dir = TempDir::new("pool-stop");
+    let mut stopped = None;
+    let (j, seen) = run_pool(
+        &dir,
+        "s",
+        &["--workers", "2"],
+        &[("VFAUG_HANG_TIMEOUT_MS", "800")],
+        |_, t, workers| {
+            if stopped.is_none() && t > Duration::from_millis(300) && !workers.is_empty() {
+                signal(workers[0], "STOP");
+                stopped = Some(workers[0]);
+            }
+        },
+    );
+    let stopped = stopped.expect("a worker was stopped");
+    assert_eq!(j["sha256"], want);
+    assert!(j["redispatched"].as_u64().expect("n") >= 1, "{j}");
+    assert!(!alive(stopped), "the hung worker was killed and reaped");
+    assert_clean(&j, &seen);
+}
+
+#[test]
+fn slow_consumer_loses_nothing() {
+    let want = reference();
+    let dir = TempDir::new("pool-slow");
+    let (j, seen) = run_pool(
+        &dir,
+        "slow",
+        &["--workers", "2"],
+        &[("VFAUG_TEST_CONSUMER_DELAY_MS", "4")],
+        |_, _, _| {},
+    );
+    assert_eq!(j["sha256"], want, "backpressure, not drops");
+    assert_eq!(
+        j["redispatched"], 0,
+        "a slow consumer is not a dead worker: {j}"
+    );
+    assert_clean(&j, &seen);
+}
+
+#[test]
+fn concurrent_runs_and_leftover_workers_do_not_interfere() {
+    let want = reference();
+    let dir = TempDir::new("pool-iso");
+    // A victim run: its workers are stopped, then its coordinator killed — stale processes
+    // of an earlier run that stay around.
+    let mut victim = generate_cmd(&dir, "victim", &["--workers", "2"])
+        .spawn()
+        .expect("spawn");
+    let vpid = victim.id();
+    let t0 = Instant::now();
+    let mut leftovers = Vec::new();
+    while leftovers.len() < 2 && t0.elapsed() < Duration::from_secs(20) {
+        leftovers = children_named(vpid, "vfaug-worker");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    for &p in &leftovers {
+        signal(p, "STOP");
+    }
+    signal(vpid, "KILL");
+    let _ = victim.wait();
+    // Two runs at once, while the leftovers exist.
+    let a = generate_cmd(&dir, "a", &["--workers", "2"])
+        .spawn()
+        .expect("a");
+    let b = generate_cmd(&dir, "b", &["--workers", "2"])
+        .spawn()
+        .expect("b");
+    let ((_, ja), (_, jb)) = (finish(a), finish(b));
+    assert_eq!(ja["trajectories"], 120);
+    assert_eq!(ja["sha256"], want);
+    assert_eq!(jb["sha256"], want);
+    assert_ne!(ja["run_prefix"], jb["run_prefix"]);
+    assert!(!dir.join("victim/dataset.mcap").exists());
+    // The victim's files were cleaned by the later runs (its coordinator is dead).
+    let stale = run_files(&format!("vfaug_{vpid}_"));
+    assert!(stale.is_empty(), "{stale:?}");
+    // Resumed, the leftovers notice their coordinator is gone and exit.
+    for &p in &leftovers {
+        signal(p, "CONT");
+    }
+    let t = Instant::now();
+    while leftovers.iter().any(|&p| alive(p)) && t.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        leftovers.iter().all(|&p| !alive(p)),
+        "leftover workers still alive"
+    );
+    assert_clean(&ja, &[]);
+    assert_clean(&jb, &[]);
+}
+
+#[test]
+fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
+    let dir = TempDir::new("pool-coord-kill");
+    let mut child = generate_cmd(&dir, "out", &["--workers", "2"])
+        .spawn()
+        .expect("spawn");
+    let pid = child.id();
+    let t0 = Instant::now();
+    let mut workers = Vec::new();
+    while workers.len() < 2 && t0.elapsed() < Duration::from_secs(20) {
+        workers = children_named(pid, "vfaug-worker");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(workers.len(), 2, "workers started");
+    std::thread::sleep(Duration::from_millis(400));
+    signal(pid, "KILL");
+    let _ = child.wait();
+    let t = Instant::now();
+    while workers.iter().any(|&p| alive(p)) && t.elapsed() < Duration::from_secs(8) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let exit_s = t.elapsed().as_secs_f64();
+    assert!(
+        workers.iter().all(|&p| !alive(p)),
+        "workers still alive {exit_s:.1} s after the coordinator died"
+    );
+    eprintln!("workers exited {exit_s:.2} s after the coordinator's SIGKILL");
+    assert!(
+        !dir.join("out/dataset.mcap").exists(),
+        "no file under the final name"
+    );
+}
