@@ -41,8 +41,8 @@ impl RolloutStats {
         )
     }
 
-    /// Prints the acceptance and convergence summary; returns it as JSON.
-    pub fn report(&self) -> serde_json::Value {
+    /// The acceptance and convergence summary as JSON; printed too when `print`.
+    pub fn report(&self, print: bool) -> serde_json::Value {
         let (att, ok) = self.totals();
         let rate = |a: u64, k: u64| {
             if a == 0 {
@@ -56,19 +56,21 @@ impl RolloutStats {
             crate::bench::median(&mut v)
         };
         let b = self.by_kind;
-        println!(
-            "rollouts: {ok}/{att} kept ({:.1} %); around τ {}/{}, uniform {}/{}; median distance \
+        if print {
+            println!(
+                "rollouts: {ok}/{att} kept ({:.1} %); around τ {}/{}, uniform {}/{}; median distance \
              to τ {:.1} mm at the start, {:.1} after 10 steps, {:.1} after 20, {:.1} after 40",
-            100.0 * rate(att, ok),
-            b[1],
-            b[0],
-            b[3],
-            b[2],
-            1e3 * med(0),
-            1e3 * med(1),
-            1e3 * med(2),
-            1e3 * med(3)
-        );
+                100.0 * rate(att, ok),
+                b[1],
+                b[0],
+                b[3],
+                b[2],
+                1e3 * med(0),
+                1e3 * med(1),
+                1e3 * med(2),
+                1e3 * med(3)
+            );
+        }
         json!({
             "rollouts_attempted": att,
             "rollouts_kept": ok,
@@ -176,7 +178,7 @@ pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
     let counts = w.finish()?;
     let secs = t0.elapsed().as_secs_f64();
     let sha = sha256_file(&args.out)?;
-    let mut j = stats.report();
+    let mut j = stats.report(true);
     println!(
         "wrote {} ({} trajectories, {} transitions) in {secs:.1} s",
         args.out.display(),
@@ -215,6 +217,7 @@ pub fn build_variant(
     variant: Variant,
     path: &Path,
     quiet: bool,
+    quiet_report: bool,
 ) -> anyhow::Result<Generated> {
     let d = &cfg.dataset;
     let (n_demos, random) = match variant {
@@ -240,11 +243,13 @@ pub fn build_variant(
         "only {demos_kept} of {n_demos} demonstrations succeeded in {} attempts",
         set.attempted
     );
-    println!(
-        "demos: {demos_kept} kept of {} planned ({} start)",
-        set.attempted,
-        if random { "random" } else { "home" }
-    );
+    if !quiet_report {
+        println!(
+            "demos: {demos_kept} kept of {} planned ({} start)",
+            set.attempted,
+            if random { "random" } else { "home" }
+        );
+    }
     let mut summary = json!({
         "variant": variant.name(),
         "seed": seed,
@@ -285,7 +290,7 @@ pub fn build_variant(
             d.rollouts,
             stats.totals().0
         );
-        summary["rollouts"] = stats.report();
+        summary["rollouts"] = stats.report(!quiet_report);
     }
     let counts = w.finish()?;
     Ok(Generated {
@@ -312,6 +317,7 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
         args.variant,
         &data_path,
         args.common.quiet,
+        false,
     )?;
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
@@ -334,6 +340,9 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     }
     summary["sha256"] = json!(sha);
     summary["dataset"] = json!(data_path.display().to_string());
+    if let Some(kb) = crate::output::peak_rss_kb() {
+        summary["coordinator_peak_rss_kb"] = json!(kb);
+    }
     let text = serde_json::to_string_pretty(&summary).context("encoding the summary")?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("summary.json"), text.as_bytes())?;
     println!(

@@ -276,3 +276,114 @@ pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Runs the "w/ aug" dataset of `cfg` on `exec` into a scratch file; returns transitions/s.
+fn timed_generate(
+    cfg: &vfaug_protocol::Config,
+    exec: &mut dyn crate::exec::Executor,
+) -> anyhow::Result<f64> {
+    let dir = std::env::temp_dir().join(format!("vfaug-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("bench.mcap");
+    let t = Instant::now();
+    let g =
+        crate::augment::build_variant(cfg, exec, 0, crate::cli::Variant::WAug, &path, true, true)?;
+    let rate = g.counts.transitions as f64 / t.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(rate)
+}
+
+/// Peak RSS of a `vfaug generate` subprocess producing `demos` + `rollouts` trajectories.
+fn generate_rss(demos: u64, rollouts: u64) -> anyhow::Result<(u64, f64)> {
+    let dir =
+        std::env::temp_dir().join(format!("vfaug-bench-rss-{}-{rollouts}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(
+        &cfg,
+        format!("[dataset]\ndemos = {demos}\nrollouts = {rollouts}\n"),
+    )?;
+    let out = std::process::Command::new(std::env::current_exe()?)
+        .args(["generate", "--quiet", "--json", "--force", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&dir)
+        .output()?;
+    let _ = std::fs::remove_dir_all(&dir);
+    anyhow::ensure!(
+        out.status.success(),
+        "generate failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let j: serde_json::Value = text
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str(l).ok())
+        .ok_or_else(|| anyhow::anyhow!("generate printed no JSON"))?;
+    let kb = j["coordinator_peak_rss_kb"].as_u64().unwrap_or(0);
+    Ok((kb, j["seconds"].as_f64().unwrap_or(0.0)))
+}
+
+/// The `vfaug bench pool` command.
+pub fn pool(args: &crate::cli::BenchPoolArgs) -> anyhow::Result<()> {
+    let mut cfg = crate::load_config(args.common.config.as_deref())?;
+    cfg.dataset.demos = args.demos;
+    cfg.dataset.rollouts = args.rollouts;
+    cfg.validate()?;
+    anyhow::ensure!(
+        args.repeats > 0 && !args.workers.is_empty(),
+        "nothing to measure"
+    );
+    let pb = progress::bar(
+        args.repeats as u64 * (1 + args.workers.len() as u64),
+        "runs",
+        args.common.quiet,
+    );
+    let mut in_proc = Vec::new();
+    let mut pool_rates: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    for _ in 0..args.repeats {
+        let base = timed_generate(&cfg, &mut crate::exec::InProcess)?;
+        in_proc.push(base);
+        pb.inc(1);
+        for (k, &w) in args.workers.iter().enumerate() {
+            let mut p = crate::pool::Pool::start(&cfg, crate::pool::PoolOptions::new(w))?;
+            let r = timed_generate(&cfg, &mut p)?;
+            drop(p);
+            pool_rates[k].push(r);
+            ratios[k].push(r / base);
+            pb.inc(1);
+        }
+    }
+    pb.finish_and_clear();
+    let base = median(&mut in_proc);
+    println!(
+        "bench pool: {} demos + {} rollouts a run, {} repeats; in-process {base:.0} transitions/s",
+        args.demos, args.rollouts, args.repeats
+    );
+    let mut report = serde_json::Map::new();
+    report.insert("in_process_transitions_per_s".into(), json!(base));
+    for (k, &w) in args.workers.iter().enumerate() {
+        let (r, q) = (median(&mut pool_rates[k]), median(&mut ratios[k]));
+        println!("  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median)");
+        report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
+        report.insert(format!("pool_{w}_ratio"), json!(q));
+    }
+    if args.rss {
+        let (small, s_secs) = generate_rss(200, 500)?;
+        let (large, l_secs) = generate_rss(200, 6800)?;
+        let ratio = large as f64 / small.max(1) as f64;
+        println!(
+            "  coordinator peak RSS: {small} KiB for 700 trajectories ({s_secs:.0} s), {large} KiB \
+             for 7,000 ({l_secs:.0} s): ratio {ratio:.3}"
+        );
+        report.insert("rss_kb_700".into(), json!(small));
+        report.insert("rss_kb_7000".into(), json!(large));
+        report.insert("rss_ratio".into(), json!(ratio));
+    }
+    if args.common.json {
+        crate::print_json(&serde_json::Value::Object(report))?;
+    }
+    Ok(())
+}

@@ -208,6 +208,31 @@ pub enum BenchCommand {
     Plan(BenchPlanArgs),
     /// Cost of one velocity-field evaluation as a fraction of one control step of physics.
     Field(BenchFieldArgs),
+    /// Transitions/s in-process vs. on the pool with 1, 2, 4 workers; coordinator memory.
+    Pool(BenchPoolArgs),
+}
+
+/// `vfaug bench pool`.
+#[derive(Debug, Args)]
+pub struct BenchPoolArgs {
+    /// Demonstrations per measured run.
+    #[arg(long, default_value_t = 40)]
+    pub demos: u64,
+    /// Rollouts per measured run.
+    #[arg(long, default_value_t = 160)]
+    pub rollouts: u64,
+    /// Worker counts measured.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4")]
+    pub workers: Vec<usize>,
+    /// Measurements of each (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: u32,
+    /// Also measure the coordinator's peak RSS generating 700 and 7,000 trajectories.
+    #[arg(long)]
+    pub rss: bool,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// `vfaug bench field`.

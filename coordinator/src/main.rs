@@ -20,6 +20,7 @@ fn main() {
             BenchCommand::Sim(a) => bench::sim(a),
             BenchCommand::Plan(a) => bench::plan(a),
             BenchCommand::Field(a) => bench::field(a),
+            BenchCommand::Pool(a) => bench::pool(a),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());

@@ -58,7 +58,7 @@ impl PoolOptions {
             .map(Duration::from_millis);
         Self {
             workers: workers.max(1),
-            shard_size: 4,
+            shard_size: 2,
             inflight: 2,
             hang_timeout: std::env::var("VFAUG_HANG_TIMEOUT_MS")
                 .ok()

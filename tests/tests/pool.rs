@@ -139,7 +139,10 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
     assert!(kills >= 2, "the run ended before the faults ({kills})");
     assert_eq!(j["sha256"], want, "same dataset despite {kills} SIGKILLs");
     assert!(j["redispatched"].as_u64().expect("n") >= 1, "{j}");
-    assert!(j["workers_started"].as_u64().expect("n") > 3, "a restart happened");
+    assert!(
+        j["workers_started"].as_u64().expect("n") > 3,
+        "a restart happened"
+    );
     assert_clean(&j, &seen);
 }
 
