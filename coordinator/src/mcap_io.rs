@@ -223,13 +223,15 @@ impl DatasetWriter {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "dataset.mcap".into());
         let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        // mcap 0.24 writes the summary's repeated schemas and channels in HashMap order, which
-        // differs from run to run; they are optional (readers find them in the chunks), so they
-        // are left out to keep the file byte-identical for the same data.
+        // Read access too: the summary is reordered in place at the end.
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)
+            .with_context(|| format!("creating {}", tmp.display()))?;
         let opts = WriteOptions::new()
-            .repeat_schemas(false)
-            .repeat_channels(false)
             .compression(Some(Compression::Lz4))
             .profile("vfaug")
             .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
@@ -346,6 +348,8 @@ impl DatasetWriter {
             .into_inner()
             .into_inner()
             .map_err(|e| anyhow::anyhow!("flushing {}: {}", self.tmp.display(), e.error()))?;
+        canonicalize_summary(&file)
+            .with_context(|| format!("ordering the summary of {}", self.tmp.display()))?;
         file.sync_all()
             .with_context(|| format!("syncing {}", self.tmp.display()))?;
         std::fs::rename(&self.tmp, &self.path)
@@ -361,6 +365,79 @@ impl Drop for DatasetWriter {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// Sorts the schema and channel records of the summary section by id and fixes the footer CRC.
+///
+/// mcap 0.24 writes the summary's repeated schemas and channels in `HashMap` order, which changes
+/// from run to run; readers need them (Python's `mcap` looks channels up in the summary), so
+/// instead of leaving them out we put them in id order. Records only move within their group,
+/// so every offset stays valid; only the summary CRC changes.
+fn canonicalize_summary(file: &File) -> anyhow::Result<()> {
+    use std::os::unix::fs::FileExt;
+    const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
+    const MAGIC_LEN: u64 = 8;
+    let len = file.metadata()?.len();
+    anyhow::ensure!(len > FOOTER_LEN + MAGIC_LEN, "file too short");
+    let footer_at = len - MAGIC_LEN - FOOTER_LEN;
+    let mut footer = [0u8; FOOTER_LEN as usize];
+    file.read_exact_at(&mut footer, footer_at)?;
+    anyhow::ensure!(footer[0] == 0x02, "no footer record");
+    let u64_at = |b: &[u8], o: usize| u64::from_le_bytes(b[o..o + 8].try_into().unwrap_or([0; 8]));
+    let summary_start = u64_at(&footer, 9);
+    let offsets_start = u64_at(&footer, 17);
+    if summary_start == 0 || offsets_start == 0 {
+        return Ok(());
+    }
+    let mut tail = vec![0u8; (footer_at - summary_start) as usize];
+    file.read_exact_at(&mut tail, summary_start)?;
+    // Summary offset records: opcode 0x0E, length, group opcode u8, group start u64, length u64.
+    let mut groups = Vec::new();
+    let mut at = (offsets_start - summary_start) as usize;
+    while at + 9 <= tail.len() {
+        let op = tail[at];
+        let rec_len = u64_at(&tail, at + 1) as usize;
+        let body = at + 9;
+        anyhow::ensure!(
+            body + rec_len <= tail.len(),
+            "summary offset runs past the footer"
+        );
+        if op == 0x0E && rec_len >= 17 {
+            groups.push((tail[body], u64_at(&tail, body + 1), u64_at(&tail, body + 9)));
+        }
+        at = body + rec_len;
+    }
+    for (op, start, glen) in groups {
+        if op != 0x03 && op != 0x04 {
+            continue;
+        }
+        let (s, e) = (
+            (start - summary_start) as usize,
+            (start - summary_start + glen) as usize,
+        );
+        anyhow::ensure!(e <= tail.len(), "summary group out of range");
+        let mut recs: Vec<(u16, Vec<u8>)> = Vec::new();
+        let mut p = s;
+        while p < e {
+            let rec_len = u64_at(&tail, p + 1) as usize;
+            let end = p + 9 + rec_len;
+            anyhow::ensure!(end <= e && rec_len >= 2, "malformed summary record");
+            let id = u16::from_le_bytes([tail[p + 9], tail[p + 10]]);
+            recs.push((id, tail[p..end].to_vec()));
+            p = end;
+        }
+        recs.sort_by_key(|r| r.0);
+        let sorted: Vec<u8> = recs.into_iter().flat_map(|r| r.1).collect();
+        tail[s..e].copy_from_slice(&sorted);
+    }
+    // The CRC covers the summary, the offsets and the footer up to its summary_offset_start.
+    let mut h = crc32fast::Hasher::new();
+    h.update(&tail);
+    h.update(&footer[..25]);
+    footer[25..29].copy_from_slice(&h.finalize().to_le_bytes());
+    file.write_all_at(&tail, summary_start)?;
+    file.write_all_at(&footer, footer_at)?;
+    Ok(())
 }
 
 /// A dataset read back from an MCAP file.

@@ -141,3 +141,13 @@ pub fn run_files(prefix: &str) -> Vec<String> {
     }
     out
 }
+
+/// A Python with the `mcap` and `mcap-ros2-support` packages: `VFAUG_PYTHON`, else the venv
+/// `.ci/run` makes at `target/py`. `None` when neither exists (CI always sets `VFAUG_PYTHON`).
+pub fn python_with_mcap() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("VFAUG_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/py/bin/python");
+    p.exists().then_some(p)
+}
