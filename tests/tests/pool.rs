@@ -275,3 +275,50 @@ fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
         "no file under the final name"
     );
 }
+
+#[test]
+fn sigint_aborts_cleanly_without_a_half_file() {
+    let dir = TempDir::new("pool-sigint");
+    let mut child = generate_cmd(&dir, "out", &["--workers", "2"])
+        .spawn()
+        .expect("spawn");
+    let pid = child.id();
+    let t0 = Instant::now();
+    let mut workers = Vec::new();
+    while workers.len() < 2 && t0.elapsed() < Duration::from_secs(20) {
+        workers = children_named(pid, "vfaug-worker");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    signal(pid, "INT");
+    let out = child.wait_with_output().expect("wait");
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert!(stderr(&out).contains("interrupted"), "{}", stderr(&out));
+    let left: Vec<_> = std::fs::read_dir(dir.join("out"))
+        .map(|rd| rd.flatten().map(|e| e.file_name()).collect())
+        .unwrap_or_default();
+    assert!(
+        left.is_empty(),
+        "nothing left in the output directory: {left:?}"
+    );
+    for p in workers {
+        assert!(!alive(p), "worker {p} outlived the interrupted run");
+    }
+    let stale = run_files(&format!("vfaug_{pid}_"));
+    assert!(stale.is_empty(), "{stale:?}");
+}
+
+#[test]
+fn missing_worker_binary_is_a_clear_error() {
+    let dir = TempDir::new("pool-nobin");
+    let out = generate_cmd(&dir, "out", &["--workers", "1"])
+        .env("VFAUG_WORKER", "/nonexistent/vfaug-worker")
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("/nonexistent/vfaug-worker"),
+        "{}",
+        stderr(&out)
+    );
+}
