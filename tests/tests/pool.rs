@@ -279,7 +279,7 @@ fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
 #[test]
 fn sigint_aborts_cleanly_without_a_half_file() {
     let dir = TempDir::new("pool-sigint");
-    let mut child = generate_cmd(&dir, "out", &["--workers", "2"])
+    let child = generate_cmd(&dir, "out", &["--workers", "2"])
         .spawn()
         .expect("spawn");
     let pid = child.id();
