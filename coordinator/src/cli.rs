@@ -48,6 +48,12 @@ pub enum Command {
     Augment(AugmentArgs),
     /// Build a dataset from the built-in (or given) configuration: the main job.
     Generate(GenerateArgs),
+    /// Train a policy on a dataset.
+    Train(TrainArgs),
+    /// Evaluate a policy (or the scripted/field reference controller) under cube re-placement.
+    Eval(EvalArgs),
+    /// Datasets → policies → Table I, in one command.
+    Reproduce(ReproduceArgs),
     /// Figures.
     Plot {
         /// Which figure.
@@ -170,6 +176,81 @@ pub struct GenerateArgs {
     /// Replace an existing dataset in the output directory.
     #[arg(long)]
     pub force: bool,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset file (MCAP from generate/augment, or a demo file).
+    #[arg(long, value_name = "FILE")]
+    pub dataset: PathBuf,
+    /// Policy class: `mlp` (`dp` is not implemented yet).
+    #[arg(long, default_value = "mlp")]
+    pub policy: String,
+    /// Output directory (model.safetensors + policy.json).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Passes over the data.
+    #[arg(long, default_value_t = 40)]
+    pub epochs: usize,
+    /// Seed of initialisation and shuffling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Replace an existing checkpoint.
+    #[arg(long)]
+    pub force: bool,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Checkpoint directory, or `scripted` / `field` for the reference controllers.
+    #[arg(long)]
+    pub model: String,
+    /// Control steps at which the cube is re-placed.
+    #[arg(long, value_delimiter = ',', default_value = "0,30,70")]
+    pub perturb_steps: Vec<u32>,
+    /// Episodes per step.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u64,
+    /// Seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug reproduce`.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// A small smoke version (small datasets, few epochs and episodes).
+    #[arg(long)]
+    pub quick: bool,
+    /// Output directory (datasets, models, results.json, table1.png).
+    #[arg(long, default_value = "out/reproduce")]
+    pub out: PathBuf,
+    /// Episodes per cell (default 100; 20 with --quick).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Training epochs (default 40; 5 with --quick).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,

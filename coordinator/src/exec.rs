@@ -4,7 +4,7 @@
 
 use vfaug_protocol::Config;
 use vfaug_worker::CubeLiftEnv;
-use vfaug_worker::job::{ItemResult, JobKind, run_item};
+use vfaug_worker::job::{Cache, ItemResult, JobKind, run_item};
 
 /// How many items to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +91,7 @@ impl Executor for InProcess {
         sink: &mut dyn FnMut(ItemResult) -> anyhow::Result<()>,
     ) -> anyhow::Result<ExecStats> {
         let mut env = CubeLiftEnv::new(&cfg.task);
+        let mut cache = Cache::default();
         let mut stats = ExecStats::default();
         if let JobKind::Rollouts { demos } = kind
             && demos.is_empty()
@@ -98,7 +99,8 @@ impl Executor for InProcess {
             return Ok(stats);
         }
         while !target.met(stats.attempted, stats.kept) {
-            let r = run_item(cfg, &mut env, seed, kind, stats.attempted);
+            let r = run_item(cfg, &mut env, &mut cache, seed, kind, stats.attempted)
+                .map_err(|e| anyhow::anyhow!(e))?;
             stats.attempted += 1;
             stats.kept += r.outcome.is_ok() as u64;
             sink(r)?;

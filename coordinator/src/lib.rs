@@ -9,6 +9,7 @@ pub mod exec;
 pub mod mcap_io;
 pub mod output;
 pub mod plot;
+pub mod policies;
 pub mod pool;
 pub mod progress;
 pub mod sim;

@@ -3,7 +3,7 @@
 
 use clap::Parser;
 use vfaug_coordinator::cli::{BenchCommand, Cli, Command, PlotCommand};
-use vfaug_coordinator::{EXIT_CONFIG, augment, bench, demos, plot, sim};
+use vfaug_coordinator::{EXIT_CONFIG, augment, bench, demos, plot, policies, sim};
 use vfaug_protocol::{Config, ConfigError};
 
 fn main() {
@@ -13,6 +13,9 @@ fn main() {
         Command::Demos(a) => demos::cmd(a),
         Command::Augment(a) => augment::augment_cmd(a),
         Command::Generate(a) => augment::generate_cmd(a),
+        Command::Train(a) => policies::train_cmd(a),
+        Command::Eval(a) => policies::eval_cmd(a),
+        Command::Reproduce(a) => policies::reproduce_cmd(a),
         Command::Plot { what } => match what {
             PlotCommand::Trajectories(a) => plot::trajectories_cmd(a),
         },

@@ -27,7 +27,8 @@ use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, WireError, order_kind, result_kind};
 use vfaug_worker::ipc::{self, Ipc, PoolSizes};
-use vfaug_worker::job::{ItemResult, JobKind, RolloutInfo, item_id};
+use vfaug_worker::eval::{EvalOutcome, Phase};
+use vfaug_worker::job::{EvalSpec, ItemResult, JobKind, RolloutInfo, item_id};
 
 /// Pool tunables.
 #[derive(Debug, Clone)]
@@ -531,6 +532,22 @@ fn send_order(
     Ok(delivered)
 }
 
+fn send_bytes(slot: &mut Slot, h: &OrderHeader, bytes: &[u8]) -> anyhow::Result<bool> {
+    let mut s = slot
+        .orders
+        .loan_slice_uninit(bytes.len().max(1))
+        .map_err(ipc::ice("loaning an order"))?;
+    *s.user_header_mut() = *h;
+    for (i, b) in s.payload_mut().iter_mut().enumerate() {
+        b.write(bytes.get(i).copied().unwrap_or(0));
+    }
+    // SAFETY: every byte was written above.
+    let s = unsafe { s.assume_init() };
+    let delivered = matches!(s.send(), Ok(1));
+    let _ = slot.wake.notify();
+    Ok(delivered)
+}
+
 impl Drop for Pool {
     fn drop(&mut self) {
         self.shutdown();
@@ -703,6 +720,12 @@ impl Pool {
                         uniform: h.uniform != 0,
                         distance: h.distance,
                     }),
+                    eval: matches!(st.kind, JobKind::Eval { .. }).then_some(EvalOutcome {
+                        success: h.status == 0,
+                        perturbed: h.eval_flags & 2 != 0,
+                        phase: Phase::from_u8((h.eval_phase_steps & 0xff) as u8),
+                        steps: h.eval_phase_steps >> 8,
+                    }),
                 });
             }
             (result_kind::DONE, _) => {
@@ -747,7 +770,21 @@ impl Pool {
                     ..Default::default()
                 };
                 let mut refs = Vec::new();
+                let mut path = Vec::new();
                 match st.kind {
+                    JobKind::Eval { controller, step } => {
+                        h.kind = order_kind::EVAL;
+                        h.eval_step = *step;
+                        h.controller = match controller {
+                            EvalSpec::Mlp(p) => {
+                                path = p.display().to_string().into_bytes();
+                                h.n_refs = path.len() as u32;
+                                wire::controller::MLP
+                            }
+                            EvalSpec::Scripted => wire::controller::SCRIPTED,
+                            EvalSpec::Field => wire::controller::FIELD,
+                        };
+                    }
                     JobKind::Demos { random_start } => {
                         h.kind = order_kind::DEMOS;
                         h.random_start = *random_start as u32;
@@ -766,7 +803,12 @@ impl Pool {
                 }
                 let slot = &mut self.slots[i];
                 slot.outstanding.push((h.shard, attempt));
-                if !send_order(slot, &h, &refs)? {
+                let sent = if path.is_empty() {
+                    send_order(slot, &h, &refs)?
+                } else {
+                    send_bytes(slot, &h, &path)?
+                };
+                if !sent {
                     // Not delivered: the worker is gone; the health check restarts it and
                     // re-dispatches the shard.
                     break;

@@ -30,6 +30,18 @@ pub mod order_kind {
     pub const ROLLOUTS: u32 = 3;
     /// Exit cleanly.
     pub const SHUTDOWN: u32 = 4;
+    /// A shard of evaluation episodes.
+    pub const EVAL: u32 = 5;
+}
+
+/// Evaluation controllers (`OrderHeader::controller`).
+pub mod controller {
+    /// A trained MLP (the payload holds its checkpoint directory, UTF-8).
+    pub const MLP: u32 = 0;
+    /// The scripted grasp.
+    pub const SCRIPTED: u32 = 1;
+    /// The velocity field.
+    pub const FIELD: u32 = 2;
 }
 
 /// Result kinds.
@@ -69,8 +81,12 @@ pub struct OrderHeader {
     pub config_hash: u64,
     /// For rollouts: demonstrations in the job (item i uses demonstration i mod n).
     pub n_demos: u32,
-    /// For rollouts: demonstration records in the payload.
+    /// For rollouts: demonstration records in the payload; for evaluations: payload bytes.
     pub n_refs: u32,
+    /// For evaluations: the re-placement step.
+    pub eval_step: u32,
+    /// For evaluations: one of [`controller`].
+    pub controller: u32,
 }
 
 /// Header of a result.
@@ -112,6 +128,10 @@ pub struct ResultHeader {
     pub uniform: u32,
     /// Rollouts: distance to τ at 0, 10, 20, 40 steps.
     pub distance: [f32; 4],
+    /// Evaluations: bit 0 set for an evaluation result, bit 1 perturbed before the grasp.
+    pub eval_flags: u32,
+    /// Evaluations: the phase the re-placement landed in; bits 8.. the steps run.
+    pub eval_phase_steps: u32,
 }
 
 /// Bytes of one step in a result payload: observation then action floats.
@@ -211,7 +231,7 @@ pub fn check_result_header(
             if h.steps as usize > max_steps {
                 return Err(bad(format!("{} steps > {max_steps}", h.steps)));
             }
-            if h.status == 0 && h.steps == 0 {
+            if h.status == 0 && h.steps == 0 && h.eval_flags & 1 == 0 {
                 return Err(bad("a kept episode without steps"));
             }
             if !h.init.iter().all(|v| v.is_finite()) || !h.distance.iter().all(|v| v.is_finite()) {
@@ -318,7 +338,7 @@ pub fn check_order_header(h: &OrderHeader, run_id: u64, config_hash: u64) -> Res
     }
     match h.kind {
         order_kind::GO | order_kind::SHUTDOWN => Ok(()),
-        order_kind::DEMOS | order_kind::ROLLOUTS => {
+        order_kind::DEMOS | order_kind::ROLLOUTS | order_kind::EVAL => {
             if h.config_hash != config_hash {
                 return Err(bad(format!(
                     "config hash {:#x}, the worker loaded {config_hash:#x}",
@@ -330,6 +350,9 @@ pub fn check_order_header(h: &OrderHeader, run_id: u64, config_hash: u64) -> Res
             }
             if h.kind == order_kind::ROLLOUTS && (h.n_demos == 0 || h.n_refs == 0) {
                 return Err(bad("rollout shard without demonstrations"));
+            }
+            if h.kind == order_kind::EVAL && (h.controller > 2 || h.n_refs > 4096) {
+                return Err(bad(format!("evaluation controller {}", h.controller)));
             }
             Ok(())
         }

@@ -326,3 +326,21 @@ pub fn track(env: &CubeLiftEnv, next: &Waypoint, grip: f32) -> Action {
         grip,
     }
 }
+
+/// How far below the full opening the gripper counts as closing (m).
+pub fn gripper_open_tol() -> f32 {
+    0.003
+}
+
+/// Plans and executes a demonstration from a given initial state; `None` when it fails.
+pub fn generate_demo_from(cfg: &Config, env: &mut CubeLiftEnv, init: &InitialState) -> Option<Episode> {
+    let start = [
+        init.ee_pos[0] as f64,
+        init.ee_pos[1] as f64,
+        init.ee_pos[2] as f64,
+        init.ee_yaw as f64,
+    ];
+    let (sol, _) = plan_grasp(cfg, start, init.cube_xy, init.cube_yaw).ok()?;
+    let ep = execute(cfg, env, init, &sol.waypoints, demo_episode_id(0, false));
+    ep.success.then_some(ep)
+}

@@ -8,6 +8,7 @@
 
 use crate::CubeLiftEnv;
 use crate::demos::{demo_episode_id, generate_demo};
+use crate::eval::{Controller, EvalOutcome, eval_episode};
 use crate::rollout::{StartKind, rollout};
 use vfaug_protocol::Config;
 use vfaug_protocol::episodes::{Episode, EpisodeId, FailReason, Source};
@@ -25,6 +26,54 @@ pub enum JobKind {
         /// The reference demonstrations, in canonical order.
         demos: Vec<Episode>,
     },
+    /// Evaluation episodes: item i is episode i with the cube re-placed at `step`.
+    Eval {
+        /// What controls the robot.
+        controller: EvalSpec,
+        /// Control step of the re-placement.
+        step: u32,
+    },
+}
+
+/// The controller of an evaluation job.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EvalSpec {
+    /// A trained MLP checkpoint directory.
+    Mlp(std::path::PathBuf),
+    /// The scripted grasp.
+    Scripted,
+    /// The velocity field around a demonstration planned for the initial cube.
+    Field,
+}
+
+/// What a worker keeps between items: the loaded policies.
+#[derive(Debug, Default)]
+pub struct Cache {
+    policies: std::collections::HashMap<std::path::PathBuf, std::rc::Rc<Controller>>,
+}
+
+impl Cache {
+    fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, String> {
+        let key = match spec {
+            EvalSpec::Mlp(p) => p.clone(),
+            EvalSpec::Scripted => "<scripted>".into(),
+            EvalSpec::Field => "<field>".into(),
+        };
+        if let Some(c) = self.policies.get(&key) {
+            return Ok(c.clone());
+        }
+        let c = match spec {
+            EvalSpec::Mlp(p) => Controller::Mlp(Box::new(
+                vfaug_policy::MlpPolicy::load(p, vfaug_protocol::LAYOUT_VERSION)
+                    .map_err(|e| e.to_string())?,
+            )),
+            EvalSpec::Scripted => Controller::Scripted,
+            EvalSpec::Field => Controller::Field,
+        };
+        let c = std::rc::Rc::new(c);
+        self.policies.insert(key, c.clone());
+        Ok(c)
+    }
 }
 
 /// The result of one item.
@@ -40,6 +89,8 @@ pub struct ItemResult {
     pub plan_ms: f64,
     /// For rollouts: how the start was drawn and how the distance to τ evolved.
     pub rollout: Option<RolloutInfo>,
+    /// For evaluation episodes: what happened.
+    pub eval: Option<EvalOutcome>,
 }
 
 /// Reporting details of a rollout (not part of the dataset).
@@ -63,6 +114,12 @@ pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
                 k: (index / n) as u32,
             }
         }
+        // Evaluation episodes are numbered by index; they are never written to a dataset.
+        JobKind::Eval { step, .. } => EpisodeId {
+            source: Source::Demo,
+            demo_id: index,
+            k: *step,
+        },
     }
 }
 
@@ -70,14 +127,32 @@ pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
 pub fn run_item(
     cfg: &Config,
     env: &mut CubeLiftEnv,
+    cache: &mut Cache,
     seed: u64,
     kind: &JobKind,
     index: u64,
-) -> ItemResult {
+) -> Result<ItemResult, String> {
     let id = item_id(kind, index);
     let mut plan_ms = 0.0;
     let mut info = None;
+    let mut eval = None;
     let outcome = match kind {
+        JobKind::Eval { controller, step } => {
+            let c = cache.controller(controller)?;
+            let o = eval_episode(cfg, env, &c, seed, *step, index);
+            eval = Some(o);
+            if o.success {
+                Ok(Episode {
+                    id,
+                    success: true,
+                    init: [0.0; 8],
+                    obs: Vec::new(),
+                    actions: Vec::new(),
+                })
+            } else {
+                Err(FailReason::Execution)
+            }
+        }
         JobKind::Demos { random_start } => {
             let out = generate_demo(cfg, env, seed, index, *random_start);
             plan_ms = out.plan_ms;
@@ -109,11 +184,12 @@ pub fn run_item(
             }
         }
     };
-    ItemResult {
+    Ok(ItemResult {
         index,
         id,
         outcome,
         plan_ms,
         rollout: info,
-    }
+        eval,
+    })
 }

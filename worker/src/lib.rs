@@ -2,6 +2,7 @@
 //! (in later modules) the planner, the velocity field and rollouts.
 
 pub mod demos;
+pub mod eval;
 pub mod field;
 pub mod ipc;
 pub mod job;

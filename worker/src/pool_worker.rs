@@ -6,7 +6,7 @@
 
 use crate::CubeLiftEnv;
 use crate::ipc::{self, Ipc, IpcError, PoolSizes, ice};
-use crate::job::{ItemResult, JobKind, run_item};
+use crate::job::{Cache, EvalSpec, ItemResult, JobKind, run_item};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use std::time::{Duration, Instant};
@@ -50,6 +50,9 @@ pub enum WorkerError {
     /// A send could not be delivered (the coordinator is gone or stuck).
     #[error("the coordinator does not take results any more: {0}")]
     Undeliverable(String),
+    /// An item could not be computed (e.g. an unreadable checkpoint).
+    #[error("{0}")]
+    Item(String),
 }
 
 /// How long a blocked send waits before the worker gives up.
@@ -74,6 +77,7 @@ struct Worker {
     config_hash: u64,
     sizes: PoolSizes,
     env: CubeLiftEnv,
+    cache: Cache,
     last_beat: Instant,
 }
 
@@ -144,7 +148,14 @@ impl Worker {
             if !parent_alive(self.args.parent) {
                 return Ok(false);
             }
-            let r = run_item(&self.cfg, &mut self.env, o.seed, kind, index);
+            let r = match run_item(&self.cfg, &mut self.env, &mut self.cache, o.seed, kind, index) {
+                Ok(r) => r,
+                Err(e) => {
+                    // E.g. an unreadable checkpoint: say so and stop; the coordinator reports it.
+                    eprintln!("vfaug-worker {}: {e}", self.args.slot);
+                    return Err(WorkerError::Item(e));
+                }
+            };
             let mut h = self.header(result_kind::ITEM, o);
             h.seq = seq as u32;
             h.index = index;
@@ -155,6 +166,10 @@ impl Worker {
             if let Some(info) = r.rollout {
                 h.uniform = info.uniform as u32;
                 h.distance = info.distance;
+            }
+            if let Some(e) = r.eval {
+                h.eval_flags = 1 | ((e.perturbed as u32) << 1);
+                h.eval_phase_steps = e.phase as u32 | (e.steps << 8);
             }
             match &r.outcome {
                 Ok(ep) => {
@@ -209,6 +224,26 @@ fn decode_order(w: &Worker, h: &OrderHeader, payload: &[u8]) -> Order {
                 random_start: h.random_start != 0,
             },
         ),
+        order_kind::EVAL => {
+            let controller = match h.controller {
+                wire::controller::SCRIPTED => EvalSpec::Scripted,
+                wire::controller::FIELD => EvalSpec::Field,
+                _ => {
+                    let n = (h.n_refs as usize).min(payload.len());
+                    match std::str::from_utf8(&payload[..n]) {
+                        Ok(p) => EvalSpec::Mlp(p.into()),
+                        Err(_) => return Order::Rejected("checkpoint path is not UTF-8".into()),
+                    }
+                }
+            };
+            Order::Shard(
+                *h,
+                JobKind::Eval {
+                    controller,
+                    step: h.eval_step,
+                },
+            )
+        }
         _ => match wire::decode_refs(h, payload, w.sizes.max_steps) {
             Err(e) => Order::Rejected(e.to_string()),
             Ok(refs) => {
@@ -263,6 +298,7 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
     };
     let mut w = Worker {
         env: CubeLiftEnv::new(&cfg.task),
+        cache: Cache::default(),
         cfg,
         config_hash,
         sizes,

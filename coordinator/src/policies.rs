@@ -1,0 +1,450 @@
+//! `vfaug train`, `vfaug eval` and `vfaug reproduce`: policies on the datasets, evaluated under
+//! object re-placement on the pool, and the paper's Table I.
+
+use crate::cli::{EvalArgs, ReproduceArgs, TrainArgs, Variant};
+use crate::exec::{Executor, Target};
+use crate::{output, progress};
+use anyhow::Context;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vfaug_policy::{MlpPolicy, MlpSpec, Samples, TrainSpec};
+use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
+use vfaug_protocol::{Config, episodes::Episode};
+use vfaug_worker::eval::{EvalOutcome, Phase};
+use vfaug_worker::job::{EvalSpec, JobKind};
+
+/// Wilson score interval (95 %) of `k` successes in `n` trials.
+pub fn wilson(k: u64, n: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let (n, p) = (n as f64, k as f64 / n as f64);
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * ((p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt()) / d;
+    ((c - h).max(0.0), (c + h).min(1.0))
+}
+
+/// Behaviour-cloning samples of every episode in a dataset.
+pub fn samples_of(episodes: &[Episode]) -> Samples {
+    let mut s = Samples {
+        obs_dim: OBS_DIM,
+        act_dim: ACTION_DIM,
+        ..Default::default()
+    };
+    for e in episodes {
+        for (o, a) in e.obs.iter().zip(&e.actions) {
+            s.obs.extend_from_slice(o);
+            s.act.extend_from_slice(a);
+        }
+    }
+    s
+}
+
+/// Trains an MLP on a dataset file and saves it; returns its JSON summary.
+pub fn train_file(
+    dataset: &Path,
+    out: &Path,
+    epochs: usize,
+    seed: u64,
+    quiet: bool,
+) -> anyhow::Result<serde_json::Value> {
+    let episodes = crate::mcap_io::load_episodes(dataset)?;
+    anyhow::ensure!(!episodes.is_empty(), "{} holds no episodes", dataset.display());
+    let sha = crate::augment::sha256_file(dataset)?;
+    let data = samples_of(&episodes);
+    let spec = MlpSpec {
+        obs_dim: OBS_DIM,
+        act_dim: ACTION_DIM,
+        hidden: 256,
+        layers: 3,
+    };
+    let train = TrainSpec {
+        epochs,
+        seed,
+        ..Default::default()
+    };
+    let steps = (data.len().div_ceil(train.batch) * epochs) as u64;
+    let pb = progress::bar(steps, "train", quiet);
+    let t0 = Instant::now();
+    let policy = vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, |e, _, loss| {
+        pb.inc(1);
+        pb.set_message(format!("ep {e} {loss:.4}"));
+    })?;
+    pb.finish_and_clear();
+    policy.save(out)?;
+    let st = &policy.sidecar.stats;
+    let secs = t0.elapsed().as_secs_f64();
+    let mut per_epoch = st.epoch_seconds.clone();
+    Ok(json!({
+        "policy": "mlp",
+        "samples": st.samples,
+        "epochs": epochs,
+        "first_epoch_loss": st.epoch_loss.first(),
+        "final_loss": st.epoch_loss.last(),
+        "seconds": secs,
+        "seconds_per_epoch_median": crate::bench::median(&mut per_epoch),
+        "out": out.display().to_string(),
+    }))
+}
+
+/// The `vfaug train` command.
+pub fn train_cmd(args: &TrainArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.policy == "mlp",
+        "--policy {}: only `mlp` is implemented so far (the Diffusion Policy is not built yet)",
+        args.policy
+    );
+    anyhow::ensure!(args.epochs > 0, "--epochs must be at least 1");
+    output::check_writable(&args.out.join("policy.json"), args.force)?;
+    let j = train_file(&args.dataset, &args.out, args.epochs, args.seed, args.common.quiet)?;
+    println!(
+        "trained mlp on {} samples for {} epochs: loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
+        j["samples"],
+        args.epochs,
+        j["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
+        j["final_loss"].as_f64().unwrap_or(f64::NAN),
+        j["seconds"].as_f64().unwrap_or(0.0),
+        j["seconds_per_epoch_median"].as_f64().unwrap_or(0.0),
+        args.out.display()
+    );
+    if args.common.json {
+        crate::print_json(&j)?;
+    }
+    Ok(())
+}
+
+/// The statistics of one evaluation cell (controller × step).
+#[derive(Debug, Clone, Default)]
+pub struct Cell {
+    /// Re-placement step.
+    pub step: u32,
+    /// Episodes.
+    pub episodes: u64,
+    /// Successful episodes.
+    pub successes: u64,
+    /// Episodes whose re-placement came before the grasp.
+    pub perturbed: u64,
+    /// Of those, successful.
+    pub perturbed_successes: u64,
+    /// Re-placements by phase (approach, descend, grasp, lifted, finished before t).
+    pub phases: [u64; 5],
+}
+
+impl Cell {
+    fn add(&mut self, o: &EvalOutcome) {
+        self.episodes += 1;
+        self.successes += o.success as u64;
+        self.perturbed += o.perturbed as u64;
+        self.perturbed_successes += (o.perturbed && o.success) as u64;
+        self.phases[o.phase as usize] += 1;
+    }
+
+    /// JSON of the cell.
+    pub fn json(&self) -> serde_json::Value {
+        let rate = |k: u64, n: u64| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
+        let (lo, hi) = wilson(self.successes, self.episodes);
+        let (plo, phi) = wilson(self.perturbed_successes, self.perturbed);
+        let names = [
+            Phase::Approach,
+            Phase::Descend,
+            Phase::Grasp,
+            Phase::Lifted,
+            Phase::Finished,
+        ];
+        json!({
+            "step": self.step,
+            "episodes": self.episodes,
+            "successes": self.successes,
+            "success_rate": rate(self.successes, self.episodes),
+            "ci_low": lo,
+            "ci_high": hi,
+            "perturbed_episodes": self.perturbed,
+            "perturbed_successes": self.perturbed_successes,
+            "perturbed_success_rate": rate(self.perturbed_successes, self.perturbed),
+            "perturbed_ci_low": plo,
+            "perturbed_ci_high": phi,
+            "phases": names.iter().map(|p| (p.name().to_string(), json!(self.phases[*p as usize]))).collect::<serde_json::Map<_, _>>(),
+        })
+    }
+}
+
+/// Evaluates a controller at each step with `episodes` episodes each.
+pub fn evaluate(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    controller: &EvalSpec,
+    steps: &[u32],
+    episodes: u64,
+    quiet: bool,
+) -> anyhow::Result<Vec<Cell>> {
+    let pb = progress::bar(steps.len() as u64 * episodes, "episodes", quiet);
+    let mut cells = Vec::new();
+    for &t in steps {
+        let mut cell = Cell {
+            step: t,
+            ..Default::default()
+        };
+        let kind = JobKind::Eval {
+            controller: controller.clone(),
+            step: t,
+        };
+        exec.run(cfg, seed, &kind, Target::Attempts(episodes), &mut |r| {
+            if let Some(o) = r.eval {
+                cell.add(&o);
+            }
+            pb.inc(1);
+            Ok(())
+        })?;
+        cells.push(cell);
+    }
+    pb.finish_and_clear();
+    Ok(cells)
+}
+
+fn controller_of(model: &str) -> anyhow::Result<EvalSpec> {
+    Ok(match model {
+        "scripted" => EvalSpec::Scripted,
+        "field" => EvalSpec::Field,
+        dir => {
+            let p = std::fs::canonicalize(dir)
+                .with_context(|| format!("--model {dir}: no such checkpoint directory"))?;
+            // Fail here, with the reason, rather than in every worker.
+            MlpPolicy::load(&p, LAYOUT_VERSION)?;
+            EvalSpec::Mlp(p)
+        }
+    })
+}
+
+fn print_cells(name: &str, cells: &[Cell]) {
+    for c in cells {
+        let (lo, hi) = wilson(c.successes, c.episodes);
+        let p = if c.perturbed == 0 {
+            "—".to_string()
+        } else {
+            format!(
+                "{:.2} ({}/{})",
+                c.perturbed_successes as f64 / c.perturbed as f64,
+                c.perturbed_successes,
+                c.perturbed
+            )
+        };
+        println!(
+            "  {name:<14} t={:<3} success {:.2} [{lo:.2}, {hi:.2}] ({}/{}); perturbed before the \
+             grasp: {p}; phases approach/descend/grasp/lifted/finished {:?}",
+            c.step,
+            c.successes as f64 / c.episodes.max(1) as f64,
+            c.successes,
+            c.episodes,
+            c.phases
+        );
+    }
+}
+
+/// The `vfaug eval` command.
+pub fn eval_cmd(args: &EvalArgs) -> anyhow::Result<()> {
+    let cfg = crate::load_config(args.common.config.as_deref())?;
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    let steps = &args.perturb_steps;
+    anyhow::ensure!(!steps.is_empty(), "--perturb-steps needs at least one step");
+    for &t in steps {
+        anyhow::ensure!(
+            t < cfg.task.horizon,
+            "--perturb-steps {t}: must be below the horizon ({})",
+            cfg.task.horizon
+        );
+    }
+    let controller = controller_of(&args.model)?;
+    let seed = args.seed.unwrap_or(cfg.run.seed);
+    let mut exec = args.pool.executor(&cfg)?;
+    let t0 = Instant::now();
+    let cells = evaluate(&cfg, exec.as_mut(), seed, &controller, steps, args.episodes, args.common.quiet)?;
+    let workers = exec.workers();
+    drop(exec);
+    println!("eval {} ({} episodes a step, seed {seed}, {:.1} s):", args.model, args.episodes, t0.elapsed().as_secs_f64());
+    print_cells(&args.model, &cells);
+    if args.common.json {
+        crate::print_json(&json!({
+            "model": args.model,
+            "seed": seed,
+            "workers": workers,
+            "seconds": t0.elapsed().as_secs_f64(),
+            "steps": cells.iter().map(Cell::json).collect::<Vec<_>>(),
+        }))?;
+    }
+    Ok(())
+}
+
+/// The paper's Table I (success rates), for the printout.
+const PAPER: [(&str, [f64; 3]); 6] = [
+    ("MLP w/o aug", [1.0, 0.15, 0.0]),
+    ("MLP w/ aug", [1.0, 0.6, 0.35]),
+    ("MLP rnd", [1.0, 0.6, 0.3]),
+    ("DP w/o aug", [1.0, 0.8, 0.3]),
+    ("DP w/ aug", [1.0, 0.95, 0.6]),
+    ("DP rnd", [1.0, 0.95, 0.9]),
+];
+
+/// The `vfaug reproduce` command.
+pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
+    let mut cfg = crate::load_config(args.common.config.as_deref())?;
+    let (episodes, epochs) = if args.quick {
+        cfg.dataset.demos = 20;
+        cfg.dataset.rollouts = 50;
+        cfg.dataset.rnd_demos = 70;
+        (args.episodes.unwrap_or(20), args.epochs.unwrap_or(5))
+    } else {
+        (args.episodes.unwrap_or(100), args.epochs.unwrap_or(40))
+    };
+    cfg.validate()?;
+    let steps = [0u32, 30, 70];
+    let seed = args.seed.unwrap_or(cfg.run.seed);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let t0 = Instant::now();
+    let mut exec = args.pool.executor(&cfg)?;
+    let mut results = Vec::new();
+    let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
+    for variant in [Variant::WoAug, Variant::WAug, Variant::Rnd] {
+        let tag = match variant {
+            Variant::WoAug => "wo-aug",
+            Variant::WAug => "w-aug",
+            Variant::Rnd => "rnd",
+        };
+        let dir = args.out.join("datasets").join(tag);
+        std::fs::create_dir_all(&dir)?;
+        let path = dir.join("dataset.mcap");
+        let g = crate::augment::build_variant(&cfg, exec.as_mut(), seed, variant, &path, args.common.quiet, true)?;
+        println!(
+            "dataset {} ({}): {} trajectories, {} transitions",
+            variant.name(),
+            tag,
+            g.counts.episodes(),
+            g.counts.transitions
+        );
+        let model = args.out.join("models").join(format!("{tag}-mlp"));
+        let tj = train_file(&path, &model, epochs, seed, args.common.quiet)?;
+        println!(
+            "  mlp: loss {:.5} → {:.5} in {:.1} s",
+            tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
+            tj["final_loss"].as_f64().unwrap_or(f64::NAN),
+            tj["seconds"].as_f64().unwrap_or(0.0)
+        );
+        let spec = EvalSpec::Mlp(std::fs::canonicalize(&model)?);
+        let cells = evaluate(&cfg, exec.as_mut(), seed, &spec, &steps, episodes, args.common.quiet)?;
+        for c in &cells {
+            let mut j = c.json();
+            j["dataset"] = json!(variant.name());
+            j["policy"] = json!("mlp");
+            results.push(j);
+        }
+        rows.push((format!("MLP {}", variant.name()), cells));
+        // The Diffusion Policy is not built yet: its cells are absent, not invented.
+    }
+    for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
+        let cells = evaluate(&cfg, exec.as_mut(), seed, &spec, &steps, episodes, args.common.quiet)?;
+        for c in &cells {
+            let mut j = c.json();
+            j["dataset"] = json!("reference");
+            j["policy"] = json!(name);
+            results.push(j);
+        }
+        rows.push((format!("{name} (ref)"), cells));
+    }
+    drop(exec);
+    let secs = t0.elapsed().as_secs_f64();
+    println!("\nTable I — success under cube re-placement at step t ({episodes} episodes a cell, 95 % Wilson intervals; paper in parentheses)");
+    println!("{:<18} {:>28} {:>28} {:>28}", "", "t = 0", "t = 30", "t = 70");
+    for (name, cells) in &rows {
+        let paper = PAPER.iter().find(|(n, _)| n == name).map(|p| p.1);
+        let mut line = format!("{name:<18}");
+        for (i, c) in cells.iter().enumerate() {
+            let (lo, hi) = wilson(c.successes, c.episodes);
+            let r = c.successes as f64 / c.episodes.max(1) as f64;
+            let pp = paper.map_or("    ".to_string(), |p| format!("({:.2})", p[i]));
+            line += &format!(" {:>28}", format!("{r:.2} [{lo:.2},{hi:.2}] {pp}"));
+        }
+        println!("{line}");
+        let mut pl = format!("{:<18}", "  perturbed");
+        for c in cells {
+            let r = if c.perturbed == 0 { f64::NAN } else { c.perturbed_successes as f64 / c.perturbed as f64 };
+            pl += &format!(" {:>28}", format!("{r:.2} ({}/{})", c.perturbed_successes, c.perturbed));
+        }
+        println!("{pl}");
+    }
+    println!("DP rows: not run — the Diffusion Policy is not implemented yet.");
+    println!("wall time {:.1} min", secs / 60.0);
+    let res = json!({"seed": seed, "quick": args.quick, "episodes": episodes, "epochs": epochs, "seconds": secs, "cells": results});
+    let text = serde_json::to_string_pretty(&res)?;
+    vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
+    plot_results(&args.out.join("table1.png"), &rows, &steps)?;
+    println!("wrote {} and {}", args.out.join("results.json").display(), args.out.join("table1.png").display());
+    Ok(())
+}
+
+fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    crate::plot::register_font()?;
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (1000, 650)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let max_t = steps.iter().copied().max().unwrap_or(70) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Success vs. cube re-placement step", ("sans-serif", 24))
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(-2.0..max_t + 2.0, 0.0..1.05)?;
+        chart
+            .configure_mesh()
+            .x_desc("re-placement step t")
+            .y_desc("success rate")
+            .light_line_style(WHITE)
+            .label_style(("sans-serif", 16))
+            .draw()?;
+        for (i, (name, cells)) in rows.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            let pts: Vec<(f64, f64)> = cells
+                .iter()
+                .map(|c| (c.step as f64, c.successes as f64 / c.episodes.max(1) as f64))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+                .label(name.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            for c in cells {
+                let (lo, hi) = wilson(c.successes, c.episodes);
+                let x = c.step as f64;
+                chart.draw_series(std::iter::once(PathElement::new(vec![(x, lo), (x, hi)], color.stroke_width(1))))?;
+            }
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 16))
+            .draw()?;
+        root.present()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wilson;
+
+    #[test]
+    fn wilson_interval_known_values() {
+        // 8/10: Wilson 95 % interval [0.490, 0.943].
+        let (lo, hi) = wilson(8, 10);
+        assert!((lo - 0.4902).abs() < 1e-3 && (hi - 0.9433).abs() < 1e-3, "{lo} {hi}");
+        let (lo, hi) = wilson(0, 20);
+        assert!(lo == 0.0 && (hi - 0.1611).abs() < 1e-3, "{hi}");
+    }
+}
