@@ -52,7 +52,11 @@ pub fn train_file(
     quiet: bool,
 ) -> anyhow::Result<serde_json::Value> {
     let episodes = crate::mcap_io::load_episodes(dataset)?;
-    anyhow::ensure!(!episodes.is_empty(), "{} holds no episodes", dataset.display());
+    anyhow::ensure!(
+        !episodes.is_empty(),
+        "{} holds no episodes",
+        dataset.display()
+    );
     let sha = crate::augment::sha256_file(dataset)?;
     let data = samples_of(&episodes);
     let spec = MlpSpec {
@@ -69,10 +73,11 @@ pub fn train_file(
     let steps = (data.len().div_ceil(train.batch) * epochs) as u64;
     let pb = progress::bar(steps, "train", quiet);
     let t0 = Instant::now();
-    let policy = vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, |e, _, loss| {
-        pb.inc(1);
-        pb.set_message(format!("ep {e} {loss:.4}"));
-    })?;
+    let policy =
+        vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, |e, _, loss| {
+            pb.inc(1);
+            pb.set_message(format!("ep {e} {loss:.4}"));
+        })?;
     pb.finish_and_clear();
     policy.save(out)?;
     let st = &policy.sidecar.stats;
@@ -99,7 +104,13 @@ pub fn train_cmd(args: &TrainArgs) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.epochs > 0, "--epochs must be at least 1");
     output::check_writable(&args.out.join("policy.json"), args.force)?;
-    let j = train_file(&args.dataset, &args.out, args.epochs, args.seed, args.common.quiet)?;
+    let j = train_file(
+        &args.dataset,
+        &args.out,
+        args.epochs,
+        args.seed,
+        args.common.quiet,
+    )?;
     println!(
         "trained mlp on {} samples for {} epochs: loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
         j["samples"],
@@ -144,7 +155,13 @@ impl Cell {
 
     /// JSON of the cell.
     pub fn json(&self) -> serde_json::Value {
-        let rate = |k: u64, n: u64| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
+        let rate = |k: u64, n: u64| {
+            if n == 0 {
+                f64::NAN
+            } else {
+                k as f64 / n as f64
+            }
+        };
         let (lo, hi) = wilson(self.successes, self.episodes);
         let (plo, phi) = wilson(self.perturbed_successes, self.perturbed);
         let names = [
@@ -261,10 +278,23 @@ pub fn eval_cmd(args: &EvalArgs) -> anyhow::Result<()> {
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let mut exec = args.pool.executor(&cfg)?;
     let t0 = Instant::now();
-    let cells = evaluate(&cfg, exec.as_mut(), seed, &controller, steps, args.episodes, args.common.quiet)?;
+    let cells = evaluate(
+        &cfg,
+        exec.as_mut(),
+        seed,
+        &controller,
+        steps,
+        args.episodes,
+        args.common.quiet,
+    )?;
     let workers = exec.workers();
     drop(exec);
-    println!("eval {} ({} episodes a step, seed {seed}, {:.1} s):", args.model, args.episodes, t0.elapsed().as_secs_f64());
+    println!(
+        "eval {} ({} episodes a step, seed {seed}, {:.1} s):",
+        args.model,
+        args.episodes,
+        t0.elapsed().as_secs_f64()
+    );
     print_cells(&args.model, &cells);
     if args.common.json {
         crate::print_json(&json!({
@@ -317,7 +347,15 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         let dir = args.out.join("datasets").join(tag);
         std::fs::create_dir_all(&dir)?;
         let path = dir.join("dataset.mcap");
-        let g = crate::augment::build_variant(&cfg, exec.as_mut(), seed, variant, &path, args.common.quiet, true)?;
+        let g = crate::augment::build_variant(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            variant,
+            &path,
+            args.common.quiet,
+            true,
+        )?;
         println!(
             "dataset {} ({}): {} trajectories, {} transitions",
             variant.name(),
@@ -334,7 +372,15 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             tj["seconds"].as_f64().unwrap_or(0.0)
         );
         let spec = EvalSpec::Mlp(std::fs::canonicalize(&model)?);
-        let cells = evaluate(&cfg, exec.as_mut(), seed, &spec, &steps, episodes, args.common.quiet)?;
+        let cells = evaluate(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            &spec,
+            &steps,
+            episodes,
+            args.common.quiet,
+        )?;
         for c in &cells {
             let mut j = c.json();
             j["dataset"] = json!(variant.name());
@@ -345,7 +391,15 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         // The Diffusion Policy is not built yet: its cells are absent, not invented.
     }
     for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
-        let cells = evaluate(&cfg, exec.as_mut(), seed, &spec, &steps, episodes, args.common.quiet)?;
+        let cells = evaluate(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            &spec,
+            &steps,
+            episodes,
+            args.common.quiet,
+        )?;
         for c in &cells {
             let mut j = c.json();
             j["dataset"] = json!("reference");
@@ -356,8 +410,13 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     }
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
-    println!("\nTable I — success under cube re-placement at step t ({episodes} episodes a cell, 95 % Wilson intervals; paper in parentheses)");
-    println!("{:<18} {:>28} {:>28} {:>28}", "", "t = 0", "t = 30", "t = 70");
+    println!(
+        "\nTable I — success under cube re-placement at step t ({episodes} episodes a cell, 95 % Wilson intervals; paper in parentheses)"
+    );
+    println!(
+        "{:<18} {:>28} {:>28} {:>28}",
+        "", "t = 0", "t = 30", "t = 70"
+    );
     for (name, cells) in &rows {
         let paper = PAPER.iter().find(|(n, _)| n == name).map(|p| p.1);
         let mut line = format!("{name:<18}");
@@ -370,8 +429,15 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         println!("{line}");
         let mut pl = format!("{:<18}", "  perturbed");
         for c in cells {
-            let r = if c.perturbed == 0 { f64::NAN } else { c.perturbed_successes as f64 / c.perturbed as f64 };
-            pl += &format!(" {:>28}", format!("{r:.2} ({}/{})", c.perturbed_successes, c.perturbed));
+            let r = if c.perturbed == 0 {
+                f64::NAN
+            } else {
+                c.perturbed_successes as f64 / c.perturbed as f64
+            };
+            pl += &format!(
+                " {:>28}",
+                format!("{r:.2} ({}/{})", c.perturbed_successes, c.perturbed)
+            );
         }
         println!("{pl}");
     }
@@ -381,7 +447,11 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(&res)?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
     plot_results(&args.out.join("table1.png"), &rows, &steps)?;
-    println!("wrote {} and {}", args.out.join("results.json").display(), args.out.join("table1.png").display());
+    println!(
+        "wrote {} and {}",
+        args.out.join("results.json").display(),
+        args.out.join("table1.png").display()
+    );
     Ok(())
 }
 
@@ -415,11 +485,16 @@ fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> 
             chart
                 .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
                 .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
             for c in cells {
                 let (lo, hi) = wilson(c.successes, c.episodes);
                 let x = c.step as f64;
-                chart.draw_series(std::iter::once(PathElement::new(vec![(x, lo), (x, hi)], color.stroke_width(1))))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    color.stroke_width(1),
+                )))?;
             }
             chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
         }
@@ -443,7 +518,10 @@ mod tests {
     fn wilson_interval_known_values() {
         // 8/10: Wilson 95 % interval [0.490, 0.943].
         let (lo, hi) = wilson(8, 10);
-        assert!((lo - 0.4902).abs() < 1e-3 && (hi - 0.9433).abs() < 1e-3, "{lo} {hi}");
+        assert!(
+            (lo - 0.4902).abs() < 1e-3 && (hi - 0.9433).abs() < 1e-3,
+            "{lo} {hi}"
+        );
         let (lo, hi) = wilson(0, 20);
         assert!(lo == 0.0 && (hi - 0.1611).abs() < 1e-3, "{hi}");
     }

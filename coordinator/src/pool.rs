@@ -26,8 +26,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, WireError, order_kind, result_kind};
-use vfaug_worker::ipc::{self, Ipc, PoolSizes};
 use vfaug_worker::eval::{EvalOutcome, Phase};
+use vfaug_worker::ipc::{self, Ipc, PoolSizes};
 use vfaug_worker::job::{EvalSpec, ItemResult, JobKind, RolloutInfo, item_id};
 
 /// Pool tunables.

@@ -361,9 +361,10 @@ impl MlpPolicy {
         let n = obs.len() / s.obs_dim;
         let mut x = obs.to_vec();
         self.sidecar.obs_norm.normalize(&mut x);
-        let y = self
-            .model
-            .forward(Tensor::<2>::from_data(TensorData::new(x, [n, s.obs_dim]), &self.device));
+        let y = self.model.forward(Tensor::<2>::from_data(
+            TensorData::new(x, [n, s.obs_dim]),
+            &self.device,
+        ));
         let mut out = y
             .into_data()
             .as_slice::<f32>()

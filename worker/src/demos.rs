@@ -333,7 +333,11 @@ pub fn gripper_open_tol() -> f32 {
 }
 
 /// Plans and executes a demonstration from a given initial state; `None` when it fails.
-pub fn generate_demo_from(cfg: &Config, env: &mut CubeLiftEnv, init: &InitialState) -> Option<Episode> {
+pub fn generate_demo_from(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    init: &InitialState,
+) -> Option<Episode> {
     let start = [
         init.ee_pos[0] as f64,
         init.ee_pos[1] as f64,

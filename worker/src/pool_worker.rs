@@ -148,7 +148,14 @@ impl Worker {
             if !parent_alive(self.args.parent) {
                 return Ok(false);
             }
-            let r = match run_item(&self.cfg, &mut self.env, &mut self.cache, o.seed, kind, index) {
+            let r = match run_item(
+                &self.cfg,
+                &mut self.env,
+                &mut self.cache,
+                o.seed,
+                kind,
+                index,
+            ) {
                 Ok(r) => r,
                 Err(e) => {
                     // E.g. an unreadable checkpoint: say so and stop; the coordinator reports it.
