@@ -144,12 +144,7 @@ pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
         let mut failed = 0;
         for id in 0..args.count {
             let init = demo_initial_state(&cfg, cfg.run.seed, id, random_start);
-            let start = [
-                init.ee_pos[0] as f64,
-                init.ee_pos[1] as f64,
-                init.ee_pos[2] as f64,
-                init.ee_yaw as f64,
-            ];
+            let start = init.start_waypoint();
             let t = Instant::now();
             let r = plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw);
             ms.push(t.elapsed().as_secs_f64() * 1e3);

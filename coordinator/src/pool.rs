@@ -514,34 +514,35 @@ fn send_order(
     h: &OrderHeader,
     refs: &[(u32, &vfaug_protocol::episodes::Episode)],
 ) -> anyhow::Result<bool> {
-    let len = refs
-        .iter()
-        .map(|(_, e)| wire::ref_len(e))
-        .sum::<usize>()
-        .max(1);
-    let mut s = slot
-        .orders
-        .loan_slice_uninit(len)
-        .map_err(ipc::ice("loaning an order"))?;
-    *s.user_header_mut() = *h;
-    wire::write_refs(s.payload_mut(), refs);
-    // SAFETY: write_refs initialises every byte of the payload.
-    let s = unsafe { s.assume_init() };
-    let delivered = matches!(s.send(), Ok(1));
-    let _ = slot.wake.notify();
-    Ok(delivered)
+    let len = refs.iter().map(|(_, e)| wire::ref_len(e)).sum::<usize>();
+    send_with(slot, h, len, |dst| {
+        wire::write_refs(dst, refs);
+    })
 }
 
 fn send_bytes(slot: &mut Slot, h: &OrderHeader, bytes: &[u8]) -> anyhow::Result<bool> {
+    send_with(slot, h, bytes.len(), |dst| {
+        for (i, b) in dst.iter_mut().enumerate() {
+            b.write(bytes.get(i).copied().unwrap_or(0));
+        }
+    })
+}
+
+/// Loans an order of `len` payload bytes, lets `fill` initialise every byte, sends it and wakes
+/// the worker. Returns whether the worker's subscriber got it.
+fn send_with(
+    slot: &mut Slot,
+    h: &OrderHeader,
+    len: usize,
+    fill: impl FnOnce(&mut [core::mem::MaybeUninit<u8>]),
+) -> anyhow::Result<bool> {
     let mut s = slot
         .orders
-        .loan_slice_uninit(bytes.len().max(1))
+        .loan_slice_uninit(len.max(1))
         .map_err(ipc::ice("loaning an order"))?;
     *s.user_header_mut() = *h;
-    for (i, b) in s.payload_mut().iter_mut().enumerate() {
-        b.write(bytes.get(i).copied().unwrap_or(0));
-    }
-    // SAFETY: every byte was written above.
+    fill(s.payload_mut());
+    // SAFETY: `fill` initialises every byte (both callers write the whole slice).
     let s = unsafe { s.assume_init() };
     let delivered = matches!(s.send(), Ok(1));
     let _ = slot.wake.notify();

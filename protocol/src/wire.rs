@@ -186,6 +186,32 @@ fn f32_at(b: &[u8], at: usize) -> f32 {
     f32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
 }
 
+type Steps = (Vec<[f32; OBS_DIM]>, Vec<[f32; ACTION_DIM]>);
+
+/// Reads `steps` (observation, action) rows starting at byte `at`; every value must be finite.
+/// The caller has checked that the payload is long enough.
+fn read_steps(payload: &[u8], at: usize, steps: usize) -> Result<Steps, WireError> {
+    let mut obs = Vec::with_capacity(steps);
+    let mut actions = Vec::with_capacity(steps);
+    for t in 0..steps {
+        let base = at + t * STEP_BYTES;
+        let mut o = [0.0f32; OBS_DIM];
+        let mut a = [0.0f32; ACTION_DIM];
+        for (i, v) in o.iter_mut().enumerate() {
+            *v = f32_at(payload, base + 4 * i);
+        }
+        for (i, v) in a.iter_mut().enumerate() {
+            *v = f32_at(payload, base + 4 * (OBS_DIM + i));
+        }
+        if !o.iter().chain(&a).all(|v| v.is_finite()) {
+            return Err(bad(format!("non-finite value at step {t}")));
+        }
+        obs.push(o);
+        actions.push(a);
+    }
+    Ok((obs, actions))
+}
+
 /// Payload bytes of an item result with `steps` steps.
 pub fn item_payload_len(steps: usize) -> usize {
     steps * STEP_BYTES
@@ -271,24 +297,7 @@ pub fn decode_item(
             payload.len()
         )));
     }
-    let mut obs = Vec::with_capacity(steps);
-    let mut actions = Vec::with_capacity(steps);
-    for t in 0..steps {
-        let base = t * STEP_BYTES;
-        let mut o = [0.0f32; OBS_DIM];
-        let mut a = [0.0f32; ACTION_DIM];
-        for (i, v) in o.iter_mut().enumerate() {
-            *v = f32_at(payload, base + 4 * i);
-        }
-        for (i, v) in a.iter_mut().enumerate() {
-            *v = f32_at(payload, base + 4 * (OBS_DIM + i));
-        }
-        if !o.iter().chain(&a).all(|v| v.is_finite()) {
-            return Err(bad(format!("non-finite value at step {t}")));
-        }
-        obs.push(o);
-        actions.push(a);
-    }
+    let (obs, actions) = read_steps(payload, 0, steps)?;
     Ok((
         id,
         Ok(Episode {
@@ -404,28 +413,9 @@ pub fn decode_refs(
         }
         at += 48;
         need(at, steps * STEP_BYTES)?;
-        let mut obs = Vec::with_capacity(steps);
-        let mut actions = Vec::with_capacity(steps);
-        for t in 0..steps {
-            let base = at + t * STEP_BYTES;
-            let mut o = [0.0f32; OBS_DIM];
-            let mut a = [0.0f32; ACTION_DIM];
-            for (i, v) in o.iter_mut().enumerate() {
-                *v = f32_at(payload, base + 4 * i);
-            }
-            for (i, v) in a.iter_mut().enumerate() {
-                *v = f32_at(payload, base + 4 * (OBS_DIM + i));
-            }
-            obs.push(o);
-            actions.push(a);
-        }
+        let (obs, actions) = read_steps(payload, at, steps)?;
         at += steps * STEP_BYTES;
-        if !init
-            .iter()
-            .chain(obs.iter().flatten())
-            .chain(actions.iter().flatten())
-            .all(|v| v.is_finite())
-        {
+        if !init.iter().all(|v| v.is_finite()) {
             return Err(bad("non-finite reference value"));
         }
         out.push((

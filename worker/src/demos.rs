@@ -241,12 +241,7 @@ pub fn generate_demo(
     random_start: bool,
 ) -> DemoOutcome {
     let init = demo_initial_state(cfg, seed, id, random_start);
-    let start = [
-        init.ee_pos[0] as f64,
-        init.ee_pos[1] as f64,
-        init.ee_pos[2] as f64,
-        init.ee_yaw as f64,
-    ];
+    let start = init.start_waypoint();
     let t0 = Instant::now();
     let planned = plan_grasp(cfg, start, init.cube_xy, init.cube_yaw);
     let plan_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -338,12 +333,7 @@ pub fn generate_demo_from(
     env: &mut CubeLiftEnv,
     init: &InitialState,
 ) -> Option<Episode> {
-    let start = [
-        init.ee_pos[0] as f64,
-        init.ee_pos[1] as f64,
-        init.ee_pos[2] as f64,
-        init.ee_yaw as f64,
-    ];
+    let start = init.start_waypoint();
     let (sol, _) = plan_grasp(cfg, start, init.cube_xy, init.cube_yaw).ok()?;
     let ep = execute(cfg, env, init, &sol.waypoints, demo_episode_id(0, false));
     ep.success.then_some(ep)

@@ -124,29 +124,40 @@ pub fn worker_tag(slot: usize, generation: u32) -> String {
     format!("vfaug/w{slot}.{generation}")
 }
 
-/// The order channel of a worker incarnation (`create` on the coordinator, else `open`).
-pub fn orders_service(
+/// A one-publisher, one-subscriber slice channel that never overwrites (`create` on the
+/// coordinator, else `open`).
+fn channel<H: Default + std::fmt::Debug + ZeroCopySend>(
     node: &Node<Ipc>,
-    tag: &str,
-    sizes: &PoolSizes,
+    name: &str,
+    buffer: usize,
     create: bool,
-) -> Result<OrdersService, IpcError> {
+) -> Result<publish_subscribe::PortFactory<Ipc, [u8], H>, IpcError> {
     let b = node
-        .service_builder(&service_name(&format!("{tag}/orders"))?)
+        .service_builder(&service_name(name)?)
         .publish_subscribe::<[u8]>()
-        .user_header::<OrderHeader>()
+        .user_header::<H>()
         .enable_safe_overflow(false)
-        .subscriber_max_buffer_size(sizes.order_buffer)
+        .subscriber_max_buffer_size(buffer)
         .subscriber_max_borrowed_samples(2)
         .history_size(0)
         .max_publishers(1)
         .max_subscribers(1)
         .max_nodes(4);
     if create {
-        b.create().map_err(ice("creating the order service"))
+        b.create().map_err(ice(format!("creating {name}")))
     } else {
-        b.open().map_err(ice("opening the order service"))
+        b.open().map_err(ice(format!("opening {name}")))
     }
+}
+
+/// The order channel of a worker incarnation.
+pub fn orders_service(
+    node: &Node<Ipc>,
+    tag: &str,
+    sizes: &PoolSizes,
+    create: bool,
+) -> Result<OrdersService, IpcError> {
+    channel(node, &format!("{tag}/orders"), sizes.order_buffer, create)
 }
 
 /// The result channel of a worker incarnation.
@@ -156,22 +167,7 @@ pub fn results_service(
     sizes: &PoolSizes,
     create: bool,
 ) -> Result<ResultsService, IpcError> {
-    let b = node
-        .service_builder(&service_name(&format!("{tag}/results"))?)
-        .publish_subscribe::<[u8]>()
-        .user_header::<ResultHeader>()
-        .enable_safe_overflow(false)
-        .subscriber_max_buffer_size(sizes.result_buffer)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .max_publishers(1)
-        .max_subscribers(1)
-        .max_nodes(4);
-    if create {
-        b.create().map_err(ice("creating the result service"))
-    } else {
-        b.open().map_err(ice("opening the result service"))
-    }
+    channel(node, &format!("{tag}/results"), sizes.result_buffer, create)
 }
 
 /// The wake-up event of a worker incarnation (coordinator → worker).

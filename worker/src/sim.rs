@@ -46,6 +46,18 @@ impl InitialState {
     }
 }
 
+impl InitialState {
+    /// The end-effector start as a planner waypoint (x, y, z, yaw).
+    pub fn start_waypoint(&self) -> [f64; 4] {
+        [
+            self.ee_pos[0] as f64,
+            self.ee_pos[1] as f64,
+            self.ee_pos[2] as f64,
+            self.ee_yaw as f64,
+        ]
+    }
+}
+
 /// A cube pose drawn uniformly from the configured area and yaw range.
 pub fn sample_cube_pose(cfg: &TaskConfig, rng: &mut Rng) -> ([f32; 2], f32) {
     let c = &cfg.cube;

@@ -47,12 +47,7 @@ fn executed_demo_meets_its_keyframes() {
     let mut env = CubeLiftEnv::new(&cfg.task);
     for id in 0..5 {
         let init = demo_initial_state(&cfg, 9, id, id % 2 == 1);
-        let start = [
-            init.ee_pos[0] as f64,
-            init.ee_pos[1] as f64,
-            init.ee_pos[2] as f64,
-            init.ee_yaw as f64,
-        ];
+        let start = init.start_waypoint();
         let (sol, k) = plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw).expect("plans");
         let eid = vfaug_worker::demos::demo_episode_id(id, id % 2 == 1);
         let d = vfaug_worker::demos::execute(&cfg, &mut env, &init, &sol.waypoints, eid);
