@@ -381,12 +381,7 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             episodes,
             args.common.quiet,
         )?;
-        for c in &cells {
-            let mut j = c.json();
-            j["dataset"] = json!(variant.name());
-            j["policy"] = json!("mlp");
-            results.push(j);
-        }
+        record(&mut results, variant.name(), "mlp", &cells);
         rows.push((format!("MLP {}", variant.name()), cells));
         // The Diffusion Policy is not built yet: its cells are absent, not invented.
     }
@@ -400,12 +395,7 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             episodes,
             args.common.quiet,
         )?;
-        for c in &cells {
-            let mut j = c.json();
-            j["dataset"] = json!("reference");
-            j["policy"] = json!(name);
-            results.push(j);
-        }
+        record(&mut results, "reference", name, &cells);
         rows.push((format!("{name} (ref)"), cells));
     }
     drop(exec);
@@ -453,6 +443,16 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         args.out.join("table1.png").display()
     );
     Ok(())
+}
+
+/// Appends one results.json entry per cell.
+fn record(results: &mut Vec<serde_json::Value>, dataset: &str, policy: &str, cells: &[Cell]) {
+    for c in cells {
+        let mut j = c.json();
+        j["dataset"] = json!(dataset);
+        j["policy"] = json!(policy);
+        results.push(j);
+    }
 }
 
 fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> anyhow::Result<()> {

@@ -230,21 +230,27 @@ pub fn write_item_payload(dst: &mut [core::mem::MaybeUninit<u8>], ep: &Episode) 
     }
 }
 
+/// The version and run id every message carries.
+fn check_envelope(version: u32, got: u64, run_id: u64) -> Result<(), WireError> {
+    if version != WIRE_VERSION {
+        return Err(WireError::Version { got: version });
+    }
+    if got != run_id {
+        return Err(WireError::Run {
+            got,
+            expected: run_id,
+        });
+    }
+    Ok(())
+}
+
 /// Checks a result header against the run and the configured limits.
 pub fn check_result_header(
     h: &ResultHeader,
     run_id: u64,
     max_steps: usize,
 ) -> Result<(), WireError> {
-    if h.version != WIRE_VERSION {
-        return Err(WireError::Version { got: h.version });
-    }
-    if h.run_id != run_id {
-        return Err(WireError::Run {
-            got: h.run_id,
-            expected: run_id,
-        });
-    }
+    check_envelope(h.version, h.run_id, run_id)?;
     match h.kind {
         result_kind::READY | result_kind::DONE => Ok(()),
         result_kind::ITEM => {
@@ -336,15 +342,7 @@ pub fn write_refs(dst: &mut [core::mem::MaybeUninit<u8>], refs: &[(u32, &Episode
 
 /// Checks an order header.
 pub fn check_order_header(h: &OrderHeader, run_id: u64, config_hash: u64) -> Result<(), WireError> {
-    if h.version != WIRE_VERSION {
-        return Err(WireError::Version { got: h.version });
-    }
-    if h.run_id != run_id {
-        return Err(WireError::Run {
-            got: h.run_id,
-            expected: run_id,
-        });
-    }
+    check_envelope(h.version, h.run_id, run_id)?;
     match h.kind {
         order_kind::GO | order_kind::SHUTDOWN => Ok(()),
         order_kind::DEMOS | order_kind::ROLLOUTS | order_kind::EVAL => {
