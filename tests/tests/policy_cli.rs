@@ -74,3 +74,49 @@ fn eval_rejects_a_missing_checkpoint() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("/nonexistent/model"), "{}", stderr(&o));
 }
+
+/// The quick reproduction runs end to end: three datasets, an MLP on each, the references,
+/// results.json with one entry per cell, and the plot.
+#[test]
+fn reproduce_quick_writes_every_cell_and_the_plot() {
+    let dir = TempDir::new("reproduce");
+    let out = dir.join("r");
+    let o = vfaug(&[
+        "reproduce",
+        "--quick",
+        "--episodes",
+        "6",
+        "--epochs",
+        "2",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("Table I"), "{text}");
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results"))
+            .expect("JSON");
+    let cells = r["cells"].as_array().expect("cells");
+    // 3 datasets × MLP + scripted + field, at 3 steps each.
+    assert_eq!(cells.len(), 15);
+    for c in cells {
+        for k in [
+            "dataset",
+            "policy",
+            "step",
+            "episodes",
+            "success_rate",
+            "ci_low",
+            "ci_high",
+            "perturbed_episodes",
+            "perturbed_success_rate",
+        ] {
+            assert!(c.get(k).is_some(), "{k} missing in {c}");
+        }
+        assert_eq!(c["episodes"], 6);
+    }
+    let png = std::fs::read(out.join("table1.png")).expect("plot");
+    assert_eq!(&png[..4], b"\x89PNG");
+}
