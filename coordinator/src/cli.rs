@@ -48,6 +48,8 @@ pub enum Command {
     Augment(AugmentArgs),
     /// Build a dataset from the built-in (or given) configuration: the main job.
     Generate(GenerateArgs),
+    /// Summarise and validate a dataset file (non-zero exit on a bad file).
+    Inspect(InspectArgs),
     /// Train a policy on a dataset.
     Train(TrainArgs),
     /// Evaluate a policy (or the scripted/field reference controller) under cube re-placement.
@@ -182,6 +184,16 @@ pub struct GenerateArgs {
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
+}
+
+/// `vfaug inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The dataset (MCAP) or demo file.
+    pub file: PathBuf,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `vfaug train`.

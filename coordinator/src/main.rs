@@ -13,6 +13,7 @@ fn main() {
         Command::Demos(a) => demos::cmd(a),
         Command::Augment(a) => augment::augment_cmd(a),
         Command::Generate(a) => augment::generate_cmd(a),
+        Command::Inspect(a) => vfaug_coordinator::mcap_io::inspect_cmd(a),
         Command::Train(a) => policies::train_cmd(a),
         Command::Eval(a) => policies::eval_cmd(a),
         Command::Reproduce(a) => policies::reproduce_cmd(a),

@@ -567,6 +567,59 @@ pub fn load_episodes(path: &Path) -> anyhow::Result<Vec<Episode>> {
     }
 }
 
+/// The `vfaug inspect` command: a full validation pass (the mcap reader checks chunk and
+/// summary CRCs while decoding; our reader checks order, lengths, finite values and counts),
+/// then a summary.
+pub fn inspect_cmd(args: &crate::cli::InspectArgs) -> anyhow::Result<()> {
+    let size = std::fs::metadata(&args.file)
+        .with_context(|| format!("reading {}", args.file.display()))?
+        .len();
+    let d = read_dataset(&args.file)?;
+    let mut by = [0u64; 3];
+    let mut transitions = 0u64;
+    for e in &d.episodes {
+        by[e.id.source as usize] += 1;
+        transitions += e.actions.len() as u64;
+    }
+    let m = &d.metadata;
+    let get = |k: &str| m.get(k).cloned().unwrap_or_default();
+    let transitions_meta: u64 = get("transitions").parse().unwrap_or(u64::MAX);
+    anyhow::ensure!(
+        transitions_meta == transitions,
+        "{}: {transitions} transitions, the metadata says {transitions_meta}",
+        args.file.display()
+    );
+    println!(
+        "{}: valid vfaug dataset v{} (layout v{}), {} episodes ({} demo, {} field, {} rnd), {} transitions, seed {}, config sha256 {}, {} bytes",
+        args.file.display(),
+        get("dataset_version"),
+        get("layout_version"),
+        d.episodes.len(),
+        by[0],
+        by[1],
+        by[2],
+        transitions,
+        d.provenance.seed,
+        &get("config_sha256").chars().take(12).collect::<String>(),
+        size
+    );
+    if args.json {
+        crate::print_json(&serde_json::json!({
+            "file": args.file.display().to_string(),
+            "valid": true,
+            "dataset_version": get("dataset_version"),
+            "layout_version": get("layout_version"),
+            "episodes": d.episodes.len(),
+            "by_source": {"demo": by[0], "field": by[1], "rnd": by[2]},
+            "transitions": transitions,
+            "seed": d.provenance.seed,
+            "config_sha256": get("config_sha256"),
+            "bytes": size,
+        }))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -156,3 +156,31 @@ fn augment_rejects_bad_input() {
     assert!(!both.status.success());
     assert!(stderr(&both).contains("exactly one"), "{}", stderr(&both));
 }
+
+#[test]
+fn inspect_validates_a_dataset_and_rejects_a_corrupted_one() {
+    let dir = TempDir::new("inspect");
+    let j = generate(&dir, "g", &[]);
+    let f = dir.join("g/dataset.mcap");
+    let o = vfaug(&["inspect", f.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let i = last_json(&o);
+    assert_eq!(i["valid"], true);
+    assert_eq!(i["episodes"], j["trajectories"]);
+    assert_eq!(i["transitions"], j["transitions"]);
+    assert_eq!(i["by_source"]["field"], 10);
+    // A flipped byte in a chunk, and a truncated file: non-zero exit naming the file.
+    let mut bytes = std::fs::read(&f).expect("read");
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0xff;
+    let bad = dir.join("bad.mcap");
+    std::fs::write(&bad, &bytes).expect("write");
+    let o = vfaug(&["inspect", bad.to_str().expect("utf-8")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("bad.mcap"), "{}", stderr(&o));
+    let short = dir.join("short.mcap");
+    std::fs::write(&short, &bytes[..1000]).expect("write");
+    let o = vfaug(&["inspect", short.to_str().expect("utf-8")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("short.mcap"), "{}", stderr(&o));
+}
