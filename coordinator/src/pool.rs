@@ -153,31 +153,17 @@ pub fn worker_binary() -> anyhow::Result<PathBuf> {
 /// Removes the /dev/shm and iceoryx2 files of earlier runs whose coordinator is dead.
 pub fn clean_stale_runs() -> usize {
     let mut prefixes = BTreeSet::new();
-    for dir in [
-        "/dev/shm",
-        "/tmp/iceoryx2",
-        "/tmp/iceoryx2/services",
-        "/tmp/iceoryx2/nodes",
-    ] {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                let Some(rest) = name.strip_prefix("vfaug_") else {
-                    continue;
-                };
-                let mut parts = rest.splitn(3, '_');
-                let (Some(pid), Some(tag)) = (parts.next(), parts.next()) else {
-                    continue;
-                };
-                let Ok(pid) = pid.parse::<u32>() else {
-                    continue;
-                };
-                if !std::path::Path::new(&format!("/proc/{pid}")).exists() {
-                    prefixes.insert(format!("vfaug_{pid}_{tag}_"));
-                }
-            }
+    ipc::files_in_run_dirs(|name| {
+        // Prefixes are `vfaug_<coordinator pid>_<tag>_`.
+        let mut parts = name.strip_prefix("vfaug_").unwrap_or("").splitn(3, '_');
+        if let (Some(pid), Some(tag)) = (parts.next(), parts.next())
+            && let Ok(pid) = pid.parse::<u32>()
+            && !std::path::Path::new(&format!("/proc/{pid}")).exists()
+        {
+            prefixes.insert(format!("vfaug_{pid}_{tag}_"));
         }
-    }
+        false
+    });
     for p in &prefixes {
         ipc::remove_run_files(p);
     }

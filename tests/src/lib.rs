@@ -123,23 +123,21 @@ pub fn signal(pid: u32, sig: &str) {
 
 /// Files in /dev/shm and iceoryx2's directories whose name starts with `prefix`.
 pub fn run_files(prefix: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    for dir in [
-        "/dev/shm",
-        "/tmp/iceoryx2",
-        "/tmp/iceoryx2/services",
-        "/tmp/iceoryx2/nodes",
-    ] {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with(prefix) {
-                    out.push(format!("{dir}/{n}"));
-                }
-            }
-        }
+    vfaug_worker::ipc::files_in_run_dirs(|n| n.starts_with(prefix))
+        .into_iter()
+        .map(|p| p.display().to_string())
+        .collect()
+}
+
+/// Waits (up to 20 s) until `parent` has `n` live worker children; returns their pids.
+pub fn wait_for_workers(parent: u32, n: usize) -> Vec<u32> {
+    let t0 = std::time::Instant::now();
+    let mut workers = Vec::new();
+    while workers.len() < n && t0.elapsed() < std::time::Duration::from_secs(20) {
+        workers = children_named(parent, "vfaug-worker");
+        std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    out
+    workers
 }
 
 /// A Python with the `mcap` and `mcap-ros2-support` packages: `VFAUG_PYTHON`, else the venv

@@ -7,7 +7,9 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 use vfaug_protocol::{Domain, Rng};
-use vfaug_tests::{TempDir, alive, bin, children_named, last_json, run_files, signal, stderr};
+use vfaug_tests::{
+    TempDir, alive, bin, children_named, last_json, run_files, signal, stderr, wait_for_workers,
+};
 
 /// Big enough that faults land mid-run: 24 demos + 96 rollouts.
 const CONFIG: &str = "[dataset]\ndemos = 24\nrollouts = 96\n";
@@ -199,12 +201,7 @@ fn concurrent_runs_and_leftover_workers_do_not_interfere() {
         .spawn()
         .expect("spawn");
     let vpid = victim.id();
-    let t0 = Instant::now();
-    let mut leftovers = Vec::new();
-    while leftovers.len() < 2 && t0.elapsed() < Duration::from_secs(20) {
-        leftovers = children_named(vpid, "vfaug-worker");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let leftovers = wait_for_workers(vpid, 2);
     std::thread::sleep(Duration::from_millis(300));
     for &p in &leftovers {
         signal(p, "STOP");
@@ -250,12 +247,7 @@ fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
         .spawn()
         .expect("spawn");
     let pid = child.id();
-    let t0 = Instant::now();
-    let mut workers = Vec::new();
-    while workers.len() < 2 && t0.elapsed() < Duration::from_secs(20) {
-        workers = children_named(pid, "vfaug-worker");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let workers = wait_for_workers(pid, 2);
     assert_eq!(workers.len(), 2, "workers started");
     std::thread::sleep(Duration::from_millis(400));
     signal(pid, "KILL");
@@ -283,12 +275,7 @@ fn sigint_aborts_cleanly_without_a_half_file() {
         .spawn()
         .expect("spawn");
     let pid = child.id();
-    let t0 = Instant::now();
-    let mut workers = Vec::new();
-    while workers.len() < 2 && t0.elapsed() < Duration::from_secs(20) {
-        workers = children_named(pid, "vfaug-worker");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let workers = wait_for_workers(pid, 2);
     std::thread::sleep(Duration::from_millis(500));
     signal(pid, "INT");
     let out = child.wait_with_output().expect("wait");

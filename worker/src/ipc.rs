@@ -233,21 +233,33 @@ pub fn publisher<H: Default + std::fmt::Debug + ZeroCopySend>(
         .map_err(ice("creating a publisher"))
 }
 
-/// Removes every /dev/shm file of a run prefix (the `global_mgmt` segment stays behind otherwise)
-/// and the prefixed files under iceoryx2's root directory.
-pub fn remove_run_files(prefix: &str) {
-    let remove_in = |dir: &std::path::Path| {
+/// Where iceoryx2 puts a run's files: shared memory, and its root's service and node folders.
+pub const RUN_DIRS: [&str; 4] = [
+    "/dev/shm",
+    "/tmp/iceoryx2",
+    "/tmp/iceoryx2/services",
+    "/tmp/iceoryx2/nodes",
+];
+
+/// Every file in [`RUN_DIRS`] whose name satisfies `keep`.
+pub fn files_in_run_dirs(mut keep: impl FnMut(&str) -> bool) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for dir in RUN_DIRS {
         if let Ok(rd) = std::fs::read_dir(dir) {
             for e in rd.flatten() {
-                if e.file_name().to_string_lossy().starts_with(prefix) {
-                    let _ = std::fs::remove_file(e.path());
+                if keep(&e.file_name().to_string_lossy()) {
+                    out.push(e.path());
                 }
             }
         }
-    };
-    remove_in(std::path::Path::new("/dev/shm"));
-    let root = std::path::Path::new("/tmp/iceoryx2");
-    remove_in(root);
-    remove_in(&root.join("services"));
-    remove_in(&root.join("nodes"));
+    }
+    out
+}
+
+/// Removes every file of a run prefix: the `global_mgmt` segment in /dev/shm stays behind
+/// otherwise, and so do prefixed files under iceoryx2's root.
+pub fn remove_run_files(prefix: &str) {
+    for f in files_in_run_dirs(|n| n.starts_with(prefix)) {
+        let _ = std::fs::remove_file(f);
+    }
 }
