@@ -202,15 +202,15 @@ pub struct TrainArgs {
     /// Dataset file (MCAP from generate/augment, or a demo file).
     #[arg(long, value_name = "FILE")]
     pub dataset: PathBuf,
-    /// Policy class: `mlp` (`dp` is not implemented yet).
-    #[arg(long, default_value = "mlp")]
-    pub policy: String,
+    /// Policy class: `mlp` or `dp` (Diffusion Policy).
+    #[arg(long, value_enum, default_value_t = PolicyClass::Mlp)]
+    pub policy: PolicyClass,
     /// Output directory (model.safetensors + policy.json).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Passes over the data.
-    #[arg(long, default_value_t = 40)]
-    pub epochs: usize,
+    /// Passes over the data (default: 40 for the MLP, 20 for the Diffusion Policy).
+    #[arg(long)]
+    pub epochs: Option<usize>,
     /// Seed of initialisation and shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -220,6 +220,33 @@ pub struct TrainArgs {
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
+}
+
+/// A policy class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyClass {
+    /// MLP behaviour cloning.
+    Mlp,
+    /// Diffusion Policy.
+    Dp,
+}
+
+impl PolicyClass {
+    /// Its name in checkpoints and results ("mlp", "dp").
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Mlp => "mlp",
+            Self::Dp => "dp",
+        }
+    }
+
+    /// Default training epochs.
+    pub fn default_epochs(self) -> usize {
+        match self {
+            Self::Mlp => 40,
+            Self::Dp => 20,
+        }
+    }
 }
 
 /// `vfaug eval`.
@@ -257,9 +284,15 @@ pub struct ReproduceArgs {
     /// Episodes per cell (default 100; 20 with --quick).
     #[arg(long)]
     pub episodes: Option<u64>,
-    /// Training epochs (default 40; 5 with --quick).
+    /// MLP training epochs (default 40; 5 with --quick).
     #[arg(long)]
     pub epochs: Option<usize>,
+    /// Diffusion Policy training epochs (default 20; 2 with --quick).
+    #[arg(long)]
+    pub dp_epochs: Option<usize>,
+    /// Policy classes to train and evaluate (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [PolicyClass::Mlp, PolicyClass::Dp])]
+    pub policies: Vec<PolicyClass>,
     /// Seed (default: the config's `run.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -303,6 +336,28 @@ pub enum BenchCommand {
     Field(BenchFieldArgs),
     /// Transitions/s in-process vs. on the pool with 1, 2, 4 workers; coordinator memory.
     Pool(BenchPoolArgs),
+    /// Training time per epoch and inference time of the MLP and the Diffusion Policy.
+    Train(BenchTrainArgs),
+}
+
+/// `vfaug bench train`.
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// Dataset to train on (default: the "w/ aug" dataset of the config, generated in-process).
+    #[arg(long, value_name = "FILE")]
+    pub dataset: Option<PathBuf>,
+    /// Epochs timed per policy class (the median is reported).
+    #[arg(long, default_value_t = 2)]
+    pub epochs: usize,
+    /// Inference calls timed per policy class (the median is reported).
+    #[arg(long, default_value_t = 50)]
+    pub calls: usize,
+    /// Policy classes measured (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [PolicyClass::Mlp, PolicyClass::Dp])]
+    pub policies: Vec<PolicyClass>,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// `vfaug bench pool`.

@@ -25,6 +25,7 @@ fn main() {
             BenchCommand::Plan(a) => bench::plan(a),
             BenchCommand::Field(a) => bench::field(a),
             BenchCommand::Pool(a) => bench::pool(a),
+            BenchCommand::Train(a) => bench::train(a),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());

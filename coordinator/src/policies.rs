@@ -1,14 +1,14 @@
 //! `vfaug train`, `vfaug eval` and `vfaug reproduce`: policies on the datasets, evaluated under
 //! object re-placement on the pool, and the paper's Table I.
 
-use crate::cli::{EvalArgs, ReproduceArgs, TrainArgs, Variant};
+use crate::cli::{EvalArgs, PolicyClass, ReproduceArgs, TrainArgs, Variant};
 use crate::exec::{Executor, Target};
 use crate::{output, progress};
 use anyhow::Context;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vfaug_policy::{MlpPolicy, MlpSpec, Samples, TrainSpec};
+use vfaug_policy::{DpSpec, MlpSpec, Policy, Samples, TrainSpec};
 use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
 use vfaug_protocol::{Config, episodes::Episode};
 use vfaug_worker::eval::{EvalOutcome, Phase};
@@ -39,14 +39,30 @@ pub fn samples_of(episodes: &[Episode]) -> Samples {
             s.obs.extend_from_slice(o);
             s.act.extend_from_slice(a);
         }
+        let end = s.act.len() / ACTION_DIM;
+        if s.episode_ends.last() != Some(&end) {
+            s.episode_ends.push(end);
+        }
     }
     s
 }
 
-/// Trains an MLP on a dataset file and saves it; returns its JSON summary.
+/// The Diffusion Policy's training settings here (see `docs/policies.md` for why).
+pub fn dp_train_spec(epochs: usize, seed: u64) -> TrainSpec {
+    TrainSpec {
+        epochs,
+        batch: 256,
+        lr: 1e-3,
+        weight_decay: 1e-6,
+        seed,
+    }
+}
+
+/// Trains a policy of `class` on a dataset file and saves it; returns its JSON summary.
 pub fn train_file(
     dataset: &Path,
     out: &Path,
+    class: PolicyClass,
     epochs: usize,
     seed: u64,
     quiet: bool,
@@ -59,62 +75,80 @@ pub fn train_file(
     );
     let sha = crate::augment::sha256_file(dataset)?;
     let data = samples_of(&episodes);
-    let spec = MlpSpec {
-        obs_dim: OBS_DIM,
-        act_dim: ACTION_DIM,
-        hidden: 256,
-        layers: 3,
-    };
-    let train = TrainSpec {
-        epochs,
-        seed,
-        ..Default::default()
+    let train = match class {
+        PolicyClass::Mlp => TrainSpec {
+            epochs,
+            seed,
+            ..Default::default()
+        },
+        PolicyClass::Dp => dp_train_spec(epochs, seed),
     };
     let steps = (data.len().div_ceil(train.batch) * epochs) as u64;
-    let pb = progress::bar(steps, "train", quiet);
+    let pb = progress::bar(steps, &format!("train {}", class.name()), quiet);
+    let on_step = |e: usize, _: usize, loss: f64| {
+        pb.inc(1);
+        pb.set_message(format!("ep {e} loss {loss:.4}"));
+    };
     let t0 = Instant::now();
-    let policy =
-        vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, |e, _, loss| {
-            pb.inc(1);
-            pb.set_message(format!("ep {e} {loss:.4}"));
-        })?;
+    let (stats, extra) = match class {
+        PolicyClass::Mlp => {
+            let spec = MlpSpec {
+                obs_dim: OBS_DIM,
+                act_dim: ACTION_DIM,
+                hidden: 256,
+                layers: 3,
+            };
+            let p = vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, on_step)?;
+            p.save(out)?;
+            (p.sidecar.stats.clone(), json!({"mlp": p.sidecar.mlp}))
+        }
+        PolicyClass::Dp => {
+            let spec = DpSpec::new(OBS_DIM, ACTION_DIM);
+            let p = vfaug_policy::train_dp(&data, spec, train, &sha, LAYOUT_VERSION, on_step)?;
+            p.save(out)?;
+            (
+                p.sidecar.stats.clone(),
+                json!({"dp": p.sidecar.dp, "parameters": p.sidecar.parameters}),
+            )
+        }
+    };
     pb.finish_and_clear();
-    policy.save(out)?;
-    let st = &policy.sidecar.stats;
     let secs = t0.elapsed().as_secs_f64();
-    let mut per_epoch = st.epoch_seconds.clone();
-    Ok(json!({
-        "policy": "mlp",
-        "samples": st.samples,
+    let mut per_epoch = stats.epoch_seconds.clone();
+    let mut j = json!({
+        "policy": class.name(),
+        "samples": stats.samples,
         "epochs": epochs,
-        "first_epoch_loss": st.epoch_loss.first(),
-        "final_loss": st.epoch_loss.last(),
+        "first_epoch_loss": stats.epoch_loss.first(),
+        "final_loss": stats.epoch_loss.last(),
         "seconds": secs,
         "seconds_per_epoch_median": crate::bench::median(&mut per_epoch),
         "out": out.display().to_string(),
-    }))
+    });
+    if let (Some(o), Some(e)) = (j.as_object_mut(), extra.as_object()) {
+        o.extend(e.clone());
+    }
+    Ok(j)
 }
 
 /// The `vfaug train` command.
 pub fn train_cmd(args: &TrainArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.policy == "mlp",
-        "--policy {}: only `mlp` is implemented so far (the Diffusion Policy is not built yet)",
-        args.policy
-    );
-    anyhow::ensure!(args.epochs > 0, "--epochs must be at least 1");
+    let epochs = args.epochs.unwrap_or(args.policy.default_epochs());
+    anyhow::ensure!(epochs > 0, "--epochs must be at least 1");
     output::check_writable(&args.out.join("policy.json"), args.force)?;
     let j = train_file(
         &args.dataset,
         &args.out,
-        args.epochs,
+        args.policy,
+        epochs,
         args.seed,
         args.common.quiet,
     )?;
     println!(
-        "trained mlp on {} samples for {} epochs: loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
+        "trained {} on {} samples for {} epochs: loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
+        args.policy.name(),
         j["samples"],
-        args.epochs,
+        epochs,
         j["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
         j["final_loss"].as_f64().unwrap_or(f64::NAN),
         j["seconds"].as_f64().unwrap_or(0.0),
@@ -230,8 +264,14 @@ fn controller_of(model: &str) -> anyhow::Result<EvalSpec> {
             let p = std::fs::canonicalize(dir)
                 .with_context(|| format!("--model {dir}: no such checkpoint directory"))?;
             // Fail here, with the reason, rather than in every worker.
-            MlpPolicy::load(&p, LAYOUT_VERSION)?;
-            EvalSpec::Mlp(p)
+            let policy = Policy::load(&p, LAYOUT_VERSION)?;
+            anyhow::ensure!(
+                policy.dims() == (OBS_DIM, ACTION_DIM),
+                "--model {dir}: a policy of {:?} (observation, action) floats; this task has {:?}",
+                policy.dims(),
+                (OBS_DIM, ACTION_DIM)
+            );
+            EvalSpec::Model(p)
         }
     })
 }
@@ -321,14 +361,30 @@ const PAPER: [(&str, [f64; 3]); 6] = [
 /// The `vfaug reproduce` command.
 pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     let mut cfg = crate::load_config(args.common.config.as_deref())?;
-    let (episodes, epochs) = if args.quick {
+    let (episodes, epochs, dp_epochs) = if args.quick {
         cfg.dataset.demos = 20;
         cfg.dataset.rollouts = 50;
         cfg.dataset.rnd_demos = 70;
-        (args.episodes.unwrap_or(20), args.epochs.unwrap_or(5))
+        (
+            args.episodes.unwrap_or(20),
+            args.epochs.unwrap_or(5),
+            args.dp_epochs.unwrap_or(2),
+        )
     } else {
-        (args.episodes.unwrap_or(100), args.epochs.unwrap_or(40))
+        (
+            args.episodes.unwrap_or(100),
+            args.epochs.unwrap_or(40),
+            args.dp_epochs.unwrap_or(PolicyClass::Dp.default_epochs()),
+        )
     };
+    anyhow::ensure!(
+        epochs > 0 && dp_epochs > 0,
+        "--epochs and --dp-epochs must be at least 1"
+    );
+    anyhow::ensure!(
+        !args.policies.is_empty(),
+        "--policies needs at least one class"
+    );
     cfg.validate()?;
     let steps = [0u32, 30, 70];
     let seed = args.seed.unwrap_or(cfg.run.seed);
@@ -338,6 +394,7 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     let mut exec = args.pool.executor(&cfg)?;
     let mut results = Vec::new();
     let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
+    let mut train_log = Vec::new();
     for variant in [Variant::WoAug, Variant::WAug, Variant::Rnd] {
         let tag = match variant {
             Variant::WoAug => "wo-aug",
@@ -363,27 +420,39 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             g.counts.episodes(),
             g.counts.transitions
         );
-        let model = args.out.join("models").join(format!("{tag}-mlp"));
-        let tj = train_file(&path, &model, epochs, seed, args.common.quiet)?;
-        println!(
-            "  mlp: loss {:.5} → {:.5} in {:.1} s",
-            tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
-            tj["final_loss"].as_f64().unwrap_or(f64::NAN),
-            tj["seconds"].as_f64().unwrap_or(0.0)
-        );
-        let spec = EvalSpec::Mlp(std::fs::canonicalize(&model)?);
-        let cells = evaluate(
-            &cfg,
-            exec.as_mut(),
-            seed,
-            &spec,
-            &steps,
-            episodes,
-            args.common.quiet,
-        )?;
-        record(&mut results, variant.name(), "mlp", &cells);
-        rows.push((format!("MLP {}", variant.name()), cells));
-        // The Diffusion Policy is not built yet: its cells are absent, not invented.
+        for &class in &args.policies {
+            let name = class.name();
+            let model = args.out.join("models").join(format!("{tag}-{name}"));
+            let ep = match class {
+                PolicyClass::Mlp => epochs,
+                PolicyClass::Dp => dp_epochs,
+            };
+            let tj = train_file(&path, &model, class, ep, seed, args.common.quiet)?;
+            println!(
+                "  {name}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs)",
+                tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
+                tj["final_loss"].as_f64().unwrap_or(f64::NAN),
+                tj["seconds"].as_f64().unwrap_or(0.0)
+            );
+            train_log.push(json!({"dataset": variant.name(), "train": tj}));
+            let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
+            let t_eval = Instant::now();
+            let cells = evaluate(
+                &cfg,
+                exec.as_mut(),
+                seed,
+                &spec,
+                &steps,
+                episodes,
+                args.common.quiet,
+            )?;
+            println!(
+                "  {name}: evaluated in {:.1} s",
+                t_eval.elapsed().as_secs_f64()
+            );
+            record(&mut results, variant.name(), name, &cells);
+            rows.push((format!("{} {}", name.to_uppercase(), variant.name()), cells));
+        }
     }
     for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
         let cells = evaluate(
@@ -431,9 +500,16 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         }
         println!("{pl}");
     }
-    println!("DP rows: not run — the Diffusion Policy is not implemented yet.");
     println!("wall time {:.1} min", secs / 60.0);
-    let res = json!({"seed": seed, "quick": args.quick, "episodes": episodes, "epochs": epochs, "seconds": secs, "cells": results});
+    let res = json!({
+        "seed": seed,
+        "quick": args.quick,
+        "episodes": episodes,
+        "epochs": {"mlp": epochs, "dp": dp_epochs},
+        "seconds": secs,
+        "training": train_log,
+        "cells": results,
+    });
     let text = serde_json::to_string_pretty(&res)?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
     plot_results(&args.out.join("table1.png"), &rows, &steps)?;

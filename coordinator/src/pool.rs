@@ -763,10 +763,10 @@ impl Pool {
                         h.kind = order_kind::EVAL;
                         h.eval_step = *step;
                         h.controller = match controller {
-                            EvalSpec::Mlp(p) => {
+                            EvalSpec::Model(p) => {
                                 path = p.display().to_string().into_bytes();
                                 h.n_refs = path.len() as u32;
-                                wire::controller::MLP
+                                wire::controller::MODEL
                             }
                             EvalSpec::Scripted => wire::controller::SCRIPTED,
                             EvalSpec::Field => wire::controller::FIELD,

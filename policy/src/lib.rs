@@ -1,19 +1,24 @@
 //! Policies trained on vfaug datasets (burn 0.22 on the flex CPU backend).
 //!
-//! Now: min-max normalization saved with the model, and an MLP behaviour-cloning policy
-//! (observation → action, MSE, AdamW with a cosine schedule), with safetensors checkpoints and a
-//! JSON sidecar that loading validates. The Diffusion Policy is the next step (see the issue).
+//! Two policy classes, as in the paper: an MLP behaviour-cloning policy ([`mlp`]) and a
+//! low-dimensional Diffusion Policy ([`diffusion`]). Both normalize with min-max ranges fitted on
+//! the training set and saved with the model, and both checkpoint as safetensors plus a JSON
+//! sidecar that loading validates ([`Policy::load`] dispatches on the sidecar's `policy`).
 //!
 //! Flat layouts come from `vfaug-protocol` through the caller: this crate only sees rows of
 //! `obs_dim` and `act_dim` floats, so it stays a leaf.
 
 use burn::module::Module;
-use burn::nn::{Linear, LinearConfig, Relu};
-use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub mod diffusion;
+pub mod mlp;
+
+pub use diffusion::{DpPolicy, DpSidecar, DpSpec, train_dp};
+pub use mlp::{Mlp, MlpPolicy, MlpSpec, Sidecar, train_mlp};
 
 /// Version of the checkpoint format (sidecar + tensor names).
 pub const CHECKPOINT_VERSION: u32 = 1;
@@ -92,7 +97,7 @@ impl MinMax {
     }
 }
 
-/// Behaviour-cloning samples: flat observation and action rows.
+/// Behaviour-cloning samples: flat observation and action rows, episode after episode.
 #[derive(Debug, Clone, Default)]
 pub struct Samples {
     /// Observation size.
@@ -103,6 +108,9 @@ pub struct Samples {
     pub obs: Vec<f32>,
     /// `n × act_dim` floats.
     pub act: Vec<f32>,
+    /// Exclusive end row of each episode, ascending; empty means one episode of all rows. The
+    /// Diffusion Policy's windows never cross an episode edge (they are padded at it instead).
+    pub episode_ends: Vec<usize>,
 }
 
 impl Samples {
@@ -114,56 +122,52 @@ impl Samples {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-}
 
-/// MLP architecture.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MlpSpec {
-    /// Observation size.
-    pub obs_dim: usize,
-    /// Action size.
-    pub act_dim: usize,
-    /// Hidden width.
-    pub hidden: usize,
-    /// Hidden layers.
-    pub layers: usize,
-}
-
-/// The MLP: `layers` hidden ReLU layers of width `hidden`, then a linear head.
-#[derive(Module, Debug)]
-pub struct Mlp {
-    hidden: Vec<Linear>,
-    head: Linear,
-    act: Relu,
-}
-
-impl Mlp {
-    /// A freshly initialised MLP on `device`.
-    pub fn new(spec: &MlpSpec, device: &Device) -> Self {
-        let mut hidden = Vec::new();
-        let mut input = spec.obs_dim;
-        for _ in 0..spec.layers {
-            hidden.push(LinearConfig::new(input, spec.hidden).init(device));
-            input = spec.hidden;
+    /// `(start, end)` row ranges of the episodes.
+    pub fn episodes(&self) -> Vec<(usize, usize)> {
+        if self.episode_ends.is_empty() {
+            return vec![(0, self.len())];
         }
-        Self {
-            hidden,
-            head: LinearConfig::new(input, spec.act_dim).init(device),
-            act: Relu::new(),
+        let mut start = 0;
+        let mut out = Vec::with_capacity(self.episode_ends.len());
+        for &e in &self.episode_ends {
+            out.push((start, e));
+            start = e;
         }
+        out
     }
 
-    /// Normalized observations `[batch, obs]` → normalized actions `[batch, act]`.
-    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let mut h = x;
-        for l in &self.hidden {
-            h = self.act.forward(l.forward(h));
+    /// Checks the sizes and episode ends against the rows.
+    pub fn check(&self) -> Result<(), PolicyError> {
+        let n = self.len();
+        if self.obs_dim == 0 || self.act_dim == 0 || n == 0 || self.obs.len() != n * self.obs_dim {
+            return Err(PolicyError::Data(format!(
+                "{} observation floats and {} action floats do not make rows of {}→{}",
+                self.obs.len(),
+                self.act.len(),
+                self.obs_dim,
+                self.act_dim
+            )));
         }
-        self.head.forward(h)
+        let mut prev = 0;
+        for &e in &self.episode_ends {
+            if e <= prev || e > n {
+                return Err(PolicyError::Data(format!(
+                    "episode end {e} after {prev} is out of order or past the {n} rows"
+                )));
+            }
+            prev = e;
+        }
+        if !self.episode_ends.is_empty() && prev != n {
+            return Err(PolicyError::Data(format!(
+                "the last episode ends at {prev}, not at the last row ({n})"
+            )));
+        }
+        Ok(())
     }
 }
 
-/// Training settings.
+/// Training settings (both policy classes).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainSpec {
     /// Passes over the data.
@@ -201,55 +205,42 @@ pub struct TrainStats {
     pub samples: usize,
 }
 
-/// The JSON sidecar of a checkpoint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Sidecar {
-    /// [`CHECKPOINT_VERSION`].
-    pub version: u32,
-    /// Policy class ("mlp").
-    pub policy: String,
-    /// Architecture.
-    pub mlp: MlpSpec,
-    /// Observation normalization.
-    pub obs_norm: MinMax,
-    /// Action normalization.
-    pub act_norm: MinMax,
-    /// Training settings.
-    pub train: TrainSpec,
-    /// Training statistics.
-    pub stats: TrainStats,
-    /// SHA-256 of the dataset trained on.
-    pub dataset_sha256: String,
-    /// Layout version of the observations and actions.
-    pub layout_version: u32,
-}
+/// Small deterministic generator (SplitMix64): shuffling and diffusion noise from seeds alone.
+#[derive(Debug, Clone)]
+pub(crate) struct SplitMix(u64);
 
-/// A trained MLP policy, ready for inference on the flex CPU device.
-#[derive(Debug)]
-pub struct MlpPolicy {
-    model: Mlp,
-    device: Device,
-    /// Its sidecar (normalization, provenance).
-    pub sidecar: Sidecar,
-}
-
-/// Small deterministic shuffler (SplitMix64): training order from the seed alone.
-fn shuffle(idx: &mut [usize], seed: u64, epoch: u64) {
-    let mut x = seed ^ epoch.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    let mut next = || {
-        x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = x;
+impl SplitMix {
+    pub(crate) fn new(seed: u64, stream: u64) -> Self {
+        Self(seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+    }
+    pub(crate) fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
-    };
+    }
+    /// Uniform in (0, 1].
+    pub(crate) fn unit(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+    }
+    /// Standard normal (Box–Muller; one of the pair is dropped to keep the stream simple).
+    pub(crate) fn normal(&mut self) -> f32 {
+        let (u, v) = (self.unit(), self.unit());
+        ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()) as f32
+    }
+}
+
+/// Training order of an epoch, from the seed alone.
+pub(crate) fn shuffle(idx: &mut [usize], seed: u64, epoch: u64) {
+    let mut r = SplitMix::new(seed, epoch);
     for i in (1..idx.len()).rev() {
-        let j = (next() % (i as u64 + 1)) as usize;
+        let j = (r.next_u64() % (i as u64 + 1)) as usize;
         idx.swap(i, j);
     }
 }
 
-fn gather(rows: &[f32], dim: usize, idx: &[usize]) -> Vec<f32> {
+pub(crate) fn gather(rows: &[f32], dim: usize, idx: &[usize]) -> Vec<f32> {
     let mut out = Vec::with_capacity(idx.len() * dim);
     for &i in idx {
         out.extend_from_slice(&rows[i * dim..(i + 1) * dim]);
@@ -257,96 +248,13 @@ fn gather(rows: &[f32], dim: usize, idx: &[usize]) -> Vec<f32> {
     out
 }
 
-/// Trains an MLP on `data`; `on_epoch(epoch, mean loss)` reports progress.
-pub fn train_mlp(
-    data: &Samples,
-    spec: MlpSpec,
-    train: TrainSpec,
-    dataset_sha256: &str,
-    layout_version: u32,
-    mut on_step: impl FnMut(usize, usize, f64),
-) -> Result<MlpPolicy, PolicyError> {
-    if data.is_empty() || spec.obs_dim != data.obs_dim || spec.act_dim != data.act_dim {
-        return Err(PolicyError::Data(format!(
-            "{} samples of {}→{} floats for an MLP of {}→{}",
-            data.len(),
-            data.obs_dim,
-            data.act_dim,
-            spec.obs_dim,
-            spec.act_dim
-        )));
-    }
-    let obs_norm = MinMax::fit(&data.obs, data.obs_dim);
-    let act_norm = MinMax::fit(&data.act, data.act_dim);
-    let mut obs = data.obs.clone();
-    let mut act = data.act.clone();
-    obs_norm.normalize(&mut obs);
-    act_norm.normalize(&mut act);
-
-    let device = Device::flex().autodiff();
-    device.seed(train.seed);
-    let mut model = Mlp::new(&spec, &device);
-    let mut optim = AdamWConfig::new()
-        .with_weight_decay(train.weight_decay)
-        .init();
-    let n = data.len();
-    let batch = train.batch.clamp(1, n);
-    let steps_per_epoch = n.div_ceil(batch);
-    let total = (steps_per_epoch * train.epochs).max(1);
-    let mut stats = TrainStats {
-        samples: n,
-        ..Default::default()
-    };
-    let mut idx: Vec<usize> = (0..n).collect();
-    let mut step = 0usize;
-    for epoch in 0..train.epochs {
-        let t0 = std::time::Instant::now();
-        shuffle(&mut idx, train.seed, epoch as u64);
-        let mut sum = 0.0f64;
-        for b in idx.chunks(batch) {
-            let x = Tensor::<2>::from_data(
-                TensorData::new(gather(&obs, data.obs_dim, b), [b.len(), data.obs_dim]),
-                &device,
-            );
-            let y = Tensor::<2>::from_data(
-                TensorData::new(gather(&act, data.act_dim, b), [b.len(), data.act_dim]),
-                &device,
-            );
-            let pred = model.forward(x);
-            let loss = (pred - y).powf_scalar(2.0).mean();
-            let lval = scalar(&loss);
-            sum += lval * b.len() as f64;
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            // Cosine from lr to lr/100.
-            let u = step as f64 / total as f64;
-            let lr = train.lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * u).cos()));
-            model = optim.step(lr, model, grads);
-            step += 1;
-            on_step(epoch, step, lval);
-        }
-        stats.epoch_loss.push(sum / n as f64);
-        stats.epoch_seconds.push(t0.elapsed().as_secs_f64());
-    }
-    let inference = Device::flex();
-    let model = model.valid().to_device(&inference);
-    Ok(MlpPolicy {
-        model,
-        device: inference,
-        sidecar: Sidecar {
-            version: CHECKPOINT_VERSION,
-            policy: "mlp".into(),
-            mlp: spec,
-            obs_norm,
-            act_norm,
-            train,
-            stats,
-            dataset_sha256: dataset_sha256.to_string(),
-            layout_version,
-        },
-    })
+/// Cosine schedule from `lr` to `lr / 100` over `total` steps.
+pub(crate) fn cosine_lr(lr: f64, step: usize, total: usize) -> f64 {
+    let u = step as f64 / total.max(1) as f64;
+    lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * u).cos()))
 }
 
-fn scalar(t: &Tensor<1>) -> f64 {
+pub(crate) fn scalar(t: &Tensor<1>) -> f64 {
     t.to_data()
         .as_slice::<f32>()
         .ok()
@@ -354,98 +262,169 @@ fn scalar(t: &Tensor<1>) -> f64 {
         .unwrap_or(f32::NAN) as f64
 }
 
-impl MlpPolicy {
-    /// Actions for a batch of raw observations (`n × obs_dim`), raw units out.
-    pub fn act_batch(&self, obs: &[f32]) -> Vec<f32> {
-        let s = &self.sidecar.mlp;
-        let n = obs.len() / s.obs_dim;
-        let mut x = obs.to_vec();
-        self.sidecar.obs_norm.normalize(&mut x);
-        let y = self.model.forward(Tensor::<2>::from_data(
-            TensorData::new(x, [n, s.obs_dim]),
-            &self.device,
-        ));
-        let mut out = y
-            .into_data()
-            .as_slice::<f32>()
-            .map(|v| v.to_vec())
-            .unwrap_or_else(|_| vec![0.0; n * s.act_dim]);
-        self.sidecar.act_norm.denormalize(&mut out);
-        out
-    }
+pub(crate) fn to_vec(t: Tensor<3>) -> Vec<f32> {
+    t.into_data()
+        .as_slice::<f32>()
+        .map(|v| v.to_vec())
+        .unwrap_or_default()
+}
 
-    /// Writes `dir/model.safetensors` and `dir/policy.json` (temporary names, then renamed).
-    pub fn save(&self, dir: &Path) -> Result<(), PolicyError> {
-        let io = |p: &Path, e: &dyn std::fmt::Display| PolicyError::Io {
-            path: p.display().to_string(),
-            detail: e.to_string(),
-        };
-        std::fs::create_dir_all(dir).map_err(|e| io(dir, &e))?;
-        let tmp = dir.join(".model.safetensors.tmp");
-        let mut store = SafetensorsStore::from_file(&tmp);
-        self.model
-            .save_into(&mut store)
-            .map_err(|e| io(&tmp, &format!("{e:?}")))?;
-        let json = serde_json::to_string_pretty(&self.sidecar).map_err(|e| io(dir, &e))?;
-        let side_tmp = dir.join(".policy.json.tmp");
-        std::fs::write(&side_tmp, json).map_err(|e| io(&side_tmp, &e))?;
-        std::fs::rename(&tmp, dir.join("model.safetensors")).map_err(|e| io(&tmp, &e))?;
-        std::fs::rename(&side_tmp, dir.join("policy.json")).map_err(|e| io(&side_tmp, &e))?;
-        Ok(())
+fn io_err(p: &Path, e: &dyn std::fmt::Display) -> PolicyError {
+    PolicyError::Io {
+        path: p.display().to_string(),
+        detail: e.to_string(),
     }
+}
 
-    /// Loads a checkpoint, checking its version, layout and tensor shapes.
-    pub fn load(dir: &Path, layout_version: u32) -> Result<Self, PolicyError> {
-        let bad = |detail: String| PolicyError::Checkpoint {
-            path: dir.display().to_string(),
-            detail,
-        };
-        let side = dir.join("policy.json");
-        let text = std::fs::read_to_string(&side).map_err(|e| PolicyError::Io {
-            path: side.display().to_string(),
-            detail: e.to_string(),
-        })?;
-        let sidecar: Sidecar =
-            serde_json::from_str(&text).map_err(|e| bad(format!("policy.json: {e}")))?;
-        if sidecar.version != CHECKPOINT_VERSION {
-            return Err(bad(format!(
+/// Writes `dir/model.safetensors` and `dir/policy.json` (temporary names, then renamed).
+pub(crate) fn save_checkpoint<M: Module + ModuleSnapshot, S: Serialize>(
+    dir: &Path,
+    model: &M,
+    sidecar: &S,
+) -> Result<(), PolicyError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, &e))?;
+    let tmp = dir.join(".model.safetensors.tmp");
+    let mut store = SafetensorsStore::from_file(&tmp);
+    model
+        .save_into(&mut store)
+        .map_err(|e| io_err(&tmp, &format!("{e:?}")))?;
+    let json = serde_json::to_string_pretty(sidecar).map_err(|e| io_err(dir, &e))?;
+    let side_tmp = dir.join(".policy.json.tmp");
+    std::fs::write(&side_tmp, json).map_err(|e| io_err(&side_tmp, &e))?;
+    std::fs::rename(&tmp, dir.join("model.safetensors")).map_err(|e| io_err(&tmp, &e))?;
+    std::fs::rename(&side_tmp, dir.join("policy.json")).map_err(|e| io_err(&side_tmp, &e))?;
+    Ok(())
+}
+
+pub(crate) fn bad_checkpoint(dir: &Path, detail: String) -> PolicyError {
+    PolicyError::Checkpoint {
+        path: dir.display().to_string(),
+        detail,
+    }
+}
+
+/// The sidecar of `dir`, with its version, policy class and layout checked.
+pub(crate) fn read_sidecar<S: serde::de::DeserializeOwned>(
+    dir: &Path,
+    policy: &str,
+    layout_version: u32,
+) -> Result<S, PolicyError> {
+    let side = dir.join("policy.json");
+    let text = std::fs::read_to_string(&side).map_err(|e| io_err(&side, &e))?;
+    let head: SidecarHead = serde_json::from_str(&text)
+        .map_err(|e| bad_checkpoint(dir, format!("policy.json: {e}")))?;
+    if head.version != CHECKPOINT_VERSION {
+        return Err(bad_checkpoint(
+            dir,
+            format!(
                 "checkpoint version {}, this build reads {CHECKPOINT_VERSION}",
-                sidecar.version
-            )));
-        }
-        if sidecar.layout_version != layout_version {
-            return Err(bad(format!(
+                head.version
+            ),
+        ));
+    }
+    if head.layout_version != layout_version {
+        return Err(bad_checkpoint(
+            dir,
+            format!(
                 "observation/action layout v{}, this build has v{layout_version}",
-                sidecar.layout_version
-            )));
+                head.layout_version
+            ),
+        ));
+    }
+    if head.policy != policy {
+        return Err(bad_checkpoint(
+            dir,
+            format!("policy {:?} is not {policy:?}", head.policy),
+        ));
+    }
+    serde_json::from_str(&text).map_err(|e| bad_checkpoint(dir, format!("policy.json: {e}")))
+}
+
+/// Loads `dir/model.safetensors` into `model`, requiring every tensor to match.
+pub(crate) fn load_weights<M: Module + ModuleSnapshot>(
+    dir: &Path,
+    model: &mut M,
+) -> Result<(), PolicyError> {
+    let weights = dir.join("model.safetensors");
+    if !weights.exists() {
+        return Err(bad_checkpoint(dir, "model.safetensors is missing".into()));
+    }
+    let mut store = SafetensorsStore::from_file(&weights);
+    let r = model.load_from(&mut store).map_err(|e| {
+        // burn lists every mismatching tensor; the first few say what is wrong.
+        let mut d = format!("{e:?}");
+        if d.len() > 400 {
+            let cut = (0..=400)
+                .rev()
+                .find(|i| d.is_char_boundary(*i))
+                .unwrap_or(0);
+            d.truncate(cut);
+            d.push_str(" …");
         }
-        if sidecar.policy != "mlp" {
-            return Err(bad(format!("policy {:?} is not an MLP", sidecar.policy)));
-        }
-        let s = &sidecar.mlp;
-        if sidecar.obs_norm.min.len() != s.obs_dim || sidecar.act_norm.min.len() != s.act_dim {
-            return Err(bad("normalization does not match the architecture".into()));
-        }
-        let device = Device::flex();
-        let mut model = Mlp::new(s, &device);
-        let weights = dir.join("model.safetensors");
-        if !weights.exists() {
-            return Err(bad("model.safetensors is missing".into()));
-        }
-        let mut store = SafetensorsStore::from_file(&weights);
-        let r = model
-            .load_from(&mut store)
-            .map_err(|e| bad(format!("model.safetensors: {e:?}")))?;
-        if !r.errors.is_empty() || !r.missing.is_empty() {
-            return Err(bad(format!(
+        bad_checkpoint(
+            dir,
+            format!("model.safetensors does not match the architecture: {d}"),
+        )
+    })?;
+    if !r.errors.is_empty() || !r.missing.is_empty() {
+        return Err(bad_checkpoint(
+            dir,
+            format!(
                 "model.safetensors does not match the architecture: {:?} {:?}",
                 r.errors, r.missing
-            )));
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The fields every sidecar starts with.
+#[derive(Debug, Deserialize)]
+struct SidecarHead {
+    version: u32,
+    policy: String,
+    layout_version: u32,
+}
+
+/// A trained policy of either class.
+#[derive(Debug)]
+pub enum Policy {
+    /// The MLP.
+    Mlp(Box<MlpPolicy>),
+    /// The Diffusion Policy.
+    Dp(Box<DpPolicy>),
+}
+
+impl Policy {
+    /// Loads the checkpoint in `dir`, whichever class its sidecar names.
+    pub fn load(dir: &Path, layout_version: u32) -> Result<Self, PolicyError> {
+        let side = dir.join("policy.json");
+        let text = std::fs::read_to_string(&side).map_err(|e| io_err(&side, &e))?;
+        let head: SidecarHead = serde_json::from_str(&text)
+            .map_err(|e| bad_checkpoint(dir, format!("policy.json: {e}")))?;
+        match head.policy.as_str() {
+            "mlp" => Ok(Self::Mlp(Box::new(MlpPolicy::load(dir, layout_version)?))),
+            "dp" => Ok(Self::Dp(Box::new(DpPolicy::load(dir, layout_version)?))),
+            other => Err(bad_checkpoint(
+                dir,
+                format!("policy {other:?}: expected \"mlp\" or \"dp\""),
+            )),
         }
-        Ok(Self {
-            model,
-            device,
-            sidecar,
-        })
+    }
+
+    /// `(observation, action)` sizes it was trained on.
+    pub fn dims(&self) -> (usize, usize) {
+        match self {
+            Self::Mlp(m) => (m.sidecar.mlp.obs_dim, m.sidecar.mlp.act_dim),
+            Self::Dp(d) => (d.sidecar.dp.obs_dim, d.sidecar.dp.act_dim),
+        }
+    }
+
+    /// The class name ("mlp" or "dp").
+    pub fn class(&self) -> &'static str {
+        match self {
+            Self::Mlp(_) => "mlp",
+            Self::Dp(_) => "dp",
+        }
     }
 }

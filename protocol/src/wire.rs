@@ -36,8 +36,9 @@ pub mod order_kind {
 
 /// Evaluation controllers (`OrderHeader::controller`).
 pub mod controller {
-    /// A trained MLP (the payload holds its checkpoint directory, UTF-8).
-    pub const MLP: u32 = 0;
+    /// A trained policy, MLP or Diffusion Policy (the payload holds its checkpoint directory,
+    /// UTF-8; the worker reads the class from the checkpoint).
+    pub const MODEL: u32 = 0;
     /// The scripted grasp.
     pub const SCRIPTED: u32 = 1;
     /// The velocity field.

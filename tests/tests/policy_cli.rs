@@ -37,28 +37,35 @@ fn train_then_eval_is_identical_for_any_worker_count() {
         "-q",
     ]);
     assert!(g.status.success(), "{}", stderr(&g));
-    let model = dir.join("m");
-    let t = vfaug(&[
-        "train",
-        "--dataset",
-        dir.join("g/dataset.mcap").to_str().expect("utf-8"),
-        "--out",
-        model.to_str().expect("utf-8"),
-        "--epochs",
-        "3",
-        "--json",
-        "-q",
-    ]);
-    assert!(t.status.success(), "{}", stderr(&t));
-    let tj = last_json(&t);
-    assert!(
-        tj["final_loss"].as_f64().expect("loss") < tj["first_epoch_loss"].as_f64().expect("loss")
-    );
-    let m = model.to_str().expect("utf-8");
-    let a = eval(m, &["--in-process"]);
-    assert_eq!(a, eval(m, &["--workers", "1"]));
-    assert_eq!(a, eval(m, &["--workers", "2"]));
-    assert_eq!(a[0]["episodes"], 6);
+    for (class, epochs) in [("mlp", "3"), ("dp", "2")] {
+        let model = dir.join(class);
+        let t = vfaug(&[
+            "train",
+            "--dataset",
+            dir.join("g/dataset.mcap").to_str().expect("utf-8"),
+            "--policy",
+            class,
+            "--out",
+            model.to_str().expect("utf-8"),
+            "--epochs",
+            epochs,
+            "--json",
+            "-q",
+        ]);
+        assert!(t.status.success(), "{}", stderr(&t));
+        let tj = last_json(&t);
+        assert_eq!(tj["policy"], class);
+        assert!(
+            tj["final_loss"].as_f64().expect("loss")
+                < tj["first_epoch_loss"].as_f64().expect("loss"),
+            "{class}: {tj}"
+        );
+        let m = model.to_str().expect("utf-8");
+        let a = eval(m, &["--in-process"]);
+        assert_eq!(a, eval(m, &["--workers", "1"]), "{class}");
+        assert_eq!(a, eval(m, &["--workers", "2"]), "{class}");
+        assert_eq!(a[0]["episodes"], 6);
+    }
 }
 
 #[test]
@@ -88,6 +95,8 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
         "6",
         "--epochs",
         "2",
+        "--dp-epochs",
+        "1",
         "--out",
         out.to_str().expect("utf-8"),
         "-q",
@@ -99,8 +108,17 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
         serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results"))
             .expect("JSON");
     let cells = r["cells"].as_array().expect("cells");
-    // 3 datasets × MLP + scripted + field, at 3 steps each.
-    assert_eq!(cells.len(), 15);
+    // 3 datasets × (MLP, DP) + scripted + field, at 3 steps each.
+    assert_eq!(cells.len(), 24);
+    for policy in ["mlp", "dp"] {
+        for dataset in ["w/o aug", "w/ aug", "rnd"] {
+            let n = cells
+                .iter()
+                .filter(|c| c["policy"] == policy && c["dataset"] == dataset)
+                .count();
+            assert_eq!(n, 3, "{policy} on {dataset}");
+        }
+    }
     for c in cells {
         for k in [
             "dataset",

@@ -14,7 +14,7 @@ use crate::demos::{generate_demo_from, gripper_open_tol};
 use crate::field::VelocityField;
 use crate::scripted::{ScriptedGrasp, ScriptedParams, grasp_height};
 use crate::sim::{CubeLiftEnv, InitialState, sample_cube_pose};
-use vfaug_policy::MlpPolicy;
+use vfaug_policy::{DpPolicy, MlpPolicy};
 use vfaug_protocol::{Action, Config, Domain, Rng};
 
 /// What controls the robot in an evaluation.
@@ -22,6 +22,9 @@ use vfaug_protocol::{Action, Config, Domain, Rng};
 pub enum Controller {
     /// A trained MLP policy.
     Mlp(Box<MlpPolicy>),
+    /// A trained Diffusion Policy: plans an action chunk from the last observations, executes
+    /// its first `action_horizon` actions, plans again.
+    Dp(Box<DpPolicy>),
     /// The scripted grasp (privileged: it reads the cube pose every step).
     Scripted,
     /// The velocity field around a demonstration planned for the initial cube pose.
@@ -36,7 +39,7 @@ pub enum Phase {
     Approach = 0,
     /// Below it, gripper open.
     Descend = 1,
-    /// The gripper closing or closed, cube on the table.
+    /// The gripper closing or closed with the cube between its jaws, cube on the table.
     Grasp = 2,
     /// The cube lifted off the table.
     Lifted = 3,
@@ -80,10 +83,24 @@ pub struct EvalOutcome {
     pub steps: u32,
 }
 
+/// The cube stands between the jaws: under the palm within half an edge horizontally, and the
+/// palm no higher above the cube's centre than half an edge plus 1 cm.
+fn cube_in_jaws(cfg: &Config, env: &CubeLiftEnv) -> bool {
+    let c = env.cube_pose().translation;
+    let e = env.ee_pos();
+    let half = 0.5 * cfg.task.cube.size;
+    let (dx, dy) = (c.x - e.x, c.y - e.y);
+    (dx * dx + dy * dy).sqrt() <= half && e.z - c.z <= half + 0.01
+}
+
 fn phase_of(cfg: &Config, env: &CubeLiftEnv) -> Phase {
+    // A partly closed gripper away from the cube is not grasping anything (a policy's gripper
+    // output is rarely exactly "open"): only closing around the cube counts as the grasp.
     if env.cube_lift() > 0.005 {
         Phase::Lifted
-    } else if env.opening() < cfg.task.gripper.max_opening - gripper_open_tol() {
+    } else if env.opening() < cfg.task.gripper.max_opening - gripper_open_tol()
+        && cube_in_jaws(cfg, env)
+    {
         Phase::Grasp
     } else if env.ee_pos().z > grasp_height(&cfg.task) + 0.5 * cfg.planner.pregrasp_above {
         Phase::Approach
@@ -106,11 +123,19 @@ pub fn eval_episode(
     let (new_xy, new_yaw) = sample_cube_pose(&cfg.task, &mut rng);
     enum Live {
         Mlp,
+        Dp {
+            queue: std::collections::VecDeque<Action>,
+            history: std::collections::VecDeque<Vec<f32>>,
+        },
         Scripted(ScriptedGrasp),
         Field(Box<VelocityField>),
     }
     let mut live = match ctrl {
         Controller::Mlp(_) => Live::Mlp,
+        Controller::Dp(_) => Live::Dp {
+            queue: Default::default(),
+            history: Default::default(),
+        },
         Controller::Scripted => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
         Controller::Field => match generate_demo_from(cfg, env, &init) {
             Some(demo) => Live::Field(Box::new(VelocityField::new(&demo, &cfg.field, &cfg.task))),
@@ -135,6 +160,31 @@ pub fn eval_episode(
             (Live::Mlp, Controller::Mlp(p)) => {
                 let y = p.act_batch(&obs.to_array());
                 Action::from_array(&[y[0], y[1], y[2], y[3], y[4]])
+            }
+            (Live::Dp { queue, history }, Controller::Dp(p)) => {
+                let spec = p.spec();
+                // The history is padded at the episode start by repeating the first observation.
+                let o = obs.to_array().to_vec();
+                while history.len() < spec.obs_horizon {
+                    history.push_back(o.clone());
+                }
+                history.push_back(o);
+                while history.len() > spec.obs_horizon {
+                    history.pop_front();
+                }
+                if queue.is_empty() {
+                    let flat: Vec<f32> = history.iter().flatten().copied().collect();
+                    // Each plan's starting noise is seeded by the episode and the step.
+                    let noise = Rng::for_item(seed, Domain::Eval, &[t as u64, index, step as u64])
+                        .next_u64();
+                    let chunk = p.plan(&flat, noise);
+                    for row in chunk.chunks_exact(spec.act_dim).take(spec.action_horizon) {
+                        queue.push_back(Action::from_array(&[
+                            row[0], row[1], row[2], row[3], row[4],
+                        ]));
+                    }
+                }
+                queue.pop_front().unwrap_or_default()
             }
             (Live::Scripted(s), _) => s.act(env),
             (Live::Field(f), _) => f.act(&obs).action,

@@ -38,8 +38,8 @@ pub enum JobKind {
 /// The controller of an evaluation job.
 #[derive(Debug, Clone, PartialEq)]
 pub enum EvalSpec {
-    /// A trained MLP checkpoint directory.
-    Mlp(std::path::PathBuf),
+    /// A trained policy's checkpoint directory (MLP or Diffusion Policy).
+    Model(std::path::PathBuf),
     /// The scripted grasp.
     Scripted,
     /// The velocity field around a demonstration planned for the initial cube.
@@ -55,7 +55,7 @@ pub struct Cache {
 impl Cache {
     fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, String> {
         let key = match spec {
-            EvalSpec::Mlp(p) => p.clone(),
+            EvalSpec::Model(p) => p.clone(),
             EvalSpec::Scripted => "<scripted>".into(),
             EvalSpec::Field => "<field>".into(),
         };
@@ -63,10 +63,25 @@ impl Cache {
             return Ok(c.clone());
         }
         let c = match spec {
-            EvalSpec::Mlp(p) => Controller::Mlp(Box::new(
-                vfaug_policy::MlpPolicy::load(p, vfaug_protocol::LAYOUT_VERSION)
-                    .map_err(|e| e.to_string())?,
-            )),
+            EvalSpec::Model(p) => {
+                let policy = vfaug_policy::Policy::load(p, vfaug_protocol::LAYOUT_VERSION)
+                    .map_err(|e| e.to_string())?;
+                let want = (
+                    vfaug_protocol::layout::OBS_DIM,
+                    vfaug_protocol::layout::ACTION_DIM,
+                );
+                if policy.dims() != want {
+                    return Err(format!(
+                        "{}: a policy of {:?} (observation, action) floats; this task has {want:?}",
+                        p.display(),
+                        policy.dims()
+                    ));
+                }
+                match policy {
+                    vfaug_policy::Policy::Mlp(m) => Controller::Mlp(m),
+                    vfaug_policy::Policy::Dp(d) => Controller::Dp(d),
+                }
+            }
             EvalSpec::Scripted => Controller::Scripted,
             EvalSpec::Field => Controller::Field,
         };

@@ -238,7 +238,7 @@ fn decode_order(w: &Worker, h: &OrderHeader, payload: &[u8]) -> Order {
                 _ => {
                     let n = (h.n_refs as usize).min(payload.len());
                     match std::str::from_utf8(&payload[..n]) {
-                        Ok(p) => EvalSpec::Mlp(p.into()),
+                        Ok(p) => EvalSpec::Model(p.into()),
                         Err(_) => return Order::Rejected("checkpoint path is not UTF-8".into()),
                     }
                 }

@@ -1,0 +1,720 @@
+//! Diffusion Policy (Chi et al., 2023), low-dimensional variant, sized for a CPU.
+//!
+//! The policy denoises a chunk of `pred_horizon` future actions conditioned on the last
+//! `obs_horizon` observations; the controller executes the first `action_horizon` of them and
+//! plans again. The denoiser is the paper's 1-D temporal convolution U-Net: residual blocks of two
+//! conv–GroupNorm–Mish layers, each modulated by FiLM (per-channel scale and bias) from the
+//! diffusion-step embedding concatenated with the flattened observations; a stride-2 conv halves
+//! the time axis between levels, a transposed conv doubles it on the way up, with skip
+//! connections. Training is DDPM with ε-prediction over `diffusion_steps` steps of the
+//! squared-cosine schedule; inference is deterministic DDIM (η = 0) over `inference_steps` evenly
+//! spaced steps, with the predicted clean sample clipped to [−1, 1]. Evaluation uses an
+//! exponential moving average of the weights (the warm-up schedule of Chi et al.: decay
+//! 1 − (1 + step)^−power, capped).
+//!
+//! Windows at the episode edges are padded by repeating the first observation and the last
+//! action, so every step of every episode is a training sample. The chunk starts at the current
+//! step (the paper's chunk starts `obs_horizon − 1` steps earlier and skips those actions when
+//! executing; the executed actions are the same).
+//!
+//! Every random draw (initialisation, batch order, noise, diffusion steps, the inference's
+//! starting noise) comes from seeds, so training and sampling are reproducible.
+
+use crate::{
+    CHECKPOINT_VERSION, MinMax, PolicyError, SplitMix, TrainSpec, TrainStats, bad_checkpoint,
+    gather, load_weights, read_sidecar, save_checkpoint, scalar, shuffle, to_vec,
+};
+use crate::{Samples, cosine_lr};
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
+use burn::nn::conv::{Conv1d, Conv1dConfig, ConvTranspose1d, ConvTranspose1dConfig};
+use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig, PaddingConfig1d};
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Architecture and diffusion settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DpSpec {
+    /// Observation size.
+    pub obs_dim: usize,
+    /// Action size.
+    pub act_dim: usize,
+    /// Observations conditioned on (the current one and the ones before it).
+    pub obs_horizon: usize,
+    /// Actions predicted per chunk.
+    pub pred_horizon: usize,
+    /// Actions of a chunk executed before planning again.
+    pub action_horizon: usize,
+    /// Channels of the U-Net levels; the time axis halves between levels.
+    pub channels: Vec<usize>,
+    /// Convolution kernel size (odd).
+    pub kernel: usize,
+    /// GroupNorm groups (divides every channel count).
+    pub groups: usize,
+    /// Size of the diffusion-step embedding.
+    pub step_embed: usize,
+    /// DDPM training steps.
+    pub diffusion_steps: usize,
+    /// DDIM sampling steps at inference.
+    pub inference_steps: usize,
+    /// EMA warm-up power.
+    pub ema_power: f64,
+    /// EMA decay cap.
+    pub ema_max_decay: f64,
+}
+
+impl DpSpec {
+    /// The defaults of this project (the sizes are explained in `docs/policies.md`).
+    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            obs_dim,
+            act_dim,
+            obs_horizon: 2,
+            pred_horizon: 16,
+            action_horizon: 8,
+            channels: vec![32, 64],
+            kernel: 5,
+            groups: 8,
+            step_embed: 64,
+            diffusion_steps: 100,
+            inference_steps: 10,
+            ema_power: 0.75,
+            ema_max_decay: 0.9999,
+        }
+    }
+
+    /// Checks that the settings make a valid network and schedule.
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        let bad = |m: String| Err(PolicyError::Data(format!("diffusion policy spec: {m}")));
+        if self.obs_dim == 0 || self.act_dim == 0 {
+            return bad("obs_dim and act_dim must be positive".into());
+        }
+        if self.obs_horizon == 0 {
+            return bad("obs_horizon must be at least 1".into());
+        }
+        if self.channels.is_empty() || self.channels.len() > 4 {
+            return bad(format!(
+                "channels {:?}: expected 1 to 4 levels",
+                self.channels
+            ));
+        }
+        let div = 1usize << (self.channels.len() - 1);
+        if self.pred_horizon == 0 || !self.pred_horizon.is_multiple_of(div) {
+            return bad(format!(
+                "pred_horizon {} must be a positive multiple of {div} for {} levels",
+                self.pred_horizon,
+                self.channels.len()
+            ));
+        }
+        if self.action_horizon == 0 || self.action_horizon > self.pred_horizon {
+            return bad(format!(
+                "action_horizon {} must be in 1..={}",
+                self.action_horizon, self.pred_horizon
+            ));
+        }
+        if self.groups == 0
+            || self
+                .channels
+                .iter()
+                .any(|c| *c == 0 || !c.is_multiple_of(self.groups))
+        {
+            return bad(format!(
+                "every channel count {:?} must be a positive multiple of groups {}",
+                self.channels, self.groups
+            ));
+        }
+        if self.kernel.is_multiple_of(2) {
+            return bad(format!("kernel {} must be odd", self.kernel));
+        }
+        if self.step_embed < 4 || !self.step_embed.is_multiple_of(2) {
+            return bad(format!(
+                "step_embed {} must be even and at least 4",
+                self.step_embed
+            ));
+        }
+        if self.diffusion_steps < 2
+            || self.inference_steps == 0
+            || self.inference_steps > self.diffusion_steps
+        {
+            return bad(format!(
+                "diffusion_steps {} and inference_steps {} must satisfy 1 ≤ inference ≤ diffusion, diffusion ≥ 2",
+                self.diffusion_steps, self.inference_steps
+            ));
+        }
+        if !(0.0..1.0).contains(&self.ema_max_decay) || self.ema_power <= 0.0 {
+            return bad("ema_max_decay must be in [0, 1) and ema_power positive".into());
+        }
+        Ok(())
+    }
+
+    fn cond_dim(&self) -> usize {
+        self.step_embed + self.obs_horizon * self.obs_dim
+    }
+}
+
+/// Mish, `x · tanh(softplus(x))`, in the one-exponential form `x · n / (n + 2)` with
+/// `n = eˣ (eˣ + 2)`: the same function, but burn's `mish` (tanh ∘ log1p ∘ exp) took a third of
+/// the training time here (perf). Above x = 20 the ratio is 1 to f32 precision; clamping the
+/// exponent's argument there keeps `n` finite.
+fn mish(x: Tensor<3>) -> Tensor<3> {
+    let e = x.clone().clamp_max(20.0).exp();
+    let n = e.clone() * (e + 2.0);
+    x * n.clone() / (n + 2.0)
+}
+
+fn mish2(x: Tensor<2>) -> Tensor<2> {
+    let [b, d] = x.dims();
+    mish(x.reshape([b, 1, d])).reshape([b, d])
+}
+
+/// conv → GroupNorm → Mish.
+#[derive(Module, Debug)]
+struct ConvBlock {
+    conv: Conv1d,
+    norm: GroupNorm,
+}
+
+impl ConvBlock {
+    fn new(cin: usize, cout: usize, spec: &DpSpec, device: &Device) -> Self {
+        let p = spec.kernel / 2;
+        Self {
+            conv: Conv1dConfig::new(cin, cout, spec.kernel)
+                .with_padding(PaddingConfig1d::Explicit(p, p))
+                .init(device),
+            norm: GroupNormConfig::new(spec.groups, cout).init(device),
+        }
+    }
+
+    fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        mish(self.norm.forward(self.conv.forward(x)))
+    }
+}
+
+/// Two conv blocks with FiLM from the condition between them, plus a residual path.
+#[derive(Module, Debug)]
+struct ResBlock {
+    b0: ConvBlock,
+    b1: ConvBlock,
+    film: Linear,
+    skip: Option<Conv1d>,
+}
+
+impl ResBlock {
+    fn new(cin: usize, cout: usize, spec: &DpSpec, device: &Device) -> Self {
+        Self {
+            b0: ConvBlock::new(cin, cout, spec, device),
+            b1: ConvBlock::new(cout, cout, spec, device),
+            film: LinearConfig::new(spec.cond_dim(), 2 * cout).init(device),
+            skip: (cin != cout).then(|| Conv1dConfig::new(cin, cout, 1).init(device)),
+        }
+    }
+
+    fn forward(&self, x: Tensor<3>, cond: Tensor<2>) -> Tensor<3> {
+        let h = self.b0.forward(x.clone());
+        let [b, c, _] = h.dims();
+        let f = self.film.forward(mish2(cond)).reshape([b, 2, c]);
+        let scale = f.clone().narrow(1, 0, 1).reshape([b, c, 1]);
+        let bias = f.narrow(1, 1, 1).reshape([b, c, 1]);
+        let h = self.b1.forward(h * scale + bias);
+        let r = match &self.skip {
+            Some(s) => s.forward(x),
+            None => x,
+        };
+        h + r
+    }
+}
+
+#[derive(Module, Debug)]
+struct DownLevel {
+    r0: ResBlock,
+    r1: ResBlock,
+    down: Option<Conv1d>,
+}
+
+#[derive(Module, Debug)]
+struct UpLevel {
+    r0: ResBlock,
+    r1: ResBlock,
+    up: ConvTranspose1d,
+}
+
+/// The conditional 1-D U-Net denoiser: noisy action chunk `[batch, act, time]`, diffusion-step
+/// embedding and flattened observations → predicted noise, same shape.
+#[derive(Module, Debug)]
+pub struct UNet1d {
+    step0: Linear,
+    step1: Linear,
+    down: Vec<DownLevel>,
+    mid: Vec<ResBlock>,
+    up: Vec<UpLevel>,
+    out_block: ConvBlock,
+    out_conv: Conv1d,
+}
+
+impl UNet1d {
+    /// A freshly initialised network on `device`.
+    pub fn new(spec: &DpSpec, device: &Device) -> Self {
+        let e = spec.step_embed;
+        let ch = &spec.channels;
+        let mut down = Vec::new();
+        let mut cin = spec.act_dim;
+        for (i, &c) in ch.iter().enumerate() {
+            let last = i + 1 == ch.len();
+            down.push(DownLevel {
+                r0: ResBlock::new(cin, c, spec, device),
+                r1: ResBlock::new(c, c, spec, device),
+                down: (!last).then(|| {
+                    Conv1dConfig::new(c, c, 3)
+                        .with_stride(2)
+                        .with_padding(PaddingConfig1d::Explicit(1, 1))
+                        .init(device)
+                }),
+            });
+            cin = c;
+        }
+        let top = ch[ch.len() - 1];
+        let mid = vec![
+            ResBlock::new(top, top, spec, device),
+            ResBlock::new(top, top, spec, device),
+        ];
+        // Up levels mirror the down levels above the first; each joins the skip of its level.
+        let mut up = Vec::new();
+        for i in (1..ch.len()).rev() {
+            let (lo, hi) = (ch[i - 1], ch[i]);
+            up.push(UpLevel {
+                r0: ResBlock::new(2 * hi, lo, spec, device),
+                r1: ResBlock::new(lo, lo, spec, device),
+                up: ConvTranspose1dConfig::new([lo, lo], 4)
+                    .with_stride(2)
+                    .with_padding(1)
+                    .init(device),
+            });
+        }
+        Self {
+            step0: LinearConfig::new(e, 4 * e).init(device),
+            step1: LinearConfig::new(4 * e, e).init(device),
+            down,
+            mid,
+            up,
+            out_block: ConvBlock::new(ch[0], ch[0], spec, device),
+            out_conv: Conv1dConfig::new(ch[0], spec.act_dim, 1).init(device),
+        }
+    }
+
+    /// Predicted noise of `x` at the embedded diffusion steps, given the observations.
+    pub fn forward(&self, x: Tensor<3>, step_embedding: Tensor<2>, obs: Tensor<2>) -> Tensor<3> {
+        let s = self
+            .step1
+            .forward(mish2(self.step0.forward(step_embedding)));
+        let cond = Tensor::cat(vec![s, obs], 1);
+        let mut h = x;
+        let mut skips = Vec::new();
+        for l in &self.down {
+            h = l.r0.forward(h, cond.clone());
+            h = l.r1.forward(h, cond.clone());
+            skips.push(h.clone());
+            if let Some(d) = &l.down {
+                h = d.forward(h);
+            }
+        }
+        for m in &self.mid {
+            h = m.forward(h, cond.clone());
+        }
+        for l in &self.up {
+            let skip = skips.pop().unwrap_or_else(|| h.clone());
+            h = Tensor::cat(vec![h, skip], 1);
+            h = l.r0.forward(h, cond.clone());
+            h = l.r1.forward(h, cond.clone());
+            h = l.up.forward(h);
+        }
+        self.out_conv.forward(self.out_block.forward(h))
+    }
+}
+
+/// Sinusoidal embedding of diffusion steps (`dim` even): `[sin(k ω_i) …, cos(k ω_i) …]`.
+fn step_embedding(ks: &[usize], dim: usize) -> Vec<f32> {
+    let half = dim / 2;
+    let scale = (10_000f64).ln() / (half as f64 - 1.0);
+    let mut out = Vec::with_capacity(ks.len() * dim);
+    for &k in ks {
+        let freqs = (0..half).map(|i| k as f64 * (-(i as f64) * scale).exp());
+        let f: Vec<f64> = freqs.collect();
+        out.extend(f.iter().map(|v| v.sin() as f32));
+        out.extend(f.iter().map(|v| v.cos() as f32));
+    }
+    out
+}
+
+/// ᾱ_k of the squared-cosine schedule (Nichol & Dhariwal), β capped at 0.999.
+pub fn alphas_cumprod(steps: usize) -> Vec<f64> {
+    let f = |t: f64| {
+        ((t + 0.008) / 1.008 * std::f64::consts::FRAC_PI_2)
+            .cos()
+            .powi(2)
+    };
+    let mut acc = 1.0;
+    (0..steps)
+        .map(|i| {
+            let t1 = i as f64 / steps as f64;
+            let t2 = (i + 1) as f64 / steps as f64;
+            let beta = (1.0 - f(t2) / f(t1)).min(0.999);
+            acc *= 1.0 - beta;
+            acc
+        })
+        .collect()
+}
+
+/// The DDIM timesteps, descending: `inference` evenly spaced steps of `steps`.
+fn ddim_timesteps(steps: usize, inference: usize) -> Vec<usize> {
+    let ratio = steps / inference;
+    (0..inference).rev().map(|i| i * ratio).collect()
+}
+
+/// The JSON sidecar of a Diffusion Policy checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DpSidecar {
+    /// [`crate::CHECKPOINT_VERSION`].
+    pub version: u32,
+    /// Policy class ("dp").
+    pub policy: String,
+    /// Architecture and diffusion settings.
+    pub dp: DpSpec,
+    /// Observation normalization.
+    pub obs_norm: MinMax,
+    /// Action normalization.
+    pub act_norm: MinMax,
+    /// Training settings.
+    pub train: TrainSpec,
+    /// Training statistics.
+    pub stats: TrainStats,
+    /// SHA-256 of the dataset trained on.
+    pub dataset_sha256: String,
+    /// Layout version of the observations and actions.
+    pub layout_version: u32,
+    /// Parameters of the denoiser.
+    pub parameters: usize,
+}
+
+/// A trained Diffusion Policy (EMA weights) on the flex CPU device.
+#[derive(Debug)]
+pub struct DpPolicy {
+    model: UNet1d,
+    device: Device,
+    alphas: Vec<f64>,
+    /// Its sidecar.
+    pub sidecar: DpSidecar,
+}
+
+/// Collects every float parameter, flattened, in module order.
+struct Collect(Vec<Tensor<1>>);
+
+impl ModuleVisitor for Collect {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let t = param.val();
+        let n = t.shape().num_elements();
+        self.0.push(t.reshape([n]));
+    }
+}
+
+/// `ema ← decay · ema + (1 − decay) · current`, parameter by parameter in module order.
+struct EmaMix {
+    current: Vec<Tensor<1>>,
+    next: usize,
+    decay: f32,
+}
+
+impl ModuleMapper for EmaMix {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let Some(cur) = self.current.get(self.next).cloned() else {
+            return param;
+        };
+        self.next += 1;
+        let d = self.decay;
+        param.map(|t| {
+            let shape = t.shape();
+            t.mul_scalar(d) + cur.reshape(shape).mul_scalar(1.0 - d)
+        })
+    }
+}
+
+/// Normalized training windows of a dataset.
+struct Windows<'a> {
+    spec: &'a DpSpec,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    /// `(row, episode start, episode end)` of every sample.
+    rows: Vec<(usize, usize, usize)>,
+}
+
+impl Windows<'_> {
+    /// Observation windows `[b, obs_horizon · obs_dim]` and action chunks `[b, act, time]`.
+    fn batch(&self, idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
+        let s = self.spec;
+        let (to, tp, od, ad) = (s.obs_horizon, s.pred_horizon, s.obs_dim, s.act_dim);
+        let mut obs_rows = Vec::with_capacity(idx.len() * to);
+        let mut chunk = vec![0f32; idx.len() * ad * tp];
+        for (b, &i) in idx.iter().enumerate() {
+            let (t, start, end) = self.rows[i];
+            for j in 0..to {
+                obs_rows.push((t + j + 1).saturating_sub(to).max(start));
+            }
+            for j in 0..tp {
+                let r = (t + j).min(end - 1);
+                for a in 0..ad {
+                    chunk[(b * ad + a) * tp + j] = self.act[r * ad + a];
+                }
+            }
+        }
+        (gather(&self.obs, od, &obs_rows), chunk)
+    }
+}
+
+/// Trains a Diffusion Policy on `data`; `on_step(epoch, step, loss)` reports progress.
+pub fn train_dp(
+    data: &Samples,
+    spec: DpSpec,
+    train: TrainSpec,
+    dataset_sha256: &str,
+    layout_version: u32,
+    mut on_step: impl FnMut(usize, usize, f64),
+) -> Result<DpPolicy, PolicyError> {
+    data.check()?;
+    spec.validate()?;
+    if spec.obs_dim != data.obs_dim || spec.act_dim != data.act_dim {
+        return Err(PolicyError::Data(format!(
+            "rows of {}→{} floats for a diffusion policy of {}→{}",
+            data.obs_dim, data.act_dim, spec.obs_dim, spec.act_dim
+        )));
+    }
+    let obs_norm = MinMax::fit(&data.obs, data.obs_dim);
+    let act_norm = MinMax::fit(&data.act, data.act_dim);
+    let mut w = Windows {
+        spec: &spec,
+        obs: data.obs.clone(),
+        act: data.act.clone(),
+        rows: Vec::with_capacity(data.len()),
+    };
+    obs_norm.normalize(&mut w.obs);
+    act_norm.normalize(&mut w.act);
+    for (s, e) in data.episodes() {
+        w.rows.extend((s..e).map(|t| (t, s, e)));
+    }
+    let alphas = alphas_cumprod(spec.diffusion_steps);
+
+    let device = Device::flex().autodiff();
+    device.seed(train.seed);
+    let mut model = UNet1d::new(&spec, &device);
+    let mut ema = model.valid();
+    let parameters = model.num_params();
+    let mut optim = AdamWConfig::new()
+        .with_weight_decay(train.weight_decay)
+        .init();
+    let n = w.rows.len();
+    let batch = train.batch.clamp(1, n);
+    let steps_per_epoch = n.div_ceil(batch);
+    let total = (steps_per_epoch * train.epochs).max(1);
+    let warmup = (total / 20).min(500);
+    let (ad, tp) = (spec.act_dim, spec.pred_horizon);
+    let cond_len = spec.obs_horizon * spec.obs_dim;
+    let mut stats = TrainStats {
+        samples: n,
+        ..Default::default()
+    };
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut step = 0usize;
+    for epoch in 0..train.epochs {
+        let t0 = std::time::Instant::now();
+        shuffle(&mut idx, train.seed, epoch as u64);
+        let mut sum = 0.0f64;
+        for b in idx.chunks(batch) {
+            let (obs, x0) = w.batch(b);
+            // Noise and diffusion steps of this batch: a stream per optimizer step.
+            let mut rng = SplitMix::new(train.seed ^ 0xD1FF_0510, step as u64);
+            let ks: Vec<usize> = (0..b.len())
+                .map(|_| (rng.next_u64() % spec.diffusion_steps as u64) as usize)
+                .collect();
+            let eps: Vec<f32> = (0..x0.len()).map(|_| rng.normal()).collect();
+            let per = ad * tp;
+            let mut xk = x0;
+            for (i, k) in ks.iter().enumerate() {
+                let (sa, sb) = (alphas[*k].sqrt() as f32, (1.0 - alphas[*k]).sqrt() as f32);
+                for j in i * per..(i + 1) * per {
+                    xk[j] = sa * xk[j] + sb * eps[j];
+                }
+            }
+            let bl = b.len();
+            let x = Tensor::<3>::from_data(TensorData::new(xk, [bl, ad, tp]), &device);
+            let e = Tensor::<3>::from_data(TensorData::new(eps, [bl, ad, tp]), &device);
+            let emb = Tensor::<2>::from_data(
+                TensorData::new(step_embedding(&ks, spec.step_embed), [bl, spec.step_embed]),
+                &device,
+            );
+            let o = Tensor::<2>::from_data(TensorData::new(obs, [bl, cond_len]), &device);
+            let loss = (model.forward(x, emb, o) - e).powf_scalar(2.0).mean();
+            let lval = scalar(&loss);
+            sum += lval * bl as f64;
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            let lr = if step < warmup {
+                train.lr * (step + 1) as f64 / warmup as f64
+            } else {
+                cosine_lr(train.lr, step - warmup, total - warmup)
+            };
+            model = optim.step(lr, model, grads);
+            let decay = (1.0 - (1.0 + step as f64).powf(-spec.ema_power))
+                .clamp(0.0, spec.ema_max_decay) as f32;
+            let mut cur = Collect(Vec::new());
+            model.valid().visit(&mut cur);
+            ema = ema.map(&mut EmaMix {
+                current: cur.0,
+                next: 0,
+                decay,
+            });
+            step += 1;
+            on_step(epoch, step, lval);
+        }
+        stats.epoch_loss.push(sum / n as f64);
+        stats.epoch_seconds.push(t0.elapsed().as_secs_f64());
+    }
+    let inference = Device::flex();
+    Ok(DpPolicy {
+        model: ema.to_device(&inference),
+        device: inference,
+        alphas,
+        sidecar: DpSidecar {
+            version: CHECKPOINT_VERSION,
+            policy: "dp".into(),
+            dp: spec,
+            obs_norm,
+            act_norm,
+            train,
+            stats,
+            dataset_sha256: dataset_sha256.to_string(),
+            layout_version,
+            parameters,
+        },
+    })
+}
+
+impl DpPolicy {
+    /// The settings.
+    pub fn spec(&self) -> &DpSpec {
+        &self.sidecar.dp
+    }
+
+    /// Denoises an action chunk for the raw observation history `obs` (`obs_horizon` rows,
+    /// oldest first) from the starting noise of `noise_seed`; returns `pred_horizon` raw
+    /// actions (`pred_horizon × act_dim` floats). The caller executes the first
+    /// `action_horizon`.
+    pub fn plan(&self, obs: &[f32], noise_seed: u64) -> Vec<f32> {
+        let s = &self.sidecar.dp;
+        let (ad, tp) = (s.act_dim, s.pred_horizon);
+        let mut o = obs.to_vec();
+        o.resize(s.obs_horizon * s.obs_dim, 0.0);
+        self.sidecar.obs_norm.normalize(&mut o);
+        let cond = Tensor::<2>::from_data(
+            TensorData::new(o, [1, s.obs_horizon * s.obs_dim]),
+            &self.device,
+        );
+        let mut rng = SplitMix::new(noise_seed, 0xD1FF);
+        let mut x: Vec<f32> = (0..ad * tp).map(|_| rng.normal()).collect();
+        let ts = ddim_timesteps(s.diffusion_steps, s.inference_steps);
+        let ratio = s.diffusion_steps / s.inference_steps;
+        for &t in &ts {
+            let emb = Tensor::<2>::from_data(
+                TensorData::new(step_embedding(&[t], s.step_embed), [1, s.step_embed]),
+                &self.device,
+            );
+            let xt = Tensor::<3>::from_data(TensorData::new(x.clone(), [1, ad, tp]), &self.device);
+            let eps = to_vec(self.model.forward(xt, emb, cond.clone()));
+            let at = self.alphas[t];
+            // Past the last step the schedule's ᾱ is 1: the clean sample itself.
+            let prev = if t >= ratio {
+                self.alphas[t - ratio]
+            } else {
+                1.0
+            };
+            let (sa, sb) = (at.sqrt(), (1.0 - at).sqrt());
+            for (xi, ei) in x.iter_mut().zip(&eps) {
+                let x0 = ((*xi as f64 - sb * *ei as f64) / sa).clamp(-1.0, 1.0);
+                // ε re-derived from the clipped x0, so the step stays on its trajectory.
+                let e = (*xi as f64 - sa * x0) / sb;
+                *xi = (prev.sqrt() * x0 + (1.0 - prev).sqrt() * e) as f32;
+            }
+        }
+        // [act, time] → time-major rows.
+        let mut out = vec![0f32; tp * ad];
+        for a in 0..ad {
+            for j in 0..tp {
+                out[j * ad + a] = x[a * tp + j];
+            }
+        }
+        self.sidecar.act_norm.denormalize(&mut out);
+        out
+    }
+
+    /// Writes `dir/model.safetensors` (the EMA weights) and `dir/policy.json`.
+    pub fn save(&self, dir: &Path) -> Result<(), PolicyError> {
+        save_checkpoint(dir, &self.model, &self.sidecar)
+    }
+
+    /// Loads a checkpoint, checking its version, layout, settings and tensor shapes.
+    pub fn load(dir: &Path, layout_version: u32) -> Result<Self, PolicyError> {
+        let sidecar: DpSidecar = read_sidecar(dir, "dp", layout_version)?;
+        let s = &sidecar.dp;
+        s.validate()
+            .map_err(|e| bad_checkpoint(dir, format!("policy.json: {e}")))?;
+        if sidecar.obs_norm.min.len() != s.obs_dim || sidecar.act_norm.min.len() != s.act_dim {
+            return Err(bad_checkpoint(
+                dir,
+                "normalization does not match the architecture".into(),
+            ));
+        }
+        let device = Device::flex();
+        let mut model = UNet1d::new(s, &device);
+        load_weights(dir, &mut model)?;
+        Ok(Self {
+            model,
+            device,
+            alphas: alphas_cumprod(s.diffusion_steps),
+            sidecar,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mish_matches_its_definition() {
+        let xs: Vec<f32> = (-60..=60).map(|i| i as f32 * 0.5).collect();
+        let t = Tensor::<3>::from_data(
+            TensorData::new(xs.clone(), [1, 1, xs.len()]),
+            &Device::flex(),
+        );
+        let y = to_vec(mish(t));
+        for (x, y) in xs.iter().zip(&y) {
+            let want = (*x as f64) * ((*x as f64).exp().ln_1p()).tanh();
+            assert!(
+                (*y as f64 - want).abs() < 1e-5 * want.abs().max(1.0),
+                "mish({x}) = {y}, want {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn squared_cosine_schedule_decreases_to_near_zero() {
+        let a = alphas_cumprod(100);
+        assert!(a.windows(2).all(|w| w[1] < w[0]));
+        assert!(a[0] > 0.999 && a[99] < 1e-3, "{} {}", a[0], a[99]);
+    }
+
+    #[test]
+    fn ddim_steps_are_evenly_spaced_and_end_at_zero() {
+        assert_eq!(
+            ddim_timesteps(100, 10),
+            vec![90, 80, 70, 60, 50, 40, 30, 20, 10, 0]
+        );
+    }
+}
