@@ -436,9 +436,13 @@ pub fn train(args: &crate::cli::BenchTrainArgs) -> anyhow::Result<()> {
             let j = crate::policies::train_file(
                 &dataset,
                 &dir,
-                class,
-                args.epochs,
-                cfg.run.seed,
+                crate::policies::TrainRequest {
+                    class,
+                    epochs: args.epochs,
+                    seed: cfg.run.seed,
+                    obs_horizon: None,
+                },
+                None,
                 args.common.quiet,
             )?;
             let policy = Policy::load(&dir, LAYOUT_VERSION)?;
@@ -448,7 +452,11 @@ pub fn train(args: &crate::cli::BenchTrainArgs) -> anyhow::Result<()> {
                 let t0 = Instant::now();
                 match &policy {
                     Policy::Mlp(m) => {
-                        std::hint::black_box(m.act_batch(o));
+                        let mut hist = o.clone();
+                        if m.sidecar.mlp.obs_horizon > 1 {
+                            hist.extend_from_slice(&obs[(2 * i) % (obs.len() - 1) + 1]);
+                        }
+                        std::hint::black_box(m.act_batch(&hist));
                     }
                     Policy::Dp(d) => {
                         let mut hist = o.clone();

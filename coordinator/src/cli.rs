@@ -208,12 +208,15 @@ pub struct TrainArgs {
     /// Output directory (model.safetensors + policy.json).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Passes over the data (default: 40 for the MLP, 20 for the Diffusion Policy).
+    /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Seed of initialisation and shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Observations the policy conditions on (default: 1 for the MLP, 2 for the Diffusion Policy).
+    #[arg(long)]
+    pub obs_horizon: Option<usize>,
     /// Replace an existing checkpoint.
     #[arg(long)]
     pub force: bool,
@@ -244,7 +247,7 @@ impl PolicyClass {
     pub fn default_epochs(self) -> usize {
         match self {
             Self::Mlp => 40,
-            Self::Dp => 20,
+            Self::Dp => 15,
         }
     }
 }
@@ -287,7 +290,7 @@ pub struct ReproduceArgs {
     /// MLP training epochs (default 40; 5 with --quick).
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Diffusion Policy training epochs (default 20; 2 with --quick).
+    /// Diffusion Policy training epochs (default 15; 2 with --quick).
     #[arg(long)]
     pub dp_epochs: Option<usize>,
     /// Policy classes to train and evaluate (comma-separated).

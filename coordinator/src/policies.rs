@@ -47,6 +47,10 @@ pub fn samples_of(episodes: &[Episode]) -> Samples {
     s
 }
 
+/// Observations the MLP sees by default: a history of 2 measured no better on "w/o aug" (t = 0:
+/// 0.62 vs 0.60 of 50), so the plain BC baseline stays.
+pub const MLP_OBS_HORIZON: usize = 1;
+
 /// The Diffusion Policy's training settings here (see `docs/policies.md` for why).
 pub fn dp_train_spec(epochs: usize, seed: u64) -> TrainSpec {
     TrainSpec {
@@ -58,15 +62,34 @@ pub fn dp_train_spec(epochs: usize, seed: u64) -> TrainSpec {
     }
 }
 
-/// Trains a policy of `class` on a dataset file and saves it; returns its JSON summary.
+/// What to train.
+#[derive(Debug, Clone, Copy)]
+pub struct TrainRequest {
+    /// Policy class.
+    pub class: PolicyClass,
+    /// Passes over the data.
+    pub epochs: usize,
+    /// Seed of initialisation, batch order and noise.
+    pub seed: u64,
+    /// Observation history (default per class when `None`).
+    pub obs_horizon: Option<usize>,
+}
+
+/// Trains a policy on a dataset file and saves it; returns its JSON summary. `multi` groups the
+/// progress bars of trainings that run at once.
 pub fn train_file(
     dataset: &Path,
     out: &Path,
-    class: PolicyClass,
-    epochs: usize,
-    seed: u64,
+    req: TrainRequest,
+    multi: Option<&indicatif::MultiProgress>,
     quiet: bool,
 ) -> anyhow::Result<serde_json::Value> {
+    let TrainRequest {
+        class,
+        epochs,
+        seed,
+        obs_horizon,
+    } = req;
     let episodes = crate::mcap_io::load_episodes(dataset)?;
     anyhow::ensure!(
         !episodes.is_empty(),
@@ -84,10 +107,22 @@ pub fn train_file(
         PolicyClass::Dp => dp_train_spec(epochs, seed),
     };
     let steps = (data.len().div_ceil(train.batch) * epochs) as u64;
-    let pb = progress::bar(steps, &format!("train {}", class.name()), quiet);
+    let what = format!(
+        "{} {}",
+        class.name(),
+        dataset
+            .parent()
+            .and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default()
+    );
+    let mut pb = progress::bar(steps, &what, quiet);
+    if let Some(m) = multi {
+        pb = m.add(pb);
+    }
     let on_step = |e: usize, _: usize, loss: f64| {
         pb.inc(1);
-        pb.set_message(format!("ep {e} loss {loss:.4}"));
+        pb.set_message(format!("{what} ep {e} loss {loss:.4}"));
     };
     let t0 = Instant::now();
     let (stats, extra) = match class {
@@ -97,13 +132,17 @@ pub fn train_file(
                 act_dim: ACTION_DIM,
                 hidden: 256,
                 layers: 3,
+                obs_horizon: obs_horizon.unwrap_or(MLP_OBS_HORIZON),
             };
             let p = vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, on_step)?;
             p.save(out)?;
             (p.sidecar.stats.clone(), json!({"mlp": p.sidecar.mlp}))
         }
         PolicyClass::Dp => {
-            let spec = DpSpec::new(OBS_DIM, ACTION_DIM);
+            let spec = DpSpec {
+                obs_horizon: obs_horizon.unwrap_or(2),
+                ..DpSpec::new(OBS_DIM, ACTION_DIM)
+            };
             let p = vfaug_policy::train_dp(&data, spec, train, &sha, LAYOUT_VERSION, on_step)?;
             p.save(out)?;
             (
@@ -135,13 +174,21 @@ pub fn train_file(
 pub fn train_cmd(args: &TrainArgs) -> anyhow::Result<()> {
     let epochs = args.epochs.unwrap_or(args.policy.default_epochs());
     anyhow::ensure!(epochs > 0, "--epochs must be at least 1");
+    anyhow::ensure!(
+        args.obs_horizon.is_none_or(|h| (1..=16).contains(&h)),
+        "--obs-horizon must be in 1..=16"
+    );
     output::check_writable(&args.out.join("policy.json"), args.force)?;
     let j = train_file(
         &args.dataset,
         &args.out,
-        args.policy,
-        epochs,
-        args.seed,
+        TrainRequest {
+            class: args.policy,
+            epochs,
+            seed: args.seed,
+            obs_horizon: args.obs_horizon,
+        },
+        None,
         args.common.quiet,
     )?;
     println!(
@@ -395,6 +442,8 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     let mut results = Vec::new();
     let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
     let mut train_log = Vec::new();
+    // 1. The three datasets, on the pool.
+    let mut datasets = Vec::new();
     for variant in [Variant::WoAug, Variant::WAug, Variant::Rnd] {
         let tag = match variant {
             Variant::WoAug => "wo-aug",
@@ -420,21 +469,81 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             g.counts.episodes(),
             g.counts.transitions
         );
-        for &class in &args.policies {
-            let name = class.name();
-            let model = args.out.join("models").join(format!("{tag}-{name}"));
+        datasets.push((variant, tag, path));
+    }
+    // 2. Every model, one training per core at once (each is single-threaded and seeded, so
+    //    the models do not depend on the schedule); the longest first.
+    let mut jobs = Vec::new();
+    for &class in args.policies.iter().rev() {
+        for (variant, tag, path) in &datasets {
+            let model = args
+                .out
+                .join("models")
+                .join(format!("{tag}-{}", class.name()));
             let ep = match class {
                 PolicyClass::Mlp => epochs,
                 PolicyClass::Dp => dp_epochs,
             };
-            let tj = train_file(&path, &model, class, ep, seed, args.common.quiet)?;
-            println!(
-                "  {name}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs)",
-                tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
-                tj["final_loss"].as_f64().unwrap_or(f64::NAN),
-                tj["seconds"].as_f64().unwrap_or(0.0)
-            );
-            train_log.push(json!({"dataset": variant.name(), "train": tj}));
+            jobs.push((*variant, class, path.clone(), model, ep));
+        }
+    }
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(jobs.len());
+    let multi = indicatif::MultiProgress::new();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let trained: std::sync::Mutex<Vec<(usize, anyhow::Result<serde_json::Value>)>> =
+        Default::default();
+    let t_train = Instant::now();
+    std::thread::scope(|sc| {
+        for _ in 0..threads {
+            sc.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some((_, class, path, model, ep)) = jobs.get(i) else {
+                        break;
+                    };
+                    let req = TrainRequest {
+                        class: *class,
+                        epochs: *ep,
+                        seed,
+                        obs_horizon: None,
+                    };
+                    let r = train_file(path, model, req, Some(&multi), args.common.quiet);
+                    trained
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .push((i, r));
+                }
+            });
+        }
+    });
+    let mut trained = trained.into_inner().unwrap_or_else(|e| e.into_inner());
+    trained.sort_by_key(|(i, _)| *i);
+    println!(
+        "trained {} models in {:.1} min on {threads} threads",
+        jobs.len(),
+        t_train.elapsed().as_secs_f64() / 60.0
+    );
+    for ((variant, class, _, _, ep), (_, r)) in jobs.iter().zip(trained) {
+        let tj = r?;
+        println!(
+            "  {} {}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs, {:.1} s an epoch)",
+            class.name(),
+            variant.name(),
+            tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
+            tj["final_loss"].as_f64().unwrap_or(f64::NAN),
+            tj["seconds"].as_f64().unwrap_or(0.0),
+            tj["seconds_per_epoch_median"].as_f64().unwrap_or(0.0),
+        );
+        train_log.push(json!({"dataset": variant.name(), "train": tj}));
+    }
+    // 3. Evaluation on the pool, in Table I's order.
+    for &class in &args.policies {
+        for (variant, tag, _) in &datasets {
+            let name = class.name();
+            let model = args.out.join("models").join(format!("{tag}-{name}"));
             let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
             let t_eval = Instant::now();
             let cells = evaluate(
@@ -447,7 +556,8 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
                 args.common.quiet,
             )?;
             println!(
-                "  {name}: evaluated in {:.1} s",
+                "  {name} {}: evaluated in {:.1} s",
+                variant.name(),
                 t_eval.elapsed().as_secs_f64()
             );
             record(&mut results, variant.name(), name, &cells);

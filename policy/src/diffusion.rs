@@ -78,7 +78,7 @@ impl DpSpec {
             groups: 8,
             step_embed: 64,
             diffusion_steps: 100,
-            inference_steps: 10,
+            inference_steps: 16,
             ema_power: 0.75,
             ema_max_decay: 0.9999,
         }
@@ -503,8 +503,11 @@ pub fn train_dp(
     let alphas = alphas_cumprod(spec.diffusion_steps);
 
     let device = Device::flex().autodiff();
-    device.seed(train.seed);
-    let mut model = UNet1d::new(&spec, &device);
+    let mut model = {
+        let _init = crate::INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        device.seed(train.seed);
+        UNet1d::new(&spec, &device)
+    };
     let mut ema = model.valid();
     let parameters = model.num_params();
     let mut optim = AdamWConfig::new()

@@ -205,6 +205,11 @@ pub struct TrainStats {
     pub samples: usize,
 }
 
+/// burn's seed is one global generator: concurrent trainings must seed and initialise under this
+/// lock, or their initial weights would depend on thread timing. Nothing after initialisation
+/// draws from it (batch order and diffusion noise come from [`SplitMix`]).
+pub(crate) static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Small deterministic generator (SplitMix64): shuffling and diffusion noise from seeds alone.
 #[derive(Debug, Clone)]
 pub(crate) struct SplitMix(u64);

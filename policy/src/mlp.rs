@@ -1,4 +1,8 @@
-//! MLP behaviour cloning: one observation → one action, MSE, AdamW with a cosine schedule.
+//! MLP behaviour cloning: the last `obs_horizon` observations (1: the current one only) → one
+//! action; MSE, AdamW with a cosine schedule. A history of two lets the network tell "still
+//! descending" from "arrived and holding" at the grasp pose (DESIGN's stall lesson); the history
+//! is padded at the episode start by repeating the first observation, in training and at run
+//! time alike.
 
 use crate::{
     CHECKPOINT_VERSION, MinMax, PolicyError, Samples, TrainSpec, TrainStats, bad_checkpoint,
@@ -22,6 +26,26 @@ pub struct MlpSpec {
     pub hidden: usize,
     /// Hidden layers.
     pub layers: usize,
+    /// Observations fed to the network, oldest first (checkpoints without it have 1).
+    #[serde(default = "one")]
+    pub obs_horizon: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Rows of the `horizon` observations ending at each row, padded at episode starts.
+pub(crate) fn history_rows(data: &Samples, horizon: usize) -> Vec<usize> {
+    let mut rows = Vec::with_capacity(data.len() * horizon);
+    for (start, end) in data.episodes() {
+        for t in start..end {
+            for j in 0..horizon {
+                rows.push((t + j + 1).saturating_sub(horizon).max(start));
+            }
+        }
+    }
+    rows
 }
 
 /// The MLP: `layers` hidden ReLU layers of width `hidden`, then a linear head.
@@ -36,7 +60,7 @@ impl Mlp {
     /// A freshly initialised MLP on `device`.
     pub fn new(spec: &MlpSpec, device: &Device) -> Self {
         let mut hidden = Vec::new();
-        let mut input = spec.obs_dim;
+        let mut input = spec.obs_dim * spec.obs_horizon.max(1);
         for _ in 0..spec.layers {
             hidden.push(LinearConfig::new(input, spec.hidden).init(device));
             input = spec.hidden;
@@ -100,14 +124,15 @@ pub fn train_mlp(
     mut on_step: impl FnMut(usize, usize, f64),
 ) -> Result<MlpPolicy, PolicyError> {
     data.check()?;
-    if spec.obs_dim != data.obs_dim || spec.act_dim != data.act_dim {
+    if spec.obs_dim != data.obs_dim || spec.act_dim != data.act_dim || spec.obs_horizon == 0 {
         return Err(PolicyError::Data(format!(
-            "{} samples of {}→{} floats for an MLP of {}→{}",
+            "{} samples of {}→{} floats for an MLP of {}→{} (history {})",
             data.len(),
             data.obs_dim,
             data.act_dim,
             spec.obs_dim,
-            spec.act_dim
+            spec.act_dim,
+            spec.obs_horizon
         )));
     }
     let obs_norm = MinMax::fit(&data.obs, data.obs_dim);
@@ -118,8 +143,11 @@ pub fn train_mlp(
     act_norm.normalize(&mut act);
 
     let device = Device::flex().autodiff();
-    device.seed(train.seed);
-    let mut model = Mlp::new(&spec, &device);
+    let mut model = {
+        let _init = crate::INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        device.seed(train.seed);
+        Mlp::new(&spec, &device)
+    };
     let mut optim = AdamWConfig::new()
         .with_weight_decay(train.weight_decay)
         .init();
@@ -131,6 +159,8 @@ pub fn train_mlp(
         samples: n,
         ..Default::default()
     };
+    let h = spec.obs_horizon;
+    let hist = history_rows(data, h);
     let mut idx: Vec<usize> = (0..n).collect();
     let mut step = 0usize;
     for epoch in 0..train.epochs {
@@ -138,8 +168,15 @@ pub fn train_mlp(
         shuffle(&mut idx, train.seed, epoch as u64);
         let mut sum = 0.0f64;
         for b in idx.chunks(batch) {
+            let rows: Vec<usize> = b
+                .iter()
+                .flat_map(|&i| hist[i * h..(i + 1) * h].iter().copied())
+                .collect();
             let x = Tensor::<2>::from_data(
-                TensorData::new(gather(&obs, data.obs_dim, b), [b.len(), data.obs_dim]),
+                TensorData::new(
+                    gather(&obs, data.obs_dim, &rows),
+                    [b.len(), h * data.obs_dim],
+                ),
                 &device,
             );
             let y = Tensor::<2>::from_data(
@@ -179,14 +216,17 @@ pub fn train_mlp(
 }
 
 impl MlpPolicy {
-    /// Actions for a batch of raw observations (`n × obs_dim`), raw units out.
+    /// Actions for a batch of raw observation histories (`n × obs_horizon × obs_dim`, each
+    /// history oldest first), raw units out.
     pub fn act_batch(&self, obs: &[f32]) -> Vec<f32> {
         let s = &self.sidecar.mlp;
-        let n = obs.len() / s.obs_dim;
-        let mut x = obs.to_vec();
+        let w = s.obs_dim * s.obs_horizon.max(1);
+        let n = obs.len() / w;
+        let mut x = obs[..n * w].to_vec();
+        // Per-dimension ranges apply to each observation of a history alike.
         self.sidecar.obs_norm.normalize(&mut x);
         let y = self.model.forward(Tensor::<2>::from_data(
-            TensorData::new(x, [n, s.obs_dim]),
+            TensorData::new(x, [n, w]),
             &self.device,
         ));
         let mut out = y

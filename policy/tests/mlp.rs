@@ -26,6 +26,7 @@ fn spec() -> MlpSpec {
         act_dim: 2,
         hidden: 64,
         layers: 2,
+        obs_horizon: 1,
     }
 }
 

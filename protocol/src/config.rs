@@ -106,13 +106,18 @@ pub struct PlannerConfig {
 
 impl Default for PlannerConfig {
     fn default() -> Self {
+        // DESIGN's timing: the approach spans most of the first 60 steps and the grasp closes
+        // from step 74, so a re-placement at step 30 lands mid-approach and one at step 70 at
+        // the pre-grasp/contact (the earlier 45/58/60 schedule closed at 60–66, and t = 70 almost
+        // never perturbed anything). The gripper starts closing on arrival and the lift follows
+        // one step after it closes: static holds made MLPs stall.
         Self {
-            t_pregrasp: 45,
-            t_grasp: 58,
-            t_close: 60,
+            t_pregrasp: 58,
+            t_grasp: 74,
+            t_close: 74,
             close_ramp: 6,
-            t_lift_start: 68,
-            t_lift: 90,
+            t_lift_start: 81,
+            t_lift: 102,
             pregrasp_above: 0.08,
             lift_above: 0.15,
             hold_steps: 10,

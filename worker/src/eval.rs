@@ -109,6 +109,23 @@ fn phase_of(cfg: &Config, env: &CubeLiftEnv) -> Phase {
     }
 }
 
+/// Appends `obs` to a policy's observation history of `horizon` entries, padding it at the
+/// episode start by repeating the first observation (as training does).
+fn push_history(
+    history: &mut std::collections::VecDeque<Vec<f32>>,
+    obs: &vfaug_protocol::Observation,
+    horizon: usize,
+) {
+    let o = obs.to_array().to_vec();
+    while history.len() < horizon {
+        history.push_back(o.clone());
+    }
+    history.push_back(o);
+    while history.len() > horizon {
+        history.pop_front();
+    }
+}
+
 /// Runs evaluation episode `index` with the cube re-placed at control step `t`.
 pub fn eval_episode(
     cfg: &Config,
@@ -122,7 +139,7 @@ pub fn eval_episode(
     let init = InitialState::sample_home(&cfg.task, &mut rng);
     let (new_xy, new_yaw) = sample_cube_pose(&cfg.task, &mut rng);
     enum Live {
-        Mlp,
+        Mlp(std::collections::VecDeque<Vec<f32>>),
         Dp {
             queue: std::collections::VecDeque<Action>,
             history: std::collections::VecDeque<Vec<f32>>,
@@ -131,7 +148,7 @@ pub fn eval_episode(
         Field(Box<VelocityField>),
     }
     let mut live = match ctrl {
-        Controller::Mlp(_) => Live::Mlp,
+        Controller::Mlp(_) => Live::Mlp(Default::default()),
         Controller::Dp(_) => Live::Dp {
             queue: Default::default(),
             history: Default::default(),
@@ -157,21 +174,15 @@ pub fn eval_episode(
             obs = env.observe();
         }
         let a: Action = match (&mut live, ctrl) {
-            (Live::Mlp, Controller::Mlp(p)) => {
-                let y = p.act_batch(&obs.to_array());
+            (Live::Mlp(history), Controller::Mlp(p)) => {
+                push_history(history, &obs, p.sidecar.mlp.obs_horizon.max(1));
+                let flat: Vec<f32> = history.iter().flatten().copied().collect();
+                let y = p.act_batch(&flat);
                 Action::from_array(&[y[0], y[1], y[2], y[3], y[4]])
             }
             (Live::Dp { queue, history }, Controller::Dp(p)) => {
                 let spec = p.spec();
-                // The history is padded at the episode start by repeating the first observation.
-                let o = obs.to_array().to_vec();
-                while history.len() < spec.obs_horizon {
-                    history.push_back(o.clone());
-                }
-                history.push_back(o);
-                while history.len() > spec.obs_horizon {
-                    history.pop_front();
-                }
+                push_history(history, &obs, spec.obs_horizon);
                 if queue.is_empty() {
                     let flat: Vec<f32> = history.iter().flatten().copied().collect();
                     // Each plan's starting noise is seeded by the episode and the step.
