@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::Instant;
 use vfaug_protocol::Config;
 use vfaug_protocol::episodes::{Episode, EpisodeSet};
-use vfaug_worker::job::{ItemResult, JobKind};
+use vfaug_worker::job::{ItemResult, JobKind, RolloutInfo};
 
 /// Acceptance and convergence statistics of a batch of rollouts.
 #[derive(Debug, Clone, Default)]
@@ -26,10 +26,16 @@ pub struct RolloutStats {
 impl RolloutStats {
     /// Counts one rollout result.
     pub fn add(&mut self, r: &ItemResult) {
-        let Some(info) = r.rollout else { return };
+        if let Some(info) = &r.rollout {
+            self.add_info(info, r.outcome.is_ok());
+        }
+    }
+
+    /// Counts one rollout from its statistics and whether it was kept.
+    pub fn add_info(&mut self, info: &RolloutInfo, kept: bool) {
         let base = if info.uniform { 2 } else { 0 };
         self.by_kind[base] += 1;
-        self.by_kind[base + 1] += r.outcome.is_ok() as u64;
+        self.by_kind[base + 1] += kept as u64;
         self.distances.push(info.distance);
     }
 
@@ -143,8 +149,8 @@ pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
     };
     let mut exec = args.pool.executor(&cfg)?;
     let len = match target {
-        Target::Attempts(a) => a,
         Target::Kept { n, .. } => n,
+        t => t.max_items(),
     };
     let pb = progress::bar(len, "rollouts", args.common.quiet);
     let t0 = Instant::now();
@@ -304,6 +310,10 @@ pub fn build_variant(
 pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     let cfg = crate::load_config(args.common.config.as_deref())?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
+    let env = |k: &str| std::env::var(k).ok();
+    if let Some(shard) = crate::shard::resolve(args.shard_index, args.shard_count, &env)? {
+        return crate::shard::generate_shard_cmd(args, &cfg, seed, &shard);
+    }
     let data_path = args.out.join("dataset.mcap");
     output::check_writable(&data_path, args.force)?;
     let mut exec = args.pool.executor(&cfg)?;

@@ -48,6 +48,10 @@ pub enum Command {
     Augment(AugmentArgs),
     /// Build a dataset from the built-in (or given) configuration: the main job.
     Generate(GenerateArgs),
+    /// Merge shard directories into the dataset an unsharded `generate` writes.
+    Merge(MergeArgs),
+    /// Re-check the checksums and completeness of a dataset, episode file or shard directory.
+    Verify(VerifyArgs),
     /// Summarise and validate a dataset file (non-zero exit on a bad file).
     Inspect(InspectArgs),
     /// Train a policy on a dataset.
@@ -178,12 +182,54 @@ pub struct GenerateArgs {
     /// Replace an existing dataset in the output directory.
     #[arg(long)]
     pub force: bool,
+    /// Generate only this slice (0-based) of `--shard-count` into `--out` (a shard directory
+    /// for `vfaug merge`). Default: from the scheduler's environment (SLURM_ARRAY_TASK_ID /
+    /// SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX / VFAUG_SHARD_COUNT), else unsharded.
+    #[arg(long, value_name = "I")]
+    pub shard_index: Option<u64>,
+    /// Number of shards the run is split into.
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<u64>,
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
+}
+
+/// `vfaug merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Shard directories (from `vfaug generate --shard-index I --shard-count N`), any order.
+    #[arg(required = true, value_name = "SHARD_DIR")]
+    pub shards: Vec<PathBuf>,
+    /// Output directory (dataset.mcap and summary.json, as `vfaug generate` writes them).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Replace an existing dataset in the output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Where items run should the shards hold too few successes (rarely needed).
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `vfaug verify`.
+#[derive(Debug, Args)]
+pub struct VerifyArgs {
+    /// A dataset (`.mcap`) or episode file, a shard directory, or an output directory holding
+    /// `dataset.mcap` (and `summary.json`).
+    pub path: PathBuf,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `vfaug inspect`.

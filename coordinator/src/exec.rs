@@ -18,6 +18,14 @@ pub enum Target {
         /// Attempts at most.
         limit: u64,
     },
+    /// Items `start..end`, whatever their outcome: one slice of a job (a shard on another
+    /// machine, or a unit the service commits), whose results depend on the item ids alone.
+    Range {
+        /// First item.
+        start: u64,
+        /// One past the last item.
+        end: u64,
+    },
 }
 
 impl Target {
@@ -26,14 +34,25 @@ impl Target {
         match *self {
             Target::Attempts(n) => n,
             Target::Kept { limit, .. } => limit,
+            Target::Range { start, end } => end.saturating_sub(start),
         }
     }
 
-    /// Whether the prefix seen so far already meets the target.
+    /// The first item's index (0 but for a range).
+    pub fn start(&self) -> u64 {
+        match *self {
+            Target::Range { start, .. } => start,
+            _ => 0,
+        }
+    }
+
+    /// Whether the `attempted` items run so far (from [`Target::start`]), `kept` of them kept,
+    /// already meet the target.
     pub fn met(&self, attempted: u64, kept: u64) -> bool {
         match *self {
             Target::Attempts(n) => attempted >= n,
             Target::Kept { n, limit } => kept >= n || attempted >= limit,
+            Target::Range { .. } => attempted >= self.max_items(),
         }
     }
 }
@@ -99,7 +118,8 @@ impl Executor for InProcess {
             return Ok(stats);
         }
         while !target.met(stats.attempted, stats.kept) {
-            let r = run_item(cfg, &mut env, &mut cache, seed, kind, stats.attempted)
+            let index = target.start() + stats.attempted;
+            let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)
                 .map_err(|e| anyhow::anyhow!(e))?;
             stats.attempted += 1;
             stats.kept += r.outcome.is_ok() as u64;

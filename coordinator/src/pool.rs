@@ -548,6 +548,8 @@ struct JobState<'a> {
     kind: &'a JobKind,
     seed: u64,
     base: u64,
+    /// Index of the job's first item (non-zero for a [`Target::Range`]).
+    first_item: u64,
     n_items: u64,
     n_shards: u64,
     attempts: HashMap<u64, u32>,
@@ -561,7 +563,10 @@ struct JobState<'a> {
 impl JobState<'_> {
     fn shard_range(&self, local: u64, shard_size: u64) -> (u64, u64) {
         let first = local * shard_size;
-        (first, shard_size.min(self.n_items - first))
+        (
+            self.first_item + first,
+            shard_size.min(self.n_items - first),
+        )
     }
 }
 
@@ -591,6 +596,7 @@ impl Executor for Pool {
             kind,
             seed,
             base: self.next_shard_base,
+            first_item: target.start(),
             n_items,
             n_shards,
             attempts: HashMap::new(),
