@@ -1,0 +1,20 @@
+#!/bin/bash
+# One shard of a vfaug dataset: a task of a Slurm job array. Submit it with submit.sh (which
+# chains the merge), or by hand:
+#   VFAUG_RUN_DIR=/shared/run1 sbatch --array=0-7 deploy/slurm/generate.sbatch
+# vfaug reads its shard from SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN of SLURM_ARRAY_TASK_COUNT
+# (the array must be a contiguous range) and logs that it did.
+#SBATCH --job-name=vfaug-shard
+#SBATCH --cpus-per-task=2
+#SBATCH --output=vfaug-shard-%A_%a.out
+set -euo pipefail
+: "${VFAUG_RUN_DIR:?set VFAUG_RUN_DIR to a directory every node can write}"
+VFAUG=${VFAUG:-vfaug}
+args=(generate --variant "${VFAUG_VARIANT:-w-aug}"
+  --out "$VFAUG_RUN_DIR/shard-$SLURM_ARRAY_TASK_ID"
+  --workers "${SLURM_CPUS_PER_TASK:-1}" --quiet --json
+  # A requeued or retried task recomputes its shard: the result is the same bytes.
+  --force)
+if [[ -n ${VFAUG_CONFIG:-} ]]; then args+=(--config "$VFAUG_CONFIG"); fi
+if [[ -n ${VFAUG_SEED:-} ]]; then args+=(--seed "$VFAUG_SEED"); fi
+exec "$VFAUG" "${args[@]}"
