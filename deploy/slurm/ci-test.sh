@@ -34,13 +34,13 @@ cleanup() {
   set +e
   if [[ $ok != 1 ]]; then
     echo "--- the Slurm test failed; logs follow"
-    for f in "$scratch"/log/* "$scratch"/run/*.out; do
+    for f in "$scratch"/log/* "$scratch"/munge/*.log "$scratch"/run/*.out; do
       [[ -f $f ]] && { echo "=== $f"; tail -n 40 "$f"; }
     done
-    [[ -f $SLURM_CONF ]] && scontrol show job 2>/dev/null | head -n 60
+    [[ -f $scratch/slurmctld.pid ]] && timeout 10 scontrol show job 2>/dev/null | head -n 60
   fi
   pids=$(cat "$scratch"/slurmctld.pid "$scratch"/slurmd.pid 2>/dev/null)
-  scontrol shutdown >/dev/null 2>&1
+  [[ -n $pids ]] && timeout 20 scontrol shutdown >/dev/null 2>&1
   for p in $pids; do
     for _ in $(seq 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
     kill "$p" 2>/dev/null
@@ -53,13 +53,13 @@ trap cleanup EXIT
 # munge: its own socket and pid file in the scratch directory, the packaged key.
 mkdir -p "$scratch/munge" "$scratch/log" "$scratch/state" "$scratch/spool" "$scratch/run"
 chown munge:munge "$scratch/munge"
-chmod 700 "$scratch/munge"
+chmod 755 "$scratch/munge"  # munged requires its socket directory to be searchable by all
 if [[ ! -s /etc/munge/munge.key ]]; then
   (umask 077; dd if=/dev/urandom of=/etc/munge/munge.key bs=128 count=1 status=none)
   chown munge:munge /etc/munge/munge.key
 fi
 runuser -u munge -- munged --socket="$scratch/munge/munge.sock" \
-  --pid-file="$scratch/munge/munged.pid" --log-file="$scratch/log/munged.log" \
+  --pid-file="$scratch/munge/munged.pid" --log-file="$scratch/munge/munged.log" \
   --seed-file="$scratch/munge/munged.seed"
 for _ in $(seq 50); do [[ -s $scratch/munge/munged.pid ]] && break; sleep 0.1; done
 munge_pid=$(cat "$scratch/munge/munged.pid")
