@@ -52,6 +52,14 @@ pub enum Command {
     Merge(MergeArgs),
     /// Re-check the checksums and completeness of a dataset, episode file or shard directory.
     Verify(VerifyArgs),
+    /// Run the generation service: a warm worker pool and a persistent job queue.
+    Serve(ServeArgs),
+    /// Queue a job with a running `vfaug serve`.
+    Submit(SubmitArgs),
+    /// Jobs of a running `vfaug serve`: state, progress, results.
+    Status(StatusArgs),
+    /// Cancel a queued or running job.
+    Cancel(CancelArgs),
     /// Summarise and validate a dataset file (non-zero exit on a bad file).
     Inspect(InspectArgs),
     /// Train a policy on a dataset.
@@ -228,6 +236,66 @@ pub struct VerifyArgs {
     /// `dataset.mcap` (and `summary.json`).
     pub path: PathBuf,
     /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vfaug serve`.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// The queue's directory (default: $XDG_STATE_HOME/vfaug, else ~/.local/state/vfaug).
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Worker processes of the warm pool (default: the number of cores).
+    #[arg(long, value_name = "N")]
+    pub workers: Option<usize>,
+    /// Items per committed unit: what a crash can lose, and how often the daemon commits.
+    #[arg(long, value_name = "K", default_value_t = 32)]
+    pub unit_items: u64,
+}
+
+/// `vfaug submit`.
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// The job: a configuration file, as `vfaug generate --config` takes.
+    #[arg(value_name = "JOB.toml")]
+    pub job: PathBuf,
+    /// Which dataset.
+    #[arg(long, value_enum, default_value_t = Variant::WAug)]
+    pub variant: Variant,
+    /// Run seed (default: the configuration's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The daemon's state directory.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Print the response as JSON (last line of stdout).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vfaug status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// One job (default: all).
+    pub job: Option<String>,
+    /// The daemon's state directory.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Print the response as JSON (last line of stdout).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vfaug cancel`.
+#[derive(Debug, Args)]
+pub struct CancelArgs {
+    /// The job to cancel.
+    pub job: String,
+    /// The daemon's state directory.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Print the response as JSON (last line of stdout).
     #[arg(long)]
     pub json: bool,
 }

@@ -12,6 +12,7 @@ pub mod plot;
 pub mod policies;
 pub mod pool;
 pub mod progress;
+pub mod serve;
 pub mod shard;
 pub mod sim;
 

@@ -3,7 +3,7 @@
 
 use clap::Parser;
 use vfaug_coordinator::cli::{BenchCommand, Cli, Command, PlotCommand};
-use vfaug_coordinator::{EXIT_CONFIG, augment, bench, demos, plot, policies, shard, sim};
+use vfaug_coordinator::{EXIT_CONFIG, augment, bench, demos, plot, policies, serve, shard, sim};
 use vfaug_protocol::{Config, ConfigError};
 
 fn main() {
@@ -15,6 +15,10 @@ fn main() {
         Command::Generate(a) => augment::generate_cmd(a),
         Command::Merge(a) => shard::merge_cmd(a),
         Command::Verify(a) => shard::verify_cmd(a),
+        Command::Serve(a) => serve::serve_cmd(a),
+        Command::Submit(a) => serve::submit_cmd(a),
+        Command::Status(a) => serve::status_cmd(a),
+        Command::Cancel(a) => serve::cancel_cmd(a),
         Command::Inspect(a) => vfaug_coordinator::mcap_io::inspect_cmd(a),
         Command::Train(a) => policies::train_cmd(a),
         Command::Eval(a) => policies::eval_cmd(a),

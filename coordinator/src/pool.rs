@@ -47,6 +47,9 @@ pub struct PoolOptions {
     pub result_buffer: usize,
     /// Test-only: sleep this long after each received result (a slow consumer).
     pub consumer_delay: Option<Duration>,
+    /// SIGINT/SIGTERM abort a run with [`Interrupted`] (a command); off, the pool finishes its
+    /// run and leaves the signal to the caller (`vfaug serve` drains).
+    pub handle_signals: bool,
 }
 
 impl PoolOptions {
@@ -68,6 +71,7 @@ impl PoolOptions {
             start_timeout: Duration::from_secs(20),
             result_buffer: if consumer_delay.is_some() { 2 } else { 16 },
             consumer_delay,
+            handle_signals: true,
         }
     }
 }
@@ -312,8 +316,13 @@ impl Pool {
 
     /// Waits for a worker's wake-up (or the timeout), recording heartbeats.
     fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        let mode = if self.opts.handle_signals {
+            SignalHandlingMode::HandleTerminationRequests
+        } else {
+            SignalHandlingMode::Disabled
+        };
         let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .signal_handling_mode(mode)
             .create::<Ipc>()
             .map_err(ipc::ice("waitset"))?;
         let guard = waitset

@@ -1,0 +1,781 @@
+//! `vfaug serve`: a long-running generation service with a warm worker pool and a persistent
+//! job queue on disk; `vfaug submit`, `status` and `cancel` talk to it.
+//!
+//! Control channel: a Unix socket `serve.sock` in the state directory (directory 0700, socket
+//! 0600: only the user reaches it), one JSON request line and one JSON response line per
+//! connection. Everything else is files, written by the daemon only, each atomically:
+//!
+//! ```text
+//! STATE/serve.sock
+//! STATE/jobs/<id>/job.json      id, variant, seed, config sha256 (written once, at submit)
+//!                /config.toml   the normalised configuration
+//!                /state.json    queued | running | done | failed | cancelled, result, error
+//!                /units/P-START-END.vfe + .json   committed units (parts of phase P)
+//!                /out/dataset.mcap, summary.json  the result
+//! ```
+//!
+//! A job runs as the phases `generate` runs (`crate::shard::phases`), each as a sequence of
+//! *units*: item ranges of `--unit-items` items computed on the pool and committed (the `.vfe`
+//! part, then its `.json` sidecar, whose presence marks the commit). The dataset is streamed
+//! from the committed units in item order with `generate`'s stopping rule, the same walk `vfaug
+//! merge` uses, so the output is the file `vfaug generate` writes with the same configuration.
+//! After a crash or SIGKILL a restart replays the committed units and computes only the rest;
+//! SIGTERM drains: the unit in flight is finished and committed, then the daemon exits 0.
+//! Jobs run one after another, in submission order; the pool stays warm across jobs with the
+//! same configuration (the workers load it at start) and is restarted for another one.
+
+use crate::exec::Target;
+use crate::mcap_io::{DatasetWriter, Provenance};
+use crate::shard::{Part, PhaseWalk, phases, variant_arg};
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::fs::PermissionsExt;
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use vfaug_protocol::Config;
+use vfaug_protocol::episodes::{EpisodeSet, write_atomic};
+use vfaug_worker::job::RolloutInfo;
+
+/// The socket's file name in the state directory.
+pub const SOCKET: &str = "serve.sock";
+
+/// The state directory: `--state-dir`, else `$XDG_STATE_HOME/vfaug`, else
+/// `~/.local/state/vfaug`.
+pub fn state_dir(arg: Option<&Path>) -> anyhow::Result<PathBuf> {
+    if let Some(p) = arg {
+        return Ok(p.to_path_buf());
+    }
+    if let Some(x) = std::env::var_os("XDG_STATE_HOME").filter(|x| !x.is_empty()) {
+        return Ok(PathBuf::from(x).join("vfaug"));
+    }
+    let home = std::env::var_os("HOME").context("neither --state-dir, XDG_STATE_HOME nor HOME")?;
+    Ok(PathBuf::from(home).join(".local/state/vfaug"))
+}
+
+/// A job as submitted (`job.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    /// Job id (`j000001`, …), in submission order.
+    pub id: String,
+    /// Dataset variant (`w-aug`, `wo-aug`, `rnd`).
+    pub variant: String,
+    /// Run seed.
+    pub seed: u64,
+    /// SHA-256 of `config.toml`.
+    pub config_sha256: String,
+    /// Where the configuration came from (the client's file name).
+    pub source: String,
+}
+
+/// A job's state (`state.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobState {
+    /// `queued`, `running`, `done`, `failed` or `cancelled`.
+    pub state: String,
+    /// The dataset's sha256 (done).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
+    /// The dataset's path (done).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<String>,
+    /// Why it failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Units computed by this daemon run and units replayed from disk (done).
+    #[serde(default)]
+    pub units_computed: u64,
+    /// Committed units found on disk when the job (re)started.
+    #[serde(default)]
+    pub units_replayed: u64,
+}
+
+impl JobState {
+    fn new(state: &str) -> Self {
+        Self {
+            state: state.into(),
+            sha256: None,
+            dataset: None,
+            error: None,
+            units_computed: 0,
+            units_replayed: 0,
+        }
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, v: &T) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(v).context("encoding JSON")?;
+    write_atomic(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not valid", path.display()))
+}
+
+/// Live progress of the running job, for `status`.
+#[derive(Debug, Clone, Default)]
+struct Progress {
+    job: Option<String>,
+    phase: String,
+    kept: u64,
+    want: u64,
+    items: u64,
+    units: u64,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    progress: Progress,
+}
+
+struct Daemon {
+    dir: PathBuf,
+    jobs: PathBuf,
+    shared: Mutex<Shared>,
+    stop: AtomicBool,
+}
+
+/// A committed unit's sidecar (`units/P-START-END.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UnitMeta {
+    phase: usize,
+    start: u64,
+    end: u64,
+    sha256: String,
+    rollout_info: Vec<[f32; 5]>,
+}
+
+fn unit_name(phase: usize, start: u64, end: u64) -> String {
+    format!("{phase}-{start:012}-{end:012}")
+}
+
+/// The committed unit of `phase` starting at `start`, if there is one.
+fn find_unit(units: &Path, phase: usize, start: u64) -> anyhow::Result<Option<Part>> {
+    let prefix = format!("{phase}-{start:012}-");
+    let Ok(rd) = std::fs::read_dir(units) else {
+        return Ok(None);
+    };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !(name.starts_with(&prefix) && name.ends_with(".json")) {
+            continue;
+        }
+        let meta: UnitMeta = read_json(&e.path())?;
+        let vfe = e.path().with_extension("vfe");
+        let bytes = std::fs::read(&vfe).with_context(|| format!("reading {}", vfe.display()))?;
+        anyhow::ensure!(
+            crate::output::sha256_hex(&bytes) == meta.sha256,
+            "{}: sha256 differs from its sidecar's",
+            vfe.display()
+        );
+        let set = EpisodeSet::from_bytes(&bytes, &vfe.display().to_string())?;
+        return Ok(Some(Part {
+            start: meta.start,
+            end: meta.end,
+            set,
+            rollout_info: meta
+                .rollout_info
+                .iter()
+                .map(|r| RolloutInfo {
+                    uniform: r[0] != 0.0,
+                    distance: [r[1], r[2], r[3], r[4]],
+                })
+                .collect(),
+        }));
+    }
+    Ok(None)
+}
+
+fn commit_unit(units: &Path, phase: usize, part: &Part) -> anyhow::Result<()> {
+    std::fs::create_dir_all(units).with_context(|| format!("creating {}", units.display()))?;
+    let name = unit_name(phase, part.start, part.end);
+    let bytes = part.set.to_bytes();
+    let vfe = units.join(format!("{name}.vfe"));
+    write_atomic(&vfe, &bytes).with_context(|| format!("writing {}", vfe.display()))?;
+    let meta = UnitMeta {
+        phase,
+        start: part.start,
+        end: part.end,
+        sha256: crate::output::sha256_hex(&bytes),
+        rollout_info: part
+            .rollout_info
+            .iter()
+            .map(|i| {
+                let d = i.distance;
+                [i.uniform as u8 as f32, d[0], d[1], d[2], d[3]]
+            })
+            .collect(),
+    };
+    // The sidecar last: its presence is the commit.
+    write_json(&units.join(format!("{name}.json")), &meta)
+}
+
+/// The warm pool and the configuration it was started for.
+struct WarmPool {
+    config_sha256: String,
+    pool: crate::pool::Pool,
+}
+
+/// How a job's run ended.
+enum RunEnd {
+    Done,
+    Cancelled,
+    Drained,
+}
+
+impl Daemon {
+    fn job_dir(&self, id: &str) -> PathBuf {
+        self.jobs.join(id)
+    }
+
+    fn poll_stop(&self) -> bool {
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            eprintln!("vfaug serve: termination requested, draining");
+            self.stop.store(true, Ordering::SeqCst);
+        }
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// Job ids in submission order.
+    fn job_ids(&self) -> Vec<String> {
+        let mut ids: Vec<String> = std::fs::read_dir(&self.jobs)
+            .map(|rd| {
+                rd.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with('j') && !n.contains('.'))
+                    .collect()
+            })
+            .unwrap_or_default();
+        ids.sort();
+        ids
+    }
+
+    fn state(&self, id: &str) -> anyhow::Result<JobState> {
+        read_json(&self.job_dir(id).join("state.json"))
+    }
+
+    fn set_state(&self, id: &str, st: &JobState) -> anyhow::Result<()> {
+        write_json(&self.job_dir(id).join("state.json"), st)
+    }
+
+    /// The oldest job that is queued or was running when the daemon stopped.
+    fn next_job(&self) -> Option<String> {
+        let _g = self.shared.lock().ok()?;
+        self.job_ids().into_iter().find(|id| {
+            self.state(id)
+                .map(|s| s.state == "queued" || s.state == "running")
+                .unwrap_or(false)
+        })
+    }
+
+    fn cancelled(&self, id: &str) -> bool {
+        self.job_dir(id).join("cancel").exists()
+    }
+
+    fn submit(&self, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+        let toml = req["config_toml"]
+            .as_str()
+            .context("submit: no config_toml")?;
+        let source = req["source"].as_str().unwrap_or("<submitted>").to_string();
+        let cfg = Config::from_toml_str(toml, &source)?;
+        let variant_s = req["variant"].as_str().unwrap_or("w-aug");
+        let variant = crate::shard::parse_variant(variant_s).with_context(|| {
+            format!("submit: unknown variant {variant_s:?} (expected w-aug, wo-aug or rnd)")
+        })?;
+        let seed = match &req["seed"] {
+            serde_json::Value::Null => cfg.run.seed,
+            v => v
+                .as_u64()
+                .context("submit: seed must be a non-negative integer")?,
+        };
+        let text = cfg.to_toml_string();
+        let _g = self
+            .shared
+            .lock()
+            .map_err(|_| anyhow::anyhow!("state lock poisoned"))?;
+        let n = self
+            .job_ids()
+            .last()
+            .and_then(|l| l[1..].parse::<u64>().ok())
+            .unwrap_or(0);
+        let id = format!("j{:06}", n + 1);
+        // Built under a hidden name and renamed: a job directory is complete or absent.
+        let tmp = self.jobs.join(format!(".{id}.tmp"));
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        write_atomic(&tmp.join("config.toml"), text.as_bytes())?;
+        let spec = JobSpec {
+            id: id.clone(),
+            variant: variant_arg(variant).into(),
+            seed,
+            config_sha256: crate::output::sha256_hex(text.as_bytes()),
+            source,
+        };
+        write_json(&tmp.join("job.json"), &spec)?;
+        write_json(&tmp.join("state.json"), &JobState::new("queued"))?;
+        std::fs::rename(&tmp, self.job_dir(&id)).with_context(|| format!("creating job {id}"))?;
+        Ok(json!({"ok": true, "job": id, "variant": spec.variant, "seed": seed}))
+    }
+
+    fn describe(&self, id: &str) -> anyhow::Result<serde_json::Value> {
+        let spec: JobSpec = read_json(&self.job_dir(id).join("job.json"))?;
+        let st = self.state(id)?;
+        let cancelling = (st.state == "queued" || st.state == "running") && self.cancelled(id);
+        let mut j = json!({
+            "job": id,
+            "state": if cancelling { "cancelling" } else { st.state.as_str() },
+            "variant": spec.variant,
+            "seed": spec.seed,
+            "config_sha256": spec.config_sha256,
+            "source": spec.source,
+        });
+        if let Some(s) = &st.sha256 {
+            j["sha256"] = json!(s);
+        }
+        if let Some(d) = &st.dataset {
+            j["dataset"] = json!(d);
+        }
+        if let Some(e) = &st.error {
+            j["error"] = json!(e);
+        }
+        if st.state == "done" {
+            j["units_computed"] = json!(st.units_computed);
+            j["units_replayed"] = json!(st.units_replayed);
+        }
+        if let Ok(sh) = self.shared.lock()
+            && sh.progress.job.as_deref() == Some(id)
+        {
+            let p = &sh.progress;
+            j["progress"] = json!({"phase": p.phase, "kept": p.kept, "want": p.want,
+                "items": p.items, "units": p.units});
+        }
+        Ok(j)
+    }
+
+    fn status(&self, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+        if let Some(id) = req["job"].as_str() {
+            anyhow::ensure!(self.job_dir(id).join("job.json").exists(), "no job {id:?}");
+            return Ok(json!({"ok": true, "jobs": [self.describe(id)?]}));
+        }
+        let jobs = self
+            .job_ids()
+            .iter()
+            .map(|id| self.describe(id))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        Ok(json!({"ok": true, "jobs": jobs}))
+    }
+
+    fn cancel(&self, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+        let id = req["job"].as_str().context("cancel: no job id")?;
+        anyhow::ensure!(self.job_dir(id).join("job.json").exists(), "no job {id:?}");
+        let _g = self
+            .shared
+            .lock()
+            .map_err(|_| anyhow::anyhow!("state lock poisoned"))?;
+        let st = self.state(id)?;
+        match st.state.as_str() {
+            "queued" | "running" => {
+                // The runner sees the marker between units (and before starting a job).
+                write_atomic(&self.job_dir(id).join("cancel"), b"")?;
+                Ok(json!({"ok": true, "job": id, "state": "cancelling"}))
+            }
+            s => anyhow::bail!("job {id} is {s}, nothing to cancel"),
+        }
+    }
+
+    fn handle(&self, line: &str) -> serde_json::Value {
+        let r = (|| -> anyhow::Result<serde_json::Value> {
+            let req: serde_json::Value =
+                serde_json::from_str(line).context("the request is not a JSON object")?;
+            match req["op"].as_str() {
+                Some("submit") => self.submit(&req),
+                Some("status") => self.status(&req),
+                Some("cancel") => self.cancel(&req),
+                Some("ping") => Ok(json!({"ok": true, "pid": std::process::id()})),
+                other => anyhow::bail!("unknown op {other:?} (submit, status, cancel, ping)"),
+            }
+        })();
+        r.unwrap_or_else(|e| json!({"ok": false, "error": format!("{e:#}")}))
+    }
+
+    fn listen(&self, listener: UnixListener) {
+        while !self.stop.load(Ordering::SeqCst) {
+            match listener.accept() {
+                Ok((stream, _)) => {
+                    if let Err(e) = self.connection(stream) {
+                        eprintln!("vfaug serve: a client connection failed: {e:#}");
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                Err(e) => {
+                    eprintln!("vfaug serve: accept failed: {e}");
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+            }
+        }
+    }
+
+    fn connection(&self, stream: UnixStream) -> anyhow::Result<()> {
+        stream.set_nonblocking(false)?;
+        stream.set_read_timeout(Some(Duration::from_secs(10)))?;
+        let mut line = String::new();
+        // One request line, at most 16 MiB (a configuration is a few KiB).
+        BufReader::new(std::io::Read::take(&stream, 16 << 20)).read_line(&mut line)?;
+        let resp = self.handle(line.trim());
+        let mut w = &stream;
+        writeln!(w, "{}", serde_json::to_string(&resp)?)?;
+        w.flush()?;
+        Ok(())
+    }
+
+    /// Runs (or resumes) job `id` to its end, a cancel, or a drain.
+    fn run_job(
+        &self,
+        id: &str,
+        pool: &mut Option<WarmPool>,
+        workers: usize,
+        unit_items: u64,
+    ) -> anyhow::Result<RunEnd> {
+        let dir = self.job_dir(id);
+        let spec: JobSpec = read_json(&dir.join("job.json"))?;
+        let toml = std::fs::read_to_string(dir.join("config.toml"))
+            .with_context(|| format!("reading {}", dir.join("config.toml").display()))?;
+        let cfg = Config::from_toml_str(&toml, &dir.join("config.toml").display().to_string())?;
+        let variant = crate::shard::parse_variant(&spec.variant)
+            .with_context(|| format!("job {id}: unknown variant {}", spec.variant))?;
+        if pool
+            .as_ref()
+            .is_none_or(|p| p.config_sha256 != spec.config_sha256)
+        {
+            // Another configuration: the workers load theirs at start, so start new ones.
+            *pool = None;
+            let mut opts = crate::pool::PoolOptions::new(workers);
+            opts.handle_signals = false;
+            *pool = Some(WarmPool {
+                config_sha256: spec.config_sha256.clone(),
+                pool: crate::pool::Pool::start(&cfg, opts)?,
+            });
+        }
+        let exec = &mut pool.as_mut().context("no pool")?.pool;
+        let out_dir = dir.join("out");
+        std::fs::create_dir_all(&out_dir)?;
+        remove_stale_tmp(&out_dir);
+        let data_path = out_dir.join("dataset.mcap");
+        let units = dir.join("units");
+        let mut st = JobState::new("running");
+        self.set_state(id, &st)?;
+        let mut w = DatasetWriter::create(
+            &data_path,
+            Provenance {
+                seed: spec.seed,
+                config_toml: toml.clone(),
+            },
+            cfg.task.control_dt(),
+        )?;
+        let specs = phases(&cfg, variant);
+        let mut walks: Vec<PhaseWalk> = Vec::new();
+        for (i, ph) in specs.iter().enumerate() {
+            let demos = walks.last().map(|w| w.kept.clone()).unwrap_or_default();
+            let kind = ph.kind(&demos);
+            let mut walk = PhaseWalk::new(*ph, i + 1 < specs.len());
+            while !walk.done() {
+                let start = walk.next_item();
+                let part = match find_unit(&units, i, start)? {
+                    Some(p) => {
+                        st.units_replayed += 1;
+                        p
+                    }
+                    None => {
+                        if self.cancelled(id) {
+                            return Ok(RunEnd::Cancelled);
+                        }
+                        if self.poll_stop() {
+                            return Ok(RunEnd::Drained);
+                        }
+                        let end = (start + unit_items).min(ph.limit);
+                        let (p, _) = Part::compute(
+                            &cfg,
+                            exec,
+                            spec.seed,
+                            &kind,
+                            Target::Range { start, end },
+                            &mut |_| {},
+                        )?;
+                        commit_unit(&units, i, &p)?;
+                        st.units_computed += 1;
+                        p
+                    }
+                };
+                walk.feed(&part, &kind, &mut w)?;
+                if let Ok(mut sh) = self.shared.lock() {
+                    sh.progress = Progress {
+                        job: Some(id.to_string()),
+                        phase: ph.name.into(),
+                        kept: walk.kept_count,
+                        want: ph.want,
+                        items: walk.attempted,
+                        units: st.units_computed + st.units_replayed,
+                    };
+                }
+            }
+            walk.finish()?;
+            walks.push(walk);
+        }
+        let counts = w.finish()?;
+        let sha = crate::augment::sha256_file(&data_path)?;
+        let mut summary = crate::shard::summary(variant, spec.seed, &walks, &counts);
+        summary["sha256"] = json!(sha);
+        summary["dataset"] = json!(data_path.display().to_string());
+        summary["job"] = json!(id);
+        write_json(&out_dir.join("summary.json"), &summary)?;
+        st.state = "done".into();
+        st.sha256 = Some(sha);
+        st.dataset = Some(data_path.display().to_string());
+        self.set_state(id, &st)?;
+        // The units are not needed once the dataset is in place.
+        let _ = std::fs::remove_dir_all(&units);
+        Ok(RunEnd::Done)
+    }
+}
+
+/// Removes temporary dataset files a killed daemon left behind.
+fn remove_stale_tmp(dir: &Path) {
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.starts_with('.') && n.ends_with(".tmp") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// The `vfaug serve` command.
+pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
+    let dir = state_dir(args.state_dir.as_deref())?;
+    std::fs::create_dir_all(dir.join("jobs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700))
+        .with_context(|| format!("restricting {} to its owner", dir.display()))?;
+    let sock = dir.join(SOCKET);
+    if UnixStream::connect(&sock).is_ok() {
+        anyhow::bail!(
+            "a vfaug serve is already running on {} ({})",
+            dir.display(),
+            sock.display()
+        );
+    }
+    // A socket file nobody listens on is left from a daemon that was killed.
+    let _ = std::fs::remove_file(&sock);
+    let listener =
+        UnixListener::bind(&sock).with_context(|| format!("listening on {}", sock.display()))?;
+    std::fs::set_permissions(&sock, std::fs::Permissions::from_mode(0o600))?;
+    listener.set_nonblocking(true)?;
+    // Installs iceoryx2's SIGINT/SIGTERM capture now, so a signal before the pool starts drains
+    // too (the pool itself is started with signal handling off and leaves the flag to us).
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!(workers >= 1, "--workers must be at least 1");
+    anyhow::ensure!(args.unit_items >= 1, "--unit-items must be at least 1");
+    let d = Arc::new(Daemon {
+        jobs: dir.join("jobs"),
+        dir: dir.clone(),
+        shared: Mutex::new(Shared::default()),
+        stop: AtomicBool::new(false),
+    });
+    let dl = d.clone();
+    let listener_thread = std::thread::spawn(move || dl.listen(listener));
+    eprintln!(
+        "vfaug serve: {} (pid {}), {workers} workers, units of {} items",
+        sock.display(),
+        std::process::id(),
+        args.unit_items
+    );
+    let mut pool: Option<WarmPool> = None;
+    let result = (|| -> anyhow::Result<()> {
+        while !d.poll_stop() {
+            let Some(id) = d.next_job() else {
+                std::thread::sleep(Duration::from_millis(100));
+                continue;
+            };
+            if d.cancelled(&id) {
+                d.finish_cancel(&id)?;
+                continue;
+            }
+            let t0 = Instant::now();
+            eprintln!("vfaug serve: job {id} started");
+            match d.run_job(&id, &mut pool, workers, args.unit_items) {
+                Ok(RunEnd::Done) => eprintln!(
+                    "vfaug serve: job {id} done in {:.1} s",
+                    t0.elapsed().as_secs_f64()
+                ),
+                Ok(RunEnd::Cancelled) => d.finish_cancel(&id)?,
+                Ok(RunEnd::Drained) => {
+                    eprintln!(
+                        "vfaug serve: job {id} stopped at a committed unit; resumes on restart"
+                    );
+                }
+                Err(e) if e.downcast_ref::<crate::pool::Interrupted>().is_some() => {
+                    d.stop.store(true, Ordering::SeqCst);
+                }
+                Err(e) => {
+                    eprintln!("vfaug serve: job {id} failed: {e:#}");
+                    // A broken pool is not reused.
+                    pool = None;
+                    let mut st = JobState::new("failed");
+                    st.error = Some(format!("{e:#}"));
+                    d.set_state(&id, &st)?;
+                }
+            }
+            if let Ok(mut sh) = d.shared.lock() {
+                sh.progress = Progress::default();
+            }
+        }
+        Ok(())
+    })();
+    d.stop.store(true, Ordering::SeqCst);
+    drop(pool);
+    let _ = listener_thread.join();
+    let _ = std::fs::remove_file(&sock);
+    eprintln!("vfaug serve: stopped ({})", d.dir.display());
+    result
+}
+
+impl Daemon {
+    fn finish_cancel(&self, id: &str) -> anyhow::Result<()> {
+        let dir = self.job_dir(id);
+        let _ = std::fs::remove_dir_all(dir.join("units"));
+        remove_stale_tmp(&dir.join("out"));
+        self.set_state(id, &JobState::new("cancelled"))?;
+        eprintln!("vfaug serve: job {id} cancelled");
+        Ok(())
+    }
+}
+
+/// Sends one request to the daemon on `dir` and returns its response (an error if `ok` is
+/// false).
+pub fn request(dir: &Path, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+    let sock = dir.join(SOCKET);
+    let stream = UnixStream::connect(&sock).with_context(|| {
+        format!(
+            "no vfaug serve is listening on {} (start one with `vfaug serve --state-dir {}`)",
+            sock.display(),
+            dir.display()
+        )
+    })?;
+    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
+    let mut w = &stream;
+    writeln!(w, "{}", serde_json::to_string(req)?)?;
+    w.flush()?;
+    let mut line = String::new();
+    BufReader::new(&stream)
+        .read_line(&mut line)
+        .context("reading the daemon's response")?;
+    let resp: serde_json::Value = serde_json::from_str(line.trim())
+        .with_context(|| format!("the daemon's response is not JSON: {line:?}"))?;
+    if resp["ok"] != true {
+        anyhow::bail!(
+            "{}",
+            resp["error"]
+                .as_str()
+                .unwrap_or("the daemon refused the request")
+        );
+    }
+    Ok(resp)
+}
+
+/// The `vfaug submit` command.
+pub fn submit_cmd(args: &crate::cli::SubmitArgs) -> anyhow::Result<()> {
+    // Checked here first, so a bad file fails with the configuration error's exit code.
+    let cfg = Config::load(&args.job)?;
+    let dir = state_dir(args.state_dir.as_deref())?;
+    let resp = request(
+        &dir,
+        &json!({
+            "op": "submit",
+            "config_toml": cfg.to_toml_string(),
+            "variant": variant_arg(args.variant),
+            "seed": args.seed,
+            "source": args.job.display().to_string(),
+        }),
+    )?;
+    println!(
+        "submitted {} as job {} ({}, seed {})",
+        args.job.display(),
+        resp["job"].as_str().unwrap_or("?"),
+        resp["variant"].as_str().unwrap_or("?"),
+        resp["seed"]
+    );
+    if args.json {
+        crate::print_json(&resp)?;
+    }
+    Ok(())
+}
+
+/// The `vfaug status` command.
+pub fn status_cmd(args: &crate::cli::StatusArgs) -> anyhow::Result<()> {
+    let dir = state_dir(args.state_dir.as_deref())?;
+    let mut req = json!({"op": "status"});
+    if let Some(j) = &args.job {
+        req["job"] = json!(j);
+    }
+    let resp = request(&dir, &req)?;
+    for j in resp["jobs"].as_array().into_iter().flatten() {
+        let mut line = format!(
+            "{} {:<9} {} seed {}",
+            j["job"].as_str().unwrap_or("?"),
+            j["state"].as_str().unwrap_or("?"),
+            j["variant"].as_str().unwrap_or("?"),
+            j["seed"]
+        );
+        if let Some(p) = j.get("progress") {
+            line += &format!(
+                "  {} {}/{} kept, {} items, {} units",
+                p["phase"].as_str().unwrap_or(""),
+                p["kept"],
+                p["want"],
+                p["items"],
+                p["units"]
+            );
+        }
+        if let Some(s) = j["sha256"].as_str() {
+            line += &format!("  sha256 {}", &s[..s.len().min(12)]);
+        }
+        if let Some(e) = j["error"].as_str() {
+            line += &format!("  error: {e}");
+        }
+        println!("{line}");
+    }
+    if args.json {
+        crate::print_json(&resp)?;
+    }
+    Ok(())
+}
+
+/// The `vfaug cancel` command.
+pub fn cancel_cmd(args: &crate::cli::CancelArgs) -> anyhow::Result<()> {
+    let dir = state_dir(args.state_dir.as_deref())?;
+    let resp = request(&dir, &json!({"op": "cancel", "job": args.job}))?;
+    println!(
+        "job {}: {}",
+        args.job,
+        resp["state"].as_str().unwrap_or("?")
+    );
+    if args.json {
+        crate::print_json(&resp)?;
+    }
+    Ok(())
+}
