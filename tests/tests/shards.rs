@@ -242,3 +242,31 @@ fn copy_dir(from: &Path, to: &Path) {
         std::fs::copy(e.path(), to.join(e.file_name())).expect("copy");
     }
 }
+
+#[test]
+fn merge_computes_what_shards_of_a_low_acceptance_run_lack() {
+    // Rollouts capped at 40 control steps keep only ~30 %: the 20 planned items hold too few
+    // successes for 10 kept, so the merge computes the rest, and the file is still the same.
+    let dir = TempDir::new("shards-low");
+    std::fs::write(
+        dir.join("small.toml"),
+        "[dataset]\ndemos = 6\nrollouts = 10\n[field]\nmax_steps = 40\n",
+    )
+    .expect("config");
+    let full = generate(&dir, "full", &["--in-process"]);
+    let attempted = full["rollouts"]["rollouts_attempted"].as_u64().expect("n");
+    for i in ["0", "1"] {
+        generate(
+            &dir,
+            &format!("s{i}"),
+            &["--in-process", "--shard-index", i, "--shard-count", "2"],
+        );
+    }
+    let m = merge(&dir, &["s0", "s1"], "merged");
+    assert!(m.status.success(), "{}", stderr(&m));
+    let mj = last_json(&m);
+    assert_eq!(sha(&mj), sha(&full));
+    let computed = mj["items_computed_by_merge"].as_u64().expect("computed");
+    assert!(computed > 0 && attempted > 20, "{mj}");
+    assert_eq!(mj["rollouts"]["rollouts_attempted"], attempted);
+}
