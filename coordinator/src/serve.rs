@@ -752,7 +752,7 @@ pub fn status_cmd(args: &crate::cli::StatusArgs) -> anyhow::Result<()> {
             );
         }
         if let Some(s) = j["sha256"].as_str() {
-            line += &format!("  sha256 {}", &s[..s.len().min(12)]);
+            line += &format!("  sha256 {}", s.get(..12).unwrap_or(s));
         }
         if let Some(e) = j["error"].as_str() {
             line += &format!("  error: {e}");

@@ -404,6 +404,12 @@ pub fn generate_shard(
 ) -> anyhow::Result<(Manifest, ExecStats)> {
     let manifest_path = dir.join(MANIFEST);
     crate::output::check_writable(&manifest_path, force)?;
+    // Replacing a shard: drop the old manifest first, so the directory never pairs it with
+    // new parts (a merge would then see sha256 mismatches instead of an incomplete shard).
+    if manifest_path.exists() {
+        std::fs::remove_file(&manifest_path)
+            .with_context(|| format!("removing {}", manifest_path.display()))?;
+    }
     let specs = phases(cfg, variant);
     let mut demos: Vec<Episode> = Vec::new();
     let mut entries = Vec::new();
@@ -949,7 +955,7 @@ pub fn merge_into(
                     spec.name,
                     sha.get(..12).unwrap_or(sha),
                     first.dir.display(),
-                    &sha0[..12],
+                    sha0.get(..12).unwrap_or(sha0),
                     spec.name
                 );
             }

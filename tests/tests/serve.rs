@@ -6,10 +6,12 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use vfaug_tests::{TempDir, alive, bin, last_json, signal, stderr, vfaug, wait_for_workers};
+use vfaug_tests::{
+    TempDir, alive, bin, last_json, run_files, signal, stderr, vfaug, wait_for_workers,
+};
 
 /// Two jobs of different sizes and seeds; units of 4 items so a kill lands between commits.
-const JOB_A: &str = "[run]\nseed = 3\n[dataset]\ndemos = 6\nrollouts = 16\n";
+const JOB_A: &str = "[run]\nseed = 3\n[dataset]\ndemos = 6\nrollouts = 24\n";
 const JOB_B: &str = "[dataset]\ndemos = 5\nrollouts = 8\n";
 
 fn s(p: &Path) -> &str {
@@ -152,7 +154,8 @@ fn jobs_survive_a_sigkill_of_the_daemon_and_match_direct_generate_runs() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    signal(d.id(), "KILL");
+    let killed = d.id();
+    signal(killed, "KILL");
     let _ = d.wait();
     assert_gone(&workers);
     let units = std::fs::read_dir(state.join("jobs").join(&ja).join("units"))
@@ -204,6 +207,11 @@ fn jobs_survive_a_sigkill_of_the_daemon_and_match_direct_generate_runs() {
     assert!(status.success(), "exit {status:?}: {err:?}");
     assert_gone(&workers);
     assert!(!state.join("serve.sock").exists());
+    // No shared-memory files of either daemon: the restarted one cleaned the killed one's.
+    for pid in [killed, d.id()] {
+        let left = run_files(&format!("vfaug_{pid}_"));
+        assert!(left.is_empty(), "files of daemon {pid} remain: {left:?}");
+    }
 }
 
 #[test]
