@@ -206,12 +206,14 @@ impl PhaseSpec {
         }
     }
 
-    /// The items a sharded run splits between its shards: the target plus a margin of 20 %
-    /// (and 8) for failed items. The default configuration keeps ~97 % of its rollouts, so
-    /// the margin costs a little redundant work and a merge practically never computes items
-    /// itself; a configuration with a lower acceptance rate still merges correctly.
+    /// The items a sharded run splits between its shards: the target plus a margin of 10 %
+    /// (and 8) for failed items. The default configuration keeps all 200 demonstrations and
+    /// ~99 % of its rollouts (measured: 202 of the 203 items 405..608 of a 3-way split), so the
+    /// margin costs ~10 % redundant rollouts and a merge practically never computes items
+    /// itself; a configuration with a lower acceptance rate still merges to the same file, with
+    /// the merge computing the shortfall.
     pub fn planned_items(&self) -> u64 {
-        (self.want + self.want / 5 + 8).min(self.limit)
+        (self.want + self.want / 10 + 8).min(self.limit)
     }
 }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 use vfaug_tests::{TempDir, bin, last_json, stderr, vfaug};
 
-/// 6 demos + 10 rollouts: the rollouts' planned range (20 items) divides by neither 3 nor 7.
+/// 6 demos + 10 rollouts: the rollouts' planned range (19 items) divides by neither 3 nor 7.
 const SMALL: &str = "[dataset]\ndemos = 6\nrollouts = 10\nrnd_demos = 5\n";
 
 fn s(p: &Path) -> &str {
@@ -267,6 +267,6 @@ fn merge_computes_what_shards_of_a_low_acceptance_run_lack() {
     let mj = last_json(&m);
     assert_eq!(sha(&mj), sha(&full));
     let computed = mj["items_computed_by_merge"].as_u64().expect("computed");
-    assert!(computed > 0 && attempted > 20, "{mj}");
+    assert!(computed > 0 && attempted > 19, "{mj}");
     assert_eq!(mj["rollouts"]["rollouts_attempted"], attempted);
 }
