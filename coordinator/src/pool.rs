@@ -47,6 +47,9 @@ pub struct PoolOptions {
     pub result_buffer: usize,
     /// Test-only: sleep this long after each received result (a slow consumer).
     pub consumer_delay: Option<Duration>,
+    /// SIGINT/SIGTERM abort a run with [`Interrupted`] (a command); off, the pool finishes its
+    /// run and leaves the signal to the caller (`vfaug serve` drains).
+    pub handle_signals: bool,
 }
 
 impl PoolOptions {
@@ -68,6 +71,7 @@ impl PoolOptions {
             start_timeout: Duration::from_secs(20),
             result_buffer: if consumer_delay.is_some() { 2 } else { 16 },
             consumer_delay,
+            handle_signals: true,
         }
     }
 }
@@ -312,8 +316,13 @@ impl Pool {
 
     /// Waits for a worker's wake-up (or the timeout), recording heartbeats.
     fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        let mode = if self.opts.handle_signals {
+            SignalHandlingMode::HandleTerminationRequests
+        } else {
+            SignalHandlingMode::Disabled
+        };
         let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .signal_handling_mode(mode)
             .create::<Ipc>()
             .map_err(ipc::ice("waitset"))?;
         let guard = waitset
@@ -548,6 +557,8 @@ struct JobState<'a> {
     kind: &'a JobKind,
     seed: u64,
     base: u64,
+    /// Index of the job's first item (non-zero for a [`Target::Range`]).
+    first_item: u64,
     n_items: u64,
     n_shards: u64,
     attempts: HashMap<u64, u32>,
@@ -561,7 +572,10 @@ struct JobState<'a> {
 impl JobState<'_> {
     fn shard_range(&self, local: u64, shard_size: u64) -> (u64, u64) {
         let first = local * shard_size;
-        (first, shard_size.min(self.n_items - first))
+        (
+            self.first_item + first,
+            shard_size.min(self.n_items - first),
+        )
     }
 }
 
@@ -591,6 +605,7 @@ impl Executor for Pool {
             kind,
             seed,
             base: self.next_shard_base,
+            first_item: target.start(),
             n_items,
             n_shards,
             attempts: HashMap::new(),
