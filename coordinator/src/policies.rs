@@ -539,32 +539,22 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         );
         train_log.push(json!({"dataset": variant.name(), "train": tj}));
     }
-    // 3. Evaluation on the pool, in Table I's order.
+    // 3. Evaluation on the pool, in Table I's order, then the reference controllers.
+    let mut evals = Vec::new();
     for &class in &args.policies {
         for (variant, tag, _) in &datasets {
             let name = class.name();
             let model = args.out.join("models").join(format!("{tag}-{name}"));
             let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
-            let t_eval = Instant::now();
-            let cells = evaluate(
-                &cfg,
-                exec.as_mut(),
-                seed,
-                &spec,
-                &steps,
-                episodes,
-                args.common.quiet,
-            )?;
-            println!(
-                "  {name} {}: evaluated in {:.1} s",
-                variant.name(),
-                t_eval.elapsed().as_secs_f64()
-            );
-            record(&mut results, variant.name(), name, &cells);
-            rows.push((format!("{} {}", name.to_uppercase(), variant.name()), cells));
+            let row = format!("{} {}", name.to_uppercase(), variant.name());
+            evals.push((variant.name(), name, row, spec));
         }
     }
     for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
+        evals.push(("reference", name, format!("{name} (ref)"), spec));
+    }
+    for (dataset, policy, row, spec) in evals {
+        let t_eval = Instant::now();
         let cells = evaluate(
             &cfg,
             exec.as_mut(),
@@ -574,8 +564,12 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             episodes,
             args.common.quiet,
         )?;
-        record(&mut results, "reference", name, &cells);
-        rows.push((format!("{name} (ref)"), cells));
+        println!(
+            "  {row}: evaluated in {:.1} s",
+            t_eval.elapsed().as_secs_f64()
+        );
+        record(&mut results, dataset, policy, &cells);
+        rows.push((row, cells));
     }
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();

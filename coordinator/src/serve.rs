@@ -39,7 +39,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::episodes::{EpisodeSet, write_atomic};
-use vfaug_worker::job::RolloutInfo;
 
 /// The socket's file name in the state directory.
 pub const SOCKET: &str = "serve.sock";
@@ -182,14 +181,7 @@ fn find_unit(units: &Path, phase: usize, start: u64) -> anyhow::Result<Option<Pa
             start: meta.start,
             end: meta.end,
             set,
-            rollout_info: meta
-                .rollout_info
-                .iter()
-                .map(|r| RolloutInfo {
-                    uniform: r[0] != 0.0,
-                    distance: [r[1], r[2], r[3], r[4]],
-                })
-                .collect(),
+            rollout_info: Part::info_from_rows(&meta.rollout_info),
         }));
     }
     Ok(None)

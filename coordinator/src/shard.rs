@@ -308,6 +308,16 @@ impl Part {
         Ok((part, stats))
     }
 
+    /// Rollout statistics back from their manifest rows (the inverse of `info_rows`).
+    pub(crate) fn info_from_rows(rows: &[[f32; 5]]) -> Vec<RolloutInfo> {
+        rows.iter()
+            .map(|r| RolloutInfo {
+                uniform: r[0] != 0.0,
+                distance: [r[1], r[2], r[3], r[4]],
+            })
+            .collect()
+    }
+
     /// The rollout statistics as `[uniform, d0, d10, d20, d40]` rows (manifest form).
     fn info_rows(&self) -> Vec<[f32; 5]> {
         self.rollout_info
@@ -607,14 +617,7 @@ impl ShardDir {
             start: e.items[0],
             end: e.items[1],
             set,
-            rollout_info: e
-                .rollout_info
-                .iter()
-                .map(|r| RolloutInfo {
-                    uniform: r[0] != 0.0,
-                    distance: [r[1], r[2], r[3], r[4]],
-                })
-                .collect(),
+            rollout_info: Part::info_from_rows(&e.rollout_info),
         };
         check_part(&part, kind).with_context(|| format!("{}", path.display()))?;
         anyhow::ensure!(
