@@ -154,7 +154,7 @@ pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
             seed,
             config_toml: cfg.to_toml_string(),
         },
-        cfg.task.control_dt(),
+        &cfg,
     )?;
     for d in &demos.episodes {
         w.write(d)?;
@@ -262,7 +262,7 @@ pub fn build_variant(
             seed,
             config_toml: cfg.to_toml_string(),
         },
-        cfg.task.control_dt(),
+        &cfg,
     )?;
     for ep in &set.episodes {
         w.write(ep)?;

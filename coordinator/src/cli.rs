@@ -50,6 +50,8 @@ pub enum Command {
     Generate(GenerateArgs),
     /// Summarise and validate a dataset file (non-zero exit on a bad file).
     Inspect(InspectArgs),
+    /// Export a dataset as LeRobot v3.0 (parquet) or Diffusion Policy's zarr replay buffer.
+    Export(ExportArgs),
     /// Train a policy on a dataset.
     Train(TrainArgs),
     /// Evaluate a policy (or the scripted/field reference controller) under cube re-placement.
@@ -196,6 +198,35 @@ pub struct InspectArgs {
     pub json: bool,
 }
 
+/// Formats of `vfaug export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// LeRobot v3.0: meta/*.json, meta/*.parquet, data/chunk-XXX/file-XXX.parquet.
+    Lerobot,
+    /// Diffusion Policy's zarr v2 replay buffer: data/<key>, meta/episode_ends.
+    Zarr,
+}
+
+/// `vfaug export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The dataset (MCAP from generate/augment).
+    #[arg(long, value_name = "FILE")]
+    pub dataset: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum)]
+    pub format: ExportFormat,
+    /// Output directory (written under a temporary name, renamed when complete).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Replace the output directory if it exists.
+    #[arg(long)]
+    pub force: bool,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// `vfaug train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -303,6 +334,25 @@ pub enum BenchCommand {
     Field(BenchFieldArgs),
     /// Transitions/s in-process vs. on the pool with 1, 2, 4 workers; coordinator memory.
     Pool(BenchPoolArgs),
+    /// Cost of rendering the camera observations (both cameras) against a control step.
+    Render(BenchRenderArgs),
+}
+
+/// `vfaug bench render`.
+#[derive(Debug, Args)]
+pub struct BenchRenderArgs {
+    /// Scripted episodes whose states are rendered.
+    #[arg(long, default_value_t = 5)]
+    pub episodes: u64,
+    /// Measurements (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: u32,
+    /// Also write the scene and wrist frames of a grasp as PNG files into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub save_png: Option<PathBuf>,
+    /// Shared options (`[dataset.cameras]` sets the image size and depth).
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// `vfaug bench pool`.

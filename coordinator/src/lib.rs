@@ -6,6 +6,8 @@ pub mod bench;
 pub mod cli;
 pub mod demos;
 pub mod exec;
+pub mod export;
+pub mod foxglove;
 pub mod mcap_io;
 pub mod output;
 pub mod plot;

@@ -14,6 +14,7 @@ fn main() {
         Command::Augment(a) => augment::augment_cmd(a),
         Command::Generate(a) => augment::generate_cmd(a),
         Command::Inspect(a) => vfaug_coordinator::mcap_io::inspect_cmd(a),
+        Command::Export(a) => vfaug_coordinator::export::export_cmd(a),
         Command::Train(a) => policies::train_cmd(a),
         Command::Eval(a) => policies::eval_cmd(a),
         Command::Reproduce(a) => policies::reproduce_cmd(a),
@@ -25,6 +26,7 @@ fn main() {
             BenchCommand::Plan(a) => bench::plan(a),
             BenchCommand::Field(a) => bench::field(a),
             BenchCommand::Pool(a) => bench::pool(a),
+            BenchCommand::Render(a) => bench::render(a),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());

@@ -14,6 +14,7 @@
 //! Time base: simulated time. Episodes follow each other on one clock, 50 ms a control step with
 //! a 1 s gap between episodes, so Foxglove plays them one after another.
 
+use crate::foxglove;
 use anyhow::Context;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
@@ -23,14 +24,31 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use vfaug_protocol::episodes::{Episode, EpisodeId, Source};
 use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
-use vfaug_protocol::{Action, Observation};
+use vfaug_protocol::{Action, CameraConfig, Config, Observation, TaskConfig};
+use vfaug_worker::render::{self, CameraId};
 
-/// Version of the MCAP dataset layout.
-pub const DATASET_VERSION: u32 = 1;
+/// Version of the MCAP dataset layout: 2 added the scene, frame transforms and cameras.
+pub const DATASET_VERSION: u32 = 2;
+/// Oldest dataset version this build reads (version 1 files are version 2 without the scene).
+pub const OLDEST_DATASET_VERSION: u32 = 1;
 /// Topic of the per-episode messages.
 pub const EPISODE_TOPIC: &str = "/vfaug/episode";
 /// Topic of the per-step messages.
 pub const STEP_TOPIC: &str = "/vfaug/step";
+/// Topic of the 3D scene (`foxglove_msgs/msg/SceneUpdate`), one message per step.
+pub const SCENE_TOPIC: &str = "/vfaug/scene";
+/// Topic of the frame transforms (`foxglove_msgs/msg/FrameTransforms`), one message per step.
+pub const TF_TOPIC: &str = "/tf";
+
+/// Topic of a camera stream: `/vfaug/camera/<scene|wrist>/<rgb|depth>`.
+pub fn camera_topic(id: CameraId, kind: &str) -> String {
+    format!("/vfaug/camera/{}/{kind}", id.name())
+}
+
+/// Frame id of a camera's images.
+pub fn camera_frame(id: CameraId) -> String {
+    format!("camera_{}", id.name())
+}
 const GAP_NS: u64 = 1_000_000_000;
 
 fn ros2_type(len: usize) -> String {
@@ -77,10 +95,11 @@ uint32 length\n\
 float32[8] init\n";
 
 /// A little-endian CDR encoder (alignment relative to the end of the 4-byte encapsulation).
-struct Cdr(Vec<u8>);
+#[derive(Debug)]
+pub(crate) struct Cdr(pub(crate) Vec<u8>);
 
 impl Cdr {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self(vec![0x00, 0x01, 0x00, 0x00])
     }
     fn align(&mut self, n: usize) {
@@ -88,24 +107,34 @@ impl Cdr {
             self.0.push(0);
         }
     }
-    fn u32(&mut self, v: u32) {
+    pub(crate) fn u32(&mut self, v: u32) {
         self.align(4);
         self.0.extend_from_slice(&v.to_le_bytes());
     }
-    fn u64(&mut self, v: u64) {
+    pub(crate) fn i32(&mut self, v: i32) {
+        self.align(4);
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    pub(crate) fn u64(&mut self, v: u64) {
         self.align(8);
         self.0.extend_from_slice(&v.to_le_bytes());
     }
-    fn f32s(&mut self, v: &[f32]) {
+    pub(crate) fn f32s(&mut self, v: &[f32]) {
         self.align(4);
         for x in v {
             self.0.extend_from_slice(&x.to_le_bytes());
         }
     }
-    fn bool(&mut self, v: bool) {
+    pub(crate) fn f64s(&mut self, v: &[f64]) {
+        self.align(8);
+        for x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    pub(crate) fn bool(&mut self, v: bool) {
         self.0.push(v as u8);
     }
-    fn string(&mut self, s: &str) {
+    pub(crate) fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
         self.0.extend_from_slice(s.as_bytes());
         self.0.push(0);
@@ -201,6 +230,12 @@ pub struct DatasetWriter {
     dt_ns: u64,
     prov: Provenance,
     counts: DatasetCounts,
+    task: TaskConfig,
+    /// Channels of the scene and the frame transforms, when the scene is recorded.
+    scene: Option<(u16, u16)>,
+    cameras: CameraConfig,
+    /// Per camera: its id, RGB channel, depth channel.
+    camera_ch: Vec<(CameraId, u16, Option<u16>)>,
 }
 
 impl std::fmt::Debug for DatasetWriter {
@@ -216,8 +251,9 @@ fn source_name(s: Source) -> &'static str {
 }
 
 impl DatasetWriter {
-    /// Starts a dataset at `path` (written as a hidden temporary file beside it).
-    pub fn create(path: &Path, prov: Provenance, control_dt: f32) -> anyhow::Result<Self> {
+    /// Starts a dataset at `path` (written as a hidden temporary file beside it), recording
+    /// what `cfg.dataset` asks for (scene, cameras) with the geometry of `cfg.task`.
+    pub fn create(path: &Path, prov: Provenance, cfg: &Config) -> anyhow::Result<Self> {
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -246,6 +282,41 @@ impl DatasetWriter {
         let none = BTreeMap::new();
         let episode_ch = w.add_channel(ep_schema, EPISODE_TOPIC, "cdr", &none)?;
         let step_ch = w.add_channel(step_schema, STEP_TOPIC, "cdr", &none)?;
+        let scene = if cfg.dataset.scene {
+            let su = w.add_schema(
+                foxglove::SCENE_UPDATE,
+                "ros2msg",
+                foxglove::scene_update_schema().as_bytes(),
+            )?;
+            let tf = w.add_schema(
+                foxglove::FRAME_TRANSFORMS,
+                "ros2msg",
+                foxglove::frame_transforms_schema().as_bytes(),
+            )?;
+            Some((
+                w.add_channel(su, SCENE_TOPIC, "cdr", &none)?,
+                w.add_channel(tf, TF_TOPIC, "cdr", &none)?,
+            ))
+        } else {
+            None
+        };
+        let mut camera_ch = Vec::new();
+        if cfg.dataset.cameras.enabled {
+            let img = w.add_schema(
+                foxglove::RAW_IMAGE,
+                "ros2msg",
+                foxglove::raw_image_schema().as_bytes(),
+            )?;
+            for id in CameraId::ALL {
+                let rgb = w.add_channel(img, &camera_topic(id, "rgb"), "cdr", &none)?;
+                let depth = if cfg.dataset.cameras.depth {
+                    Some(w.add_channel(img, &camera_topic(id, "depth"), "cdr", &none)?)
+                } else {
+                    None
+                };
+                camera_ch.push((id, rgb, depth));
+            }
+        }
         Ok(Self {
             w: Some(w),
             tmp,
@@ -254,9 +325,13 @@ impl DatasetWriter {
             step_ch,
             seq: 0,
             clock_ns: 0,
-            dt_ns: (control_dt as f64 * 1e9).round() as u64,
+            dt_ns: (cfg.task.control_dt() as f64 * 1e9).round() as u64,
             prov,
             counts: DatasetCounts::default(),
+            task: cfg.task.clone(),
+            scene,
+            cameras: cfg.dataset.cameras.clone(),
+            camera_ch,
         })
     }
 
@@ -295,7 +370,24 @@ impl DatasetWriter {
             c.u32(t as u32);
             c.f32s(o);
             c.f32s(a);
-            self.msg(self.step_ch, t0 + t as u64 * self.dt_ns, &c.0)?;
+            let ts = t0 + t as u64 * self.dt_ns;
+            self.msg(self.step_ch, ts, &c.0)?;
+            let obs = Observation::from_array(o);
+            if let Some((scene_ch, tf_ch)) = self.scene {
+                let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
+                self.msg(scene_ch, ts, &foxglove::scene_update(ts, &boxes))?;
+                self.msg(tf_ch, ts, &foxglove::frame_transforms(ts, &obs))?;
+            }
+            for i in 0..self.camera_ch.len() {
+                let (id, rgb_ch, depth_ch) = self.camera_ch[i];
+                let c = &self.cameras;
+                let f = render::render_camera(&self.task, &obs, id, c.width, c.height, c.depth);
+                let frame_id = camera_frame(id);
+                self.msg(rgb_ch, ts, &foxglove::raw_rgb(ts, &frame_id, &f))?;
+                if let Some(d) = depth_ch {
+                    self.msg(d, ts, &foxglove::raw_depth(ts, &frame_id, &f))?;
+                }
+            }
         }
         self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
         self.counts.by_source[ep.id.source as usize] += 1;
@@ -335,6 +427,18 @@ impl DatasetWriter {
             ("episodes_rnd", c.by_source[2].to_string()),
             ("transitions", c.transitions.to_string()),
             ("control_dt_ns", self.dt_ns.to_string()),
+            ("scene", self.scene.is_some().to_string()),
+            (
+                "cameras",
+                self.camera_ch
+                    .iter()
+                    .map(|c| c.0.name())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ),
+            ("camera_width", self.cameras.width.to_string()),
+            ("camera_height", self.cameras.height.to_string()),
+            ("camera_depth", self.cameras.depth.to_string()),
         ] {
             m.insert(k.to_string(), v);
         }
@@ -449,15 +553,39 @@ pub struct Dataset {
     pub metadata: BTreeMap<String, String>,
     /// Episodes in file order.
     pub episodes: Vec<Episode>,
+    /// Camera streams by topic (only when read with images), one image per step in file order.
+    pub images: BTreeMap<String, ImageStream>,
 }
 
-/// Reads and decodes a dataset written by [`DatasetWriter`], checking its structure.
+/// The images of one camera topic, concatenated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageStream {
+    /// `rgb8` or `32FC1`.
+    pub encoding: String,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Pixel bytes of every image, one after another (empty unless images were kept).
+    pub data: Vec<u8>,
+    /// Images.
+    pub count: u64,
+}
+
+/// Reads and decodes a dataset written by [`DatasetWriter`], checking its structure (images
+/// are checked but not kept).
 pub fn read_dataset(path: &Path) -> anyhow::Result<Dataset> {
-    let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    decode_dataset(&buf).with_context(|| format!("{} is not a valid vfaug dataset", path.display()))
+    read_dataset_with(path, false)
 }
 
-fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
+/// [`read_dataset`], keeping the camera images if `keep_images`.
+pub fn read_dataset_with(path: &Path, keep_images: bool) -> anyhow::Result<Dataset> {
+    let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    decode_dataset(&buf, keep_images)
+        .with_context(|| format!("{} is not a valid vfaug dataset", path.display()))
+}
+
+fn decode_dataset(buf: &[u8], keep_images: bool) -> anyhow::Result<Dataset> {
     let summary = mcap::Summary::read(buf)?.context("no summary section")?;
     let mut metadata = BTreeMap::new();
     for idx in &summary.metadata_indexes {
@@ -472,13 +600,21 @@ fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
         .context("no dataset_version")?
         .parse()?;
     anyhow::ensure!(
-        version == DATASET_VERSION,
-        "dataset version {version}, this build reads {DATASET_VERSION}"
+        version <= DATASET_VERSION,
+        "dataset version {version} is newer than this build of vfaug reads \
+         ({OLDEST_DATASET_VERSION} to {DATASET_VERSION}); use a newer vfaug"
+    );
+    anyhow::ensure!(
+        version >= OLDEST_DATASET_VERSION,
+        "dataset version {version} is older than this build of vfaug reads \
+         ({OLDEST_DATASET_VERSION} to {DATASET_VERSION})"
     );
     let seed = metadata.get("seed").context("no seed")?.parse()?;
     let config_toml = metadata.get("config_toml").cloned().unwrap_or_default();
     let mut episodes: Vec<Episode> = Vec::new();
     let mut expected_len = Vec::new();
+    let mut images: BTreeMap<String, ImageStream> = BTreeMap::new();
+    let (mut scenes, mut tfs) = (0u64, 0u64);
     for msg in mcap::MessageStream::new(buf)? {
         let msg = msg?;
         let mut r = CdrReader::new(&msg.data)?;
@@ -526,7 +662,70 @@ fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
                 ep.obs.push(o);
                 ep.actions.push(a);
             }
+            SCENE_TOPIC => scenes += 1,
+            TF_TOPIC => tfs += 1,
+            topic if topic.starts_with("/vfaug/camera/") => {
+                let _sec = r.u32()?;
+                let _nsec = r.u32()?;
+                let _frame = r.string()?;
+                let (w, h) = (r.u32()?, r.u32()?);
+                let encoding = r.string()?;
+                let step = r.u32()?;
+                let n = r.u32()? as usize;
+                let data = r.take(n)?;
+                let px = match encoding.as_str() {
+                    "rgb8" => 3,
+                    "32FC1" => 4,
+                    other => anyhow::bail!("{topic}: unknown image encoding {other:?}"),
+                };
+                anyhow::ensure!(
+                    step == w * px && n == (w * h * px) as usize,
+                    "{topic}: image {w}×{h} {encoding} with step {step} and {n} bytes"
+                );
+                if encoding == "32FC1" {
+                    anyhow::ensure!(
+                        data.chunks_exact(4)
+                            .all(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite()),
+                        "{topic}: non-finite depth"
+                    );
+                }
+                let s = images.entry(topic.to_string()).or_insert(ImageStream {
+                    encoding: encoding.clone(),
+                    width: w,
+                    height: h,
+                    data: Vec::new(),
+                    count: 0,
+                });
+                anyhow::ensure!(
+                    (s.width, s.height, &s.encoding) == (w, h, &encoding),
+                    "{topic}: image size or encoding changes"
+                );
+                s.count += 1;
+                if keep_images {
+                    s.data.extend_from_slice(data);
+                }
+            }
             other => anyhow::bail!("unexpected topic {other}"),
+        }
+    }
+    let steps: u64 = episodes.iter().map(|e| e.actions.len() as u64).sum();
+    if metadata.get("scene").map(String::as_str) == Some("true") {
+        anyhow::ensure!(
+            scenes == steps && tfs == steps,
+            "{scenes} scene and {tfs} transform messages for {steps} steps"
+        );
+    }
+    let cameras = metadata.get("cameras").cloned().unwrap_or_default();
+    let depth = metadata.get("camera_depth").map(String::as_str) == Some("true");
+    for cam in cameras.split(',').filter(|c| !c.is_empty()) {
+        for kind in if depth {
+            &["rgb", "depth"][..]
+        } else {
+            &["rgb"][..]
+        } {
+            let topic = format!("/vfaug/camera/{cam}/{kind}");
+            let n = images.get(&topic).map_or(0, |s| s.count);
+            anyhow::ensure!(n == steps, "{topic}: {n} images for {steps} steps");
         }
     }
     for (i, (ep, len)) in episodes.iter().zip(&expected_len).enumerate() {
@@ -549,6 +748,7 @@ fn decode_dataset(buf: &[u8]) -> anyhow::Result<Dataset> {
         provenance: Provenance { seed, config_toml },
         metadata,
         episodes,
+        images,
     })
 }
 
@@ -643,7 +843,7 @@ mod tests {
             seed: 4,
             config_toml: "[run]\nseed = 4\n".into(),
         };
-        let mut w = DatasetWriter::create(&path, prov.clone(), 0.05).expect("create");
+        let mut w = DatasetWriter::create(&path, prov.clone(), &Config::default()).expect("create");
         let eps = vec![ep(Source::Demo, 0, 0, 3), ep(Source::Field, 0, 1, 5)];
         for e in &eps {
             w.write(e).expect("write");

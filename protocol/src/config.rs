@@ -315,6 +315,10 @@ pub struct DatasetConfig {
     pub rollouts: u64,
     /// Successful planned demonstrations from random starts ("rnd").
     pub rnd_demos: u64,
+    /// Record the Foxglove 3D scene (`/vfaug/scene`, `/tf`) with every step of the MCAP file.
+    pub scene: bool,
+    /// Camera observations recorded with every step (off by default).
+    pub cameras: CameraConfig,
 }
 
 impl Default for DatasetConfig {
@@ -323,6 +327,33 @@ impl Default for DatasetConfig {
             demos: 200,
             rollouts: 500,
             rnd_demos: 700,
+            scene: true,
+            cameras: CameraConfig::default(),
+        }
+    }
+}
+
+/// Camera observations: RGB (and depth) from a fixed scene camera and a wrist camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Render and record the cameras.
+    pub enabled: bool,
+    /// Image width (pixels).
+    pub width: u32,
+    /// Image height (pixels).
+    pub height: u32,
+    /// Record a depth image (32-bit float, metres) with each RGB image.
+    pub depth: bool,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            width: 96,
+            height: 96,
+            depth: true,
         }
     }
 }
@@ -719,6 +750,8 @@ impl Config {
                 "an integer in [0, 10000000]",
             );
         }
+        c.int_range("dataset.cameras.width", d.cameras.width, 8, 1024);
+        c.int_range("dataset.cameras.height", d.cameras.height, 8, 1024);
 
         match c.err {
             Some(e) => Err(e),

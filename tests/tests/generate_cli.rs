@@ -183,4 +183,49 @@ fn inspect_validates_a_dataset_and_rejects_a_corrupted_one() {
     let o = vfaug(&["inspect", short.to_str().expect("utf-8")]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("short.mcap"), "{}", stderr(&o));
+    // A valid MCAP file from a newer schema version: rejected, saying so.
+    let newer = dir.join("newer.mcap");
+    rewrite_with_version(&f, &newer, "99");
+    let o = vfaug(&["inspect", newer.to_str().expect("utf-8")]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("newer.mcap") && e.contains("dataset version 99 is newer"),
+        "{e}"
+    );
+    // The same rewrite with the current version passes: only the version was at fault.
+    let same = dir.join("same.mcap");
+    rewrite_with_version(
+        &f,
+        &same,
+        &i["dataset_version"].as_str().expect("v").to_string(),
+    );
+    let o = vfaug(&["inspect", same.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Copies every message of `src` into a new MCAP file with the metadata's `dataset_version` set
+/// to `version` (what a newer vfaug would write).
+fn rewrite_with_version(src: &std::path::Path, dst: &std::path::Path, version: &str) {
+    let buf = std::fs::read(src).expect("read");
+    let summary = mcap::Summary::read(&buf)
+        .expect("summary")
+        .expect("has one");
+    let mut meta = None;
+    for idx in &summary.metadata_indexes {
+        let m = mcap::read::metadata(&buf, idx).expect("metadata");
+        if m.name == "vfaug" {
+            meta = Some(m);
+        }
+    }
+    let mut meta = meta.expect("vfaug metadata");
+    meta.metadata
+        .insert("dataset_version".into(), version.to_string());
+    let file = std::io::BufWriter::new(std::fs::File::create(dst).expect("create"));
+    let mut w = mcap::Writer::new(file).expect("writer");
+    for m in mcap::MessageStream::new(&buf).expect("stream") {
+        w.write(&m.expect("message")).expect("write");
+    }
+    w.write_metadata(&meta).expect("metadata");
+    w.finish().expect("finish");
 }

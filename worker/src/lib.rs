@@ -9,7 +9,9 @@ pub mod job;
 pub mod math;
 pub mod planner;
 pub mod pool_worker;
+pub mod render;
 pub mod rollout;
+pub mod scene;
 pub mod scripted;
 pub mod sim;
 

@@ -16,6 +16,11 @@ use rapier3d::parry::query;
 use rapier3d::prelude::*;
 use vfaug_protocol::{Action, Observation, Rng, TaskConfig};
 
+/// Centre of the table's box (its top face is the plane z = 0).
+pub const TABLE_CENTER: [f32; 3] = [0.0, 0.0, -0.05];
+/// Half extents of the table's box (m).
+pub const TABLE_HALF: [f32; 3] = [1.0, 1.0, 0.05];
+
 /// Where an episode starts: the end-effector pose, the gripper and the cube.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InitialState {
@@ -158,16 +163,17 @@ impl std::fmt::Debug for CubeLiftEnv {
 
 /// Finger geometry derived from the configuration.
 #[derive(Debug, Clone, Copy)]
-struct FingerGeom {
-    half: Vector,
+pub(crate) struct FingerGeom {
+    /// Half extents of a finger box.
+    pub(crate) half: Vector,
     /// Finger centre height relative to the end-effector point.
-    center_z: f32,
+    pub(crate) center_z: f32,
     /// Palm centre height relative to the end-effector point.
-    palm_z: f32,
+    pub(crate) palm_z: f32,
 }
 
 impl FingerGeom {
-    fn of(cfg: &TaskConfig) -> Self {
+    pub(crate) fn of(cfg: &TaskConfig) -> Self {
         let g = &cfg.gripper;
         let half = Vector::new(g.finger_size[0], g.finger_size[1], g.finger_size[2]) * 0.5;
         let center_z = -g.tip_below_ee + half.z;
@@ -180,7 +186,7 @@ impl FingerGeom {
     }
 
     /// Joint coordinate (finger centre offset from the palm axis) for an inner-face opening.
-    fn coord(&self, opening: f32) -> f32 {
+    pub(crate) fn coord(&self, opening: f32) -> f32 {
         0.5 * opening + self.half.x
     }
 }
@@ -385,6 +391,16 @@ impl CubeLiftEnv {
             .map_or(Pose::IDENTITY, |b| *b.position())
     }
 
+    /// World poses of the two finger bodies (−x finger first).
+    pub fn finger_poses(&self) -> [Pose; 2] {
+        self.h.fingers.map(|f| {
+            self.physics
+                .bodies
+                .get(f)
+                .map_or(Pose::IDENTITY, |b| *b.position())
+        })
+    }
+
     /// Cube yaw (rad).
     pub fn cube_yaw(&self) -> f32 {
         yaw_of(self.cube_pose().rotation)
@@ -562,9 +578,10 @@ fn build_world(cfg: &TaskConfig, init: &InitialState) -> (Physics, Handles) {
 
     let table = p
         .bodies
-        .insert(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.05)));
+        .insert(RigidBodyBuilder::fixed().translation(Vector::from(TABLE_CENTER)));
+    let [tx, ty, tz] = TABLE_HALF;
     p.colliders.insert_with_parent(
-        ColliderBuilder::cuboid(1.0, 1.0, 0.05).friction(cfg.cube.friction),
+        ColliderBuilder::cuboid(tx, ty, tz).friction(cfg.cube.friction),
         table,
         &mut p.bodies,
     );

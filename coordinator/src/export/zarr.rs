@@ -1,0 +1,224 @@
+//! Diffusion Policy's replay buffer: a zarr v2 group that zarr-python 2.x (the version the
+//! Diffusion Policy repository pins) opens with `zarr.open(path, "r")`.
+//!
+//! ```text
+//! .zgroup  .zattrs (vfaug metadata)
+//! data/state            float32 (frames, 16)  the flat observation
+//! data/action           float32 (frames, 5)
+//! data/<obs field>      float32 (frames, n)   ee_pos, ee_yaw_cos_sin, gripper_opening, …
+//! data/camera_<c>_rgb   uint8   (frames, h, w, 3)  when the dataset has cameras (c: scene,
+//! data/camera_<c>_depth float32 (frames, h, w)     wrist); depth in metres
+//! meta/episode_ends     int64   (episodes,)   exclusive end frame of each episode
+//! meta/episode_source   uint8   (episodes,)   0 demo, 1 field, 2 rnd
+//! meta/episode_demo_id  int64   (episodes,)
+//! meta/episode_k        int64   (episodes,)
+//! ```
+//!
+//! Arrays are chunked along time only (about 1 MiB a chunk; edge chunks padded to full size as
+//! zarr v2 requires) and compressed with numcodecs' `zlib` codec, which every zarr 2 install
+//! decodes without Blosc. zarr v2 is small enough to write directly: per array a `.zarray` JSON
+//! and one file per chunk named by its chunk index (`3.0`).
+
+use super::{OutDir, Table};
+use anyhow::Context;
+use serde_json::json;
+use std::io::Write;
+use vfaug_protocol::Observation;
+use vfaug_protocol::layout::{ACTION_DIM, OBS_DIM};
+
+/// Uncompressed bytes per chunk we aim for.
+const CHUNK_BYTES: usize = 1 << 20;
+/// zlib level: 1 is most of the gain at a fraction of the time.
+const ZLIB_LEVEL: u32 = 1;
+
+/// A numeric element type of an array.
+#[derive(Debug, Clone, Copy)]
+pub enum Dtype {
+    /// `<f4`
+    F32,
+    /// `<i8`
+    I64,
+    /// `|u1`
+    U8,
+}
+
+impl Dtype {
+    fn code(self) -> &'static str {
+        match self {
+            Self::F32 => "<f4",
+            Self::I64 => "<i8",
+            Self::U8 => "|u1",
+        }
+    }
+    fn size(self) -> usize {
+        match self {
+            Self::F32 => 4,
+            Self::I64 => 8,
+            Self::U8 => 1,
+        }
+    }
+}
+
+/// Little-endian bytes of f32 values.
+pub fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Little-endian bytes of i64 values.
+pub fn i64_bytes(v: &[i64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Writes one array `rel` (e.g. `data/state`) of `shape` from row-major little-endian `bytes`.
+pub fn write_array(
+    out: &OutDir,
+    rel: &str,
+    shape: &[usize],
+    dtype: Dtype,
+    bytes: &[u8],
+) -> anyhow::Result<()> {
+    let row_elems: usize = shape[1..].iter().product();
+    let row_bytes = row_elems * dtype.size();
+    anyhow::ensure!(
+        bytes.len() == shape[0] * row_bytes,
+        "{rel}: {} bytes for shape {shape:?}",
+        bytes.len()
+    );
+    let rows = (CHUNK_BYTES / row_bytes.max(1)).clamp(1, shape[0].max(1));
+    let mut chunks = shape.to_vec();
+    chunks[0] = rows;
+    let meta = json!({
+        "zarr_format": 2,
+        "shape": shape,
+        "chunks": chunks,
+        "dtype": dtype.code(),
+        "compressor": {"id": "zlib", "level": ZLIB_LEVEL},
+        "fill_value": 0,
+        "order": "C",
+        "filters": null,
+    });
+    out.write(
+        &format!("{rel}/.zarray"),
+        serde_json::to_string_pretty(&meta)?.as_bytes(),
+    )?;
+    let suffix: String = shape[1..].iter().map(|_| ".0").collect();
+    let chunk_bytes = rows * row_bytes;
+    for (i, part) in bytes.chunks(chunk_bytes).enumerate() {
+        let mut e = flate2::write::ZlibEncoder::new(
+            Vec::with_capacity(part.len() / 2),
+            flate2::Compression::new(ZLIB_LEVEL),
+        );
+        e.write_all(part)?;
+        // Edge chunks are stored at full chunk size in zarr v2, padded with the fill value.
+        e.write_all(&vec![0u8; chunk_bytes - part.len()])?;
+        let z = e.finish().with_context(|| format!("compressing {rel}"))?;
+        out.write(&format!("{rel}/{i}{suffix}"), &z)?;
+    }
+    Ok(())
+}
+
+fn group(out: &OutDir, rel: &str, attrs: Option<serde_json::Value>) -> anyhow::Result<()> {
+    let prefix = if rel.is_empty() {
+        String::new()
+    } else {
+        format!("{rel}/")
+    };
+    out.write(&format!("{prefix}.zgroup"), br#"{"zarr_format": 2}"#)?;
+    if let Some(a) = attrs {
+        out.write(
+            &format!("{prefix}.zattrs"),
+            serde_json::to_string_pretty(&a)?.as_bytes(),
+        )?;
+    }
+    Ok(())
+}
+
+/// Writes the replay buffer of `t` into `out`.
+pub fn write(t: &Table, out: &OutDir) -> anyhow::Result<()> {
+    let n = t.frames();
+    let m = &t.metadata;
+    group(
+        out,
+        "",
+        Some(json!({
+            "vfaug": {
+                "dataset_version": m.get("dataset_version"),
+                "layout_version": m.get("layout_version"),
+                "seed": m.get("seed"),
+                "config_sha256": m.get("config_sha256"),
+                "fps": t.fps(),
+                "observation_names": super::observation_names(),
+                "action_names": super::action_names(),
+            }
+        })),
+    )?;
+    group(out, "data", None)?;
+    group(out, "meta", None)?;
+    write_array(
+        out,
+        "data/state",
+        &[n, OBS_DIM],
+        Dtype::F32,
+        &f32_bytes(&t.state),
+    )?;
+    write_array(
+        out,
+        "data/action",
+        &[n, ACTION_DIM],
+        Dtype::F32,
+        &f32_bytes(&t.action),
+    )?;
+    for (name, off, len) in Observation::FIELDS {
+        let mut v = Vec::with_capacity(n * len);
+        for row in t.state.chunks_exact(OBS_DIM) {
+            v.extend_from_slice(&row[off..off + len]);
+        }
+        write_array(
+            out,
+            &format!("data/{name}"),
+            &[n, len],
+            Dtype::F32,
+            &f32_bytes(&v),
+        )?;
+    }
+    for c in &t.cameras {
+        let (h, w) = (c.height as usize, c.width as usize);
+        if c.depth {
+            let key = format!("data/camera_{}_depth", c.camera);
+            write_array(out, &key, &[n, h, w], Dtype::F32, &c.data)?;
+        } else {
+            let key = format!("data/camera_{}_rgb", c.camera);
+            write_array(out, &key, &[n, h, w, 3], Dtype::U8, &c.data)?;
+        }
+    }
+    let e = t.episodes.len();
+    let ends: Vec<i64> = t.episodes.iter().map(|r| (r.from + r.len) as i64).collect();
+    write_array(
+        out,
+        "meta/episode_ends",
+        &[e],
+        Dtype::I64,
+        &i64_bytes(&ends),
+    )?;
+    let src: Vec<u8> = t
+        .episodes
+        .iter()
+        .map(|r| match r.source {
+            "demo" => 0,
+            "field" => 1,
+            _ => 2,
+        })
+        .collect();
+    write_array(out, "meta/episode_source", &[e], Dtype::U8, &src)?;
+    let ids: Vec<i64> = t.episodes.iter().map(|r| r.demo_id as i64).collect();
+    write_array(
+        out,
+        "meta/episode_demo_id",
+        &[e],
+        Dtype::I64,
+        &i64_bytes(&ids),
+    )?;
+    let ks: Vec<i64> = t.episodes.iter().map(|r| r.k as i64).collect();
+    write_array(out, "meta/episode_k", &[e], Dtype::I64, &i64_bytes(&ks))?;
+    Ok(())
+}

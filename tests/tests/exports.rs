@@ -1,0 +1,128 @@
+//! `vfaug export`: the LeRobot v3.0 and Diffusion Policy zarr exports of a generated dataset are
+//! read back by pyarrow and zarr-python 2 and compared, value for value, with the MCAP decoded by
+//! Python's mcap readers (`tests/py/check_exports.py`); exports are deterministic, refuse to
+//! clobber and leave nothing behind on failure.
+
+use std::path::Path;
+use std::process::Command;
+use vfaug_tests::{TempDir, last_json, python_with_mcap, stderr, vfaug};
+
+fn generate(dir: &TempDir) -> std::path::PathBuf {
+    let cfg = dir.join("c.toml");
+    std::fs::write(&cfg, "[dataset]\ndemos = 3\nrollouts = 4\n").expect("cfg");
+    let out = dir.join("g");
+    let g = vfaug(&[
+        "generate",
+        "--config",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(g.status.success(), "{}", stderr(&g));
+    out.join("dataset.mcap")
+}
+
+fn export(file: &Path, format: &str, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "export",
+        "--dataset",
+        file.to_str().expect("utf-8"),
+        "--format",
+        format,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    vfaug(&args)
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).expect("read_dir").flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).expect("prefix").display().to_string();
+                out.push((rel, std::fs::read(&p).expect("read")));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn exports_are_read_back_by_pyarrow_and_zarr_value_for_value() {
+    let dir = TempDir::new("exports");
+    let f = generate(&dir);
+    let (le, z) = (dir.join("le"), dir.join("z"));
+    for (fmt, out) in [("lerobot", &le), ("zarr", &z)] {
+        let o = export(&f, fmt, out, &[]);
+        assert!(o.status.success(), "{fmt}: {}", stderr(&o));
+        let j = last_json(&o);
+        assert_eq!(j["episodes"], 7, "{fmt}");
+        assert!(j["bytes"].as_u64().expect("bytes") > 0);
+    }
+    // Deterministic: a second export is the same, byte for byte.
+    for (fmt, out) in [("lerobot", &le), ("zarr", &z)] {
+        let again = dir.join(&format!("{fmt}-again"));
+        let o = export(&f, fmt, &again, &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(
+            files(out) == files(&again),
+            "{fmt} export differs between runs"
+        );
+    }
+    let Some(py) = python_with_mcap() else {
+        eprintln!("skipped the Python readers: no VFAUG_PYTHON (.ci/run sets it)");
+        return;
+    };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("py/check_exports.py");
+    let r = Command::new(&py)
+        .arg(&script)
+        .args([&f, &le, &z])
+        .output()
+        .expect("python runs");
+    assert!(
+        r.status.success(),
+        "python readers disagree with vfaug: {}\n{}",
+        stderr(&r),
+        String::from_utf8_lossy(&r.stdout)
+    );
+    let p = last_json(&r);
+    assert_eq!(p["episodes"], 7);
+    assert!(p["frames"].as_u64().expect("frames") > 100);
+}
+
+#[test]
+fn export_refuses_an_existing_output_and_a_bad_dataset() {
+    let dir = TempDir::new("export-errors");
+    let f = generate(&dir);
+    let out = dir.join("z");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    let o = export(&f, "zarr", &out, &[]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    let o = export(&f, "zarr", &out, &["--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("meta/episode_ends/.zarray").exists());
+    // A truncated dataset: the error names the file, and no output or temporary is left.
+    let bytes = std::fs::read(&f).expect("read");
+    let bad = dir.join("bad.mcap");
+    std::fs::write(&bad, &bytes[..bytes.len() / 2]).expect("write");
+    let o = export(&bad, "lerobot", &dir.join("le"), &[]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("bad.mcap"), "{}", stderr(&o));
+    assert!(!dir.join("le").exists());
+    let left: Vec<_> = std::fs::read_dir(&dir.0)
+        .expect("ls")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporaries left: {left:?}");
+}

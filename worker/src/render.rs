@@ -1,0 +1,357 @@
+//! Camera observations: RGB and depth images of the scene, rendered on the CPU by casting one
+//! ray per pixel against the scene's boxes ([`crate::scene`]).
+//!
+//! Why a ray caster of our own and not a rasterizer or a GPU renderer: the scene is six boxes,
+//! so an exact ray–box (slab) test per pixel is a few hundred nanoseconds, needs no GPU, window
+//! system or C library, and is deterministic to the bit (plain f32 arithmetic in a fixed order,
+//! no threads) — the images of a dataset are as reproducible as its states. Shading is Lambert
+//! with one directional light, a shadow ray, an ambient term and a checkered table so motion is
+//! visible; depth is the distance along the optical axis (m), 0 where a ray hits nothing.
+//!
+//! Two cameras (ROS optical frames: x right, y down, z forward): a fixed scene camera looking at
+//! the cube's area from the front right, and a wrist camera on the palm looking down between the
+//! fingers.
+
+use crate::scene::{self, Part, SceneBox};
+use rapier3d::math::Vector;
+use vfaug_protocol::{Observation, TaskConfig};
+
+/// Which camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraId {
+    /// Fixed in the world, looking at the cube's area.
+    Scene,
+    /// On the palm, looking down between the fingers.
+    Wrist,
+}
+
+impl CameraId {
+    /// Both cameras, in recording order.
+    pub const ALL: [CameraId; 2] = [CameraId::Scene, CameraId::Wrist];
+
+    /// Short name used in topics and export keys.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Scene => "scene",
+            Self::Wrist => "wrist",
+        }
+    }
+}
+
+/// Vertical field of view of the scene camera (degrees).
+pub const SCENE_FOV_DEG: f32 = 40.0;
+/// Scene camera position and the point it looks at (m, world).
+pub const SCENE_EYE: [f32; 3] = [0.55, -0.55, 0.45];
+/// Point the scene camera looks at.
+pub const SCENE_TARGET: [f32; 3] = [0.0, 0.0, 0.05];
+/// Vertical field of view of the wrist camera (degrees).
+pub const WRIST_FOV_DEG: f32 = 75.0;
+/// Wrist camera position in the palm frame (m): behind the jaw plane, below the palm.
+pub const WRIST_EYE: [f32; 3] = [0.0, -0.045, 0.03];
+/// Point the wrist camera looks at, in the palm frame: just below the fingertips.
+pub const WRIST_TARGET: [f32; 3] = [0.0, 0.0, -0.06];
+
+const LIGHT: [f32; 3] = [0.35, -0.55, 1.0];
+const AMBIENT: f32 = 0.35;
+const SKY: [f32; 3] = [0.78, 0.84, 0.92];
+const CHECKER: f32 = 0.05;
+
+/// A pinhole camera: position, optical-frame axes in the world, intrinsics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    /// Optical centre (world).
+    pub eye: Vector,
+    /// Image x axis (right) in the world.
+    pub right: Vector,
+    /// Image y axis (down) in the world.
+    pub down: Vector,
+    /// Optical axis (forward) in the world.
+    pub forward: Vector,
+    /// Focal length in pixels (square pixels).
+    pub f: f32,
+    /// Image size.
+    pub width: u32,
+    /// Image size.
+    pub height: u32,
+}
+
+impl Camera {
+    /// A camera at `eye` looking at `target`, with `up` roughly up in the image.
+    pub fn look_at(
+        eye: Vector,
+        target: Vector,
+        up: Vector,
+        fov_y_deg: f32,
+        width: u32,
+        height: u32,
+    ) -> Self {
+        let forward = (target - eye).normalize();
+        let right = forward.cross(up).normalize();
+        let down = forward.cross(right);
+        let f = 0.5 * height as f32 / libm::tanf(0.5 * fov_y_deg.to_radians());
+        Self {
+            eye,
+            right,
+            down,
+            forward,
+            f,
+            width,
+            height,
+        }
+    }
+
+    /// Camera `id` in the state `o`.
+    pub fn of(id: CameraId, o: &Observation, width: u32, height: u32) -> Self {
+        match id {
+            CameraId::Scene => Self::look_at(
+                Vector::from(SCENE_EYE),
+                Vector::from(SCENE_TARGET),
+                Vector::Z,
+                SCENE_FOV_DEG,
+                width,
+                height,
+            ),
+            CameraId::Wrist => {
+                let ee = scene::ee_pose(o);
+                Self::look_at(
+                    ee.transform_point(Vector::from(WRIST_EYE)),
+                    ee.transform_point(Vector::from(WRIST_TARGET)),
+                    ee.rotation * Vector::Y,
+                    WRIST_FOV_DEG,
+                    width,
+                    height,
+                )
+            }
+        }
+    }
+
+    /// Principal point (image centre).
+    pub fn center(&self) -> (f32, f32) {
+        (0.5 * self.width as f32, 0.5 * self.height as f32)
+    }
+
+    /// Pixel coordinates of a world point in front of the camera.
+    pub fn project(&self, p: Vector) -> Option<(f32, f32)> {
+        let d = p - self.eye;
+        let z = d.dot(self.forward);
+        if z <= 1e-6 {
+            return None;
+        }
+        let (cx, cy) = self.center();
+        Some((
+            cx + self.f * d.dot(self.right) / z,
+            cy + self.f * d.dot(self.down) / z,
+        ))
+    }
+}
+
+/// A rendered frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// RGB, 8 bits a channel, row-major from the top-left.
+    pub rgb: Vec<u8>,
+    /// Depth along the optical axis (m), 0 where nothing is hit; empty if depth is off.
+    pub depth: Vec<f32>,
+    /// Which scene part each pixel shows (`None`: sky); for tests and masks.
+    pub parts: Vec<Option<Part>>,
+}
+
+/// The nearest hit of a ray with the boxes: distance, box index, outward normal (world).
+fn cast(
+    boxes: &[SceneBox],
+    o: Vector,
+    d: Vector,
+    skip: Option<usize>,
+) -> Option<(f32, usize, Vector)> {
+    let mut best: Option<(f32, usize, Vector)> = None;
+    for (i, b) in boxes.iter().enumerate() {
+        if Some(i) == skip {
+            continue;
+        }
+        let inv = b.pose.rotation.inverse();
+        let lo = inv * (o - b.pose.translation);
+        let ld = inv * d;
+        let (lo, ld, h) = (lo.to_array(), ld.to_array(), b.half.to_array());
+        let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
+        let mut axis = (0usize, 0.0f32);
+        let mut hit = true;
+        for k in 0..3 {
+            if ld[k].abs() < 1e-12 {
+                if lo[k].abs() > h[k] {
+                    hit = false;
+                    break;
+                }
+                continue;
+            }
+            let inv_d = 1.0 / ld[k];
+            let (mut a, mut c) = ((-h[k] - lo[k]) * inv_d, (h[k] - lo[k]) * inv_d);
+            let mut sign = -1.0;
+            if a > c {
+                std::mem::swap(&mut a, &mut c);
+                sign = 1.0;
+            }
+            if a > t0 {
+                t0 = a;
+                axis = (k, sign);
+            }
+            t1 = t1.min(c);
+            if t0 > t1 {
+                hit = false;
+                break;
+            }
+        }
+        // Rays start outside every box (cameras and shadow origins are offset), so t0 is the hit.
+        if !hit || t0 <= 1e-5 || t0 == f32::NEG_INFINITY {
+            continue;
+        }
+        if best.is_none_or(|(bt, _, _)| t0 < bt) {
+            let mut n = [0.0f32; 3];
+            n[axis.0] = axis.1;
+            best = Some((t0, i, b.pose.rotation * Vector::from(n)));
+        }
+    }
+    best
+}
+
+/// Renders `boxes` through `cam`; depth too if `depth`.
+pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    let mut dep = Vec::with_capacity(if depth { w * h } else { 0 });
+    let mut parts = Vec::with_capacity(w * h);
+    let light = Vector::from(LIGHT).normalize();
+    let (cx, cy) = cam.center();
+    for v in 0..h {
+        for u in 0..w {
+            let x = (u as f32 + 0.5 - cx) / cam.f;
+            let y = (v as f32 + 0.5 - cy) / cam.f;
+            let dir = (cam.forward + cam.right * x + cam.down * y).normalize();
+            let (color, z, part) = match cast(boxes, cam.eye, dir, None) {
+                None => (SKY, 0.0, None),
+                Some((t, i, n)) => {
+                    let b = &boxes[i];
+                    let p = cam.eye + dir * t;
+                    let mut c = b.part.color();
+                    if b.part == Part::Table {
+                        let k = (libm::floorf(p.x / CHECKER) + libm::floorf(p.y / CHECKER)) as i64;
+                        let s = if k.rem_euclid(2) == 0 { 1.0 } else { 0.85 };
+                        c = [c[0] * s, c[1] * s, c[2] * s, c[3]];
+                    }
+                    let lambert = n.dot(light).max(0.0);
+                    let lit =
+                        if lambert > 0.0 && cast(boxes, p + n * 1e-4, light, Some(i)).is_some() {
+                            0.0
+                        } else {
+                            lambert
+                        };
+                    let s = AMBIENT + (1.0 - AMBIENT) * lit;
+                    (
+                        [c[0] * s, c[1] * s, c[2] * s],
+                        t * dir.dot(cam.forward),
+                        Some(b.part),
+                    )
+                }
+            };
+            for ch in color {
+                rgb.push((ch.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
+            }
+            if depth {
+                dep.push(z);
+            }
+            parts.push(part);
+        }
+    }
+    Frame {
+        width: cam.width,
+        height: cam.height,
+        rgb,
+        depth: dep,
+        parts,
+    }
+}
+
+/// Renders camera `id` in the state `o` of a task configured by `cfg`.
+pub fn render_camera(
+    cfg: &TaskConfig,
+    o: &Observation,
+    id: CameraId,
+    width: u32,
+    height: u32,
+    depth: bool,
+) -> Frame {
+    let boxes = scene::boxes(cfg, o);
+    render(&boxes, &Camera::of(id, o, width, height), depth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(cube: [f32; 3]) -> Observation {
+        Observation {
+            ee_pos: [0.0, 0.0, 0.25],
+            ee_yaw_cos_sin: [1.0, 0.0],
+            gripper_opening: 0.09,
+            cube_pos: cube,
+            cube_quat: [0.0, 0.0, 0.0, 1.0],
+            cube_rel_ee: [cube[0], cube[1], cube[2] - 0.25],
+        }
+    }
+
+    fn centroid(f: &Frame, part: Part) -> Option<(f32, f32, usize)> {
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+        for (i, p) in f.parts.iter().enumerate() {
+            if *p == Some(part) {
+                sx += (i % f.width as usize) as f32;
+                sy += (i / f.width as usize) as f32;
+                n += 1;
+            }
+        }
+        (n > 0).then(|| (sx / n as f32, sy / n as f32, n))
+    }
+
+    #[test]
+    fn the_cube_is_where_the_camera_projects_it_and_depth_is_its_distance() {
+        let cfg = TaskConfig::default();
+        let o = obs([0.05, -0.02, 0.025]);
+        let cam = Camera::of(CameraId::Scene, &o, 96, 96);
+        let f = render(&scene::boxes(&cfg, &o), &cam, true);
+        let (cx, cy, n) = centroid(&f, Part::Cube).expect("cube visible");
+        let (px, py) = cam.project(Vector::from(o.cube_pos)).expect("in front");
+        assert!(
+            (cx - px).abs() < 2.0 && (cy - py).abs() < 2.0,
+            "{cx},{cy} vs {px},{py}"
+        );
+        assert!(n > 20, "cube covers {n} px");
+        let i = (py as usize) * 96 + px as usize;
+        let z = (Vector::from(o.cube_pos) - cam.eye).dot(cam.forward);
+        assert!((f.depth[i] - z).abs() < 0.03, "depth {} vs {z}", f.depth[i]);
+        assert_eq!(f.rgb.len(), 96 * 96 * 3);
+    }
+
+    #[test]
+    fn the_wrist_camera_sees_the_fingers_and_the_cube_below() {
+        let cfg = TaskConfig::default();
+        let mut o = obs([0.0, 0.0, 0.025]);
+        o.ee_pos = [0.0, 0.0, 0.06];
+        let f = render_camera(&cfg, &o, CameraId::Wrist, 96, 96, false);
+        assert!(centroid(&f, Part::Cube).is_some(), "cube under the gripper");
+        assert!(
+            centroid(&f, Part::FingerLeft).is_some() || centroid(&f, Part::FingerRight).is_some()
+        );
+        assert!(f.depth.is_empty());
+    }
+
+    #[test]
+    fn rendering_is_deterministic() {
+        let cfg = TaskConfig::default();
+        let o = obs([0.03, 0.04, 0.025]);
+        let a = render_camera(&cfg, &o, CameraId::Scene, 64, 48, true);
+        let b = render_camera(&cfg, &o, CameraId::Scene, 64, 48, true);
+        assert_eq!(a, b);
+    }
+}
