@@ -85,11 +85,14 @@ for end in ends:
     c = cube_centroid(scene[start + 1])
     assert abs(c[0] - a[0]) < 0.5 and abs(c[1] - a[1]) < 0.5, (a, c)
     start = end
-# Depth: finite, positive where something is hit, and the table's far edge is farther than its
-# near side (rows at the top of the image look farther away).
+# Depth: finite, 0 only where nothing is hit (the sky: exactly the sky-coloured pixels), and
+# the table's far side is farther than its near side (the top of the image looks farther away).
 d = imgs["/vfaug/camera/scene/depth"][0]
 assert np.isfinite(d).all() and (d >= 0).all()
-assert d[10].mean() > d[-10].mean() > 0
+sky = np.all(scene[0] == scene[0][0, 0], axis=-1)
+assert np.array_equal(d == 0, sky), ((d == 0).sum(), sky.sum())
+top, bottom = d[: d.shape[0] // 2], d[d.shape[0] // 2:]
+assert top[top > 0].mean() > bottom[bottom > 0].mean() > 0
 # The wrist camera sees the cube under the gripper at the grasp.
 w = imgs["/vfaug/camera/wrist/rgb"]
 seen = sum(cube_centroid(w[i]) is not None for i in range(n))

@@ -39,17 +39,17 @@ impl CameraId {
 }
 
 /// Vertical field of view of the scene camera (degrees).
-pub const SCENE_FOV_DEG: f32 = 40.0;
-/// Scene camera position and the point it looks at (m, world).
-pub const SCENE_EYE: [f32; 3] = [0.55, -0.55, 0.45];
+pub const SCENE_FOV_DEG: f32 = 45.0;
+/// Scene camera position (m, world): front right, above the cube's area.
+pub const SCENE_EYE: [f32; 3] = [0.40, -0.40, 0.32];
 /// Point the scene camera looks at.
 pub const SCENE_TARGET: [f32; 3] = [0.0, 0.0, 0.05];
 /// Vertical field of view of the wrist camera (degrees).
-pub const WRIST_FOV_DEG: f32 = 75.0;
-/// Wrist camera position in the palm frame (m): behind the jaw plane, below the palm.
-pub const WRIST_EYE: [f32; 3] = [0.0, -0.045, 0.03];
+pub const WRIST_FOV_DEG: f32 = 70.0;
+/// Wrist camera position in the palm frame (m): behind the jaw plane, level with the palm.
+pub const WRIST_EYE: [f32; 3] = [0.0, -0.07, 0.07];
 /// Point the wrist camera looks at, in the palm frame: just below the fingertips.
-pub const WRIST_TARGET: [f32; 3] = [0.0, 0.0, -0.06];
+pub const WRIST_TARGET: [f32; 3] = [0.0, 0.0, -0.03];
 
 const LIGHT: [f32; 3] = [0.35, -0.55, 1.0];
 const AMBIENT: f32 = 0.35;
@@ -160,9 +160,29 @@ pub struct Frame {
     pub parts: Vec<Option<Part>>,
 }
 
+/// A box prepared for ray tests: world → box rotation and back, centre, half extents.
+struct Prepared {
+    inv: rapier3d::math::Rotation,
+    rot: rapier3d::math::Rotation,
+    center: Vector,
+    half: [f32; 3],
+}
+
+fn prepare(boxes: &[SceneBox]) -> Vec<Prepared> {
+    boxes
+        .iter()
+        .map(|b| Prepared {
+            inv: b.pose.rotation.inverse(),
+            rot: b.pose.rotation,
+            center: b.pose.translation,
+            half: b.half.to_array(),
+        })
+        .collect()
+}
+
 /// The nearest hit of a ray with the boxes: distance, box index, outward normal (world).
 fn cast(
-    boxes: &[SceneBox],
+    boxes: &[Prepared],
     o: Vector,
     d: Vector,
     skip: Option<usize>,
@@ -172,10 +192,9 @@ fn cast(
         if Some(i) == skip {
             continue;
         }
-        let inv = b.pose.rotation.inverse();
-        let lo = inv * (o - b.pose.translation);
-        let ld = inv * d;
-        let (lo, ld, h) = (lo.to_array(), ld.to_array(), b.half.to_array());
+        let lo = b.inv * (o - b.center);
+        let ld = b.inv * d;
+        let (lo, ld, h) = (lo.to_array(), ld.to_array(), b.half);
         let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
         let mut axis = (0usize, 0.0f32);
         let mut hit = true;
@@ -211,7 +230,7 @@ fn cast(
         if best.is_none_or(|(bt, _, _)| t0 < bt) {
             let mut n = [0.0f32; 3];
             n[axis.0] = axis.1;
-            best = Some((t0, i, b.pose.rotation * Vector::from(n)));
+            best = Some((t0, i, b.rot * Vector::from(n)));
         }
     }
     best
@@ -225,12 +244,13 @@ pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
     let mut parts = Vec::with_capacity(w * h);
     let light = Vector::from(LIGHT).normalize();
     let (cx, cy) = cam.center();
+    let prepared = prepare(boxes);
     for v in 0..h {
         for u in 0..w {
             let x = (u as f32 + 0.5 - cx) / cam.f;
             let y = (v as f32 + 0.5 - cy) / cam.f;
             let dir = (cam.forward + cam.right * x + cam.down * y).normalize();
-            let (color, z, part) = match cast(boxes, cam.eye, dir, None) {
+            let (color, z, part) = match cast(&prepared, cam.eye, dir, None) {
                 None => (SKY, 0.0, None),
                 Some((t, i, n)) => {
                     let b = &boxes[i];
@@ -242,12 +262,13 @@ pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
                         c = [c[0] * s, c[1] * s, c[2] * s, c[3]];
                     }
                     let lambert = n.dot(light).max(0.0);
-                    let lit =
-                        if lambert > 0.0 && cast(boxes, p + n * 1e-4, light, Some(i)).is_some() {
-                            0.0
-                        } else {
-                            lambert
-                        };
+                    let lit = if lambert > 0.0
+                        && cast(&prepared, p + n * 1e-4, light, Some(i)).is_some()
+                    {
+                        0.0
+                    } else {
+                        lambert
+                    };
                     let s = AMBIENT + (1.0 - AMBIENT) * lit;
                     (
                         [c[0] * s, c[1] * s, c[2] * s],
@@ -329,7 +350,14 @@ mod tests {
         assert!(n > 20, "cube covers {n} px");
         let i = (py as usize) * 96 + px as usize;
         let z = (Vector::from(o.cube_pos) - cam.eye).dot(cam.forward);
-        assert!((f.depth[i] - z).abs() < 0.03, "depth {} vs {z}", f.depth[i]);
+        // The pixel sees the cube's near surface: closer than its centre by at most half a
+        // space diagonal.
+        let half_diag = 0.5 * cfg.cube.size * 3f32.sqrt();
+        assert!(
+            f.depth[i] < z && f.depth[i] > z - half_diag,
+            "depth {} vs centre {z}",
+            f.depth[i]
+        );
         assert_eq!(f.rgb.len(), 96 * 96 * 3);
     }
 
