@@ -27,6 +27,7 @@ fn main() {
             BenchCommand::Field(a) => bench::field(a),
             BenchCommand::Pool(a) => bench::pool(a),
             BenchCommand::Render(a) => bench::render(a),
+            BenchCommand::Train(a) => bench::train(a),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());
