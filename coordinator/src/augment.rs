@@ -262,7 +262,7 @@ pub fn build_variant(
             seed,
             config_toml: cfg.to_toml_string(),
         },
-        &cfg,
+        cfg,
     )?;
     for ep in &set.episodes {
         w.write(ep)?;

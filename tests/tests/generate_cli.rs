@@ -195,11 +195,7 @@ fn inspect_validates_a_dataset_and_rejects_a_corrupted_one() {
     );
     // The same rewrite with the current version passes: only the version was at fault.
     let same = dir.join("same.mcap");
-    rewrite_with_version(
-        &f,
-        &same,
-        &i["dataset_version"].as_str().expect("v").to_string(),
-    );
+    rewrite_with_version(&f, &same, i["dataset_version"].as_str().expect("v"));
     let o = vfaug(&["inspect", same.to_str().expect("utf-8")]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
