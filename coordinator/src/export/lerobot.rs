@@ -109,7 +109,7 @@ impl Stats {
     }
 }
 
-/// The frame features in file order: name, dtype, element count.
+/// The scalar frame features in file order: name, dtype.
 const SCALARS: [(&str, &str); 5] = [
     ("timestamp", "float32"),
     ("frame_index", "int64"),
@@ -118,7 +118,7 @@ const SCALARS: [(&str, &str); 5] = [
     ("task_index", "int64"),
 ];
 
-/// Per-frame scalar columns of frames `from..to`, as f64 rows for statistics.
+/// The scalar columns of a table's frames, computed per frame (as f64 for the statistics).
 struct Scalars<'a> {
     t: &'a Table,
 }
