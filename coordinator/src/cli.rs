@@ -48,6 +48,18 @@ pub enum Command {
     Augment(AugmentArgs),
     /// Build a dataset from the built-in (or given) configuration: the main job.
     Generate(GenerateArgs),
+    /// Merge shard directories into the dataset an unsharded `generate` writes.
+    Merge(MergeArgs),
+    /// Re-check the checksums and completeness of a dataset, episode file or shard directory.
+    Verify(VerifyArgs),
+    /// Run the generation service: a warm worker pool and a persistent job queue.
+    Serve(ServeArgs),
+    /// Queue a job with a running `vfaug serve`.
+    Submit(SubmitArgs),
+    /// Jobs of a running `vfaug serve`: state, progress, results.
+    Status(StatusArgs),
+    /// Cancel a queued or running job.
+    Cancel(CancelArgs),
     /// Summarise and validate a dataset file (non-zero exit on a bad file).
     Inspect(InspectArgs),
     /// Export a dataset as LeRobot v3.0 (parquet) or Diffusion Policy's zarr replay buffer.
@@ -180,12 +192,114 @@ pub struct GenerateArgs {
     /// Replace an existing dataset in the output directory.
     #[arg(long)]
     pub force: bool,
+    /// Generate only this slice (0-based) of `--shard-count` into `--out` (a shard directory
+    /// for `vfaug merge`). Default: from the scheduler's environment (SLURM_ARRAY_TASK_ID /
+    /// SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX / VFAUG_SHARD_COUNT), else unsharded.
+    #[arg(long, value_name = "I")]
+    pub shard_index: Option<u64>,
+    /// Number of shards the run is split into.
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<u64>,
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
+}
+
+/// `vfaug merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Shard directories (from `vfaug generate --shard-index I --shard-count N`), any order.
+    #[arg(required = true, value_name = "SHARD_DIR")]
+    pub shards: Vec<PathBuf>,
+    /// Output directory (dataset.mcap and summary.json, as `vfaug generate` writes them).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Replace an existing dataset in the output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Where items run should the shards hold too few successes (rarely needed).
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `vfaug verify`.
+#[derive(Debug, Args)]
+pub struct VerifyArgs {
+    /// A dataset (`.mcap`) or episode file, a shard directory, or an output directory holding
+    /// `dataset.mcap` (and `summary.json`).
+    pub path: PathBuf,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vfaug serve`.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// The queue's directory (default: $XDG_STATE_HOME/vfaug, else ~/.local/state/vfaug).
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Worker processes of the warm pool (default: the number of cores).
+    #[arg(long, value_name = "N")]
+    pub workers: Option<usize>,
+    /// Items per committed unit: what a crash can lose, and how often the daemon commits.
+    #[arg(long, value_name = "K", default_value_t = 32)]
+    pub unit_items: u64,
+}
+
+/// `vfaug submit`.
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// The job: a configuration file, as `vfaug generate --config` takes.
+    #[arg(value_name = "JOB.toml")]
+    pub job: PathBuf,
+    /// Which dataset.
+    #[arg(long, value_enum, default_value_t = Variant::WAug)]
+    pub variant: Variant,
+    /// Run seed (default: the configuration's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The daemon's state directory.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Print the response as JSON (last line of stdout).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vfaug status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// One job (default: all).
+    pub job: Option<String>,
+    /// The daemon's state directory.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Print the response as JSON (last line of stdout).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vfaug cancel`.
+#[derive(Debug, Args)]
+pub struct CancelArgs {
+    /// The job to cancel.
+    pub job: String,
+    /// The daemon's state directory.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Print the response as JSON (last line of stdout).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `vfaug inspect`.
@@ -239,12 +353,15 @@ pub struct TrainArgs {
     /// Output directory (model.safetensors + policy.json).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Passes over the data (default: 40 for the MLP, 20 for the Diffusion Policy).
+    /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Seed of initialisation and shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Observations the policy conditions on (default: 1 for the MLP, 2 for the Diffusion Policy).
+    #[arg(long)]
+    pub obs_horizon: Option<usize>,
     /// Replace an existing checkpoint.
     #[arg(long)]
     pub force: bool,
@@ -275,7 +392,7 @@ impl PolicyClass {
     pub fn default_epochs(self) -> usize {
         match self {
             Self::Mlp => 40,
-            Self::Dp => 20,
+            Self::Dp => 15,
         }
     }
 }
@@ -318,7 +435,7 @@ pub struct ReproduceArgs {
     /// MLP training epochs (default 40; 5 with --quick).
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Diffusion Policy training epochs (default 20; 2 with --quick).
+    /// Diffusion Policy training epochs (default 15; 2 with --quick).
     #[arg(long)]
     pub dp_epochs: Option<usize>,
     /// Policy classes to train and evaluate (comma-separated).

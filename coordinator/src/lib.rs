@@ -14,6 +14,8 @@ pub mod plot;
 pub mod policies;
 pub mod pool;
 pub mod progress;
+pub mod serve;
+pub mod shard;
 pub mod sim;
 
 use anyhow::Context;
