@@ -20,6 +20,7 @@ fn main() {
         Command::Status(a) => serve::status_cmd(a),
         Command::Cancel(a) => serve::cancel_cmd(a),
         Command::Inspect(a) => vfaug_coordinator::mcap_io::inspect_cmd(a),
+        Command::Export(a) => vfaug_coordinator::export::export_cmd(a),
         Command::Train(a) => policies::train_cmd(a),
         Command::Eval(a) => policies::eval_cmd(a),
         Command::Reproduce(a) => policies::reproduce_cmd(a),
@@ -31,6 +32,7 @@ fn main() {
             BenchCommand::Plan(a) => bench::plan(a),
             BenchCommand::Field(a) => bench::field(a),
             BenchCommand::Pool(a) => bench::pool(a),
+            BenchCommand::Render(a) => bench::render(a),
             BenchCommand::Train(a) => bench::train(a),
         },
         Command::DefaultConfig => {

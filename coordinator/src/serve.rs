@@ -473,7 +473,7 @@ impl Daemon {
                 seed: spec.seed,
                 config_toml: toml.clone(),
             },
-            cfg.task.control_dt(),
+            &cfg,
         )?;
         let specs = phases(&cfg, variant);
         let mut walks: Vec<PhaseWalk> = Vec::new();

@@ -937,7 +937,7 @@ pub fn merge_into(
             seed,
             config_toml: first.manifest.config_toml.clone(),
         },
-        cfg.task.control_dt(),
+        &cfg,
     )?;
     let mut walks: Vec<PhaseWalk> = Vec::new();
     let mut computed = 0;
