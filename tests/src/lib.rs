@@ -2,7 +2,7 @@
 //! them. The binaries are built by the test command (`cargo build --workspace --bins` first), so a
 //! test here runs exactly what a user runs.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Path of a workspace binary in the same profile as this test (debug or release).
@@ -148,4 +148,41 @@ pub fn python_with_mcap() -> Option<PathBuf> {
     }
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/py/bin/python");
     p.exists().then_some(p)
+}
+
+/// Runs `vfaug generate` with the TOML `config` into `dir/g` and returns `dir/g/dataset.mcap`.
+pub fn generate_small(dir: &TempDir, config: &str) -> PathBuf {
+    let cfg = dir.join("c.toml");
+    std::fs::write(&cfg, config).expect("write the config");
+    let out = dir.join("g");
+    let g = vfaug(&[
+        "generate",
+        "--config",
+        cfg.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(g.status.success(), "{}", stderr(&g));
+    out.join("dataset.mcap")
+}
+
+/// Runs the Python check `tests/py/<script>` with `args` and returns its last JSON line; panics
+/// with its output when it fails (`what` says which check).
+pub fn python_check(py: &Path, script: &str, args: &[&Path], what: &str) -> serde_json::Value {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("py")
+        .join(script);
+    let r = Command::new(py)
+        .arg(&path)
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        r.status.success(),
+        "{what}: {}\n{}",
+        stderr(&r),
+        String::from_utf8_lossy(&r.stdout)
+    );
+    last_json(&r)
 }

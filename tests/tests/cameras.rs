@@ -2,30 +2,15 @@
 //! by Python's mcap), the zarr export and the LeRobot export agree pixel for pixel, and they are
 //! sane — the cube's pixels move when the cube moves (`tests/py/check_cameras.py`).
 
-use std::process::Command;
-use vfaug_tests::{TempDir, last_json, python_with_mcap, stderr, vfaug};
+use vfaug_tests::{TempDir, generate_small, python_check, python_with_mcap, stderr, vfaug};
 
 #[test]
 fn camera_dataset_images_are_sane_and_exported_exactly() {
     let dir = TempDir::new("cameras");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
+    let f = generate_small(
+        &dir,
         "[dataset]\ndemos = 2\nrollouts = 1\n[dataset.cameras]\nenabled = true\n",
-    )
-    .expect("cfg");
-    let out = dir.join("g");
-    let g = vfaug(&[
-        "generate",
-        "--config",
-        cfg.to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--json",
-        "-q",
-    ]);
-    assert!(g.status.success(), "{}", stderr(&g));
-    let f = out.join("dataset.mcap");
+    );
     let i = vfaug(&["inspect", f.to_str().expect("utf-8"), "--json"]);
     assert!(i.status.success(), "{}", stderr(&i));
     let (le, z) = (dir.join("le"), dir.join("z"));
@@ -47,19 +32,12 @@ fn camera_dataset_images_are_sane_and_exported_exactly() {
         eprintln!("skipped the Python readers: no VFAUG_PYTHON (.ci/run sets it)");
         return;
     };
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("py/check_cameras.py");
-    let r = Command::new(&py)
-        .arg(&script)
-        .args([&f, &le, &z])
-        .output()
-        .expect("python runs");
-    assert!(
-        r.status.success(),
-        "camera check failed: {}\n{}",
-        stderr(&r),
-        String::from_utf8_lossy(&r.stdout)
+    let p = python_check(
+        &py,
+        "check_cameras.py",
+        &[&f, &le, &z],
+        "camera check failed",
     );
-    let p = last_json(&r);
     assert_eq!(p["episodes"], 3);
 }
 

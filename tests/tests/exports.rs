@@ -4,23 +4,12 @@
 //! clobber and leave nothing behind on failure.
 
 use std::path::Path;
-use std::process::Command;
-use vfaug_tests::{TempDir, last_json, python_with_mcap, stderr, vfaug};
+use vfaug_tests::{
+    TempDir, generate_small, last_json, python_check, python_with_mcap, stderr, vfaug,
+};
 
 fn generate(dir: &TempDir) -> std::path::PathBuf {
-    let cfg = dir.join("c.toml");
-    std::fs::write(&cfg, "[dataset]\ndemos = 3\nrollouts = 4\n").expect("cfg");
-    let out = dir.join("g");
-    let g = vfaug(&[
-        "generate",
-        "--config",
-        cfg.to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "-q",
-    ]);
-    assert!(g.status.success(), "{}", stderr(&g));
-    out.join("dataset.mcap")
+    generate_small(dir, "[dataset]\ndemos = 3\nrollouts = 4\n")
 }
 
 fn export(file: &Path, format: &str, out: &Path, extra: &[&str]) -> std::process::Output {
@@ -82,19 +71,12 @@ fn exports_are_read_back_by_pyarrow_and_zarr_value_for_value() {
         eprintln!("skipped the Python readers: no VFAUG_PYTHON (.ci/run sets it)");
         return;
     };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("py/check_exports.py");
-    let r = Command::new(&py)
-        .arg(&script)
-        .args([&f, &le, &z])
-        .output()
-        .expect("python runs");
-    assert!(
-        r.status.success(),
-        "python readers disagree with vfaug: {}\n{}",
-        stderr(&r),
-        String::from_utf8_lossy(&r.stdout)
+    let p = python_check(
+        &py,
+        "check_exports.py",
+        &[&f, &le, &z],
+        "python readers disagree with vfaug",
     );
-    let p = last_json(&r);
     assert_eq!(p["episodes"], 7);
     assert!(p["frames"].as_u64().expect("frames") > 100);
 }
