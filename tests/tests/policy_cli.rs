@@ -1,7 +1,7 @@
 //! `vfaug train` and `vfaug eval` end to end: evaluation results are identical for any worker
 //! count, and the reference controllers behave as expected.
 
-use vfaug_tests::{TempDir, last_json, stderr, vfaug};
+use vfaug_tests::{TempDir, generate_small, last_json, stderr, vfaug};
 
 fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
     let mut args = vec![
@@ -26,23 +26,13 @@ fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
 #[test]
 fn train_then_eval_is_identical_for_any_worker_count() {
     let dir = TempDir::new("policy");
-    let cfg = dir.join("c.toml");
-    std::fs::write(&cfg, "[dataset]\ndemos = 6\nrollouts = 10\n").expect("cfg");
-    let g = vfaug(&[
-        "generate",
-        "--config",
-        cfg.to_str().expect("utf-8"),
-        "--out",
-        dir.join("g").to_str().expect("utf-8"),
-        "-q",
-    ]);
-    assert!(g.status.success(), "{}", stderr(&g));
+    let dataset = generate_small(&dir, "[dataset]\ndemos = 6\nrollouts = 10\n");
     for (class, epochs) in [("mlp", "3"), ("dp", "2")] {
         let model = dir.join(class);
         let t = vfaug(&[
             "train",
             "--dataset",
-            dir.join("g/dataset.mcap").to_str().expect("utf-8"),
+            dataset.to_str().expect("utf-8"),
             "--policy",
             class,
             "--out",
