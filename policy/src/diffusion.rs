@@ -445,6 +445,8 @@ struct Windows<'a> {
     act: Vec<f32>,
     /// `(row, episode start, episode end)` of every sample.
     rows: Vec<(usize, usize, usize)>,
+    /// The `obs_horizon` observation rows of every sample ([`crate::mlp::history_rows`]).
+    history: Vec<usize>,
 }
 
 impl Windows<'_> {
@@ -455,10 +457,8 @@ impl Windows<'_> {
         let mut obs_rows = Vec::with_capacity(idx.len() * to);
         let mut chunk = vec![0f32; idx.len() * ad * tp];
         for (b, &i) in idx.iter().enumerate() {
-            let (t, start, end) = self.rows[i];
-            for j in 0..to {
-                obs_rows.push((t + j + 1).saturating_sub(to).max(start));
-            }
+            let (t, _, end) = self.rows[i];
+            obs_rows.extend_from_slice(&self.history[i * to..(i + 1) * to]);
             for j in 0..tp {
                 let r = (t + j).min(end - 1);
                 for a in 0..ad {
@@ -494,6 +494,7 @@ pub fn train_dp(
         obs: data.obs.clone(),
         act: data.act.clone(),
         rows: Vec::with_capacity(data.len()),
+        history: crate::mlp::history_rows(data, spec.obs_horizon),
     };
     obs_norm.normalize(&mut w.obs);
     act_norm.normalize(&mut w.act);
