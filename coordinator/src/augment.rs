@@ -273,7 +273,32 @@ pub fn build_variant(
     for ep in &set.episodes {
         w.write(ep)?;
     }
-    if variant == Variant::WAug {
+    if variant == Variant::WAug && cfg.field.strategy == vfaug_protocol::Strategy::OnPolicy {
+        // DAgger rounds: the learners are intermediate, trained beside the output and removed.
+        let rounds = cfg.field.on_policy.rounds.max(1) as u64;
+        let round_size = d.rollouts.div_ceil(rounds).max(1);
+        let work = path.with_extension("learners.tmp");
+        let mut eps = Vec::new();
+        let log = crate::sampling::on_policy_recoveries(
+            cfg,
+            exec,
+            seed,
+            &set.episodes,
+            &mut eps,
+            d.rollouts,
+            round_size,
+            &work,
+            quiet,
+        );
+        let _ = std::fs::remove_dir_all(&work);
+        let log = log?;
+        for ep in &eps {
+            w.write(ep)?;
+        }
+        summary["strategy"] = json!("on-policy");
+        summary["on_policy_rounds"] = json!(log);
+    } else if variant == Variant::WAug {
+        summary["strategy"] = json!(cfg.field.strategy.name());
         let pb = progress::bar(d.rollouts, "rollouts", quiet);
         let target = Target::Kept {
             n: d.rollouts,

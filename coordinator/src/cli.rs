@@ -423,9 +423,22 @@ pub struct EvalArgs {
 /// `vfaug reproduce`.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
+    /// Which study: the paper's Table I, or the sampling-strategy study (equal-budget table,
+    /// data-efficiency curve, field ablations).
+    #[arg(long, value_enum, default_value_t = Study::Table1)]
+    pub study: Study,
     /// A small smoke version (small datasets, few epochs and episodes).
     #[arg(long)]
     pub quick: bool,
+    /// Sampling study: really-perturbed episodes wanted per cell (default 100; 5 with --quick).
+    #[arg(long)]
+    pub min_perturbed: Option<u64>,
+    /// Sampling study: episodes per cell at most (default 600 for MLP, 300 for DP).
+    #[arg(long)]
+    pub max_episodes: Option<u64>,
+    /// Sampling study: skip the field ablations.
+    #[arg(long)]
+    pub no_ablations: bool,
     /// Output directory (datasets, models, results.json, table1.png).
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
@@ -450,6 +463,17 @@ pub struct ReproduceArgs {
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
+}
+
+/// The studies `vfaug reproduce` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Study {
+    /// The paper's Table I: w/o aug, w/ aug, rnd × MLP, DP at t = 0, 30, 70.
+    #[value(name = "table1")]
+    Table1,
+    /// Perturbation-sampling strategies at an equal budget, the data-efficiency curve and the
+    /// field ablations, on really-perturbed episodes and event triggers.
+    Sampling,
 }
 
 /// `vfaug plot ...`.

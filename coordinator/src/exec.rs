@@ -112,7 +112,7 @@ impl Executor for InProcess {
         let mut env = CubeLiftEnv::new(&cfg.task);
         let mut cache = Cache::default();
         let mut stats = ExecStats::default();
-        if let JobKind::Rollouts { demos } = kind
+        if let JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } = kind
             && demos.is_empty()
         {
             return Ok(stats);

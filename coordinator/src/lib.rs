@@ -14,9 +14,11 @@ pub mod plot;
 pub mod policies;
 pub mod pool;
 pub mod progress;
+pub mod sampling;
 pub mod serve;
 pub mod shard;
 pub mod sim;
+pub mod study;
 
 use anyhow::Context;
 use std::path::Path;

@@ -228,6 +228,8 @@ pub struct DatasetWriter {
     seq: u32,
     clock_ns: u64,
     dt_ns: u64,
+    /// The sampling strategy of the field rollouts (`field.strategy`).
+    strategy: &'static str,
     prov: Provenance,
     counts: DatasetCounts,
     task: TaskConfig,
@@ -326,6 +328,7 @@ impl DatasetWriter {
             seq: 0,
             clock_ns: 0,
             dt_ns: (cfg.task.control_dt() as f64 * 1e9).round() as u64,
+            strategy: cfg.field.strategy.name(),
             prov,
             counts: DatasetCounts::default(),
             task: cfg.task.clone(),
@@ -427,6 +430,7 @@ impl DatasetWriter {
             ("episodes_rnd", c.by_source[2].to_string()),
             ("transitions", c.transitions.to_string()),
             ("control_dt_ns", self.dt_ns.to_string()),
+            ("sampling_strategy", self.strategy.to_string()),
             ("scene", self.scene.is_some().to_string()),
             (
                 "cameras",

@@ -11,7 +11,7 @@ use std::time::Instant;
 use vfaug_policy::{DpSpec, MlpSpec, Policy, Samples, TrainSpec};
 use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
 use vfaug_protocol::{Config, episodes::Episode};
-use vfaug_worker::eval::{EvalOutcome, Phase};
+use vfaug_worker::eval::{EvalOutcome, Perturbation, Phase, Trigger};
 use vfaug_worker::job::{EvalSpec, JobKind};
 
 /// Wilson score interval (95 %) of `k` successes in `n` trials.
@@ -84,12 +84,6 @@ pub fn train_file(
     multi: Option<&indicatif::MultiProgress>,
     quiet: bool,
 ) -> anyhow::Result<serde_json::Value> {
-    let TrainRequest {
-        class,
-        epochs,
-        seed,
-        obs_horizon,
-    } = req;
     let episodes = crate::mcap_io::load_episodes(dataset)?;
     anyhow::ensure!(
         !episodes.is_empty(),
@@ -97,7 +91,33 @@ pub fn train_file(
         dataset.display()
     );
     let sha = crate::augment::sha256_file(dataset)?;
-    let data = samples_of(&episodes);
+    let what = dataset
+        .parent()
+        .and_then(|p| p.file_name())
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    train_episodes(&episodes, &sha, &what, out, req, multi, quiet)
+}
+
+/// Trains a policy on `episodes` (from the dataset whose SHA-256 is `sha`, recorded in the
+/// checkpoint) and saves it to `out`; `what` names it on the progress bar.
+pub fn train_episodes(
+    episodes: &[Episode],
+    sha: &str,
+    what: &str,
+    out: &Path,
+    req: TrainRequest,
+    multi: Option<&indicatif::MultiProgress>,
+    quiet: bool,
+) -> anyhow::Result<serde_json::Value> {
+    let TrainRequest {
+        class,
+        epochs,
+        seed,
+        obs_horizon,
+    } = req;
+    anyhow::ensure!(!episodes.is_empty(), "no episodes to train {what} on");
+    let data = samples_of(episodes);
     let train = match class {
         PolicyClass::Mlp => TrainSpec {
             epochs,
@@ -107,15 +127,7 @@ pub fn train_file(
         PolicyClass::Dp => dp_train_spec(epochs, seed),
     };
     let steps = (data.len().div_ceil(train.batch) * epochs) as u64;
-    let what = format!(
-        "{} {}",
-        class.name(),
-        dataset
-            .parent()
-            .and_then(|p| p.file_name())
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_default()
-    );
+    let what = format!("{} {what}", class.name());
     let mut pb = progress::bar(steps, &what, quiet);
     if let Some(m) = multi {
         pb = m.add(pb);
@@ -134,7 +146,7 @@ pub fn train_file(
                 layers: 3,
                 obs_horizon: obs_horizon.unwrap_or(MLP_OBS_HORIZON),
             };
-            let p = vfaug_policy::train_mlp(&data, spec, train, &sha, LAYOUT_VERSION, on_step)?;
+            let p = vfaug_policy::train_mlp(&data, spec, train, sha, LAYOUT_VERSION, on_step)?;
             p.save(out)?;
             (p.sidecar.stats.clone(), json!({"mlp": p.sidecar.mlp}))
         }
@@ -143,7 +155,7 @@ pub fn train_file(
                 obs_horizon: obs_horizon.unwrap_or(2),
                 ..DpSpec::new(OBS_DIM, ACTION_DIM)
             };
-            let p = vfaug_policy::train_dp(&data, spec, train, &sha, LAYOUT_VERSION, on_step)?;
+            let p = vfaug_policy::train_dp(&data, spec, train, sha, LAYOUT_VERSION, on_step)?;
             p.save(out)?;
             (
                 p.sidecar.stats.clone(),
@@ -211,8 +223,10 @@ pub fn train_cmd(args: &TrainArgs) -> anyhow::Result<()> {
 /// The statistics of one evaluation cell (controller × step).
 #[derive(Debug, Clone, Default)]
 pub struct Cell {
-    /// Re-placement step.
+    /// Re-placement step (fixed-step triggers; 0 for event triggers).
     pub step: u32,
+    /// When the re-placement happened.
+    pub trigger: Option<Trigger>,
     /// Episodes.
     pub episodes: u64,
     /// Successful episodes.
@@ -254,6 +268,7 @@ impl Cell {
         ];
         json!({
             "step": self.step,
+            "trigger": self.trigger.map_or(format!("t={}", self.step), Trigger::name),
             "episodes": self.episodes,
             "successes": self.successes,
             "success_rate": rate(self.successes, self.episodes),
@@ -284,11 +299,12 @@ pub fn evaluate(
     for &t in steps {
         let mut cell = Cell {
             step: t,
+            trigger: Some(Trigger::Step(t)),
             ..Default::default()
         };
         let kind = JobKind::Eval {
             controller: controller.clone(),
-            step: t,
+            perturbation: Perturbation::at_step(t),
         };
         exec.run(cfg, seed, &kind, Target::Attempts(episodes), &mut |r| {
             if let Some(o) = r.eval {
@@ -303,7 +319,72 @@ pub fn evaluate(
     Ok(cells)
 }
 
-fn controller_of(model: &str) -> anyhow::Result<EvalSpec> {
+/// How many episodes a cell runs: at least `min_perturbed` really perturbed ones, stopping at
+/// `max_episodes` (a controller that is past the grasp when the trigger fires may never get
+/// there; the cell then reports what it has).
+#[derive(Debug, Clone, Copy)]
+pub struct CellBudget {
+    /// Really perturbed episodes wanted.
+    pub min_perturbed: u64,
+    /// Episodes at most.
+    pub max_episodes: u64,
+}
+
+/// Evaluates `controller` under `pert` in batches of consecutive episodes until the budget is
+/// met. The batches depend only on the counts so far, so the cell is deterministic.
+pub fn evaluate_until(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    controller: &EvalSpec,
+    pert: Perturbation,
+    budget: CellBudget,
+    pb: &indicatif::ProgressBar,
+) -> anyhow::Result<Cell> {
+    let mut cell = Cell {
+        step: match pert.trigger {
+            Trigger::Step(t) => t,
+            _ => 0,
+        },
+        trigger: Some(pert.trigger),
+        ..Default::default()
+    };
+    let kind = JobKind::Eval {
+        controller: controller.clone(),
+        perturbation: pert,
+    };
+    while cell.perturbed < budget.min_perturbed && cell.episodes < budget.max_episodes {
+        let missing = budget.min_perturbed - cell.perturbed;
+        // Expect the share perturbed so far (optimistically 1 at first), with some slack.
+        let share = if cell.episodes == 0 {
+            1.0
+        } else {
+            (cell.perturbed as f64 / cell.episodes as f64).max(0.05)
+        };
+        let want = ((missing as f64 / share) * 1.1).ceil() as u64;
+        let n = want.max(8).min(budget.max_episodes - cell.episodes);
+        let start = cell.episodes;
+        exec.run(
+            cfg,
+            seed,
+            &kind,
+            Target::Range {
+                start,
+                end: start + n,
+            },
+            &mut |r| {
+                if let Some(o) = r.eval {
+                    cell.add(&o);
+                }
+                pb.inc(1);
+                Ok(())
+            },
+        )?;
+    }
+    Ok(cell)
+}
+
+pub fn controller_of(model: &str) -> anyhow::Result<EvalSpec> {
     Ok(match model {
         "scripted" => EvalSpec::Scripted,
         "field" => EvalSpec::Field,
@@ -407,6 +488,9 @@ const PAPER: [(&str, [f64; 3]); 6] = [
 
 /// The `vfaug reproduce` command.
 pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
+    if args.study == crate::cli::Study::Sampling {
+        return crate::study::sampling_cmd(args);
+    }
     let mut cfg = crate::load_config(args.common.config.as_deref())?;
     let (episodes, epochs, dp_epochs) = if args.quick {
         cfg.dataset.demos = 20;
@@ -487,46 +571,23 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             jobs.push((*variant, class, path.clone(), model, ep));
         }
     }
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(jobs.len());
-    let multi = indicatif::MultiProgress::new();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let trained: std::sync::Mutex<Vec<(usize, anyhow::Result<serde_json::Value>)>> =
-        Default::default();
+    let threads = train_threads(jobs.len());
     let t_train = Instant::now();
-    std::thread::scope(|sc| {
-        for _ in 0..threads {
-            sc.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some((_, class, path, model, ep)) = jobs.get(i) else {
-                        break;
-                    };
-                    let req = TrainRequest {
-                        class: *class,
-                        epochs: *ep,
-                        seed,
-                        obs_horizon: None,
-                    };
-                    let r = train_file(path, model, req, Some(&multi), args.common.quiet);
-                    trained
-                        .lock()
-                        .unwrap_or_else(|e| e.into_inner())
-                        .push((i, r));
-                }
-            });
-        }
+    let trained = run_parallel(&jobs, |(_, class, path, model, ep), multi| {
+        let req = TrainRequest {
+            class: *class,
+            epochs: *ep,
+            seed,
+            obs_horizon: None,
+        };
+        train_file(path, model, req, Some(multi), args.common.quiet)
     });
-    let mut trained = trained.into_inner().unwrap_or_else(|e| e.into_inner());
-    trained.sort_by_key(|(i, _)| *i);
     println!(
         "trained {} models in {:.1} min on {threads} threads",
         jobs.len(),
         t_train.elapsed().as_secs_f64() / 60.0
     );
-    for ((variant, class, _, _, ep), (_, r)) in jobs.iter().zip(trained) {
+    for ((variant, class, _, _, ep), r) in jobs.iter().zip(trained) {
         let tj = r?;
         println!(
             "  {} {}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs, {:.1} s an epoch)",
@@ -625,8 +686,47 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Trainings run at once: one per core (each is single-threaded).
+pub fn train_threads(jobs: usize) -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(jobs)
+        .max(1)
+}
+
+/// Runs `f` on every item, [`train_threads`] at once, and returns the results in item order.
+/// Each training is seeded and single-threaded, so the models do not depend on the schedule;
+/// put the longest first.
+pub fn run_parallel<T: Sync, R: Send>(
+    items: &[T],
+    f: impl Fn(&T, &indicatif::MultiProgress) -> R + Sync,
+) -> Vec<R> {
+    let threads = train_threads(items.len());
+    let multi = indicatif::MultiProgress::new();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: std::sync::Mutex<Vec<(usize, R)>> = Default::default();
+    std::thread::scope(|sc| {
+        for _ in 0..threads {
+            sc.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(item) = items.get(i) else {
+                        break;
+                    };
+                    let r = f(item, &multi);
+                    done.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
+                }
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
 /// Appends one results.json entry per cell.
-fn record(results: &mut Vec<serde_json::Value>, dataset: &str, policy: &str, cells: &[Cell]) {
+pub fn record(results: &mut Vec<serde_json::Value>, dataset: &str, policy: &str, cells: &[Cell]) {
     for c in cells {
         let mut j = c.json();
         j["dataset"] = json!(dataset);

@@ -384,7 +384,7 @@ impl Pool {
                 if h.kind == result_kind::READY {
                     if h.index == slot.generation as u64 && !slot.ready {
                         let _ = slot.orders.update_connections();
-                        send_order(slot, &go_header(run_id), &[])?;
+                        send_order(slot, &go_header(run_id), &[], &[])?;
                         slot.ready = true;
                     }
                     continue;
@@ -461,7 +461,7 @@ impl Pool {
                 run_id: self.run_id,
                 ..Default::default()
             };
-            let _ = send_order(s, &h, &[]);
+            let _ = send_order(s, &h, &[], &[]);
         }
         let t0 = Instant::now();
         for s in &mut self.slots {
@@ -508,10 +508,11 @@ fn send_order(
     slot: &mut Slot,
     h: &OrderHeader,
     refs: &[(u32, &vfaug_protocol::episodes::Episode)],
+    tail: &[u8],
 ) -> anyhow::Result<bool> {
-    let len = refs.iter().map(|(_, e)| wire::ref_len(e)).sum::<usize>();
+    let len = refs.iter().map(|(_, e)| wire::ref_len(e)).sum::<usize>() + tail.len();
     send_with(slot, h, len, |dst| {
-        wire::write_refs(dst, refs);
+        wire::write_refs_and(dst, refs, tail);
     })
 }
 
@@ -597,7 +598,7 @@ impl Executor for Pool {
         let mut kept = 0u64;
         let s = self.opts.shard_size as u64;
         let n_items = match kind {
-            JobKind::Rollouts { demos } if demos.is_empty() => 0,
+            JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } if demos.is_empty() => 0,
             _ => target.max_items(),
         };
         let n_shards = n_items.div_ceil(s);
@@ -718,10 +719,11 @@ impl Pool {
                     id,
                     outcome,
                     plan_ms: h.plan_us as f64 / 1e3,
-                    rollout: matches!(st.kind, JobKind::Rollouts { .. }).then_some(RolloutInfo {
-                        uniform: h.uniform != 0,
-                        distance: h.distance,
-                    }),
+                    rollout: matches!(st.kind, JobKind::Rollouts { .. } | JobKind::OnPolicy { .. })
+                        .then_some(RolloutInfo {
+                            uniform: h.uniform != 0,
+                            distance: h.distance,
+                        }),
                     eval: matches!(st.kind, JobKind::Eval { .. }).then_some(EvalOutcome {
                         success: h.status == 0,
                         perturbed: h.eval_flags & 2 != 0,
@@ -773,10 +775,16 @@ impl Pool {
                 };
                 let mut refs = Vec::new();
                 let mut path = Vec::new();
+                let mut tail = Vec::new();
                 match st.kind {
-                    JobKind::Eval { controller, step } => {
+                    JobKind::Eval {
+                        controller,
+                        perturbation,
+                    } => {
                         h.kind = order_kind::EVAL;
-                        h.eval_step = *step;
+                        h.eval_step = perturbation.trigger.code();
+                        h.eval_radius = perturbation.cube_distance.unwrap_or(-1.0);
+                        h.eval_push = perturbation.push;
                         h.controller = match controller {
                             EvalSpec::Model(p) => {
                                 path = p.display().to_string().into_bytes();
@@ -791,8 +799,13 @@ impl Pool {
                         h.kind = order_kind::DEMOS;
                         h.random_start = *random_start as u32;
                     }
-                    JobKind::Rollouts { demos } => {
+                    JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } => {
                         h.kind = order_kind::ROLLOUTS;
+                        if let JobKind::OnPolicy { model, beta, .. } = st.kind {
+                            tail = model.display().to_string().into_bytes();
+                            h.model_len = tail.len() as u32;
+                            h.beta = *beta;
+                        }
                         let n = demos.len() as u64;
                         h.n_demos = n as u32;
                         let idx: BTreeSet<u64> = (first..first + count).map(|i| i % n).collect();
@@ -806,7 +819,7 @@ impl Pool {
                 let slot = &mut self.slots[i];
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {
-                    send_order(slot, &h, &refs)?
+                    send_order(slot, &h, &refs, &tail)?
                 } else {
                     send_bytes(slot, &h, &path)?
                 };

@@ -402,6 +402,97 @@ pub struct FieldConfig {
     pub max_steps: u32,
     /// Control steps the lifted cube must be held before a rollout ends.
     pub hold_steps: u32,
+    /// How the perturbed states the field recovers from are sampled.
+    #[serde(skip_serializing_if = "Strategy::is_around")]
+    pub strategy: Strategy,
+    /// `object`: latest demonstration step at which the cube is re-placed (0 = the lift start,
+    /// `planner.t_lift_start`), so closing and closed grippers are included.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub object_latest: u32,
+    /// `on-policy`: the DAgger rounds.
+    #[serde(skip_serializing_if = "OnPolicyConfig::is_default")]
+    pub on_policy: OnPolicyConfig,
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
+/// How perturbed states are sampled (all labelled by the same velocity field, all seeded per
+/// (run seed, demonstration, k)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    /// The paper's: the end effector displaced around τ before the grasp (a share
+    /// `uniform_share` uniform in the workspace instead).
+    #[default]
+    Around,
+    /// The end effector uniform in the workspace.
+    Uniform,
+    /// The evaluation's own shift: at a demonstration step, the cube re-placed, the field
+    /// re-anchored to it; the gripper as it was (open, closing or closed).
+    Object,
+    /// DAgger with the field as the expert: the current policy rolled out under the
+    /// evaluation's perturbations, the states it visits labelled with the field's action.
+    OnPolicy,
+}
+
+impl Strategy {
+    /// All strategies, in the study's order.
+    pub const ALL: [Strategy; 4] = [
+        Strategy::Around,
+        Strategy::Uniform,
+        Strategy::Object,
+        Strategy::OnPolicy,
+    ];
+
+    fn is_around(&self) -> bool {
+        *self == Strategy::Around
+    }
+
+    /// The name used in configs and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Around => "around",
+            Strategy::Uniform => "uniform",
+            Strategy::Object => "object",
+            Strategy::OnPolicy => "on-policy",
+        }
+    }
+
+    /// From its name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|x| x.name() == s)
+    }
+}
+
+/// The on-policy (DAgger) rounds: round r rolls out the MLP trained on everything so far under
+/// the evaluation's perturbations, executing the field's action with probability `beta`^r.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OnPolicyConfig {
+    /// Rounds; the recoveries (`dataset.rollouts`) are split evenly over them.
+    pub rounds: u32,
+    /// Probability of executing the field's action in round 1 (β, decaying as β^r).
+    pub beta: f32,
+    /// Training epochs of the learner (an MLP) before each round.
+    pub epochs: u32,
+}
+
+impl Default for OnPolicyConfig {
+    fn default() -> Self {
+        Self {
+            rounds: 5,
+            beta: 0.5,
+            epochs: 40,
+        }
+    }
+}
+
+impl OnPolicyConfig {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 impl Default for FieldConfig {
@@ -423,6 +514,9 @@ impl Default for FieldConfig {
             phase_before_grasp: 5,
             max_steps: 200,
             hold_steps: 10,
+            strategy: Strategy::Around,
+            object_latest: 0,
+            on_policy: OnPolicyConfig::default(),
         }
     }
 }
@@ -739,6 +833,17 @@ impl Config {
         );
         c.int_range("field.max_steps", f.max_steps, 1, 100_000);
         c.int_range("field.hold_steps", f.hold_steps, 0, 10_000);
+        if f.object_latest != 0 {
+            c.int_range(
+                "field.object_latest",
+                f.object_latest,
+                1,
+                self.planner.t_lift_start,
+            );
+        }
+        c.int_range("field.on_policy.rounds", f.on_policy.rounds, 1, 100);
+        c.range("field.on_policy.beta", f.on_policy.beta, 0.0, 1.0, false);
+        c.int_range("field.on_policy.epochs", f.on_policy.epochs, 1, 10_000);
         let d = &self.dataset;
         for (name, v) in [
             ("dataset.demos", d.demos),

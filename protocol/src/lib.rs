@@ -8,8 +8,8 @@ pub mod rng;
 pub mod wire;
 
 pub use config::{
-    BoxObstacle, CameraConfig, Config, ConfigError, DatasetConfig, FieldConfig, PlannerConfig,
-    TaskConfig,
+    BoxObstacle, CameraConfig, Config, ConfigError, DatasetConfig, FieldConfig, OnPolicyConfig,
+    PlannerConfig, Strategy, TaskConfig,
 };
 pub use layout::{ACTION_DIM, Action, LAYOUT_VERSION, OBS_DIM, Observation};
 pub use rng::{Domain, Rng};

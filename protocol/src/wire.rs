@@ -18,7 +18,7 @@ use crate::layout::{ACTION_DIM, OBS_DIM};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire format; checked on both sides.
-pub const WIRE_VERSION: u32 = 1;
+pub const WIRE_VERSION: u32 = 2;
 
 /// Order kinds.
 pub mod order_kind {
@@ -88,7 +88,22 @@ pub struct OrderHeader {
     pub eval_step: u32,
     /// For evaluations: one of [`controller`].
     pub controller: u32,
+    /// For evaluations: distance the cube is moved (m); negative: a fresh pose in its area.
+    pub eval_radius: f32,
+    /// For evaluations: distance the end effector is pushed (m).
+    pub eval_push: f32,
+    /// For on-policy rollouts: probability of executing the field's action.
+    pub beta: f32,
+    /// For on-policy rollouts: bytes of the learner's checkpoint path (UTF-8), after the
+    /// reference demonstrations; 0 for velocity-field rollouts.
+    pub model_len: u32,
 }
+
+/// Largest trigger code an evaluation order may carry (steps below 2^20, three events above).
+pub const MAX_TRIGGER_CODE: u32 = (1 << 20) + 2;
+
+/// Longest checkpoint path an order may carry (bytes).
+pub const MAX_PATH_BYTES: u32 = 4096;
 
 /// Header of a result.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -359,8 +374,40 @@ pub fn check_order_header(h: &OrderHeader, run_id: u64, config_hash: u64) -> Res
             if h.kind == order_kind::ROLLOUTS && (h.n_demos == 0 || h.n_refs == 0) {
                 return Err(bad("rollout shard without demonstrations"));
             }
-            if h.kind == order_kind::EVAL && (h.controller > 2 || h.n_refs > 4096) {
-                return Err(bad(format!("evaluation controller {}", h.controller)));
+            if h.kind == order_kind::ROLLOUTS && (h.n_demos > 1 << 20 || h.n_refs > h.n_demos) {
+                return Err(bad(format!(
+                    "{} references of {} demonstrations",
+                    h.n_refs, h.n_demos
+                )));
+            }
+            if h.kind == order_kind::EVAL {
+                if h.controller > 2 || h.n_refs > MAX_PATH_BYTES {
+                    return Err(bad(format!(
+                        "evaluation controller {} with a {}-byte path",
+                        h.controller, h.n_refs
+                    )));
+                }
+                if h.eval_step > MAX_TRIGGER_CODE {
+                    return Err(bad(format!("trigger code {}", h.eval_step)));
+                }
+                let radius_ok = h.eval_radius.is_finite() && h.eval_radius <= 1.0;
+                let push_ok = h.eval_push.is_finite() && (0.0..=1.0).contains(&h.eval_push);
+                if !radius_ok || !push_ok {
+                    return Err(bad(format!(
+                        "perturbation radius {} / push {}",
+                        h.eval_radius, h.eval_push
+                    )));
+                }
+            }
+            if h.kind == order_kind::ROLLOUTS
+                && (h.model_len > MAX_PATH_BYTES
+                    || !h.beta.is_finite()
+                    || !(0.0..=1.0).contains(&h.beta))
+            {
+                return Err(bad(format!(
+                    "on-policy learner path of {} bytes, beta {}",
+                    h.model_len, h.beta
+                )));
             }
             Ok(())
         }
@@ -368,12 +415,13 @@ pub fn check_order_header(h: &OrderHeader, run_id: u64, config_hash: u64) -> Res
     }
 }
 
-/// Decodes the reference demonstrations of a rollout order: (index in the job, episode).
-pub fn decode_refs(
-    h: &OrderHeader,
-    payload: &[u8],
-    max_steps: usize,
-) -> Result<Vec<(u32, Episode)>, WireError> {
+/// The reference demonstrations of a rollout order, (index in the job, episode), and the
+/// learner's checkpoint path of an on-policy order.
+pub type Refs = (Vec<(u32, Episode)>, Option<String>);
+
+/// Decodes the reference demonstrations of a rollout order and, for an on-policy order, the
+/// learner's checkpoint path that follows them.
+pub fn decode_refs(h: &OrderHeader, payload: &[u8], max_steps: usize) -> Result<Refs, WireError> {
     let mut out = Vec::with_capacity(h.n_refs as usize);
     let mut at = 0;
     let need = |at: usize, n: usize| {
@@ -432,7 +480,27 @@ pub fn decode_refs(
             },
         ));
     }
-    Ok(out)
+    let model = if h.model_len > 0 {
+        let n = h.model_len as usize;
+        need(at, n)?;
+        let p = std::str::from_utf8(&payload[at..at + n])
+            .map_err(|_| bad("the learner's checkpoint path is not UTF-8"))?;
+        Some(p.to_string())
+    } else {
+        None
+    };
+    Ok((out, model))
+}
+
+/// Writes reference demonstrations and then `tail` (an on-policy learner's path) into an order
+/// payload.
+pub fn write_refs_and(
+    dst: &mut [core::mem::MaybeUninit<u8>],
+    refs: &[(u32, &Episode)],
+    tail: &[u8],
+) -> usize {
+    let at = write_refs(dst, refs);
+    at + put_bytes(dst, at, tail)
 }
 
 /// FNV-1a of the configuration text: the hash orders carry.
@@ -534,7 +602,8 @@ mod tests {
             n_refs: 2,
             ..Default::default()
         };
-        let got = decode_refs(&h, &bytes, 100).expect("decodes");
+        let (got, model) = decode_refs(&h, &bytes, 100).expect("decodes");
+        assert_eq!(model, None);
         assert_eq!(got[1].0, 4);
         assert_eq!(got[1].1.obs, b.obs);
         let mut small = h;

@@ -1,17 +1,26 @@
 //! Evaluation episodes under object re-placement (the paper's Table I protocol).
 //!
-//! Episode i at perturbation step t draws everything from `Rng(seed, Eval, [t, i])`: the initial
-//! cube pose (the end effector starts at home) and the fresh pose the cube is teleported to at
-//! control step t. Success: the cube lifted by `success_lift` within the horizon.
+//! Episode i under trigger c draws everything from `Rng(seed, Eval, [c, i])` (c is the trigger's
+//! code: the step itself for a fixed step t): the initial cube pose (the end effector starts at
+//! home) and the pose the cube is teleported to when the trigger fires. Success: the cube lifted
+//! by `success_lift` within the horizon.
 //!
 //! A teleport at a fixed step is confounded by the controller's speed: a controller that has
-//! already closed the gripper is never really perturbed (the cube is pulled out of its hand, or it
-//! already lifted). Each episode therefore records whether the gripper was still open and the
-//! cube on the table at the teleport ("perturbed before the grasp") and which task phase the
-//! teleport landed in.
+//! already closed the gripper on the cube is never really perturbed (the cube is pulled out of
+//! its hand, or it already lifted). Each episode therefore records whether the cube was not yet
+//! grasped at the teleport ("really perturbed": on the table, fingers not yet on it) and which
+//! task phase the teleport landed in. Event triggers fire on what the controller does instead
+//! of on the clock — the end effector first within 2 cm of the pre-grasp or the grasp pose, the
+//! fingers starting to close — so a fast controller cannot dodge the test.
+//!
+//! The re-placed pose is either fresh (uniform over the cube's area, the paper's protocol) or at
+//! a given distance from where the cube stands (the stress sweep), and the end effector may be
+//! pushed by a given distance too. A re-placement that would put the cube into the gripper is
+//! drawn again: the perturbed state is always physically consistent.
 
-use crate::demos::{generate_demo_from, gripper_open_tol};
+use crate::demos::{generate_demo_from, gripper_open_tol, keyframes};
 use crate::field::VelocityField;
+use crate::rollout::{clear_of, unit_vector};
 use crate::scripted::{ScriptedGrasp, ScriptedParams, grasp_height};
 use crate::sim::{CubeLiftEnv, InitialState, sample_cube_pose};
 use vfaug_policy::{DpPolicy, MlpPolicy};
@@ -70,14 +79,215 @@ impl Phase {
     }
 }
 
+/// When an evaluation episode's cube is re-placed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Trigger {
+    /// At a fixed control step.
+    Step(u32),
+    /// When the end effector first comes within [`TRIGGER_DISTANCE`] of the pre-grasp pose.
+    PreGrasp,
+    /// When it first comes within [`TRIGGER_DISTANCE`] of the grasp pose.
+    Grasp,
+    /// When the fingers start closing.
+    Closing,
+}
+
+/// Distance to a keyframe at which an event trigger fires (m).
+pub const TRIGGER_DISTANCE: f32 = 0.02;
+
+const TRIGGER_BASE: u32 = 1 << 20;
+
+impl Trigger {
+    /// The event triggers.
+    pub const EVENTS: [Trigger; 3] = [Trigger::PreGrasp, Trigger::Grasp, Trigger::Closing];
+
+    /// Its code on the wire and in the random stream: the step itself, or above 2^20.
+    pub fn code(self) -> u32 {
+        match self {
+            Trigger::Step(t) => t.min(TRIGGER_BASE - 1),
+            Trigger::PreGrasp => TRIGGER_BASE,
+            Trigger::Grasp => TRIGGER_BASE + 1,
+            Trigger::Closing => TRIGGER_BASE + 2,
+        }
+    }
+
+    /// From its code.
+    pub fn from_code(c: u32) -> Option<Self> {
+        match c {
+            c if c < TRIGGER_BASE => Some(Trigger::Step(c)),
+            c if c == TRIGGER_BASE => Some(Trigger::PreGrasp),
+            c if c == TRIGGER_BASE + 1 => Some(Trigger::Grasp),
+            c if c == TRIGGER_BASE + 2 => Some(Trigger::Closing),
+            _ => None,
+        }
+    }
+
+    /// Name in reports and results: `t=30`, `pre-grasp`, `grasp`, `closing`.
+    pub fn name(self) -> String {
+        match self {
+            Trigger::Step(t) => format!("t={t}"),
+            Trigger::PreGrasp => "pre-grasp".into(),
+            Trigger::Grasp => "grasp".into(),
+            Trigger::Closing => "closing".into(),
+        }
+    }
+
+    /// Parses a name as [`Trigger::name`] writes it (a bare number is a step).
+    pub fn parse(s: &str) -> Option<Self> {
+        let s = s.trim();
+        match s {
+            "pre-grasp" | "pregrasp" => Some(Trigger::PreGrasp),
+            "grasp" => Some(Trigger::Grasp),
+            "closing" => Some(Trigger::Closing),
+            _ => s
+                .strip_prefix("t=")
+                .unwrap_or(s)
+                .parse::<u32>()
+                .ok()
+                .filter(|&t| t < TRIGGER_BASE)
+                .map(Trigger::Step),
+        }
+    }
+}
+
+/// The perturbation of an evaluation episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Perturbation {
+    /// When it happens.
+    pub trigger: Trigger,
+    /// Distance the cube is moved from where it stands (m); `None`: a fresh pose anywhere in
+    /// the cube's area (the paper's protocol).
+    pub cube_distance: Option<f32>,
+    /// Distance the end effector is pushed, in a random direction (m); 0 for none.
+    pub push: f32,
+}
+
+impl Perturbation {
+    /// Table I's perturbation: a fresh cube pose at step `t`.
+    pub fn at_step(t: u32) -> Self {
+        Self {
+            trigger: Trigger::Step(t),
+            cube_distance: None,
+            push: 0.0,
+        }
+    }
+
+    /// A fresh cube pose when `trigger` fires.
+    pub fn on(trigger: Trigger) -> Self {
+        Self {
+            trigger,
+            cube_distance: None,
+            push: 0.0,
+        }
+    }
+}
+
+/// A cube pose to re-place the cube at, clear of the gripper where it stands: `first` if it is
+/// clear (and, for a distance, in the cube's area), else candidates drawn from `rng`, up to 64.
+pub fn replacement_pose(
+    cfg: &Config,
+    env: &CubeLiftEnv,
+    rng: &mut Rng,
+    distance: Option<f32>,
+    first: Option<([f32; 2], f32)>,
+) -> ([f32; 2], f32) {
+    let c = &cfg.task.cube;
+    let here = env.cube_pose().translation;
+    let e = env.ee_pos();
+    let z = 0.5 * c.size;
+    let in_area = |xy: [f32; 2]| {
+        (xy[0] - c.area_center[0]).abs() <= c.area_half[0] + 1e-6
+            && (xy[1] - c.area_center[1]).abs() <= c.area_half[1] + 1e-6
+    };
+    let mut last = None;
+    let mut cand = first;
+    for _ in 0..64 {
+        let (xy, yaw) = match cand.take() {
+            Some(p) => p,
+            None => {
+                let (fresh, yaw) = sample_cube_pose(&cfg.task, rng);
+                match distance {
+                    None => (fresh, yaw),
+                    Some(d) => {
+                        let th = rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
+                        ([here.x + d * th.cos(), here.y + d * th.sin()], yaw)
+                    }
+                }
+            }
+        };
+        last = Some((xy, yaw));
+        let ok_area = distance.is_none() || in_area(xy);
+        if ok_area && clear_of(cfg, e.to_array(), env.ee_yaw(), [xy[0], xy[1], z], yaw) {
+            return (xy, yaw);
+        }
+    }
+    last.unwrap_or(([here.x, here.y], env.cube_yaw()))
+}
+
+/// Pushes the end effector by `d` in a random direction clear of the cube and the table.
+fn push_ee(cfg: &Config, env: &mut CubeLiftEnv, rng: &mut Rng, d: f32) {
+    let w = &cfg.task.workspace;
+    let e = env.ee_pos();
+    let cube = env.cube_pose().translation;
+    for _ in 0..64 {
+        let u = unit_vector(rng);
+        let p = [
+            (e.x + d * u[0]).clamp(w.min[0], w.max[0]),
+            (e.y + d * u[1]).clamp(w.min[1], w.max[1]),
+            (e.z + d * u[2]).clamp(w.min[2], w.max[2]),
+        ];
+        if clear_of(
+            cfg,
+            p,
+            env.ee_yaw(),
+            [cube.x, cube.y, cube.z],
+            env.cube_yaw(),
+        ) {
+            env.teleport_ee(p, env.ee_yaw());
+            return;
+        }
+    }
+}
+
+/// Whether `trigger` fires in the current state at `step`.
+pub(crate) fn fires(cfg: &Config, env: &CubeLiftEnv, trigger: Trigger, step: u32) -> bool {
+    let near = |grasp: bool| {
+        let c = env.cube_pose().translation;
+        let k = keyframes(cfg, [c.x, c.y], env.cube_yaw(), env.ee_yaw());
+        let w = if grasp { k.grasp } else { k.pregrasp };
+        let e = env.ee_pos();
+        let d2 =
+            (e.x as f64 - w[0]).powi(2) + (e.y as f64 - w[1]).powi(2) + (e.z as f64 - w[2]).powi(2);
+        d2.sqrt() < TRIGGER_DISTANCE as f64
+    };
+    match trigger {
+        Trigger::Step(t) => step == t,
+        Trigger::PreGrasp => near(false),
+        Trigger::Grasp => near(true),
+        Trigger::Closing => {
+            env.opening() < cfg.task.gripper.max_opening - gripper_open_tol()
+                && env.cube_lift() <= 0.005
+        }
+    }
+}
+
+/// The cube is not yet grasped: on the table, and the fingers not yet on it.
+fn not_grasped(cfg: &Config, env: &CubeLiftEnv, phase: Phase) -> bool {
+    match phase {
+        Phase::Approach | Phase::Descend => true,
+        Phase::Grasp => env.opening() > cfg.task.cube.size + 0.002,
+        Phase::Lifted | Phase::Finished => false,
+    }
+}
+
 /// The result of one evaluation episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EvalOutcome {
     /// The cube was lifted within the horizon.
     pub success: bool,
-    /// The teleport happened with the gripper open and the cube on the table.
+    /// The teleport happened with the cube not yet grasped (on the table, fingers not on it).
     pub perturbed: bool,
-    /// The phase the teleport landed in.
+    /// The phase the teleport landed in ([`Phase::Finished`]: it did not happen).
     pub phase: Phase,
     /// Control steps run.
     pub steps: u32,
@@ -126,69 +336,76 @@ fn push_history(
     }
 }
 
-/// Runs evaluation episode `index` with the cube re-placed at control step `t`.
-pub fn eval_episode(
-    cfg: &Config,
-    env: &mut CubeLiftEnv,
-    ctrl: &Controller,
-    seed: u64,
-    t: u32,
-    index: u64,
-) -> EvalOutcome {
-    let mut rng = Rng::for_item(seed, Domain::Eval, &[t as u64, index]);
-    let init = InitialState::sample_home(&cfg.task, &mut rng);
-    let (new_xy, new_yaw) = sample_cube_pose(&cfg.task, &mut rng);
-    enum Live {
-        Mlp(std::collections::VecDeque<Vec<f32>>),
-        Dp {
-            queue: std::collections::VecDeque<Action>,
-            history: std::collections::VecDeque<Vec<f32>>,
-        },
-        Scripted(ScriptedGrasp),
-        Field(Box<VelocityField>),
+/// A controller's per-episode state: observation history, the Diffusion Policy's action queue,
+/// the scripted grasp or the field around a demonstration planned for the initial state.
+pub struct Runner<'a> {
+    ctrl: &'a Controller,
+    live: Live,
+}
+
+impl std::fmt::Debug for Runner<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Runner").finish_non_exhaustive()
     }
-    let mut live = match ctrl {
-        Controller::Mlp(_) => Live::Mlp(Default::default()),
-        Controller::Dp(_) => Live::Dp {
-            queue: Default::default(),
-            history: Default::default(),
-        },
-        Controller::Scripted => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
-        Controller::Field => match generate_demo_from(cfg, env, &init) {
-            Some(demo) => Live::Field(Box::new(VelocityField::new(&demo, &cfg.field, &cfg.task))),
-            None => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
-        },
-    };
-    let mut obs = env.reset(&init);
-    let mut out = EvalOutcome {
-        success: false,
-        perturbed: false,
-        phase: Phase::Finished,
-        steps: 0,
-    };
-    for step in 0..cfg.task.horizon {
-        if step == t {
-            out.phase = phase_of(cfg, env);
-            out.perturbed = matches!(out.phase, Phase::Approach | Phase::Descend);
-            env.teleport_cube(new_xy, new_yaw);
-            obs = env.observe();
-        }
-        let a: Action = match (&mut live, ctrl) {
+}
+
+enum Live {
+    Mlp(std::collections::VecDeque<Vec<f32>>),
+    Dp {
+        queue: std::collections::VecDeque<Action>,
+        history: std::collections::VecDeque<Vec<f32>>,
+    },
+    Scripted(ScriptedGrasp),
+    Field(Box<VelocityField>),
+}
+
+impl<'a> Runner<'a> {
+    /// A fresh episode of `ctrl` from `init` (the field plans its demonstration here, which
+    /// uses `env`; reset it afterwards).
+    pub fn new(
+        cfg: &Config,
+        env: &mut CubeLiftEnv,
+        ctrl: &'a Controller,
+        init: &InitialState,
+    ) -> Self {
+        let live = match ctrl {
+            Controller::Mlp(_) => Live::Mlp(Default::default()),
+            Controller::Dp(_) => Live::Dp {
+                queue: Default::default(),
+                history: Default::default(),
+            },
+            Controller::Scripted => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
+            Controller::Field => match generate_demo_from(cfg, env, init) {
+                Some(demo) => {
+                    Live::Field(Box::new(VelocityField::new(&demo, &cfg.field, &cfg.task)))
+                }
+                None => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
+            },
+        };
+        Self { ctrl, live }
+    }
+
+    /// The controller's action at `obs`; `noise` gives the random stream of a Diffusion Policy
+    /// plan, if one is made at this step.
+    pub fn act(
+        &mut self,
+        env: &CubeLiftEnv,
+        obs: &vfaug_protocol::Observation,
+        noise: impl FnOnce() -> Rng,
+    ) -> Action {
+        match (&mut self.live, self.ctrl) {
             (Live::Mlp(history), Controller::Mlp(p)) => {
-                push_history(history, &obs, p.sidecar.mlp.obs_horizon.max(1));
+                push_history(history, obs, p.sidecar.mlp.obs_horizon.max(1));
                 let flat: Vec<f32> = history.iter().flatten().copied().collect();
                 let y = p.act_batch(&flat);
                 Action::from_array(&[y[0], y[1], y[2], y[3], y[4]])
             }
             (Live::Dp { queue, history }, Controller::Dp(p)) => {
                 let spec = p.spec();
-                push_history(history, &obs, spec.obs_horizon);
+                push_history(history, obs, spec.obs_horizon);
                 if queue.is_empty() {
                     let flat: Vec<f32> = history.iter().flatten().copied().collect();
-                    // Each plan's starting noise is seeded by the episode and the step.
-                    let noise = Rng::for_item(seed, Domain::Eval, &[t as u64, index, step as u64])
-                        .next_u64();
-                    let chunk = p.plan(&flat, noise);
+                    let chunk = p.plan(&flat, noise().next_u64());
                     for row in chunk.chunks_exact(spec.act_dim).take(spec.action_horizon) {
                         queue.push_back(Action::from_array(&[
                             row[0], row[1], row[2], row[3], row[4],
@@ -198,9 +415,51 @@ pub fn eval_episode(
                 queue.pop_front().unwrap_or_default()
             }
             (Live::Scripted(s), _) => s.act(env),
-            (Live::Field(f), _) => f.act(&obs).action,
+            (Live::Field(f), _) => f.act(obs).action,
             _ => Action::default(),
-        };
+        }
+    }
+}
+
+/// Runs evaluation episode `index` under perturbation `pert`.
+pub fn eval_episode(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    ctrl: &Controller,
+    seed: u64,
+    pert: &Perturbation,
+    index: u64,
+) -> EvalOutcome {
+    let code = pert.trigger.code();
+    let mut rng = Rng::for_item(seed, Domain::Eval, &[code as u64, index]);
+    let init = InitialState::sample_home(&cfg.task, &mut rng);
+    // Drawn up front (the paper's protocol draws the fresh pose with the episode).
+    let fresh = sample_cube_pose(&cfg.task, &mut rng);
+    let mut fired = false;
+    let mut runner = Runner::new(cfg, env, ctrl, &init);
+    let mut obs = env.reset(&init);
+    let mut out = EvalOutcome {
+        success: false,
+        perturbed: false,
+        phase: Phase::Finished,
+        steps: 0,
+    };
+    for step in 0..cfg.task.horizon {
+        if !fired && fires(cfg, env, pert.trigger, step) {
+            fired = true;
+            out.phase = phase_of(cfg, env);
+            out.perturbed = not_grasped(cfg, env, out.phase);
+            let first = pert.cube_distance.is_none().then_some(fresh);
+            let (xy, yaw) = replacement_pose(cfg, env, &mut rng, pert.cube_distance, first);
+            env.teleport_cube(xy, yaw);
+            if pert.push > 0.0 {
+                push_ee(cfg, env, &mut rng, pert.push);
+            }
+            obs = env.observe();
+        }
+        // Each Diffusion Policy plan's starting noise is seeded by the episode and the step.
+        let noise = || Rng::for_item(seed, Domain::Eval, &[code as u64, index, step as u64]);
+        let a = runner.act(env, &obs, noise);
         obs = env.step(&a);
         out.steps = step + 1;
         if env.success() {

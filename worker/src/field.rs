@@ -34,6 +34,10 @@
 //! the demonstration's start and re-anchored to the cube's current pose (yaw taken modulo a
 //! quarter turn, the cube's symmetry), so a cube nudged during recovery still gets a consistent
 //! field. From the closing on, the anchor is frozen: the cube then moves with the gripper.
+//! If the cube is then found more than half an edge away from the frozen anchor (re-placed, or
+//! dropped beside the jaws), the grasp is lost: the field starts over with a global phase search
+//! before the closing, re-anchored to the cube where it now is, so the gripper reopens and goes
+//! after it.
 
 use crate::demos::gripper_spheres;
 use crate::math::{closest_quarter_turn, wrap_pi};
@@ -355,6 +359,15 @@ impl VelocityField {
     /// The field's command at an observed state; advances the phase.
     pub fn act(&mut self, obs: &Observation) -> FieldCommand {
         let (x, opening, cube_xy, cube_yaw) = read_obs(obs);
+        if (self.phase as usize) >= self.r.j_close {
+            let (dx, dy) = (
+                cube_xy[0] - self.anchor.xy[0],
+                cube_xy[1] - self.anchor.xy[1],
+            );
+            if (dx * dx + dy * dy).sqrt() > self.cube_half as f32 {
+                self.global_phase(obs);
+            }
+        }
         self.update_anchor(cube_xy, cube_yaw);
         let s0 = self.phase;
         let progress = if self.fresh { s0 } else { s0 + 1.0 };

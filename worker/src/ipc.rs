@@ -89,7 +89,10 @@ impl PoolSizes {
     }
     /// Largest order payload: a rollout shard carries up to `shard_size` reference demos.
     pub fn order_bytes(&self) -> usize {
-        self.shard_size * (48 + self.max_steps * STEP_BYTES) + 64
+        // Plus an on-policy learner's checkpoint path.
+        self.shard_size * (48 + self.max_steps * STEP_BYTES)
+            + 64
+            + vfaug_protocol::wire::MAX_PATH_BYTES as usize
     }
     /// Largest result payload: one episode.
     pub fn result_bytes(&self) -> usize {

@@ -8,7 +8,8 @@
 
 use crate::CubeLiftEnv;
 use crate::demos::{demo_episode_id, generate_demo};
-use crate::eval::{Controller, EvalOutcome, eval_episode};
+use crate::eval::{Controller, EvalOutcome, Perturbation, eval_episode};
+use crate::onpolicy::on_policy_episode;
 use crate::rollout::{StartKind, rollout};
 use vfaug_protocol::Config;
 use vfaug_protocol::episodes::{Episode, EpisodeId, FailReason, Source};
@@ -26,12 +27,23 @@ pub enum JobKind {
         /// The reference demonstrations, in canonical order.
         demos: Vec<Episode>,
     },
-    /// Evaluation episodes: item i is episode i with the cube re-placed at `step`.
+    /// Evaluation episodes: item i is episode i under `perturbation`.
     Eval {
         /// What controls the robot.
         controller: EvalSpec,
-        /// Control step of the re-placement.
-        step: u32,
+        /// When and how the cube (and the end effector) are moved.
+        perturbation: Perturbation,
+    },
+    /// On-policy (DAgger) episodes around these demonstrations: item i is episode k = i / n
+    /// from demonstration i mod n's initial state, the policy `model` driving with the field
+    /// executed instead with probability `beta`, every visited state labelled by the field.
+    OnPolicy {
+        /// The reference demonstrations, in canonical order.
+        demos: Vec<Episode>,
+        /// The learner's checkpoint directory.
+        model: std::path::PathBuf,
+        /// Probability of executing the field's action at a step.
+        beta: f32,
     },
 }
 
@@ -121,7 +133,7 @@ pub struct RolloutInfo {
 pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
     match kind {
         JobKind::Demos { random_start } => demo_episode_id(index, *random_start),
-        JobKind::Rollouts { demos } => {
+        JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } => {
             let n = demos.len().max(1) as u64;
             EpisodeId {
                 source: Source::Field,
@@ -130,10 +142,10 @@ pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
             }
         }
         // Evaluation episodes are numbered by index; they are never written to a dataset.
-        JobKind::Eval { step, .. } => EpisodeId {
+        JobKind::Eval { perturbation, .. } => EpisodeId {
             source: Source::Demo,
             demo_id: index,
-            k: *step,
+            k: perturbation.trigger.code(),
         },
     }
 }
@@ -152,9 +164,12 @@ pub fn run_item(
     let mut info = None;
     let mut eval = None;
     let outcome = match kind {
-        JobKind::Eval { controller, step } => {
+        JobKind::Eval {
+            controller,
+            perturbation,
+        } => {
             let c = cache.controller(controller)?;
-            let o = eval_episode(cfg, env, &c, seed, *step, index);
+            let o = eval_episode(cfg, env, &c, seed, perturbation, index);
             eval = Some(o);
             if o.success {
                 Ok(Episode {
@@ -197,6 +212,21 @@ pub fn run_item(
             } else {
                 Err(FailReason::Execution)
             }
+        }
+        JobKind::OnPolicy { demos, model, beta } => {
+            let n = demos.len() as u64;
+            let demo = &demos[(index % n) as usize];
+            let c = cache.controller(&EvalSpec::Model(model.clone()))?;
+            // Every visited state carries the expert's label, success or not: all are kept.
+            Ok(on_policy_episode(
+                cfg,
+                env,
+                &c,
+                demo,
+                seed,
+                (index / n) as u32,
+                *beta,
+            ))
         }
     };
     Ok(ItemResult {

@@ -7,6 +7,7 @@ pub mod field;
 pub mod ipc;
 pub mod job;
 pub mod math;
+pub mod onpolicy;
 pub mod planner;
 pub mod pool_worker;
 pub mod render;

@@ -5,6 +5,7 @@
 //! when the coordinator process is gone, or when a send cannot be delivered within the deadline.
 
 use crate::CubeLiftEnv;
+use crate::eval::{Perturbation, Trigger};
 use crate::ipc::{self, Ipc, IpcError, PoolSizes, ice};
 use crate::job::{Cache, EvalSpec, ItemResult, JobKind, run_item};
 use iceoryx2::prelude::*;
@@ -243,17 +244,25 @@ fn decode_order(w: &Worker, h: &OrderHeader, payload: &[u8]) -> Order {
                     }
                 }
             };
+            let Some(trigger) = Trigger::from_code(h.eval_step) else {
+                return Order::Rejected(format!("trigger code {}", h.eval_step));
+            };
+            let perturbation = Perturbation {
+                trigger,
+                cube_distance: (h.eval_radius >= 0.0).then_some(h.eval_radius),
+                push: h.eval_push,
+            };
             Order::Shard(
                 *h,
                 JobKind::Eval {
                     controller,
-                    step: h.eval_step,
+                    perturbation,
                 },
             )
         }
         _ => match wire::decode_refs(h, payload, w.sizes.max_steps) {
             Err(e) => Order::Rejected(e.to_string()),
-            Ok(refs) => {
+            Ok((refs, model)) => {
                 // Rebuild the job's demo list: only the referenced entries are needed, placed at
                 // their index so item i → demo i mod n finds them.
                 let n = h.n_demos as usize;
@@ -264,10 +273,19 @@ fn decode_order(w: &Worker, h: &OrderHeader, payload: &[u8]) -> Order {
                 let first = h.first_index;
                 let needed_ok = (first..first + h.count)
                     .all(|i| !demos[(i % n as u64) as usize].actions.is_empty());
-                if needed_ok {
-                    Order::Shard(*h, JobKind::Rollouts { demos })
-                } else {
+                if !needed_ok {
                     Order::Rejected("a rollout needs a reference the order does not carry".into())
+                } else if let Some(model) = model {
+                    Order::Shard(
+                        *h,
+                        JobKind::OnPolicy {
+                            demos,
+                            model: model.into(),
+                            beta: h.beta,
+                        },
+                    )
+                } else {
+                    Order::Shard(*h, JobKind::Rollouts { demos })
                 }
             }
         },

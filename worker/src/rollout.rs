@@ -8,14 +8,20 @@
 //!   displaced by a random offset (radius and yaw ranges from the config), clear of the cube and
 //!   table;
 //! * **uniform**: the demo's initial world, the end effector uniform in the workspace (clear of
-//!   the cube and table), the phase found by a global search.
+//!   the cube and table), the phase found by a global search;
+//! * **object** (`field.strategy = "object"`): the demo's world at a step j up to the lift
+//!   start — the gripper open, closing or closed — with the *cube* re-placed (a fresh pose clear
+//!   of the gripper, as the evaluation does) and the field re-anchored to it by a global phase
+//!   search before the closing, so the recovery reopens a closing gripper and goes after the
+//!   cube.
 
 use crate::demos::gripper_spheres;
+use crate::eval::replacement_pose;
 use crate::field::VelocityField;
 use crate::planner::{self, Obstacle, Problem};
 use crate::sim::{CubeLiftEnv, InitialState};
 use vfaug_protocol::episodes::{Episode, EpisodeId, Source};
-use vfaug_protocol::{Config, Domain, Rng};
+use vfaug_protocol::{Config, Domain, Rng, Strategy};
 
 /// How a rollout's start was drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,6 +30,8 @@ pub enum StartKind {
     Around,
     /// Uniform in the workspace.
     Uniform,
+    /// The cube re-placed at a demonstration step.
+    Object,
 }
 
 /// A perturbed start.
@@ -72,14 +80,21 @@ pub fn replay_to(env: &mut CubeLiftEnv, demo: &Episode, j: usize) {
 
 /// Gripper clearance from the cube (at its current pose) and the table, for a teleport.
 fn clear_at(cfg: &Config, env: &CubeLiftEnv, pos: [f32; 3], yaw: f32) -> bool {
-    let t = &cfg.task;
     let cube = env.cube_pose().translation;
+    clear_of(cfg, pos, yaw, [cube.x, cube.y, cube.z], env.cube_yaw())
+}
+
+/// Whether the gripper (its planner's sphere model, fingers open, which covers any opening) at
+/// `pos`, `yaw` keeps the planner's margin from the table, the configured obstacles and a cube
+/// centred at `cube` with yaw `cube_yaw`: a start state without interpenetration.
+pub fn clear_of(cfg: &Config, pos: [f32; 3], yaw: f32, cube: [f32; 3], cube_yaw: f32) -> bool {
+    let t = &cfg.task;
     let half = 0.5 * t.cube.size as f64;
     let mut obstacles = vec![Obstacle {
         name: "the cube".into(),
-        center: [cube.x as f64, cube.y as f64, cube.z as f64],
+        center: cube.map(f64::from),
         half: [half; 3],
-        yaw: env.cube_yaw() as f64,
+        yaw: cube_yaw as f64,
         active: (0, 1),
     }];
     for o in &t.obstacles {
@@ -112,7 +127,7 @@ fn clear_at(cfg: &Config, env: &CubeLiftEnv, pos: [f32; 3], yaw: f32) -> bool {
 }
 
 /// A unit vector uniform on the sphere.
-fn unit_vector(rng: &mut Rng) -> [f32; 3] {
+pub fn unit_vector(rng: &mut Rng) -> [f32; 3] {
     loop {
         let v = [
             rng.uniform(-1.0, 1.0),
@@ -136,7 +151,26 @@ pub fn perturbed_start(
 ) -> PerturbedStart {
     let f = &cfg.field;
     let w = &cfg.task.workspace;
-    let uniform = rng.unit() < f.uniform_share as f64;
+    if f.strategy == Strategy::Object {
+        let latest = if f.object_latest == 0 {
+            cfg.planner.t_lift_start
+        } else {
+            f.object_latest
+        };
+        let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
+        replay_to(env, demo, j as usize);
+        let (xy, yaw) = replacement_pose(cfg, env, rng, None, None);
+        env.teleport_cube(xy, yaw);
+        field.global_phase(&env.observe());
+        return PerturbedStart {
+            kind: StartKind::Object,
+            demo_step: j,
+            ee_pos: env.ee_pos().to_array(),
+            ee_yaw: env.ee_yaw(),
+        };
+    }
+    let draw = rng.unit();
+    let uniform = f.strategy == Strategy::Uniform || draw < f.uniform_share as f64;
     let ylim = w.yaw_limit_deg.to_radians();
     if uniform {
         replay_to(env, demo, 0);

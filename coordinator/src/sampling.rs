@@ -1,0 +1,151 @@
+//! Recovery data by sampling strategy: the perturbed states the velocity field recovers from.
+//!
+//! `around`, `uniform` and `object` are per-rollout samplers (`worker::rollout`): a rollout job
+//! whose configuration names the strategy. `on-policy` is DAgger with the field as the expert: a
+//! sequence of rounds of a fixed size, each training an MLP learner on the demonstrations plus
+//! everything gathered so far, then rolling it out on the pool (`JobKind::OnPolicy`) with every
+//! visited state labelled by the field. Round r covers items `r·size .. (r+1)·size` of one job,
+//! so a longer run extends a shorter one item for item (the data-efficiency curve relies on
+//! that), and everything depends only on (config, seed, item).
+
+use crate::cli::PolicyClass;
+use crate::exec::{Executor, Target};
+use crate::policies::{TrainRequest, train_episodes};
+use crate::progress;
+use anyhow::Context;
+use serde_json::json;
+use std::path::Path;
+use vfaug_protocol::episodes::Episode;
+use vfaug_protocol::{Config, Strategy};
+use vfaug_worker::job::JobKind;
+
+/// The first `n` successful field rollouts around `demos` of the strategy in `cfg.field`
+/// (`around`, `uniform` or `object`).
+pub fn field_recoveries(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    demos: &[Episode],
+    n: u64,
+    quiet: bool,
+) -> anyhow::Result<Vec<Episode>> {
+    anyhow::ensure!(
+        cfg.field.strategy != Strategy::OnPolicy,
+        "on-policy recoveries need rounds of training: use on_policy_recoveries"
+    );
+    let pb = progress::bar(n, cfg.field.strategy.name(), quiet);
+    let mut out = Vec::new();
+    let kind = JobKind::Rollouts {
+        demos: demos.to_vec(),
+    };
+    let target = Target::Kept {
+        n,
+        limit: 20 * n.max(1),
+    };
+    exec.run(cfg, seed, &kind, target, &mut |r| {
+        if let Ok(ep) = r.outcome {
+            out.push(ep);
+            pb.inc(1);
+        }
+        Ok(())
+    })?;
+    pb.finish_and_clear();
+    anyhow::ensure!(
+        out.len() as u64 == n,
+        "only {} of {n} {} rollouts succeeded",
+        out.len(),
+        cfg.field.strategy.name()
+    );
+    Ok(out)
+}
+
+/// On-policy rounds of `round_size` episodes each until `n` are gathered, continuing from
+/// `have` (the episodes of earlier rounds of the same run). Learners are trained and saved under
+/// `workdir` (one per round). Returns the log of the rounds.
+#[allow(clippy::too_many_arguments)]
+pub fn on_policy_recoveries(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    demos: &[Episode],
+    have: &mut Vec<Episode>,
+    n: u64,
+    round_size: u64,
+    workdir: &Path,
+    quiet: bool,
+) -> anyhow::Result<Vec<serde_json::Value>> {
+    anyhow::ensure!(
+        round_size > 0,
+        "an on-policy round needs at least one episode"
+    );
+    anyhow::ensure!(
+        have.len() as u64 % round_size == 0,
+        "{} earlier on-policy episodes are not whole rounds of {round_size}",
+        have.len()
+    );
+    std::fs::create_dir_all(workdir).with_context(|| format!("creating {}", workdir.display()))?;
+    let op = &cfg.field.on_policy;
+    let mut log = Vec::new();
+    while (have.len() as u64) < n {
+        let start = have.len() as u64;
+        let r = start / round_size;
+        let end = (start + round_size).min(n);
+        let mut data = demos.to_vec();
+        data.extend(have.iter().cloned());
+        let model = workdir.join(format!("learner-{r:03}"));
+        let req = TrainRequest {
+            class: PolicyClass::Mlp,
+            epochs: op.epochs as usize,
+            seed,
+            obs_horizon: None,
+        };
+        let label = format!("on-policy round {}", r + 1);
+        let source = format!(
+            "on-policy round {r} of seed {seed}: {} episodes",
+            data.len()
+        );
+        let tj = train_episodes(&data, &source, &label, &model, req, None, quiet)?;
+        let model = std::fs::canonicalize(&model)?;
+        let beta = op.beta.powi(r as i32 + 1);
+        let kind = JobKind::OnPolicy {
+            demos: demos.to_vec(),
+            model,
+            beta,
+        };
+        let pb = progress::bar(end - start, &label, quiet);
+        let (mut ok, mut steps) = (0u64, 0usize);
+        exec.run(cfg, seed, &kind, Target::Range { start, end }, &mut |res| {
+            if let Ok(ep) = res.outcome {
+                ok += ep.success as u64;
+                steps += ep.actions.len();
+                have.push(ep);
+            }
+            pb.inc(1);
+            Ok(())
+        })?;
+        pb.finish_and_clear();
+        anyhow::ensure!(
+            have.len() as u64 == end,
+            "on-policy round {}: {} of {} episodes came back",
+            r + 1,
+            have.len() as u64 - start,
+            end - start
+        );
+        log.push(json!({
+            "round": r + 1,
+            "beta": beta,
+            "episodes": end - start,
+            "learner_succeeded": ok,
+            "transitions": steps,
+            "learner_final_loss": tj["final_loss"],
+        }));
+        if !quiet {
+            eprintln!(
+                "on-policy round {}: β {beta:.3}, {ok}/{} episodes lifted the cube, {steps} labelled states",
+                r + 1,
+                end - start
+            );
+        }
+    }
+    Ok(log)
+}

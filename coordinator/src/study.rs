@@ -1,0 +1,921 @@
+//! `vfaug reproduce --study sampling`: which perturbation-sampling strategy gives the best
+//! recovery data, measured honestly.
+//!
+//! 1. **Equal budget.** Every strategy (`around`, `uniform`, `object`, `on-policy`) and the
+//!    randomized-start baseline `rnd` at the same total: the same home demonstrations plus the
+//!    same number of recovery trajectories (for `rnd`, demonstrations from random starts). An
+//!    MLP and a Diffusion Policy on each, evaluated at fixed steps and under the event triggers,
+//!    each cell run until it holds `min_perturbed` really-perturbed episodes (or
+//!    `max_episodes`), with Wilson intervals on the really-perturbed episodes.
+//! 2. **Data efficiency.** Success at t = 70 of the MLP against the number of recovery
+//!    trajectories, for the best strategy of (1), `around` and `rnd`. The smaller datasets are
+//!    prefixes of the larger ones (items are deterministic), so the curve measures data, not
+//!    luck of the draw.
+//! 3. **Field ablations** on `around`: α, the gripper capture tolerance (and no gating at all),
+//!    the phase search window, the perturbation radius.
+//!
+//! Everything is seeded from the run seed; results.json, two plots and the printed tables are
+//! the output.
+
+use crate::cli::{PolicyClass, ReproduceArgs};
+use crate::demos::build_demo_set;
+use crate::exec::{Executor, Target};
+use crate::mcap_io::{DatasetWriter, Provenance};
+use crate::policies::{
+    Cell, CellBudget, TrainRequest, controller_of, evaluate_until, run_parallel, train_episodes,
+    wilson,
+};
+use crate::progress;
+use crate::sampling::{field_recoveries, on_policy_recoveries};
+use anyhow::Context;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vfaug_protocol::episodes::Episode;
+use vfaug_protocol::{Config, Strategy};
+use vfaug_worker::eval::{Perturbation, Trigger};
+use vfaug_worker::job::EvalSpec;
+
+/// A source of recovery data: a sampling strategy, or random-start demonstrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Arm {
+    Strategy(Strategy),
+    Rnd,
+}
+
+impl Arm {
+    fn name(self) -> &'static str {
+        match self {
+            Arm::Strategy(s) => s.name(),
+            Arm::Rnd => "rnd",
+        }
+    }
+}
+
+impl PartialOrd for StrategyKey {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// Orders strategies as listed in [`Strategy::ALL`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct StrategyKey(Strategy);
+
+impl Ord for StrategyKey {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        let i = |s: Strategy| Strategy::ALL.iter().position(|&x| x == s);
+        i(self.0).cmp(&i(other.0))
+    }
+}
+
+/// The sizes of a study.
+#[derive(Debug, Clone)]
+struct Plan {
+    demos: u64,
+    recoveries: u64,
+    round_size: u64,
+    curve: Vec<u64>,
+    mlp_epochs: usize,
+    dp_epochs: usize,
+    on_policy_epochs: u32,
+    mlp_budget: CellBudget,
+    dp_budget: CellBudget,
+    triggers: Vec<Trigger>,
+}
+
+impl Plan {
+    fn new(args: &ReproduceArgs) -> Self {
+        let q = args.quick;
+        let min = args.min_perturbed.unwrap_or(if q { 5 } else { 100 });
+        let max = |full: u64| args.max_episodes.unwrap_or(if q { 12 } else { full });
+        let steps: &[u32] = &[0, 30, 50, 70, 90];
+        let mut triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
+        triggers.extend(Trigger::EVENTS);
+        Self {
+            demos: if q { 10 } else { 200 },
+            recoveries: if q { 20 } else { 500 },
+            round_size: if q { 10 } else { 100 },
+            curve: if q {
+                vec![0, 10, 20, 40]
+            } else {
+                vec![0, 100, 250, 500, 1000]
+            },
+            mlp_epochs: args.epochs.unwrap_or(if q { 3 } else { 40 }),
+            dp_epochs: args.dp_epochs.unwrap_or(if q { 1 } else { 8 }),
+            on_policy_epochs: if q { 3 } else { 40 },
+            mlp_budget: CellBudget {
+                min_perturbed: min,
+                max_episodes: max(600),
+            },
+            dp_budget: CellBudget {
+                min_perturbed: min,
+                max_episodes: max(300),
+            },
+            triggers,
+        }
+    }
+
+    fn curve_max(&self) -> u64 {
+        self.curve
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(0)
+            .max(self.recoveries)
+    }
+}
+
+/// A field ablation: a name, the parameter and the change.
+struct Ablation {
+    parameter: &'static str,
+    value: String,
+    apply: Box<dyn Fn(&mut Config)>,
+}
+
+fn ablations(quick: bool) -> Vec<Ablation> {
+    let mut v: Vec<Ablation> = Vec::new();
+    let mut add = |parameter: &'static str, value: &str, apply: Box<dyn Fn(&mut Config)>| {
+        v.push(Ablation {
+            parameter,
+            value: value.to_string(),
+            apply,
+        })
+    };
+    add("alpha", "2", Box::new(|c| c.field.alpha = 2.0));
+    add(
+        "capture_tol",
+        "none (no gating)",
+        Box::new(|c| {
+            c.field.capture_tol = 1.0;
+            c.field.capture_yaw_deg = 180.0;
+        }),
+    );
+    if quick {
+        return v;
+    }
+    add("alpha", "12", Box::new(|c| c.field.alpha = 12.0));
+    add(
+        "capture_tol",
+        "0.004",
+        Box::new(|c| c.field.capture_tol = 0.004),
+    );
+    add(
+        "capture_tol",
+        "0.016",
+        Box::new(|c| c.field.capture_tol = 0.016),
+    );
+    add("window", "4", Box::new(|c| c.field.window = 4));
+    add("window", "24", Box::new(|c| c.field.window = 24));
+    add(
+        "radius",
+        "[0.01, 0.05]",
+        Box::new(|c| c.field.radius = [0.01, 0.05]),
+    );
+    add(
+        "radius",
+        "[0.05, 0.15]",
+        Box::new(|c| c.field.radius = [0.05, 0.15]),
+    );
+    v
+}
+
+/// One results.json entry: the cell with its strategy, dataset size and policy; `ci_low` and
+/// `ci_high` are the Wilson interval of the really-perturbed success rate.
+fn entry(strategy: &str, dataset_size: u64, policy: &str, c: &Cell) -> serde_json::Value {
+    let mut j = c.json();
+    let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
+    j["all_ci_low"] = j["ci_low"].clone();
+    j["all_ci_high"] = j["ci_high"].clone();
+    j["ci_low"] = json!(lo);
+    j["ci_high"] = json!(hi);
+    j["strategy"] = json!(strategy);
+    j["dataset_size"] = json!(dataset_size);
+    j["policy"] = json!(policy);
+    j
+}
+
+fn rate(k: u64, n: u64) -> f64 {
+    if n == 0 {
+        f64::NAN
+    } else {
+        k as f64 / n as f64
+    }
+}
+
+/// The configuration of an arm's rollouts.
+fn arm_config(base: &Config, arm: Arm) -> Config {
+    let mut c = base.clone();
+    if let Arm::Strategy(s) = arm {
+        c.field.strategy = s;
+    }
+    c
+}
+
+/// Writes demos + recoveries as an MCAP dataset (for inspection; training reads memory).
+fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> anyhow::Result<String> {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    let mut w = DatasetWriter::create(
+        path,
+        Provenance {
+            seed,
+            config_toml: cfg.to_toml_string(),
+        },
+        cfg,
+    )?;
+    for e in eps {
+        w.write(e)?;
+    }
+    w.finish()?;
+    crate::augment::sha256_file(path)
+}
+
+/// A model to train: (arm, recoveries, class) → directory.
+struct Job {
+    arm: String,
+    size: u64,
+    class: PolicyClass,
+    dir: PathBuf,
+    data: Vec<Episode>,
+    sha: String,
+}
+
+fn train_jobs(
+    jobs: &[Job],
+    plan: &Plan,
+    seed: u64,
+    quiet: bool,
+    log: &mut Vec<serde_json::Value>,
+) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let results = run_parallel(jobs, |j, multi| {
+        let req = TrainRequest {
+            class: j.class,
+            epochs: match j.class {
+                PolicyClass::Mlp => plan.mlp_epochs,
+                PolicyClass::Dp => plan.dp_epochs,
+            },
+            seed,
+            obs_horizon: None,
+        };
+        let what = format!("{} {}", j.arm, j.size);
+        train_episodes(&j.data, &j.sha, &what, &j.dir, req, Some(multi), quiet)
+    });
+    for (j, r) in jobs.iter().zip(results) {
+        let tj =
+            r.with_context(|| format!("training {} on {} + {}", j.class.name(), j.arm, j.size))?;
+        log.push(json!({"strategy": j.arm, "dataset_size": j.size, "train": tj}));
+    }
+    eprintln!(
+        "trained {} models in {:.1} min",
+        jobs.len(),
+        t0.elapsed().as_secs_f64() / 60.0
+    );
+    Ok(())
+}
+
+/// The `vfaug reproduce --study sampling` command.
+pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
+    let mut base = crate::load_config(args.common.config.as_deref())?;
+    let plan = Plan::new(args);
+    anyhow::ensure!(
+        plan.mlp_epochs > 0 && plan.dp_epochs > 0,
+        "--epochs and --dp-epochs must be at least 1"
+    );
+    anyhow::ensure!(
+        plan.mlp_budget.min_perturbed > 0 && plan.mlp_budget.max_episodes > 0,
+        "--min-perturbed and --max-episodes must be at least 1"
+    );
+    base.field.strategy = Strategy::Around;
+    base.field.on_policy.epochs = plan.on_policy_epochs;
+    base.validate()?;
+    let seed = args.seed.unwrap_or(base.run.seed);
+    let quiet = args.common.quiet;
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let t0 = Instant::now();
+    let mut timing = serde_json::Map::new();
+    let mut lap = |name: &str, t: &mut Instant| {
+        timing.insert(name.to_string(), json!(t.elapsed().as_secs_f64()));
+        *t = Instant::now();
+    };
+    let mut t = Instant::now();
+
+    // 1. Data: shared home demos; recoveries per arm (around and rnd up to the curve's end).
+    let mut exec = args.pool.executor(&base)?;
+    let demo_target = |n: u64| Target::Kept {
+        n,
+        limit: 2 * n + 10,
+    };
+    let pb = progress::bar(plan.demos, "demos", quiet);
+    let (set, _, _) = build_demo_set(
+        &base,
+        exec.as_mut(),
+        seed,
+        demo_target(plan.demos),
+        false,
+        || pb.inc(1),
+    )?;
+    pb.finish_and_clear();
+    let demos = set.episodes;
+    anyhow::ensure!(
+        demos.len() as u64 == plan.demos,
+        "only {} of {} demonstrations succeeded",
+        demos.len(),
+        plan.demos
+    );
+    let mut recs: BTreeMap<&'static str, Vec<Episode>> = BTreeMap::new();
+    let pb = progress::bar(plan.curve_max(), "rnd demos", quiet);
+    let (rnd, _, _) = build_demo_set(
+        &base,
+        exec.as_mut(),
+        seed,
+        demo_target(plan.curve_max()),
+        true,
+        || pb.inc(1),
+    )?;
+    pb.finish_and_clear();
+    recs.insert("rnd", rnd.episodes);
+    recs.insert(
+        "around",
+        field_recoveries(&base, exec.as_mut(), seed, &demos, plan.curve_max(), quiet)?,
+    );
+    drop(exec);
+    let mut on_policy_log = Vec::new();
+    for s in [Strategy::Uniform, Strategy::Object, Strategy::OnPolicy] {
+        let cfg = arm_config(&base, Arm::Strategy(s));
+        let mut exec = args.pool.executor(&cfg)?;
+        let eps = if s == Strategy::OnPolicy {
+            let mut have = Vec::new();
+            on_policy_log = on_policy_recoveries(
+                &cfg,
+                exec.as_mut(),
+                seed,
+                &demos,
+                &mut have,
+                plan.recoveries,
+                plan.round_size,
+                &out.join("on-policy-learners"),
+                quiet,
+            )?;
+            have
+        } else {
+            field_recoveries(&cfg, exec.as_mut(), seed, &demos, plan.recoveries, quiet)?
+        };
+        recs.insert(s.name(), eps);
+    }
+    let arms: Vec<Arm> = Strategy::ALL
+        .iter()
+        .map(|&s| Arm::Strategy(s))
+        .chain([Arm::Rnd])
+        .collect();
+    let mut datasets = Vec::new();
+    let mut shas = BTreeMap::new();
+    for &arm in &arms {
+        let r = &recs[arm.name()];
+        let n = plan.recoveries as usize;
+        let eps: Vec<&Episode> = demos.iter().chain(r.iter().take(n)).collect();
+        let path = out.join("datasets").join(arm.name()).join("dataset.mcap");
+        let sha = write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
+        let transitions: usize = eps.iter().map(|e| e.actions.len()).sum();
+        println!(
+            "dataset {:<10} {} trajectories ({} demos + {} recoveries), {transitions} transitions",
+            arm.name(),
+            eps.len(),
+            demos.len(),
+            n.min(r.len())
+        );
+        datasets.push(json!({
+            "strategy": arm.name(), "trajectories": eps.len(), "transitions": transitions,
+            "sha256": sha, "path": path.display().to_string(),
+        }));
+        shas.insert(arm.name(), sha);
+    }
+    lap("data_seconds", &mut t);
+
+    // 2. Equal-budget models (the Diffusion Policies first: they take longest).
+    let mut train_log = Vec::new();
+    let models = out.join("models");
+    let data_of = |recs: &BTreeMap<&'static str, Vec<Episode>>, arm: &str, n: u64| {
+        demos
+            .iter()
+            .chain(recs[arm].iter().take(n as usize))
+            .cloned()
+            .collect::<Vec<Episode>>()
+    };
+    let mut jobs = Vec::new();
+    for class in args.policies.iter().rev() {
+        for &arm in &arms {
+            jobs.push(Job {
+                arm: arm.name().to_string(),
+                size: plan.recoveries,
+                class: *class,
+                dir: models.join(format!(
+                    "{}-{}-{}",
+                    arm.name(),
+                    plan.recoveries,
+                    class.name()
+                )),
+                data: data_of(&recs, arm.name(), plan.recoveries),
+                sha: shas[arm.name()].clone(),
+            });
+        }
+    }
+    train_jobs(&jobs, &plan, seed, quiet, &mut train_log)?;
+    drop(jobs);
+    lap("train_equal_budget_seconds", &mut t);
+
+    // 3. Evaluate them, and the field (privileged: it plans for the initial cube) for reference.
+    let mut exec = args.pool.executor(&base)?;
+    let mut equal = Vec::new();
+    let mut table: Vec<(String, String, Vec<Cell>)> = Vec::new();
+    let n_cells = (arms.len() * args.policies.len() + 1) * plan.triggers.len();
+    let pb = progress::bar(
+        n_cells as u64 * plan.mlp_budget.min_perturbed,
+        "episodes",
+        quiet,
+    );
+    let evaluate = |exec: &mut dyn Executor,
+                    spec: &EvalSpec,
+                    triggers: &[Trigger],
+                    budget: CellBudget|
+     -> anyhow::Result<Vec<Cell>> {
+        triggers
+            .iter()
+            .map(|&tr| evaluate_until(&base, exec, seed, spec, Perturbation::on(tr), budget, &pb))
+            .collect()
+    };
+    for class in &args.policies {
+        for &arm in &arms {
+            let dir = models.join(format!(
+                "{}-{}-{}",
+                arm.name(),
+                plan.recoveries,
+                class.name()
+            ));
+            let spec = controller_of(&dir.display().to_string())?;
+            let budget = match class {
+                PolicyClass::Mlp => plan.mlp_budget,
+                PolicyClass::Dp => plan.dp_budget,
+            };
+            let cells = evaluate(exec.as_mut(), &spec, &plan.triggers, budget)?;
+            for c in &cells {
+                equal.push(entry(arm.name(), plan.recoveries, class.name(), c));
+            }
+            table.push((class.name().to_uppercase(), arm.name().to_string(), cells));
+        }
+    }
+    let field_cells = evaluate(
+        exec.as_mut(),
+        &EvalSpec::Field,
+        &plan.triggers,
+        plan.mlp_budget,
+    )?;
+    let references: Vec<_> = field_cells
+        .iter()
+        .map(|c| entry("field (reference)", 0, "field", c))
+        .collect();
+    table.push(("field".into(), "(reference)".into(), field_cells));
+    pb.finish_and_clear();
+    lap("eval_equal_budget_seconds", &mut t);
+
+    // The best strategy: the MLP's really-perturbed success at t = 70.
+    let t70 = |policy: &str, arm: &str| {
+        table
+            .iter()
+            .find(|(p, a, _)| p == policy && a == arm)
+            .and_then(|(_, _, cells)| cells.iter().find(|c| c.trigger == Some(Trigger::Step(70))))
+            .map_or(-1.0, |c| rate(c.perturbed_successes, c.perturbed))
+    };
+    let best = Strategy::ALL
+        .iter()
+        .copied()
+        .max_by(|a, b| {
+            t70("MLP", a.name())
+                .partial_cmp(&t70("MLP", b.name()))
+                .unwrap_or(std::cmp::Ordering::Equal)
+                .then(StrategyKey(*b).cmp(&StrategyKey(*a)))
+        })
+        .unwrap_or(Strategy::Around);
+    println!(
+        "best strategy by MLP success at t = 70 (really perturbed): {}",
+        best.name()
+    );
+
+    // 4. Data-efficiency curve (MLP, t = 70): best, around, rnd.
+    let mut curve_arms = vec![Arm::Strategy(best)];
+    for a in [Arm::Strategy(Strategy::Around), Arm::Rnd] {
+        if !curve_arms.contains(&a) {
+            curve_arms.push(a);
+        }
+    }
+    let need = plan.curve_max();
+    for &arm in &curve_arms {
+        let have = recs[arm.name()].len() as u64;
+        if have >= need {
+            continue;
+        }
+        let Arm::Strategy(s) = arm else { continue };
+        let cfg = arm_config(&base, arm);
+        let mut ex = args.pool.executor(&cfg)?;
+        let eps = if s == Strategy::OnPolicy {
+            let mut have = recs[arm.name()].clone();
+            on_policy_log.extend(on_policy_recoveries(
+                &cfg,
+                ex.as_mut(),
+                seed,
+                &demos,
+                &mut have,
+                need,
+                plan.round_size,
+                &out.join("on-policy-learners"),
+                quiet,
+            )?);
+            have
+        } else {
+            field_recoveries(&cfg, ex.as_mut(), seed, &demos, need, quiet)?
+        };
+        recs.insert(s.name(), eps);
+    }
+    let mut jobs = Vec::new();
+    for &arm in &curve_arms {
+        for &n in &plan.curve {
+            // The equal-budget MLP is already trained; 0 recoveries is one model for all.
+            if n == plan.recoveries || (n == 0 && arm != curve_arms[0]) {
+                continue;
+            }
+            let name = if n == 0 { "demos-only" } else { arm.name() };
+            jobs.push(Job {
+                arm: name.to_string(),
+                size: n,
+                class: PolicyClass::Mlp,
+                dir: models.join(format!("{name}-{n}-mlp")),
+                data: data_of(&recs, arm.name(), n),
+                sha: format!("{} + {n} of seed {seed}", arm.name()),
+            });
+        }
+    }
+    train_jobs(&jobs, &plan, seed, quiet, &mut train_log)?;
+    drop(jobs);
+    let mut curve = Vec::new();
+    let mut curve_rows: Vec<(String, Vec<(u64, Cell)>)> = Vec::new();
+    let at70 = [Trigger::Step(70)];
+    let pb = progress::bar(0, "curve episodes", quiet);
+    let mut zero_cell = None;
+    for &arm in &curve_arms {
+        let mut row = Vec::new();
+        for &n in &plan.curve {
+            let dir = if n == 0 {
+                models.join("demos-only-0-mlp")
+            } else {
+                models.join(format!("{}-{n}-mlp", arm.name()))
+            };
+            let cell = if n == 0 && zero_cell.is_some() {
+                zero_cell.clone().unwrap_or_default()
+            } else {
+                let spec = controller_of(&dir.display().to_string())?;
+                let c = evaluate_until(
+                    &base,
+                    exec.as_mut(),
+                    seed,
+                    &spec,
+                    Perturbation::on(at70[0]),
+                    plan.mlp_budget,
+                    &pb,
+                )?;
+                if n == 0 {
+                    zero_cell = Some(c.clone());
+                }
+                c
+            };
+            curve.push(entry(arm.name(), n, "mlp", &cell));
+            row.push((n, cell));
+        }
+        curve_rows.push((arm.name().to_string(), row));
+    }
+    pb.finish_and_clear();
+    lap("curve_seconds", &mut t);
+
+    // 5. Field ablations on `around` (MLP; t = 70 and the closing trigger).
+    let mut abl = Vec::new();
+    if !args.no_ablations {
+        let list = ablations(args.quick);
+        let mut jobs = Vec::new();
+        for (i, a) in list.iter().enumerate() {
+            let mut cfg = base.clone();
+            (a.apply)(&mut cfg);
+            cfg.validate()?;
+            let mut ex = args.pool.executor(&cfg)?;
+            let r = field_recoveries(&cfg, ex.as_mut(), seed, &demos, plan.recoveries, quiet)?;
+            let data: Vec<Episode> = demos.iter().chain(r.iter()).cloned().collect();
+            jobs.push(Job {
+                arm: format!("around {}={}", a.parameter, a.value),
+                size: plan.recoveries,
+                class: PolicyClass::Mlp,
+                dir: models.join(format!("ablation-{i}-mlp")),
+                data,
+                sha: format!("ablation {} = {} of seed {seed}", a.parameter, a.value),
+            });
+        }
+        train_jobs(&jobs, &plan, seed, quiet, &mut train_log)?;
+        let pb = progress::bar(0, "ablation episodes", quiet);
+        for (a, j) in list.iter().zip(&jobs) {
+            let spec = controller_of(&j.dir.display().to_string())?;
+            for tr in [Trigger::Step(70), Trigger::Closing] {
+                let c = evaluate_until(
+                    &base,
+                    exec.as_mut(),
+                    seed,
+                    &spec,
+                    Perturbation::on(tr),
+                    plan.mlp_budget,
+                    &pb,
+                )?;
+                let mut e = entry("around", plan.recoveries, "mlp", &c);
+                e["parameter"] = json!(a.parameter);
+                e["value"] = json!(a.value);
+                abl.push(e);
+            }
+        }
+        pb.finish_and_clear();
+        lap("ablation_seconds", &mut t);
+    }
+    drop(exec);
+    let secs = t0.elapsed().as_secs_f64();
+
+    print_tables(&plan, &table, &curve_rows, &abl);
+    println!("wall time {:.1} min", secs / 60.0);
+    let res = json!({
+        "study": "sampling",
+        "quick": args.quick,
+        "seed": seed,
+        "seconds": secs,
+        "timing": timing,
+        "plan": {
+            "demos": plan.demos, "recoveries": plan.recoveries,
+            "on_policy_round_size": plan.round_size, "curve": plan.curve,
+            "epochs": {"mlp": plan.mlp_epochs, "dp": plan.dp_epochs, "on_policy_learner": plan.on_policy_epochs},
+            "min_perturbed": plan.mlp_budget.min_perturbed,
+            "max_episodes": {"mlp": plan.mlp_budget.max_episodes, "dp": plan.dp_budget.max_episodes},
+        },
+        "best_strategy": best.name(),
+        "datasets": datasets,
+        "on_policy_rounds": on_policy_log,
+        "training": train_log,
+        "equal_budget": equal,
+        "references": references,
+        "curve": curve,
+        "ablations": abl,
+    });
+    let text = serde_json::to_string_pretty(&res)?;
+    vfaug_protocol::episodes::write_atomic(&out.join("results.json"), text.as_bytes())?;
+    plot_equal_budget(&out.join("sampling_equal_budget.png"), &plan, &table)?;
+    plot_curve(&out.join("sampling_curve.png"), &curve_rows)?;
+    println!(
+        "wrote {}, sampling_equal_budget.png and sampling_curve.png",
+        out.join("results.json").display()
+    );
+    Ok(())
+}
+
+fn fmt_cell(c: &Cell) -> String {
+    if c.perturbed == 0 {
+        return format!("— (0/{})", c.episodes);
+    }
+    let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
+    format!(
+        "{:.2} [{lo:.2},{hi:.2}] {}/{}",
+        rate(c.perturbed_successes, c.perturbed),
+        c.perturbed_successes,
+        c.perturbed
+    )
+}
+
+fn print_tables(
+    plan: &Plan,
+    table: &[(String, String, Vec<Cell>)],
+    curve: &[(String, Vec<(u64, Cell)>)],
+    abl: &[serde_json::Value],
+) {
+    println!(
+        "\nEqual budget ({} demos + {} recoveries): success over really-perturbed episodes \
+         [95 % Wilson] successes/perturbed",
+        plan.demos, plan.recoveries
+    );
+    let mut head = format!("{:<4} {:<18}", "", "strategy");
+    for tr in &plan.triggers {
+        head += &format!(" {:>26}", tr.name());
+    }
+    println!("{head}");
+    for (policy, arm, cells) in table {
+        let mut line = format!("{policy:<4} {arm:<18}");
+        for c in cells {
+            line += &format!(" {:>26}", fmt_cell(c));
+        }
+        println!("{line}");
+        let mut all = format!("{:<4} {:<18}", "", "  all episodes");
+        for c in cells {
+            all += &format!(
+                " {:>26}",
+                format!(
+                    "{:.2} {}/{}",
+                    rate(c.successes, c.episodes),
+                    c.successes,
+                    c.episodes
+                )
+            );
+        }
+        println!("{all}");
+    }
+    println!("\nData efficiency (MLP, t = 70, really perturbed):");
+    for (arm, row) in curve {
+        let mut line = format!("  {arm:<10}");
+        for (n, c) in row {
+            line += &format!("  {n}: {}", fmt_cell(c));
+        }
+        println!("{line}");
+    }
+    if !abl.is_empty() {
+        println!("\nField ablations (around, MLP, really perturbed):");
+        for e in abl {
+            println!(
+                "  {:<12} {:<18} {:<10} {:.2} [{:.2},{:.2}] {}/{}",
+                e["parameter"].as_str().unwrap_or(""),
+                e["value"].as_str().unwrap_or(""),
+                e["trigger"].as_str().unwrap_or(""),
+                e["perturbed_success_rate"].as_f64().unwrap_or(f64::NAN),
+                e["ci_low"].as_f64().unwrap_or(f64::NAN),
+                e["ci_high"].as_f64().unwrap_or(f64::NAN),
+                e["perturbed_successes"],
+                e["perturbed_episodes"],
+            );
+        }
+    }
+}
+
+fn plot_equal_budget(
+    path: &Path,
+    plan: &Plan,
+    table: &[(String, String, Vec<Cell>)],
+) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    crate::plot::register_font()?;
+    let tmp = path.with_extension("tmp.png");
+    let classes: Vec<String> = {
+        let mut v: Vec<String> = table.iter().map(|(p, _, _)| p.clone()).collect();
+        v.dedup();
+        v.retain(|p| p != "field");
+        v
+    };
+    {
+        let root =
+            BitMapBackend::new(&tmp, (1300, 420 * classes.len().max(1) as u32)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let panels = root.split_evenly((classes.len().max(1), 1));
+        let nt = plan.triggers.len();
+        for (panel, class) in panels.iter().zip(&classes) {
+            let rows: Vec<&(String, String, Vec<Cell>)> = table
+                .iter()
+                .filter(|(p, _, _)| p == class || p == "field")
+                .collect();
+            let nr = rows.len().max(1) as f64;
+            let mut chart = ChartBuilder::on(panel)
+                .caption(
+                    format!("{class}: success over really-perturbed episodes (equal budget)"),
+                    ("sans-serif", 22),
+                )
+                .margin(15)
+                .x_label_area_size(40)
+                .y_label_area_size(50)
+                .build_cartesian_2d(0.0..nt as f64, 0.0..1.05)?;
+            let names: Vec<String> = plan.triggers.iter().map(|t| t.name()).collect();
+            chart
+                .configure_mesh()
+                .x_labels(nt * 2 + 1)
+                .x_label_formatter(&|x| {
+                    let i = (*x - 0.5).round();
+                    if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < names.len() {
+                        names[i as usize].clone()
+                    } else {
+                        String::new()
+                    }
+                })
+                .y_desc("success rate")
+                .light_line_style(WHITE)
+                .label_style(("sans-serif", 15))
+                .draw()?;
+            for (k, (policy, arm, cells)) in rows.iter().enumerate() {
+                let color = Palette99::pick(k).to_rgba();
+                let label = if policy == "field" {
+                    "field (reference)".to_string()
+                } else {
+                    arm.clone()
+                };
+                let w = 0.8 / nr;
+                for (i, c) in cells.iter().enumerate() {
+                    if c.perturbed == 0 {
+                        continue;
+                    }
+                    let x0 = i as f64 + 0.1 + k as f64 * w;
+                    let r = rate(c.perturbed_successes, c.perturbed);
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        [(x0, 0.0), (x0 + w * 0.9, r)],
+                        color.filled(),
+                    )))?;
+                    let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
+                    let xm = x0 + w * 0.45;
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(xm, lo), (xm, hi)],
+                        BLACK.stroke_width(1),
+                    )))?;
+                }
+                chart
+                    .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled())
+                    });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()?;
+        }
+        root.present()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    crate::plot::register_font()?;
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let max_n = rows
+            .iter()
+            .flat_map(|(_, r)| r.iter().map(|(n, _)| *n))
+            .max()
+            .unwrap_or(1) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "MLP success at t = 70 (really perturbed) vs. recovery trajectories",
+                ("sans-serif", 22),
+            )
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(-0.02 * max_n..1.05 * max_n, 0.0..1.05)?;
+        chart
+            .configure_mesh()
+            .x_desc("recovery trajectories added to the demonstrations")
+            .y_desc("success rate")
+            .light_line_style(WHITE)
+            .label_style(("sans-serif", 16))
+            .draw()?;
+        for (k, (name, row)) in rows.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            let pts: Vec<(f64, f64)> = row
+                .iter()
+                .filter(|(_, c)| c.perturbed > 0)
+                .map(|(n, c)| (*n as f64, rate(c.perturbed_successes, c.perturbed)))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+                .label(name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            for (n, c) in row {
+                if c.perturbed == 0 {
+                    continue;
+                }
+                let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
+                let x = *n as f64;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    color.stroke_width(1),
+                )))?;
+            }
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 16))
+            .draw()?;
+        root.present()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
