@@ -125,7 +125,7 @@ pub fn sha256_file(path: &Path) -> anyhow::Result<String> {
 
 /// The `vfaug augment` command.
 pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
-    let demos = EpisodeSet::read(&args.demos)?;
+    let demos = EpisodeSet::read(&args.demos).context("reading --demos")?;
     let cfg = match args.common.config.as_deref() {
         Some(p) => Config::load(p)?,
         None => Config::from_toml_str(&demos.config_toml, &args.demos.display().to_string())?,
@@ -341,6 +341,9 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     }
     let data_path = args.out.join("dataset.mcap");
     output::check_writable(&data_path, args.force)?;
+    // Both files are outputs: a summary.json left on its own is not replaced without --force
+    // either.
+    output::check_writable(&args.out.join("summary.json"), args.force)?;
     let mut exec = args.pool.executor(&cfg)?;
     let workers = exec.workers();
     let run_prefix = exec.run_prefix();

@@ -70,6 +70,12 @@ pub enum Command {
     Eval(EvalArgs),
     /// Datasets → policies → Table I, in one command.
     Reproduce(ReproduceArgs),
+    /// Stress the worker pool: random worker SIGKILL/SIGSTOP/SIGCONT, slow consumers and
+    /// service restarts, every output checked against a fault-free reference.
+    Stress(StressArgs),
+    /// Stress a policy: success over perturbation step × size (cube re-placement distance, and
+    /// an optional end-effector push), with a heat map.
+    StressPolicy(StressPolicyArgs),
     /// Figures.
     Plot {
         /// Which figure.
@@ -406,6 +412,10 @@ pub struct EvalArgs {
     /// Control steps at which the cube is re-placed.
     #[arg(long, value_delimiter = ',', default_value = "0,30,70")]
     pub perturb_steps: Vec<u32>,
+    /// Event triggers evaluated as well: `pre-grasp` (the end effector first within 2 cm of the
+    /// pre-grasp pose), `grasp` (of the grasp pose), `closing` (the fingers start closing).
+    #[arg(long, value_delimiter = ',')]
+    pub triggers: Vec<String>,
     /// Episodes per step.
     #[arg(long, default_value_t = 100)]
     pub episodes: u64,
@@ -465,6 +475,67 @@ pub struct ReproduceArgs {
     pub common: Common,
 }
 
+/// `vfaug stress`.
+#[derive(Debug, Args)]
+pub struct StressArgs {
+    /// How long to keep injecting (e.g. 60s, 5m, 1h); at least one round of each kind runs.
+    #[arg(long, default_value = "60s", value_parser = crate::stress::parse_duration)]
+    pub duration: std::time::Duration,
+    /// Worker processes (many on few cores is the point).
+    #[arg(long, default_value_t = 8)]
+    pub workers: usize,
+    /// Mean time between injected faults (ms).
+    #[arg(long, default_value_t = 40)]
+    pub fault_interval_ms: u64,
+    /// The pool's hang timeout (ms): a worker silent this long is killed and its shards redone.
+    #[arg(long, default_value_t = 1500)]
+    pub hang_timeout_ms: u64,
+    /// Run seed of the dataset (and of the fault schedule).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The dataset's configuration (default: 4 demos, 24 rollouts, no scene topics).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// End with a JSON summary line (`faults_injected`, `redispatched`, `verified`, ...).
+    #[arg(long)]
+    pub json: bool,
+    /// Only the summary.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+/// `vfaug stress-policy`.
+#[derive(Debug, Args)]
+pub struct StressPolicyArgs {
+    /// The policy's checkpoint directory (or `scripted`, `field`).
+    #[arg(long)]
+    pub model: String,
+    /// Perturbation steps as START:END:STEP (END inclusive), e.g. 0:100:10.
+    #[arg(long, default_value = "0:100:10")]
+    pub steps: String,
+    /// Cube re-placement distances as START:END:COUNT (m, evenly spaced), e.g. 0.02:0.15:5.
+    #[arg(long, default_value = "0.02:0.15:5")]
+    pub radius: String,
+    /// Also push the end effector this far (m) in a random direction at the perturbation.
+    #[arg(long, default_value_t = 0.0)]
+    pub push: f32,
+    /// Episodes per cell.
+    #[arg(long, default_value_t = 20)]
+    pub episodes: u64,
+    /// Output directory (results.json, heatmap.png).
+    #[arg(long, default_value = "out/stress-policy")]
+    pub out: PathBuf,
+    /// Seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
 /// The studies `vfaug reproduce` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Study {
@@ -495,6 +566,9 @@ pub struct PlotTrajectoriesArgs {
     /// Demonstrations shown (the first N, with all their rollouts).
     #[arg(long, default_value_t = 6)]
     pub demos: usize,
+    /// Replace an existing output file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `vfaug bench ...`.

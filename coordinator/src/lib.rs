@@ -18,6 +18,8 @@ pub mod sampling;
 pub mod serve;
 pub mod shard;
 pub mod sim;
+pub mod stress;
+pub mod stress_policy;
 pub mod study;
 
 use anyhow::Context;

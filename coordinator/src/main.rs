@@ -24,6 +24,8 @@ fn main() {
         Command::Train(a) => policies::train_cmd(a),
         Command::Eval(a) => policies::eval_cmd(a),
         Command::Reproduce(a) => policies::reproduce_cmd(a),
+        Command::Stress(a) => vfaug_coordinator::stress::stress_cmd(a),
+        Command::StressPolicy(a) => vfaug_coordinator::stress_policy::stress_policy_cmd(a),
         Command::Plot { what } => match what {
             PlotCommand::Trajectories(a) => plot::trajectories_cmd(a),
         },

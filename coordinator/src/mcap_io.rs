@@ -349,7 +349,8 @@ impl DatasetWriter {
         self.w
             .as_mut()
             .context("the dataset writer is finished")?
-            .write_to_known_channel(&header, data)?;
+            .write_to_known_channel(&header, data)
+            .with_context(|| format!("writing the dataset {}", self.path.display()))?;
         Ok(())
     }
 
@@ -446,23 +447,36 @@ impl DatasetWriter {
         ] {
             m.insert(k.to_string(), v);
         }
-        let mut w = self.w.take().context("the dataset writer is finished")?;
+        let w = self.w.take().context("the dataset writer is finished")?;
+        // From here on `Drop` no longer sees a writer: remove the temporary on any failure here
+        // (a full disk fails in the summary or the flush), so no partial file remains.
+        let r = self.finish_file(w, m);
+        if r.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        Ok(self.counts.clone())
+    }
+
+    fn finish_file(
+        &self,
+        mut w: Writer<BufWriter<File>>,
+        metadata: BTreeMap<String, String>,
+    ) -> anyhow::Result<()> {
         w.write_metadata(&Metadata {
             name: "vfaug".into(),
-            metadata: m,
+            metadata,
         })?;
         w.finish()?;
         let file = w
             .into_inner()
             .into_inner()
-            .map_err(|e| anyhow::anyhow!("flushing {}: {}", self.tmp.display(), e.error()))?;
-        canonicalize_summary(&file)
-            .with_context(|| format!("ordering the summary of {}", self.tmp.display()))?;
-        file.sync_all()
-            .with_context(|| format!("syncing {}", self.tmp.display()))?;
+            .map_err(|e| anyhow::Error::new(e.into_error()).context("flushing"))?;
+        canonicalize_summary(&file).context("ordering the summary")?;
+        file.sync_all().context("syncing")?;
         std::fs::rename(&self.tmp, &self.path)
-            .with_context(|| format!("renaming into {}", self.path.display()))?;
-        Ok(self.counts.clone())
+            .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
+        Ok(())
     }
 }
 
@@ -590,6 +604,20 @@ pub fn read_dataset_with(path: &Path, keep_images: bool) -> anyhow::Result<Datas
 }
 
 fn decode_dataset(buf: &[u8], keep_images: bool) -> anyhow::Result<Dataset> {
+    anyhow::ensure!(
+        buf.starts_with(MCAP_MAGIC),
+        "it does not start with the MCAP magic ({} bytes): not an MCAP file, or corrupted",
+        buf.len()
+    );
+    anyhow::ensure!(
+        buf.len() >= 2 * MCAP_MAGIC.len() && buf.ends_with(MCAP_MAGIC),
+        "it does not end with the MCAP footer and magic ({} bytes): the file is truncated \
+         (an interrupted write or a partial copy) or damaged at its end",
+        buf.len()
+    );
+    // Before anything is parsed: a damaged chunk can make the mcap reader allocate without
+    // bound (a capacity-overflow panic in mcap 0.24) before its chunk CRC is checked.
+    check_section_crcs(buf)?;
     let summary = mcap::Summary::read(buf)?.context("no summary section")?;
     let mut metadata = BTreeMap::new();
     for idx in &summary.metadata_indexes {
@@ -756,28 +784,124 @@ fn decode_dataset(buf: &[u8], keep_images: bool) -> anyhow::Result<Dataset> {
     })
 }
 
+/// Verifies the CRCs of the data section (in its DataEnd record) and of the summary section (in
+/// the footer), which the mcap reader does not: the chunk CRCs it checks cover the messages only,
+/// not the message indexes, chunk indexes and statistics that indexed readers (Foxglove) use.
+fn check_section_crcs(buf: &[u8]) -> anyhow::Result<()> {
+    const FOOTER_LEN: usize = 1 + 8 + 8 + 8 + 4;
+    const DATA_END_LEN: usize = 1 + 8 + 4;
+    let footer_at = buf
+        .len()
+        .checked_sub(MCAP_MAGIC.len() + FOOTER_LEN)
+        .context("too short for the MCAP footer")?;
+    let footer = &buf[footer_at..footer_at + FOOTER_LEN];
+    anyhow::ensure!(footer[0] == 0x02, "no footer record before the end magic");
+    let summary_start = u64::from_le_bytes(footer[9..17].try_into()?);
+    anyhow::ensure!(summary_start != 0, "no summary section");
+    let at = usize::try_from(summary_start)
+        .ok()
+        .filter(|&s| s <= footer_at)
+        .and_then(|s| s.checked_sub(DATA_END_LEN))
+        .filter(|&a| a >= MCAP_MAGIC.len())
+        .context("the footer's summary offset is out of range")?;
+    let rec = &buf[at..at + DATA_END_LEN];
+    anyhow::ensure!(
+        rec[0] == 0x0F && rec[1..9] == 4u64.to_le_bytes(),
+        "no data end record before the summary"
+    );
+    let saved = u32::from_le_bytes(rec[9..13].try_into()?);
+    if saved != 0 {
+        let calculated = crc32fast::hash(&buf[..at]);
+        anyhow::ensure!(
+            calculated == saved,
+            "data section CRC failed (expected {saved:08X}, got {calculated:08X}): the file is \
+             corrupted"
+        );
+    }
+    // The summary CRC covers the summary and its offsets up to the footer's summary_crc field.
+    let saved = u32::from_le_bytes(footer[25..29].try_into()?);
+    if saved != 0 {
+        let calculated = crc32fast::hash(&buf[at + DATA_END_LEN..footer_at + 25]);
+        anyhow::ensure!(
+            calculated == saved,
+            "summary section CRC failed (expected {saved:08X}, got {calculated:08X}): the file \
+             is corrupted"
+        );
+    }
+    Ok(())
+}
+
 /// Episodes of a dataset (MCAP) or a demo file (`.vfe` episode file), told apart by magic bytes.
 pub fn load_episodes(path: &Path) -> anyhow::Result<Vec<Episode>> {
-    let mut magic = [0u8; 8];
-    {
-        use std::io::Read;
-        let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-        let _ = f.read(&mut magic);
-    }
-    if &magic == b"\x89MCAP0\r\n" {
+    if &file_magic(path)? == MCAP_MAGIC {
         Ok(read_dataset(path)?.episodes)
     } else {
         Ok(vfaug_protocol::episodes::EpisodeSet::read(path)?.episodes)
     }
 }
 
-/// The `vfaug inspect` command: a full validation pass (the mcap reader checks chunk and
-/// summary CRCs while decoding; our reader checks order, lengths, finite values and counts),
-/// then a summary.
+const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// The first 8 bytes of `path` (zero-filled if it is shorter): the MCAP magic, or `VFAUGEPS` of
+/// an episode file.
+fn file_magic(path: &Path) -> anyhow::Result<[u8; 8]> {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    f.take(8)
+        .read(&mut magic)
+        .with_context(|| format!("reading {}", path.display()))?;
+    Ok(magic)
+}
+
+/// `vfaug inspect` of an episode (demo) file: its checksum and structure are verified by
+/// reading it.
+fn inspect_episode_file(args: &crate::cli::InspectArgs, size: u64) -> anyhow::Result<()> {
+    let set = vfaug_protocol::episodes::EpisodeSet::read(&args.file)?;
+    let mut by = [0u64; 3];
+    for e in &set.episodes {
+        by[e.id.source as usize] += 1;
+    }
+    let transitions = set.transitions();
+    println!(
+        "{}: valid vfaug episode file, {} episodes ({} demo, {} field, {} rnd) of {} attempted, {} transitions, seed {}, {} bytes",
+        args.file.display(),
+        set.episodes.len(),
+        by[0],
+        by[1],
+        by[2],
+        set.attempted,
+        transitions,
+        set.seed,
+        size
+    );
+    if args.json {
+        crate::print_json(&serde_json::json!({
+            "file": args.file.display().to_string(),
+            "valid": true,
+            "kind": "episodes",
+            "episodes": set.episodes.len(),
+            "attempted": set.attempted,
+            "by_source": {"demo": by[0], "field": by[1], "rnd": by[2]},
+            "transitions": transitions,
+            "seed": set.seed,
+            "bytes": size,
+        }))?;
+    }
+    Ok(())
+}
+
+/// The `vfaug inspect` command: a full validation pass (the data and summary section CRCs
+/// first, then the mcap reader checks the chunk CRCs while decoding; our reader checks order,
+/// lengths, finite values and counts), then a summary. An episode (demo) file is recognised by
+/// its magic and verified by its SHA-256.
 pub fn inspect_cmd(args: &crate::cli::InspectArgs) -> anyhow::Result<()> {
     let size = std::fs::metadata(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?
         .len();
+    if &file_magic(&args.file)? == b"VFAUGEPS" {
+        return inspect_episode_file(args, size);
+    }
     let d = read_dataset(&args.file)?;
     let mut by = [0u64; 3];
     let mut transitions = 0u64;
@@ -818,6 +942,8 @@ pub fn inspect_cmd(args: &crate::cli::InspectArgs) -> anyhow::Result<()> {
             "transitions": transitions,
             "seed": d.provenance.seed,
             "config_sha256": get("config_sha256"),
+            // Files before the strategies were sampled `around`.
+            "sampling_strategy": m.get("sampling_strategy").map_or("around", |s| s.as_str()),
             "bytes": size,
         }))?;
     }

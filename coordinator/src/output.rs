@@ -3,8 +3,9 @@
 use sha2::{Digest, Sha256};
 use std::path::Path;
 
-/// Fails unless `path` can be written: it must not exist (unless `force`), and its directory is
-/// created if missing.
+/// Fails unless `path` can be written: it must not exist (unless `force`), its directory is
+/// created if missing, and a file can be created in that directory — so a read-only or
+/// unwritable directory is reported before any work is done, not when the output is written.
 pub fn check_writable(path: &Path, force: bool) -> anyhow::Result<()> {
     if path.exists() && !force {
         anyhow::bail!(
@@ -12,11 +13,36 @@ pub fn check_writable(path: &Path, force: bool) -> anyhow::Result<()> {
             path.display()
         );
     }
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| anyhow::anyhow!("cannot create directory {}: {e}", dir.display()))?;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("cannot create directory {}: {e}", dir.display()))?;
+    check_dir_writable(dir)
+}
+
+/// Fails unless a file can be created in the existing directory `dir` (probed with a hidden
+/// file that is removed again).
+pub fn check_dir_writable(dir: &Path) -> anyhow::Result<()> {
+    let probe = dir.join(format!(".vfaug-write-test.{}", std::process::id()));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(f) => {
+            drop(f);
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        // A probe left by an earlier run of this pid: the directory is writable.
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => anyhow::bail!(
+            "cannot write to the output directory {}: {e}",
+            dir.display()
+        ),
     }
-    Ok(())
 }
 
 /// Lower-case hex SHA-256 of `bytes`.

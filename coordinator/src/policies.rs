@@ -240,7 +240,8 @@ pub struct Cell {
 }
 
 impl Cell {
-    fn add(&mut self, o: &EvalOutcome) {
+    /// Counts one episode.
+    pub fn add(&mut self, o: &EvalOutcome) {
         self.episodes += 1;
         self.successes += o.success as u64;
         self.perturbed += o.perturbed as u64;
@@ -284,27 +285,30 @@ impl Cell {
     }
 }
 
-/// Evaluates a controller at each step with `episodes` episodes each.
+/// Evaluates a controller under each trigger with `episodes` episodes each.
 pub fn evaluate(
     cfg: &Config,
     exec: &mut dyn Executor,
     seed: u64,
     controller: &EvalSpec,
-    steps: &[u32],
+    triggers: &[Trigger],
     episodes: u64,
     quiet: bool,
 ) -> anyhow::Result<Vec<Cell>> {
-    let pb = progress::bar(steps.len() as u64 * episodes, "episodes", quiet);
+    let pb = progress::bar(triggers.len() as u64 * episodes, "episodes", quiet);
     let mut cells = Vec::new();
-    for &t in steps {
+    for &tr in triggers {
         let mut cell = Cell {
-            step: t,
-            trigger: Some(Trigger::Step(t)),
+            step: match tr {
+                Trigger::Step(t) => t,
+                _ => 0,
+            },
+            trigger: Some(tr),
             ..Default::default()
         };
         let kind = JobKind::Eval {
             controller: controller.clone(),
-            perturbation: Perturbation::at_step(t),
+            perturbation: Perturbation::on(tr),
         };
         exec.run(cfg, seed, &kind, Target::Attempts(episodes), &mut |r| {
             if let Some(o) = r.eval {
@@ -418,9 +422,9 @@ fn print_cells(name: &str, cells: &[Cell]) {
             )
         };
         println!(
-            "  {name:<14} t={:<3} success {:.2} [{lo:.2}, {hi:.2}] ({}/{}); perturbed before the \
-             grasp: {p}; phases approach/descend/grasp/lifted/finished {:?}",
-            c.step,
+            "  {name:<14} {:<9} success {:.2} [{lo:.2}, {hi:.2}] ({}/{}); really perturbed (cube \
+             not yet grasped): {p}; phases approach/descend/grasp/lifted/not-fired {:?}",
+            c.trigger.map_or(format!("t={}", c.step), Trigger::name),
             c.successes as f64 / c.episodes.max(1) as f64,
             c.successes,
             c.episodes,
@@ -442,6 +446,15 @@ pub fn eval_cmd(args: &EvalArgs) -> anyhow::Result<()> {
             cfg.task.horizon
         );
     }
+    let mut triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
+    for name in &args.triggers {
+        match Trigger::parse(name) {
+            Some(t @ (Trigger::PreGrasp | Trigger::Grasp | Trigger::Closing)) => triggers.push(t),
+            _ => anyhow::bail!(
+                "--triggers {name}: expected pre-grasp, grasp or closing (steps go in --perturb-steps)"
+            ),
+        }
+    }
     let controller = controller_of(&args.model)?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let mut exec = args.pool.executor(&cfg)?;
@@ -451,7 +464,7 @@ pub fn eval_cmd(args: &EvalArgs) -> anyhow::Result<()> {
         exec.as_mut(),
         seed,
         &controller,
-        steps,
+        &triggers,
         args.episodes,
         args.common.quiet,
     )?;
@@ -616,12 +629,13 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     }
     for (dataset, policy, row, spec) in evals {
         let t_eval = Instant::now();
+        let triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
         let cells = evaluate(
             &cfg,
             exec.as_mut(),
             seed,
             &spec,
-            &steps,
+            &triggers,
             episodes,
             args.common.quiet,
         )?;

@@ -14,6 +14,11 @@
 //! again with a higher attempt number, and anything still arriving from an older attempt is
 //! ignored. On SIGINT/SIGTERM the run stops with an error, workers are shut down and the run's
 //! files removed; the caller drops its temporary output.
+//!
+//! Every message is validated before use (`wire::check_result_header`, `wire::decode_item`, then
+//! its shard, attempt, sequence and item id). A message that fails is counted in
+//! `rejected_messages` and dropped, and its sender is restarted like a dead worker: its shards go
+//! out again, so a worker that sends garbage delays the run but never enters the dataset.
 
 use crate::exec::{ExecStats, Executor, Target};
 use iceoryx2::node::NodeView;
@@ -54,7 +59,8 @@ pub struct PoolOptions {
 
 impl PoolOptions {
     /// Defaults for `workers` processes. Environment overrides (for tests):
-    /// `VFAUG_TEST_CONSUMER_DELAY_MS` (a slow consumer), `VFAUG_HANG_TIMEOUT_MS`.
+    /// `VFAUG_TEST_CONSUMER_DELAY_MS` (a slow consumer), `VFAUG_HANG_TIMEOUT_MS`,
+    /// `VFAUG_START_TIMEOUT_MS`.
     pub fn new(workers: usize) -> Self {
         let consumer_delay = std::env::var("VFAUG_TEST_CONSUMER_DELAY_MS")
             .ok()
@@ -68,7 +74,10 @@ impl PoolOptions {
                 .ok()
                 .and_then(|v| v.parse::<u64>().ok())
                 .map_or(Duration::from_secs(3), Duration::from_millis),
-            start_timeout: Duration::from_secs(20),
+            start_timeout: std::env::var("VFAUG_START_TIMEOUT_MS")
+                .ok()
+                .and_then(|v| v.parse::<u64>().ok())
+                .map_or(Duration::from_secs(20), Duration::from_millis),
             result_buffer: if consumer_delay.is_some() { 2 } else { 16 },
             consumer_delay,
             handle_signals: true,
@@ -92,6 +101,8 @@ struct Slot {
     last_seen: Instant,
     /// (shard, attempt) dispatched to this incarnation and not yet committed.
     outstanding: Vec<(u64, u32)>,
+    /// It sent a malformed message or an inconsistent shard: restart it.
+    misbehaved: bool,
 }
 
 /// The worker pool.
@@ -141,7 +152,13 @@ impl std::fmt::Debug for Pool {
 /// The `vfaug-worker` binary: `VFAUG_WORKER`, else next to this executable.
 pub fn worker_binary() -> anyhow::Result<PathBuf> {
     if let Some(p) = std::env::var_os("VFAUG_WORKER") {
-        return Ok(PathBuf::from(p));
+        let p = PathBuf::from(p);
+        anyhow::ensure!(
+            p.is_file(),
+            "the worker binary {} (from VFAUG_WORKER) is missing",
+            p.display()
+        );
+        return Ok(p);
     }
     let exe = std::env::current_exe()?;
     let p = exe.with_file_name("vfaug-worker");
@@ -289,27 +306,44 @@ impl Pool {
             started: now,
             last_seen: now,
             outstanding: Vec::new(),
+            misbehaved: false,
         })
     }
 
     fn wait_ready(&mut self) -> anyhow::Result<()> {
-        let t0 = Instant::now();
+        let mut restarts = 0;
         loop {
             let mut ignored = Vec::new();
             self.drain(&mut |_, _| ignored.push(()))?;
-            if self.slots.iter().all(|s| s.ready) {
+            // One ready worker is enough to start: the others join as they come up (a fault
+            // during start-up must not hold the whole pool back).
+            if self.slots.iter().any(|s| s.ready) {
                 return Ok(());
             }
-            for (i, s) in self.slots.iter_mut().enumerate() {
-                if let Ok(Some(status)) = s.child.try_wait() {
+            for i in 0..self.slots.len() {
+                if let Ok(Some(status)) = self.slots[i].child.try_wait() {
+                    // Killed from outside (a fault, an OOM kill): start it again, a few times.
+                    // Exiting by itself means a bad binary or configuration: say so.
+                    use std::os::unix::process::ExitStatusExt;
+                    if status.signal().is_some() && restarts < 8 * self.slots.len() {
+                        restarts += 1;
+                        self.restart(i)?;
+                        continue;
+                    }
                     anyhow::bail!("worker {i} exited during start-up ({status})");
                 }
+                // Alive but silent (e.g. stopped): replace it, a few times.
+                let s = &self.slots[i];
+                if !s.ready && s.started.elapsed() > self.opts.start_timeout {
+                    anyhow::ensure!(
+                        restarts < 8 * self.slots.len(),
+                        "workers did not become ready within {:?}",
+                        self.opts.start_timeout
+                    );
+                    restarts += 1;
+                    self.restart(i)?;
+                }
             }
-            anyhow::ensure!(
-                t0.elapsed() < self.opts.start_timeout,
-                "workers did not become ready within {:?}",
-                self.opts.start_timeout
-            );
             self.wait(Duration::from_millis(20))?;
         }
     }
@@ -377,7 +411,10 @@ impl Pool {
                              {WIRE_VERSION}: rebuild both (cargo build --workspace --bins)"
                         );
                     }
+                    // Never trusted: counted, dropped, and the sender restarted (its shards go
+                    // out again), since a worker that sends garbage cannot be relied on.
                     self.stats.rejected_messages += 1;
+                    slot.misbehaved = true;
                     continue;
                 }
                 slot.last_seen = Instant::now();
@@ -394,6 +431,7 @@ impl Pool {
                         Ok((id, outcome)) => Some((id, outcome)),
                         Err(_) => {
                             self.stats.rejected_messages += 1;
+                            self.slots[i].misbehaved = true;
                             continue;
                         }
                     }
@@ -446,7 +484,7 @@ impl Pool {
             } else {
                 s.started.elapsed() > self.opts.start_timeout
             };
-            if exited || dead || silent {
+            if exited || dead || silent || s.misbehaved {
                 out.push(i);
             }
         }
@@ -712,6 +750,7 @@ impl Pool {
                     || id != item_id(st.kind, h.index)
                 {
                     self.stats.rejected_messages += 1;
+                    self.slots[slot].misbehaved = true;
                     return;
                 }
                 part.push(ItemResult {
@@ -740,10 +779,15 @@ impl Pool {
                         .outstanding
                         .retain(|&(sh, a)| !(sh == h.shard && a == h.attempt));
                 } else {
+                    // A shard with items missing: it can never be committed as sent.
                     self.stats.rejected_messages += 1;
+                    self.slots[slot].misbehaved = true;
                 }
             }
-            _ => self.stats.rejected_messages += 1,
+            _ => {
+                self.stats.rejected_messages += 1;
+                self.slots[slot].misbehaved = true;
+            }
         }
     }
 

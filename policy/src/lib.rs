@@ -10,7 +10,7 @@
 
 use burn::module::Module;
 use burn::prelude::*;
-use burn::store::{ModuleSnapshot, SafetensorsStore};
+use burn::store::{ModuleSnapshot, SafetensorsStore, SafetensorsStoreError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -289,16 +289,23 @@ pub(crate) fn save_checkpoint<M: Module + ModuleSnapshot, S: Serialize>(
 ) -> Result<(), PolicyError> {
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, &e))?;
     let tmp = dir.join(".model.safetensors.tmp");
-    let mut store = SafetensorsStore::from_file(&tmp);
-    model
-        .save_into(&mut store)
-        .map_err(|e| io_err(&tmp, &format!("{e:?}")))?;
-    let json = serde_json::to_string_pretty(sidecar).map_err(|e| io_err(dir, &e))?;
     let side_tmp = dir.join(".policy.json.tmp");
-    std::fs::write(&side_tmp, json).map_err(|e| io_err(&side_tmp, &e))?;
-    std::fs::rename(&tmp, dir.join("model.safetensors")).map_err(|e| io_err(&tmp, &e))?;
-    std::fs::rename(&side_tmp, dir.join("policy.json")).map_err(|e| io_err(&side_tmp, &e))?;
-    Ok(())
+    let r = (|| {
+        let mut store = SafetensorsStore::from_file(&tmp);
+        model
+            .save_into(&mut store)
+            .map_err(|e| io_err(&dir.join("model.safetensors"), &format!("writing: {e}")))?;
+        let json = serde_json::to_string_pretty(sidecar).map_err(|e| io_err(dir, &e))?;
+        std::fs::write(&side_tmp, json).map_err(|e| io_err(&side_tmp, &e))?;
+        std::fs::rename(&tmp, dir.join("model.safetensors")).map_err(|e| io_err(&tmp, &e))?;
+        std::fs::rename(&side_tmp, dir.join("policy.json")).map_err(|e| io_err(&side_tmp, &e))
+    })();
+    if r.is_err() {
+        // A failed save (a full disk, say) leaves no partial temporary behind.
+        let _ = std::fs::remove_file(&tmp);
+        let _ = std::fs::remove_file(&side_tmp);
+    }
+    r
 }
 
 pub(crate) fn bad_checkpoint(dir: &Path, detail: String) -> PolicyError {
@@ -357,7 +364,7 @@ pub(crate) fn load_weights<M: Module + ModuleSnapshot>(
     let mut store = SafetensorsStore::from_file(&weights);
     let r = model.load_from(&mut store).map_err(|e| {
         // burn lists every mismatching tensor; the first few say what is wrong.
-        let mut d = format!("{e:?}");
+        let mut d = e.to_string();
         if d.len() > 400 {
             let cut = (0..=400)
                 .rev()
@@ -366,10 +373,14 @@ pub(crate) fn load_weights<M: Module + ModuleSnapshot>(
             d.truncate(cut);
             d.push_str(" …");
         }
-        bad_checkpoint(
-            dir,
-            format!("model.safetensors does not match the architecture: {d}"),
-        )
+        let what = match e {
+            // The file itself does not parse: cut short or damaged, not a shape mismatch.
+            SafetensorsStoreError::Safetensors(_) | SafetensorsStoreError::Io(_) => {
+                "model.safetensors is not a readable safetensors file (truncated or corrupted)"
+            }
+            _ => "model.safetensors does not match the architecture",
+        };
+        bad_checkpoint(dir, format!("{what}: {d}"))
     })?;
     if !r.errors.is_empty() || !r.missing.is_empty() {
         return Err(bad_checkpoint(

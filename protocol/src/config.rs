@@ -11,12 +11,12 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read config file {path}: {source}")]
+    #[error("cannot read config file {path}: {error}")]
     Read {
         /// The file named by the user.
         path: String,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, not a `source`: `{:#}` would print it twice).
+        error: std::io::Error,
     },
     /// The text is not valid TOML for this type (syntax, wrong type, unknown field).
     #[error("invalid config {origin}: {message}")]
@@ -563,12 +563,30 @@ impl Checker {
 
 const AXES: [&str; 3] = ["x", "y", "z"];
 
+/// The parser's message (position, the offending line, what was expected), followed by the
+/// dotted path of the field (a wrong type) or of its table (an unknown field): toml only
+/// prints that path when it has no input to quote, so it is taken from a copy without one.
+fn parse_message(e: &toml::de::Error) -> String {
+    let mut message = e.to_string().trim_end().to_string();
+    let mut bare = e.clone();
+    bare.set_input(None);
+    let path = bare.to_string().lines().find_map(|l| {
+        l.strip_prefix("in `")?
+            .strip_suffix('`')
+            .map(str::to_string)
+    });
+    if let Some(path) = path.filter(|p| !p.is_empty()) {
+        message.push_str(&format!(" (in `{path}`)"));
+    }
+    message
+}
+
 impl Config {
     /// Parses TOML text; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
-            message: e.to_string(),
+            message: parse_message(&e),
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -576,9 +594,9 @@ impl Config {
 
     /// Reads and validates a TOML file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
@@ -922,5 +940,12 @@ mod tests {
             .expect_err("unknown")
             .to_string();
         assert!(msg.contains("mas"), "{msg}");
+        let msg = Config::from_toml_str("[task.cube]\nmass = \"heavy\"", "<t>")
+            .expect_err("wrong type")
+            .to_string();
+        assert!(
+            msg.contains("invalid type") && msg.contains("(in `task.cube.mass`)"),
+            "{msg}"
+        );
     }
 }

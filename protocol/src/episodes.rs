@@ -28,12 +28,12 @@ pub const FORMAT_VERSION: u32 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum EpisodeFileError {
     /// I/O on the named file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: String,
-        /// The error.
-        source: std::io::Error,
+        /// The error (in the message, not a `source`: `{:#}` would print it twice).
+        error: std::io::Error,
     },
     /// The content is not a valid demonstration file.
     #[error("{path}: not a valid vfaug episode file: {reason}")]
@@ -205,12 +205,23 @@ impl EpisodeSet {
             path: path.to_string(),
             reason,
         };
-        if bytes.len() < MAGIC.len() + 32 || &bytes[..8] != MAGIC {
-            return Err(bad("missing the VFAUGDEM header".into()));
+        if bytes.len() < MAGIC.len() + 32 {
+            return Err(bad(format!(
+                "only {} bytes, too short for the VFAUGEPS header and checksum (truncated?)",
+                bytes.len()
+            )));
+        }
+        if &bytes[..8] != MAGIC {
+            return Err(bad(
+                "missing the VFAUGEPS header (corrupted, or another kind of file)".into(),
+            ));
         }
         let (body, sum) = bytes.split_at(bytes.len() - 32);
         if Sha256::digest(body).as_slice() != sum {
-            return Err(bad("checksum mismatch (truncated or corrupted)".into()));
+            return Err(bad(format!(
+                "SHA-256 checksum mismatch over its {} bytes: the file is truncated or corrupted",
+                bytes.len()
+            )));
         }
         let mut r = Reader {
             b: body,
@@ -300,9 +311,9 @@ impl EpisodeSet {
 
     /// Reads and verifies a set from `path`.
     pub fn read(path: &Path) -> Result<Self, EpisodeFileError> {
-        let bytes = std::fs::read(path).map_err(|source| EpisodeFileError::Io {
+        let bytes = std::fs::read(path).map_err(|error| EpisodeFileError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Self::from_bytes(&bytes, &path.display().to_string())
     }
@@ -311,9 +322,9 @@ impl EpisodeSet {
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
 /// reader never sees a partial file and a failed write leaves any old file intact.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EpisodeFileError> {
-    let io = |source| EpisodeFileError::Io {
+    let io = |error| EpisodeFileError::Io {
         path: path.display().to_string(),
-        source,
+        error,
     };
     let name = path
         .file_name()

@@ -3,6 +3,7 @@
 
 pub mod config;
 pub mod episodes;
+pub mod fuzz;
 pub mod layout;
 pub mod rng;
 pub mod wire;

@@ -368,8 +368,12 @@ pub fn check_order_header(h: &OrderHeader, run_id: u64, config_hash: u64) -> Res
                     h.config_hash
                 )));
             }
-            if h.count == 0 || h.count > 1 << 20 {
-                return Err(bad(format!("shard of {} items", h.count)));
+            // The worker walks first_index..first_index + count: that must not overflow.
+            if h.count == 0 || h.count > 1 << 20 || h.first_index.checked_add(h.count).is_none() {
+                return Err(bad(format!(
+                    "shard of {} items from {}",
+                    h.count, h.first_index
+                )));
             }
             if h.kind == order_kind::ROLLOUTS && (h.n_demos == 0 || h.n_refs == 0) {
                 return Err(bad("rollout shard without demonstrations"));
@@ -422,7 +426,9 @@ pub type Refs = (Vec<(u32, Episode)>, Option<String>);
 /// Decodes the reference demonstrations of a rollout order and, for an on-policy order, the
 /// learner's checkpoint path that follows them.
 pub fn decode_refs(h: &OrderHeader, payload: &[u8], max_steps: usize) -> Result<Refs, WireError> {
-    let mut out = Vec::with_capacity(h.n_refs as usize);
+    // Every reference takes its 48-byte head and at least one step: reserve no more than the
+    // payload can hold, whatever count the header claims.
+    let mut out = Vec::with_capacity((h.n_refs as usize).min(payload.len() / (48 + STEP_BYTES)));
     let mut at = 0;
     let need = |at: usize, n: usize| {
         if at + n > payload.len() {
@@ -567,7 +573,7 @@ mod tests {
             Err(WireError::Run { .. })
         ));
         let mut v = h;
-        v.version = 2;
+        v.version = WIRE_VERSION + 1;
         assert!(matches!(
             check_result_header(&v, 9, 100),
             Err(WireError::Version { .. })

@@ -78,41 +78,7 @@ impl Drop for TempDir {
     }
 }
 
-/// Process ids of the live children of `parent` whose command name is `name`.
-pub fn children_named(parent: u32, name: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    let Ok(rd) = std::fs::read_dir("/proc") else {
-        return out;
-    };
-    for e in rd.flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid ...
-        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
-            continue;
-        };
-        let comm = &stat[open + 1..close];
-        let rest: Vec<&str> = stat[close + 2..].split(' ').collect();
-        let ppid = rest.get(1).and_then(|p| p.parse::<u32>().ok());
-        let zombie = rest.first() == Some(&"Z");
-        if comm == name && ppid == Some(parent) && !zombie {
-            out.push(pid);
-        }
-    }
-    out.sort_unstable();
-    out
-}
-
-/// Whether a process exists (and is not a zombie).
-pub fn alive(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| s.rfind(')').is_none_or(|c| !s[c + 2..].starts_with('Z')))
-        .unwrap_or(false)
-}
+pub use vfaug_worker::procs::{alive, children_named};
 
 /// Sends a signal with the `kill` command.
 pub fn signal(pid: u32, sig: &str) {

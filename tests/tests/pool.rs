@@ -191,6 +191,25 @@ fn slow_consumer_loses_nothing() {
     assert_clean(&j, &seen);
 }
 
+/// A worker that sends malformed results (every 9th item's header carries a NaN) is never
+/// trusted: each such message is counted and dropped, the sender restarted, its shards redone.
+#[test]
+fn malformed_results_are_rejected_counted_and_their_shards_redone() {
+    let want = reference();
+    let dir = TempDir::new("pool-corrupt");
+    let (j, seen) = run_pool(
+        &dir,
+        "c",
+        &["--workers", "2"],
+        &[("VFAUG_TEST_CORRUPT_EVERY", "9")],
+        |_, _, _| {},
+    );
+    assert_eq!(j["sha256"], want, "garbage never enters the dataset");
+    assert!(j["rejected_messages"].as_u64().expect("n") >= 1, "{j}");
+    assert!(j["redispatched"].as_u64().expect("n") >= 1, "{j}");
+    assert_clean(&j, &seen);
+}
+
 #[test]
 fn concurrent_runs_and_leftover_workers_do_not_interfere() {
     let want = reference();

@@ -10,6 +10,7 @@ pub mod math;
 pub mod onpolicy;
 pub mod planner;
 pub mod pool_worker;
+pub mod procs;
 pub mod render;
 pub mod rollout;
 pub mod scene;

@@ -80,6 +80,28 @@ struct Worker {
     env: CubeLiftEnv,
     cache: Cache,
     last_beat: Instant,
+    /// Test hooks (fault injection for the stress suite), off unless the variables are set.
+    hooks: TestHooks,
+    items_sent: u64,
+}
+
+/// Fault-injection hooks for tests, read once from the environment:
+/// `VFAUG_TEST_WIRE_VERSION=V` announces wire version V (a worker of another build);
+/// `VFAUG_TEST_CORRUPT_EVERY=N` sends every N-th item with a malformed header.
+#[derive(Debug, Default, Clone, Copy)]
+struct TestHooks {
+    wire_version: Option<u32>,
+    corrupt_every: Option<u64>,
+}
+
+impl TestHooks {
+    fn from_env() -> Self {
+        let num = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<u64>().ok());
+        Self {
+            wire_version: num("VFAUG_TEST_WIRE_VERSION").map(|v| v as u32),
+            corrupt_every: num("VFAUG_TEST_CORRUPT_EVERY").filter(|&n| n > 0),
+        }
+    }
 }
 
 impl Worker {
@@ -187,6 +209,12 @@ impl Worker {
                 }
                 Err(vfaug_protocol::episodes::FailReason::Plan) => h.status = 1,
                 Err(vfaug_protocol::episodes::FailReason::Execution) => h.status = 2,
+            }
+            self.items_sent += 1;
+            if let Some(n) = self.hooks.corrupt_every
+                && self.items_sent.is_multiple_of(n)
+            {
+                h.init[0] = f32::NAN;
             }
             self.send(p, h, Some(&r))?;
         }
@@ -329,6 +357,8 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
         sizes,
         args,
         last_beat: Instant::now(),
+        hooks: TestHooks::from_env(),
+        items_sent: 0,
     };
 
     // Handshake: READY until the coordinator's subscriber is connected, then wait for GO.
@@ -341,7 +371,7 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
             .loan_slice_uninit(1)
             .map_err(|e| WorkerError::Undeliverable(format!("loan: {e:?}")))?;
         *s.user_header_mut() = ResultHeader {
-            version: WIRE_VERSION,
+            version: w.hooks.wire_version.unwrap_or(WIRE_VERSION),
             kind: result_kind::READY,
             run_id: w.args.run_id,
             slot: w.args.slot as u32,

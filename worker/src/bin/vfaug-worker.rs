@@ -36,6 +36,9 @@ fn parse() -> Result<Option<WorkerArgs>, String> {
 }
 
 fn main() -> ExitCode {
+    // Workers of a pool die and are replaced by design; iceoryx2's warnings about cleaning up
+    // after dead nodes are noise here (IOX2_LOG_LEVEL still overrides).
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     match parse() {
         Ok(None) => {
             println!(

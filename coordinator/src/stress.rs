@@ -1,0 +1,595 @@
+//! `vfaug stress`: the worker pool under a random fault schedule, checked against a fault-free
+//! reference.
+//!
+//! A small dataset is first generated in-process (the reference). Then, until the duration is
+//! over, rounds generate it again on a pool of many workers (default 8, on however few cores)
+//! with one-item shards while a fault injector picks a random live worker every few tens of
+//! milliseconds and SIGKILLs it, SIGSTOPs it for a moment and SIGCONTs it (shorter than the
+//! hang timeout: the pool must ride it out), or SIGSTOPs it for good (a hang the pool must
+//! detect, kill and redispatch). The rounds rotate between three kinds:
+//!
+//! * **faults** — the pool in this process, faults as above;
+//! * **faults + slow consumer** — the same with a consumer that sleeps after every result, so
+//!   the workers block on full buffers (backpressure) while being killed;
+//! * **service restarts** — a `vfaug serve` daemon as a child process, the job submitted to it,
+//!   the daemon SIGKILLed mid-job and restarted (up to three times: the resume path replays its
+//!   committed units), worker faults injected into its pool meanwhile, and SIGTERM at the end.
+//!
+//! Each round checks: the dataset's SHA-256 equals the reference's; no worker process of the
+//! round is left; no shared-memory file of the round is left; and the coordinator's resident
+//! memory does not grow from round to round. The last line of `--json` is the summary with
+//! `faults_injected`, `redispatched` and `verified` (true only if every round matched).
+
+use crate::augment::build_variant;
+use crate::cli::{StressArgs, Variant};
+use crate::pool::{Pool, PoolOptions};
+use anyhow::Context;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use vfaug_protocol::{Config, Domain, Rng};
+use vfaug_worker::procs::{self, Sig};
+
+/// The stress dataset unless `--config` is given: small, so a round takes seconds.
+const STRESS_CONFIG: &str = "[dataset]\ndemos = 4\nrollouts = 24\nscene = false\n";
+
+/// Parses `60s`, `5m`, `1h`, `90` (seconds) or `250ms`.
+pub fn parse_duration(s: &str) -> Result<Duration, String> {
+    let s = s.trim();
+    let (num, unit) = match s.find(|c: char| !c.is_ascii_digit() && c != '.') {
+        Some(i) => s.split_at(i),
+        None => (s, "s"),
+    };
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("`{s}`: expected a duration such as 60s, 5m or 1h"))?;
+    let secs = match unit {
+        "ms" => v / 1e3,
+        "s" | "" => v,
+        "m" | "min" => v * 60.0,
+        "h" => v * 3600.0,
+        u => return Err(format!("`{s}`: unknown unit `{u}` (use ms, s, m or h)")),
+    };
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("`{s}`: the duration must be positive"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+/// Faults injected, by kind.
+#[derive(Debug, Default)]
+struct Counts {
+    kills: AtomicU64,
+    pauses: AtomicU64,
+    hangs: AtomicU64,
+}
+
+impl Counts {
+    fn get(&self) -> [u64; 3] {
+        [
+            self.kills.load(Ordering::Relaxed),
+            self.pauses.load(Ordering::Relaxed),
+            self.hangs.load(Ordering::Relaxed),
+        ]
+    }
+}
+
+/// Injects faults into the `vfaug-worker` children of whatever `parents` returns, from a
+/// background thread, until dropped. Every worker it stopped is continued at the end, so none
+/// is left stopped by the injector itself.
+struct Injector {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Injector {
+    fn start(
+        parents: Arc<dyn Fn() -> Vec<u32> + Send + Sync>,
+        counts: Arc<Counts>,
+        interval: Duration,
+        hang_timeout: Duration,
+        seed: u64,
+    ) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let thread = std::thread::spawn(move || {
+            // The schedule is seeded (the data never depends on it: that is what is tested).
+            let mut rng = Rng::for_item(seed, Domain::Eval, &[0x57e5]);
+            let mut stopped = Vec::new();
+            let mut paused: Vec<(u32, Instant)> = Vec::new();
+            while !s.load(Ordering::Relaxed) {
+                let jitter = 0.5 + rng.unit();
+                std::thread::sleep(interval.mul_f64(jitter));
+                let now = Instant::now();
+                paused.retain(|&(pid, until)| {
+                    if now >= until {
+                        procs::send(pid, Sig::Cont);
+                        false
+                    } else {
+                        true
+                    }
+                });
+                let parents = parents();
+                // A hung worker the pool has killed is gone; one whose coordinator was killed
+                // can never be reaped by it, so it is continued (and exits by itself).
+                stopped.retain(|&pid| {
+                    let ours = procs::parent_of(pid).is_some_and(|pp| parents.contains(&pp));
+                    if procs::alive(pid) && !ours {
+                        procs::send(pid, Sig::Cont);
+                    }
+                    ours && procs::alive(pid)
+                });
+                let workers: Vec<u32> = parents
+                    .iter()
+                    .flat_map(|&p| procs::children_named(p, "vfaug-worker"))
+                    .filter(|p| !stopped.contains(p) && !paused.iter().any(|(q, _)| q == p))
+                    .collect();
+                if workers.is_empty() {
+                    continue;
+                }
+                let victim = workers[(rng.unit() * workers.len() as f64) as usize % workers.len()];
+                let u = rng.unit();
+                if u < 0.5 {
+                    if procs::send(victim, Sig::Kill) {
+                        counts.kills.fetch_add(1, Ordering::Relaxed);
+                    }
+                } else if u < 0.8 {
+                    // A pause well inside the hang timeout: not a failure.
+                    let d = hang_timeout.mul_f64(0.05 + 0.25 * rng.unit());
+                    if procs::send(victim, Sig::Stop) {
+                        paused.push((victim, now + d));
+                        counts.pauses.fetch_add(1, Ordering::Relaxed);
+                    }
+                } else if stopped.len() * 4 >= workers.len() + stopped.len() {
+                    // At most a quarter of the pool hung at once, so the run still moves.
+                    if procs::send(victim, Sig::Kill) {
+                        counts.kills.fetch_add(1, Ordering::Relaxed);
+                    }
+                } else if procs::send(victim, Sig::Stop) {
+                    stopped.push(victim);
+                    counts.hangs.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            // Nothing the injector stopped stays stopped (the pool has killed most of them).
+            for pid in paused.into_iter().map(|(p, _)| p).chain(stopped) {
+                procs::send(pid, Sig::Cont);
+            }
+        });
+        Self {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Stops injecting and continues every worker it left stopped.
+    fn finish(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Injector {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// What one round saw.
+#[derive(Debug)]
+struct Round {
+    kind: &'static str,
+    /// SIGKILLs, SIGSTOP+SIGCONT pauses, SIGSTOP hangs.
+    faults: [u64; 3],
+    redispatched: u64,
+    rejected: u64,
+    restarts: u64,
+    sha_ok: bool,
+    leaked_processes: Vec<u32>,
+    leaked_files: Vec<String>,
+    rss_kb: u64,
+    seconds: f64,
+}
+
+/// Workers and run files of `pids`' runs that outlived them (waiting a moment for exits).
+fn leftovers(pids: &[u32], workers: &[u32]) -> (Vec<u32>, Vec<String>) {
+    let t0 = Instant::now();
+    while workers.iter().any(|&w| procs::alive(w)) && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let procs_left = workers
+        .iter()
+        .copied()
+        .filter(|&w| procs::alive(w))
+        .collect();
+    let files = pids
+        .iter()
+        .flat_map(|pid| {
+            let prefix = format!("vfaug_{pid}_");
+            vfaug_worker::ipc::files_in_run_dirs(|n| n.starts_with(&prefix))
+        })
+        .map(|p| p.display().to_string())
+        .collect();
+    (procs_left, files)
+}
+
+struct Ctx<'a> {
+    cfg: &'a Config,
+    seed: u64,
+    reference: String,
+    workers: usize,
+    interval: Duration,
+    hang_timeout: Duration,
+    dir: PathBuf,
+}
+
+fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> anyhow::Result<Round> {
+    let t0 = Instant::now();
+    let counts = Arc::new(Counts::default());
+    let me = std::process::id();
+    let seen = Arc::new(std::sync::Mutex::new(Vec::<u32>::new()));
+    let mut opts = PoolOptions::new(ctx.workers);
+    opts.shard_size = 1;
+    opts.hang_timeout = ctx.hang_timeout;
+    opts.start_timeout = (ctx.hang_timeout * 3).max(Duration::from_secs(3));
+    if slow {
+        opts.consumer_delay = Some(Duration::from_millis(3));
+        opts.result_buffer = 2;
+    }
+    let path = ctx.dir.join(format!("round-{round}.mcap"));
+    let mut pool = Pool::start(ctx.cfg, opts)?;
+    let prefix = crate::exec::Executor::run_prefix(&pool).unwrap_or_default();
+    let seen2 = seen.clone();
+    let parents: Arc<dyn Fn() -> Vec<u32> + Send + Sync> = Arc::new(move || {
+        let now = procs::children_named(me, "vfaug-worker");
+        if let Ok(mut s) = seen2.lock() {
+            for p in &now {
+                if !s.contains(p) {
+                    s.push(*p);
+                }
+            }
+        }
+        vec![me]
+    });
+    let inj = Injector::start(
+        parents,
+        counts.clone(),
+        ctx.interval,
+        ctx.hang_timeout,
+        ctx.seed ^ round,
+    );
+    let g = build_variant(
+        ctx.cfg,
+        &mut pool,
+        ctx.seed,
+        Variant::WAug,
+        &path,
+        true,
+        true,
+    );
+    inj.finish();
+    drop(pool);
+    let g = g?;
+    let sha = crate::augment::sha256_file(&path)?;
+    let _ = std::fs::remove_file(&path);
+    let mut workers = seen.lock().map(|s| s.clone()).unwrap_or_default();
+    workers.extend(procs::children_named(me, "vfaug-worker"));
+    let (leaked_processes, mut leaked_files) = leftovers(&[], &workers);
+    leaked_files.extend(
+        vfaug_worker::ipc::files_in_run_dirs(|n| !prefix.is_empty() && n.starts_with(&prefix))
+            .into_iter()
+            .map(|p| p.display().to_string()),
+    );
+    Ok(Round {
+        kind: if slow {
+            "faults+slow-consumer"
+        } else {
+            "faults"
+        },
+        faults: counts.get(),
+        redispatched: g.exec.redispatched,
+        rejected: g.exec.rejected_messages,
+        restarts: 0,
+        sha_ok: sha == ctx.reference,
+        leaked_processes,
+        leaked_files,
+        rss_kb: procs::rss_kb(me).unwrap_or(0),
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> anyhow::Result<std::process::Child> {
+    let exe = std::env::current_exe()?;
+    let child = std::process::Command::new(exe)
+        .args(["serve", "--state-dir"])
+        .arg(state)
+        .args(["--workers", &ctx.workers.to_string(), "--unit-items", "2"])
+        .env(
+            "VFAUG_HANG_TIMEOUT_MS",
+            ctx.hang_timeout.as_millis().to_string(),
+        )
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .context("starting vfaug serve")?;
+    let t0 = Instant::now();
+    while crate::serve::request(state, &json!({"op": "status"})).is_err() {
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(30),
+            "vfaug serve did not come up on {}",
+            state.display()
+        );
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    Ok(child)
+}
+
+fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
+    let t0 = Instant::now();
+    let state = ctx.dir.join(format!("serve-{round}"));
+    let counts = Arc::new(Counts::default());
+    let daemon_pid = Arc::new(AtomicU64::new(0));
+    let seen = Arc::new(std::sync::Mutex::new(Vec::<u32>::new()));
+    let (dp, seen2) = (daemon_pid.clone(), seen.clone());
+    let parents: Arc<dyn Fn() -> Vec<u32> + Send + Sync> = Arc::new(move || {
+        let d = dp.load(Ordering::Relaxed) as u32;
+        if d == 0 {
+            return Vec::new();
+        }
+        if let Ok(mut s) = seen2.lock() {
+            for p in procs::children_named(d, "vfaug-worker") {
+                if !s.contains(&p) {
+                    s.push(p);
+                }
+            }
+        }
+        vec![d]
+    });
+    let mut rng = Rng::for_item(ctx.seed ^ round, Domain::Eval, &[0x5e7e]);
+    /// Kills a daemon still running when the round ends early (an error).
+    struct Daemon(std::process::Child);
+    impl Drop for Daemon {
+        fn drop(&mut self) {
+            if matches!(self.0.try_wait(), Ok(None)) {
+                let _ = self.0.kill();
+                let _ = self.0.wait();
+            }
+        }
+    }
+    let mut daemon = Daemon(spawn_daemon(ctx, &state)?);
+    let mut daemons = vec![daemon.0.id()];
+    daemon_pid.store(daemon.0.id() as u64, Ordering::Relaxed);
+    let resp = crate::serve::request(
+        &state,
+        &json!({
+            "op": "submit",
+            "config_toml": ctx.cfg.to_toml_string(),
+            "variant": "w-aug",
+            "seed": ctx.seed,
+            "source": "vfaug stress",
+        }),
+    )?;
+    let job = resp["job"].as_str().context("no job id")?.to_string();
+    let inj = Injector::start(
+        parents,
+        counts.clone(),
+        ctx.interval,
+        ctx.hang_timeout,
+        ctx.seed ^ round,
+    );
+    let mut restarts = 0u64;
+    let mut next_kill_units = 1 + (rng.unit() * 3.0) as u64;
+    let mut rss = 0;
+    let result = loop {
+        let st = crate::serve::request(&state, &json!({"op": "status", "job": job}))?;
+        let j = st["jobs"].get(0).cloned().unwrap_or_default();
+        match j["state"].as_str() {
+            Some("done") => break j,
+            Some("failed") | Some("cancelled") => {
+                anyhow::bail!("stress job {job}: {}", j)
+            }
+            _ => {}
+        }
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(180),
+            "the stress job did not finish in 3 minutes: {j}"
+        );
+        let units = j["progress"]["units"].as_u64().unwrap_or(0);
+        if restarts < 3 && units >= next_kill_units {
+            rss = rss.max(procs::rss_kb(daemon.0.id()).unwrap_or(0));
+            procs::send(daemon.0.id(), Sig::Kill);
+            let _ = daemon.0.wait();
+            restarts += 1;
+            next_kill_units = units + 1 + (rng.unit() * 4.0) as u64;
+            daemon = Daemon(spawn_daemon(ctx, &state)?);
+            daemons.push(daemon.0.id());
+            daemon_pid.store(daemon.0.id() as u64, Ordering::Relaxed);
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    };
+    inj.finish();
+    rss = rss.max(procs::rss_kb(daemon.0.id()).unwrap_or(0));
+    procs::send(daemon.0.id(), Sig::Term);
+    let exited = daemon.0.wait()?;
+    anyhow::ensure!(
+        exited.success(),
+        "vfaug serve exited with {exited} on SIGTERM"
+    );
+    let sha_ok = result["sha256"].as_str() == Some(ctx.reference.as_str());
+    let replayed = result["units_replayed"].as_u64().unwrap_or(0);
+    let workers = seen.lock().map(|s| s.clone()).unwrap_or_default();
+    let (leaked_processes, leaked_files) = leftovers(&daemons, &workers);
+    let _ = std::fs::remove_dir_all(&state);
+    Ok(Round {
+        kind: "service-restarts",
+        faults: counts.get(),
+        redispatched: 0,
+        rejected: 0,
+        restarts,
+        // A restart that replayed nothing would mean the resume path was not exercised.
+        sha_ok: sha_ok && (restarts == 0 || replayed > 0),
+        leaked_processes,
+        leaked_files,
+        rss_kb: rss,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The `vfaug stress` command.
+pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
+    let cfg = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::from_toml_str(STRESS_CONFIG, "<vfaug stress default>")?,
+    };
+    anyhow::ensure!(args.workers >= 1, "--workers must be at least 1");
+    anyhow::ensure!(
+        args.fault_interval_ms >= 1,
+        "--fault-interval-ms must be at least 1"
+    );
+    let seed = args.seed;
+    // Dead nodes are the point here: iceoryx2's warnings about cleaning them up are noise.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let dir = std::env::temp_dir().join(format!("vfaug-stress-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    struct Cleanup(PathBuf);
+    impl Drop for Cleanup {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+    let _cleanup = Cleanup(dir.clone());
+    let say = |s: String| {
+        if !args.quiet {
+            eprintln!("{s}");
+        }
+    };
+    let t0 = Instant::now();
+    let reference_path = dir.join("reference.mcap");
+    let mut inproc = crate::exec::InProcess;
+    let g = build_variant(
+        &cfg,
+        &mut inproc,
+        seed,
+        Variant::WAug,
+        &reference_path,
+        true,
+        true,
+    )?;
+    let reference = crate::augment::sha256_file(&reference_path)?;
+    say(format!(
+        "reference (in-process, fault-free): {} trajectories, {} transitions, sha256 {}… in {:.1} s",
+        g.counts.episodes(),
+        g.counts.transitions,
+        &reference[..12],
+        t0.elapsed().as_secs_f64()
+    ));
+    let ctx = Ctx {
+        cfg: &cfg,
+        seed,
+        reference: reference.clone(),
+        workers: args.workers,
+        interval: Duration::from_millis(args.fault_interval_ms),
+        hang_timeout: Duration::from_millis(args.hang_timeout_ms),
+        dir: dir.clone(),
+    };
+    let start = Instant::now();
+    let mut rounds = Vec::new();
+    let mut r = 0u64;
+    // At least one round of each kind, then until the duration is over.
+    while r < 3 || start.elapsed() < args.duration {
+        let round = match r % 3 {
+            0 => pool_round(&ctx, r, false)?,
+            1 => pool_round(&ctx, r, true)?,
+            _ => service_round(&ctx, r)?,
+        };
+        say(format!(
+            "round {r:>3} {:<21} {:>4} faults, {:>3} redispatched, {:>2} rejected, {} restarts: \
+             sha {}, {} leaked processes, {} leaked files, rss {} kB, {:.1} s",
+            round.kind,
+            round.faults.iter().sum::<u64>(),
+            round.redispatched,
+            round.rejected,
+            round.restarts,
+            if round.sha_ok { "ok" } else { "MISMATCH" },
+            round.leaked_processes.len(),
+            round.leaked_files.len(),
+            round.rss_kb,
+            round.seconds
+        ));
+        rounds.push(round);
+        r += 1;
+    }
+    let by_kind = |k: usize| rounds.iter().map(|r| r.faults[k]).sum::<u64>();
+    let faults = by_kind(0) + by_kind(1) + by_kind(2);
+    let redispatched: u64 = rounds.iter().map(|r| r.redispatched).sum();
+    let restarts: u64 = rounds.iter().map(|r| r.restarts).sum();
+    let all_sha = rounds.iter().all(|r| r.sha_ok);
+    let no_leaks = rounds
+        .iter()
+        .all(|r| r.leaked_processes.is_empty() && r.leaked_files.is_empty());
+    // The in-process coordinator's memory after each pool round: bounded if the last pool
+    // round is within 25 % + 16 MB of the first (a leak grows with every round).
+    let pool_rss: Vec<u64> = rounds
+        .iter()
+        .filter(|r| r.kind != "service-restarts")
+        .map(|r| r.rss_kb)
+        .collect();
+    let (first, last) = (
+        pool_rss.first().copied().unwrap_or(0),
+        pool_rss.last().copied().unwrap_or(0),
+    );
+    let memory_bounded = last as f64 <= first as f64 * 1.25 + 16_384.0;
+    let verified = all_sha && no_leaks && memory_bounded;
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "stress: {} rounds in {secs:.1} s; injected {faults} worker faults ({} SIGKILL, {} \
+         SIGSTOP+SIGCONT pauses, {} SIGSTOP hangs) and {restarts} coordinator restarts; {redispatched} \
+         shards redispatched",
+        rounds.len(),
+        by_kind(0),
+        by_kind(1),
+        by_kind(2),
+    );
+    println!(
+        "verified: every output {} the fault-free reference; {}; coordinator memory {} kB → {} kB ({})",
+        if all_sha { "matched" } else { "did NOT match" },
+        if no_leaks {
+            "no leaked processes or shared-memory files"
+        } else {
+            "LEAKS found"
+        },
+        first,
+        last,
+        if memory_bounded { "bounded" } else { "GROWING" }
+    );
+    if args.json {
+        crate::print_json(&json!({
+            "faults_injected": faults,
+            "sigkill": by_kind(0),
+            "sigstop_sigcont": by_kind(1),
+            "sigstop_hang": by_kind(2),
+            "redispatched": redispatched,
+            "coordinator_restarts": restarts,
+            "rejected_messages": rounds.iter().map(|r| r.rejected).sum::<u64>(),
+            "rounds": rounds.len(),
+            "seconds": secs,
+            "workers": args.workers,
+            "reference_sha256": reference,
+            "outputs_matched": all_sha,
+            "no_leaks": no_leaks,
+            "memory_bounded": memory_bounded,
+            "rss_kb_first": first,
+            "rss_kb_last": last,
+            "verified": verified,
+        }))?;
+    }
+    anyhow::ensure!(verified, "stress: verification failed (see above)");
+    Ok(())
+}

@@ -1,0 +1,112 @@
+//! `vfaug reproduce --study sampling --quick`: every strategy's dataset, MLP and DP, evaluated
+//! under fixed steps and event triggers on really-perturbed episodes; the curve; the ablations.
+
+use std::process::Command;
+use vfaug_tests::{TempDir, bin, stderr};
+
+#[test]
+fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
+    let dir = TempDir::new("study");
+    let out = dir.join("s");
+    let o = Command::new(bin("vfaug"))
+        .args([
+            "reproduce",
+            "--study",
+            "sampling",
+            "--quick",
+            "--workers",
+            "2",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run the study");
+    assert!(o.status.success(), "study failed: {}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("Equal budget"), "{text}");
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results.json"))
+            .expect("JSON");
+    let equal = j["equal_budget"].as_array().expect("equal_budget");
+    let mut strategies: Vec<&str> = equal
+        .iter()
+        .map(|e| e["strategy"].as_str().expect("strategy"))
+        .collect();
+    strategies.sort_unstable();
+    strategies.dedup();
+    assert_eq!(
+        strategies,
+        ["around", "object", "on-policy", "rnd", "uniform"],
+        "every strategy and the baseline"
+    );
+    let mut triggers: Vec<&str> = equal
+        .iter()
+        .map(|e| e["trigger"].as_str().expect("trigger"))
+        .collect();
+    triggers.sort_unstable();
+    triggers.dedup();
+    for t in [
+        "t=0",
+        "t=30",
+        "t=50",
+        "t=70",
+        "t=90",
+        "pre-grasp",
+        "grasp",
+        "closing",
+    ] {
+        assert!(triggers.contains(&t), "trigger {t} missing: {triggers:?}");
+    }
+    for e in equal {
+        for k in [
+            "strategy",
+            "dataset_size",
+            "policy",
+            "trigger",
+            "episodes",
+            "perturbed_episodes",
+            "perturbed_success_rate",
+            "ci_low",
+            "ci_high",
+        ] {
+            assert!(e.get(k).is_some(), "entry without {k}: {e}");
+        }
+        let (n, p) = (
+            e["episodes"].as_u64().expect("n"),
+            e["perturbed_episodes"].as_u64().expect("p"),
+        );
+        assert!(p <= n, "{e}");
+        let policy = e["policy"].as_str().expect("policy");
+        assert!(policy == "mlp" || policy == "dp", "{e}");
+    }
+    // t = 0 perturbs every episode: the cube moves before anything happened.
+    for e in equal.iter().filter(|e| e["trigger"] == "t=0") {
+        assert_eq!(e["episodes"], e["perturbed_episodes"], "{e}");
+    }
+    let curve = j["curve"].as_array().expect("curve");
+    assert!(curve.iter().any(|e| e["strategy"] == "rnd"));
+    assert!(curve.iter().any(|e| e["strategy"] == "around"));
+    assert!(!j["ablations"].as_array().expect("ablations").is_empty());
+    for png in ["sampling_equal_budget.png", "sampling_curve.png"] {
+        let b = std::fs::read(out.join(png)).expect("plot");
+        assert!(b.starts_with(b"\x89PNG"), "{png}");
+    }
+    // The strategy is in each dataset's metadata.
+    let ds = j["datasets"].as_array().expect("datasets");
+    assert_eq!(ds.len(), 5);
+    let object = ds
+        .iter()
+        .find(|d| d["strategy"] == "object")
+        .expect("object");
+    let path = object["path"].as_str().expect("path");
+    let ins = Command::new(bin("vfaug"))
+        .args(["inspect", path, "--json"])
+        .output()
+        .expect("inspect");
+    assert!(ins.status.success(), "{}", stderr(&ins));
+    assert!(
+        String::from_utf8_lossy(&ins.stdout).contains("object"),
+        "inspect shows the sampling strategy"
+    );
+}

@@ -1,0 +1,81 @@
+//! Process inspection through /proc (Linux): the worker children of a coordinator, whether a
+//! process is alive, its resident memory, and signals. Used by the stress command and the
+//! fault-injection tests, which act on real worker processes.
+
+/// Live (non-zombie) processes named `name` whose parent is `parent`, sorted.
+pub fn children_named(parent: u32, name: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in rd.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = &stat[open + 1..close];
+        let rest: Vec<&str> = stat[close + 2..].split(' ').collect();
+        let ppid = rest.get(1).and_then(|p| p.parse::<u32>().ok());
+        let zombie = rest.first() == Some(&"Z");
+        if comm == name && ppid == Some(parent) && !zombie {
+            out.push(pid);
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+/// Whether a process exists (and is not a zombie).
+pub fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| s.rfind(')').is_none_or(|c| !s[c + 2..].starts_with('Z')))
+        .unwrap_or(false)
+}
+
+/// The parent of a process, from /proc/PID/stat.
+pub fn parent_of(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let close = stat.rfind(')')?;
+    stat[close + 2..].split(' ').nth(1)?.parse().ok()
+}
+
+/// Resident memory of a process (kB), from `VmRSS` in /proc/PID/status.
+pub fn rss_kb(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// A signal the stress tools send.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sig {
+    /// SIGKILL.
+    Kill,
+    /// SIGSTOP.
+    Stop,
+    /// SIGCONT.
+    Cont,
+    /// SIGTERM.
+    Term,
+}
+
+/// Sends `sig` to `pid`; whether it was delivered (the process existed).
+pub fn send(pid: u32, sig: Sig) -> bool {
+    let s = match sig {
+        Sig::Kill => libc::SIGKILL,
+        Sig::Stop => libc::SIGSTOP,
+        Sig::Cont => libc::SIGCONT,
+        Sig::Term => libc::SIGTERM,
+    };
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    // SAFETY: kill(2) takes plain integers and has no memory effects on this process.
+    unsafe { libc::kill(pid, s) == 0 }
+}
