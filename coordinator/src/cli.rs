@@ -522,6 +522,9 @@ pub struct StressPolicyArgs {
     /// Episodes per cell.
     #[arg(long, default_value_t = 20)]
     pub episodes: u64,
+    /// The policy's name in the plot's title (default: the checkpoint directory's name).
+    #[arg(long)]
+    pub label: Option<String>,
     /// Output directory (results.json, heatmap.png).
     #[arg(long, default_value = "out/stress-policy")]
     pub out: PathBuf,

@@ -79,7 +79,7 @@ pub fn on_policy_recoveries(
         "an on-policy round needs at least one episode"
     );
     anyhow::ensure!(
-        have.len() as u64 % round_size == 0,
+        (have.len() as u64).is_multiple_of(round_size),
         "{} earlier on-policy episodes are not whole rounds of {round_size}",
         have.len()
     );

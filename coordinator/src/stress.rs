@@ -304,8 +304,24 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> anyhow::Result<Round> {
     })
 }
 
+/// The daemons' stderr, appended to one log per round (shown when a round fails).
+fn daemon_log(state: &Path) -> PathBuf {
+    state.with_extension("log")
+}
+
+fn log_tail(state: &Path) -> String {
+    let text = std::fs::read_to_string(daemon_log(state)).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(15)..].join("\n")
+}
+
 fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> anyhow::Result<std::process::Child> {
     let exe = std::env::current_exe()?;
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(daemon_log(state))
+        .context("opening the daemon log")?;
     let child = std::process::Command::new(exe)
         .args(["serve", "--state-dir"])
         .arg(state)
@@ -316,7 +332,7 @@ fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> anyhow::Result<std::process::Chi
         )
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
+        .stderr(log)
         .spawn()
         .context("starting vfaug serve")?;
     let t0 = Instant::now();
@@ -388,7 +404,26 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
     let mut next_kill_units = 1 + (rng.unit() * 3.0) as u64;
     let mut rss = 0;
     let result = loop {
-        let st = crate::serve::request(&state, &json!({"op": "status", "job": job}))?;
+        let st = match crate::serve::request(&state, &json!({"op": "status", "job": job})) {
+            Ok(st) => st,
+            Err(e) => {
+                // A request can race the daemon's shutdown of a connection; a daemon that died
+                // by itself is a failure.
+                if let Ok(Some(status)) = daemon.0.try_wait() {
+                    anyhow::bail!(
+                        "vfaug serve exited by itself ({status}) during the stress job:\n{}",
+                        log_tail(&state)
+                    );
+                }
+                anyhow::ensure!(
+                    t0.elapsed() < Duration::from_secs(180),
+                    "status requests keep failing ({e:#}):\n{}",
+                    log_tail(&state)
+                );
+                std::thread::sleep(Duration::from_millis(50));
+                continue;
+            }
+        };
         let j = st["jobs"].get(0).cloned().unwrap_or_default();
         match j["state"].as_str() {
             Some("done") => break j,
@@ -399,7 +434,8 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
         }
         anyhow::ensure!(
             t0.elapsed() < Duration::from_secs(180),
-            "the stress job did not finish in 3 minutes: {j}"
+            "the stress job did not finish in 3 minutes: {j}\n{}",
+            log_tail(&state)
         );
         let units = j["progress"]["units"].as_u64().unwrap_or(0);
         if restarts < 3 && units >= next_kill_units {
@@ -427,6 +463,7 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
     let workers = seen.lock().map(|s| s.clone()).unwrap_or_default();
     let (leaked_processes, leaked_files) = leftovers(&daemons, &workers);
     let _ = std::fs::remove_dir_all(&state);
+    let _ = std::fs::remove_file(daemon_log(&state));
     Ok(Round {
         kind: "service-restarts",
         faults: counts.get(),

@@ -157,9 +157,11 @@ pub fn stress_policy_cmd(args: &StressPolicyArgs) -> anyhow::Result<()> {
     });
     let text = serde_json::to_string_pretty(&res)?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
-    let title = Path::new(&args.model)
-        .file_name()
-        .map_or(args.model.clone(), |n| n.to_string_lossy().to_string());
+    let title = args.label.clone().unwrap_or_else(|| {
+        Path::new(&args.model)
+            .file_name()
+            .map_or(args.model.clone(), |n| n.to_string_lossy().to_string())
+    });
     heat_map(
         &args.out.join("heatmap.png"),
         &title,
