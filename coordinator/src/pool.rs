@@ -9,7 +9,8 @@
 //! identical to the in-process run for any worker count or fault schedule.
 //!
 //! Faults: a worker that exits or is killed (its child status, and iceoryx2 reports its node
-//! dead) or that misses its heartbeat deadline (a hang, e.g. SIGSTOP) is killed, reaped and
+//! dead) or that misses its heartbeat deadline (a hang, e.g. SIGSTOP), or that heartbeats but
+//! returns nothing for its shards for ten hang timeouts (a lost order), is killed, reaped and
 //! restarted as a new incarnation with fresh services; its outstanding shards are dispatched
 //! again with a higher attempt number, and anything still arriving from an older attempt is
 //! ignored. On SIGINT/SIGTERM the run stops with an error, workers are shut down and the run's
@@ -103,6 +104,9 @@ struct Slot {
     outstanding: Vec<(u64, u32)>,
     /// It sent a malformed message or an inconsistent shard: restart it.
     misbehaved: bool,
+    /// Last dispatch to it or result from it: a worker that heartbeats but makes no progress
+    /// on its shards for `10 × hang_timeout` is treated as hung too.
+    last_progress: Instant,
 }
 
 /// The worker pool.
@@ -307,6 +311,7 @@ impl Pool {
             last_seen: now,
             outstanding: Vec::new(),
             misbehaved: false,
+            last_progress: now,
         })
     }
 
@@ -484,7 +489,9 @@ impl Pool {
             } else {
                 s.started.elapsed() > self.opts.start_timeout
             };
-            if exited || dead || silent || s.misbehaved {
+            let stuck = !s.outstanding.is_empty()
+                && s.last_progress.elapsed() > self.opts.hang_timeout * 10;
+            if exited || dead || silent || stuck || s.misbehaved {
                 out.push(i);
             }
         }
@@ -740,6 +747,7 @@ impl Pool {
             self.stats.stale_messages += 1;
             return;
         }
+        self.slots[slot].last_progress = Instant::now();
         let (first, count) = st.shard_range(local, s);
         let part = st.partial.entry(local).or_default();
         match (h.kind, r.item) {
@@ -861,6 +869,9 @@ impl Pool {
                     }
                 }
                 let slot = &mut self.slots[i];
+                if slot.outstanding.is_empty() {
+                    slot.last_progress = Instant::now();
+                }
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {
                     send_order(slot, &h, &refs, &tail)?

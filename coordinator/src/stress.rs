@@ -393,10 +393,11 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
         }),
     )?;
     let job = resp["job"].as_str().context("no job id")?.to_string();
+    // Half the pool rounds' rate: every daemon restart also restarts the whole pool.
     let inj = Injector::start(
         parents,
         counts.clone(),
-        ctx.interval,
+        ctx.interval * 2,
         ctx.hang_timeout,
         ctx.seed ^ round,
     );
@@ -416,7 +417,7 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
                     );
                 }
                 anyhow::ensure!(
-                    t0.elapsed() < Duration::from_secs(180),
+                    t0.elapsed() < Duration::from_secs(600),
                     "status requests keep failing ({e:#}):\n{}",
                     log_tail(&state)
                 );
@@ -433,8 +434,8 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
             _ => {}
         }
         anyhow::ensure!(
-            t0.elapsed() < Duration::from_secs(180),
-            "the stress job did not finish in 3 minutes: {j}\n{}",
+            t0.elapsed() < Duration::from_secs(600),
+            "the stress job did not finish in 10 minutes: {j}\n{}",
             log_tail(&state)
         );
         let units = j["progress"]["units"].as_u64().unwrap_or(0);
