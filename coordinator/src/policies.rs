@@ -240,6 +240,38 @@ pub struct Cell {
 }
 
 impl Cell {
+    /// An empty cell for `trigger`.
+    pub fn new(trigger: Trigger) -> Self {
+        Self {
+            step: match trigger {
+                Trigger::Step(t) => t,
+                _ => 0,
+            },
+            trigger: Some(trigger),
+            ..Default::default()
+        }
+    }
+
+    /// Runs the evaluation episodes `target` of `kind` on `exec` and counts them.
+    pub fn run(
+        &mut self,
+        cfg: &Config,
+        exec: &mut dyn Executor,
+        seed: u64,
+        kind: &JobKind,
+        target: Target,
+        pb: &indicatif::ProgressBar,
+    ) -> anyhow::Result<()> {
+        exec.run(cfg, seed, kind, target, &mut |r| {
+            if let Some(o) = r.eval {
+                self.add(&o);
+            }
+            pb.inc(1);
+            Ok(())
+        })?;
+        Ok(())
+    }
+
     /// Counts one episode.
     pub fn add(&mut self, o: &EvalOutcome) {
         self.episodes += 1;
@@ -298,25 +330,12 @@ pub fn evaluate(
     let pb = progress::bar(triggers.len() as u64 * episodes, "episodes", quiet);
     let mut cells = Vec::new();
     for &tr in triggers {
-        let mut cell = Cell {
-            step: match tr {
-                Trigger::Step(t) => t,
-                _ => 0,
-            },
-            trigger: Some(tr),
-            ..Default::default()
-        };
+        let mut cell = Cell::new(tr);
         let kind = JobKind::Eval {
             controller: controller.clone(),
             perturbation: Perturbation::on(tr),
         };
-        exec.run(cfg, seed, &kind, Target::Attempts(episodes), &mut |r| {
-            if let Some(o) = r.eval {
-                cell.add(&o);
-            }
-            pb.inc(1);
-            Ok(())
-        })?;
+        cell.run(cfg, exec, seed, &kind, Target::Attempts(episodes), &pb)?;
         cells.push(cell);
     }
     pb.finish_and_clear();
@@ -345,14 +364,7 @@ pub fn evaluate_until(
     budget: CellBudget,
     pb: &indicatif::ProgressBar,
 ) -> anyhow::Result<Cell> {
-    let mut cell = Cell {
-        step: match pert.trigger {
-            Trigger::Step(t) => t,
-            _ => 0,
-        },
-        trigger: Some(pert.trigger),
-        ..Default::default()
-    };
+    let mut cell = Cell::new(pert.trigger);
     let kind = JobKind::Eval {
         controller: controller.clone(),
         perturbation: pert,
@@ -368,22 +380,11 @@ pub fn evaluate_until(
         let want = ((missing as f64 / share) * 1.1).ceil() as u64;
         let n = want.max(8).min(budget.max_episodes - cell.episodes);
         let start = cell.episodes;
-        exec.run(
-            cfg,
-            seed,
-            &kind,
-            Target::Range {
-                start,
-                end: start + n,
-            },
-            &mut |r| {
-                if let Some(o) = r.eval {
-                    cell.add(&o);
-                }
-                pb.inc(1);
-                Ok(())
-            },
-        )?;
+        let target = Target::Range {
+            start,
+            end: start + n,
+        };
+        cell.run(cfg, exec, seed, &kind, target, pb)?;
     }
     Ok(cell)
 }

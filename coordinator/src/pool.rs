@@ -325,29 +325,25 @@ impl Pool {
             if self.slots.iter().any(|s| s.ready) {
                 return Ok(());
             }
-            for i in 0..self.slots.len() {
+            // The run loop's health check: exited, dead node, or silent past the start timeout.
+            for i in self.failed_slots() {
+                let limit = restarts >= 8 * self.slots.len();
                 if let Ok(Some(status)) = self.slots[i].child.try_wait() {
                     // Killed from outside (a fault, an OOM kill): start it again, a few times.
                     // Exiting by itself means a bad binary or configuration: say so.
                     use std::os::unix::process::ExitStatusExt;
-                    if status.signal().is_some() && restarts < 8 * self.slots.len() {
-                        restarts += 1;
-                        self.restart(i)?;
-                        continue;
-                    }
-                    anyhow::bail!("worker {i} exited during start-up ({status})");
-                }
-                // Alive but silent (e.g. stopped): replace it, a few times.
-                let s = &self.slots[i];
-                if !s.ready && s.started.elapsed() > self.opts.start_timeout {
                     anyhow::ensure!(
-                        restarts < 8 * self.slots.len(),
-                        "workers did not become ready within {:?}",
-                        self.opts.start_timeout
+                        status.signal().is_some() && !limit,
+                        "worker {i} exited during start-up ({status})"
                     );
-                    restarts += 1;
-                    self.restart(i)?;
                 }
+                anyhow::ensure!(
+                    !limit,
+                    "workers did not become ready within {:?}",
+                    self.opts.start_timeout
+                );
+                restarts += 1;
+                self.restart(i)?;
             }
             self.wait(Duration::from_millis(20))?;
         }

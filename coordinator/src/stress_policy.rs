@@ -92,24 +92,9 @@ pub fn stress_policy_cmd(args: &StressPolicyArgs) -> anyhow::Result<()> {
                     push: args.push,
                 },
             };
-            let mut cell = Cell {
-                step: t,
-                trigger: Some(Trigger::Step(t)),
-                ..Default::default()
-            };
-            exec.run(
-                &cfg,
-                seed,
-                &kind,
-                Target::Attempts(args.episodes),
-                &mut |res| {
-                    if let Some(o) = res.eval {
-                        cell.add(&o);
-                    }
-                    pb.inc(1);
-                    Ok(())
-                },
-            )?;
+            let mut cell = Cell::new(Trigger::Step(t));
+            let target = Target::Attempts(args.episodes);
+            cell.run(&cfg, exec.as_mut(), seed, &kind, target, &pb)?;
             row.push(cell);
         }
         grid.push(row);

@@ -53,23 +53,6 @@ impl Arm {
     }
 }
 
-impl PartialOrd for StrategyKey {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-/// Orders strategies as listed in [`Strategy::ALL`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct StrategyKey(Strategy);
-
-impl Ord for StrategyKey {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        let i = |s: Strategy| Strategy::ALL.iter().position(|&x| x == s);
-        i(self.0).cmp(&i(other.0))
-    }
-}
-
 /// The sizes of a study.
 #[derive(Debug, Clone)]
 struct Plan {
@@ -490,16 +473,17 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             .and_then(|(_, _, cells)| cells.iter().find(|c| c.trigger == Some(Trigger::Step(70))))
             .map_or(-1.0, |c| rate(c.perturbed_successes, c.perturbed))
     };
+    // Ties go to the strategy listed first in `Strategy::ALL`.
     let best = Strategy::ALL
         .iter()
-        .copied()
-        .max_by(|a, b| {
+        .enumerate()
+        .max_by(|(i, a), (j, b)| {
             t70("MLP", a.name())
                 .partial_cmp(&t70("MLP", b.name()))
                 .unwrap_or(std::cmp::Ordering::Equal)
-                .then(StrategyKey(*b).cmp(&StrategyKey(*a)))
+                .then(j.cmp(i))
         })
-        .unwrap_or(Strategy::Around);
+        .map_or(Strategy::Around, |(_, s)| *s);
     println!(
         "best strategy by MLP success at t = 70 (really perturbed): {}",
         best.name()
