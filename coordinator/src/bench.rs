@@ -224,9 +224,8 @@ pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
     for _ in 0..args.repeats {
         let (mut calls, mut steps) = (0u64, 0u64);
         let t = Instant::now();
-        for (d, obs, _, _, j) in &cases {
-            let mut f = VelocityField::new(d, &cfg.field, &cfg.task);
-            f.set_phase(*j as f32);
+        for (d, obs, _, _, _) in &cases {
+            let f = VelocityField::new(d, &cfg);
             for o in obs {
                 std::hint::black_box(f.act(o));
                 calls += 1;

@@ -641,6 +641,15 @@ fn decode_dataset(buf: &[u8], keep_images: bool) -> anyhow::Result<Dataset> {
         "dataset version {version} is older than this build of vfaug reads \
          ({OLDEST_DATASET_VERSION} to {DATASET_VERSION})"
     );
+    // The step records are decoded by this build's layout: a file of another layout has other
+    // floats at the same offsets, so it is refused by name rather than misread.
+    let layout = metadata.get("layout_version").map_or("?", String::as_str);
+    anyhow::ensure!(
+        layout == LAYOUT_VERSION.to_string(),
+        "observation/action layout v{layout}, this build of vfaug reads layout \
+         v{LAYOUT_VERSION} ({OBS_DIM} observation floats; v2 added `gripper_target`); \
+         regenerate the dataset with this build"
+    );
     let seed = metadata.get("seed").context("no seed")?.parse()?;
     let config_toml = metadata.get("config_toml").cloned().unwrap_or_default();
     let mut episodes: Vec<Episode> = Vec::new();

@@ -12,7 +12,7 @@
 //!    prefixes of the larger ones (items are deterministic), so the curve measures data, not
 //!    luck of the draw.
 //! 3. **Field ablations** on `around`: α, the gripper capture tolerance (and no gating at all),
-//!    the phase search window, the perturbation radius.
+//!    the approach cone's slope, the perturbation radius.
 //!
 //! Everything is seeded from the run seed; results.json, two plots and the printed tables are
 //! the output.
@@ -149,8 +149,12 @@ fn ablations(quick: bool) -> Vec<Ablation> {
         "0.016",
         Box::new(|c| c.field.capture_tol = 0.016),
     );
-    add("window", "4", Box::new(|c| c.field.window = 4));
-    add("window", "24", Box::new(|c| c.field.window = 24));
+    add(
+        "cone_slope",
+        "0 (no cone)",
+        Box::new(|c| c.field.cone_slope = 0.0),
+    );
+    add("cone_slope", "4", Box::new(|c| c.field.cone_slope = 4.0));
     add(
         "radius",
         "[0.01, 0.05]",

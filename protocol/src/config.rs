@@ -70,20 +70,21 @@ pub struct BoxObstacle {
 pub struct PlannerConfig {
     /// Control step at which the gripper passes the pre-grasp pose above the cube.
     pub t_pregrasp: u32,
-    /// Control step at which the gripper reaches the grasp pose (and holds it).
+    /// Control step at which the gripper reaches the grasp pose; the planned trajectory ends
+    /// there. What follows is driven by the state, not the clock (`demos::GraspLaw`): the
+    /// gripper closes, and the lift starts once the fingers hold the cube.
     pub t_grasp: u32,
-    /// Control step at which the gripper starts closing.
-    pub t_close: u32,
-    /// Control steps over which the grip command ramps from open to closed.
-    pub close_ramp: u32,
-    /// Control step at which the lift starts.
-    pub t_lift_start: u32,
-    /// Control step at which the lift pose is reached (then held).
-    pub t_lift: u32,
     /// Height of the pre-grasp pose above the grasp pose (m).
     pub pregrasp_above: f32,
     /// Height of the lift pose above the grasp pose (m).
     pub lift_above: f32,
+    /// The grasp counts as made (and the lift starts) once the fingers rest on the cube and
+    /// the commanded opening is this far inside the cube's width (m): the motors then squeeze.
+    pub squeeze: f32,
+    /// Lift speed at the grasp height as a fraction of the planned speed limit: the lift starts
+    /// moving at once (a lift from rest is a fixed point a learned policy can stall in), ramps
+    /// to full speed over 2 cm and slows down before the lift pose.
+    pub lift_start_fraction: f32,
     /// Control steps the lifted cube is held before a demonstration ends.
     pub hold_steps: u32,
     /// Weight of Σ‖ẍ‖² (per control step², scaled coordinates).
@@ -108,18 +109,15 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         // DESIGN's timing: the approach spans most of the first 60 steps and the grasp closes
         // from step 74, so a re-placement at step 30 lands mid-approach and one at step 70 at
-        // the pre-grasp/contact (the earlier 45/58/60 schedule closed at 60–66, and t = 70 almost
-        // never perturbed anything). The gripper starts closing on arrival and the lift follows
-        // one step after it closes: static holds made MLPs stall.
+        // the pre-grasp/contact. The gripper starts closing on arrival and the lift starts when
+        // the fingers hold the cube (about 5 steps later), not at a clock step.
         Self {
             t_pregrasp: 58,
             t_grasp: 74,
-            t_close: 74,
-            close_ramp: 6,
-            t_lift_start: 81,
-            t_lift: 102,
             pregrasp_above: 0.08,
             lift_above: 0.15,
+            squeeze: 0.01,
+            lift_start_fraction: 0.5,
             hold_steps: 10,
             w_acc: 1.0,
             w_vel: 0.01,
@@ -299,7 +297,9 @@ pub struct WorkspaceConfig {
 impl Default for WorkspaceConfig {
     fn default() -> Self {
         Self {
-            min: [-0.25, -0.25, 0.02],
+            // The floor sits 1 cm below the grasp height (0.025): a policy that overshoots
+            // the grasp by a few mm is still inside the box, not frozen on its clip.
+            min: [-0.25, -0.25, 0.015],
             max: [0.25, 0.25, 0.40],
             yaw_limit_deg: 90.0,
             max_step: 0.015,
@@ -369,15 +369,15 @@ impl Default for CameraConfig {
 pub struct FieldConfig {
     /// Attraction gain α (1/s): the share of the offset closed per second.
     pub alpha: f32,
-    /// Forward search window of the phase (control steps).
-    pub window: u32,
     /// Metres per radian of yaw in the distance metric.
     pub yaw_scale: f32,
-    /// Weight of the gripper opening in the phase metric (m per m).
-    pub grip_scale: f32,
-    /// Preference for nominal progress (one step a step) in the phase search (m per step);
-    /// it only decides where the reference stands still (hold-and-close).
-    pub progress_scale: f32,
+    /// Radius of the tube around the reference inside which the gripper may descend at full
+    /// depth (m); outside it the target is raised (see `cone_slope`).
+    pub tube: f32,
+    /// Slope of the approach cone: outside the tube the target may be no lower than
+    /// `cone_slope` × (lateral distance − `tube`) above the reference, so a gripper beside
+    /// the cube rises, re-approaches from above and descends only once it is over the cube.
+    pub cone_slope: f32,
     /// Largest attraction per control step (m).
     pub max_attraction: f32,
     /// Speed cap as a fraction of the workspace speed limit.
@@ -405,8 +405,8 @@ pub struct FieldConfig {
     /// How the perturbed states the field recovers from are sampled.
     #[serde(skip_serializing_if = "Strategy::is_around")]
     pub strategy: Strategy,
-    /// `object`: latest demonstration step at which the cube is re-placed (0 = the lift start,
-    /// `planner.t_lift_start`), so closing and closed grippers are included.
+    /// `object`: latest demonstration step at which the cube is re-placed (0 = the lift start
+    /// of each demonstration), so closing and closed grippers are included.
     #[serde(skip_serializing_if = "is_zero")]
     pub object_latest: u32,
     /// `on-policy`: the DAgger rounds.
@@ -499,10 +499,9 @@ impl Default for FieldConfig {
     fn default() -> Self {
         Self {
             alpha: 6.0,
-            window: 12,
             yaw_scale: 0.05,
-            grip_scale: 1.0,
-            progress_scale: 0.0005,
+            tube: 0.006,
+            cone_slope: 2.0,
             max_attraction: 0.01,
             speed_fraction: 1.0,
             capture_tol: 0.008,
@@ -762,14 +761,10 @@ impl Config {
         let order = [
             ("planner.t_pregrasp", p.t_pregrasp),
             ("planner.t_grasp", p.t_grasp),
-            ("planner.t_close", p.t_close),
-            ("planner.t_lift_start", p.t_lift_start),
-            ("planner.t_lift", p.t_lift),
         ];
         let mut prev = ("the start (step 0)", 0u32);
         for (name, v) in order {
-            let strict = name != "planner.t_close";
-            if (strict && v <= prev.1) || v < prev.1 {
+            if v <= prev.1 {
                 c.fail(
                     name,
                     v.to_string(),
@@ -778,25 +773,23 @@ impl Config {
             }
             prev = (name, v);
         }
-        if p.t_lift + p.hold_steps > t.horizon {
+        // Closing, lifting and holding take some 40 steps after the grasp pose is reached.
+        if p.t_grasp + p.hold_steps + 40 > t.horizon {
             c.fail(
-                "planner.t_lift",
-                p.t_lift.to_string(),
+                "planner.t_grasp",
+                p.t_grasp.to_string(),
                 format!(
-                    "t_lift + hold_steps ({}) within task.horizon ({})",
-                    p.t_lift + p.hold_steps,
+                    "t_grasp + hold_steps + 40 ({}) within task.horizon ({}): the grasp, lift \
+                     and hold must fit",
+                    p.t_grasp + p.hold_steps + 40,
                     t.horizon
                 ),
             );
         }
-        c.int_range(
-            "planner.close_ramp",
-            p.close_ramp,
-            1,
-            p.t_lift_start.saturating_sub(p.t_close).max(1),
-        );
         c.positive("planner.pregrasp_above", p.pregrasp_above, 1.0);
         c.positive("planner.lift_above", p.lift_above, 1.0);
+        c.range("planner.squeeze", p.squeeze, 0.0, cube.size, true);
+        c.positive("planner.lift_start_fraction", p.lift_start_fraction, 1.0);
         c.range("planner.w_acc", p.w_acc as f32, 0.0, 1e6, true);
         c.range("planner.w_vel", p.w_vel as f32, 0.0, 1e6, false);
         c.range("planner.w_jerk", p.w_jerk as f32, 0.0, 1e6, false);
@@ -818,10 +811,9 @@ impl Config {
                 ),
             );
         }
-        c.int_range("field.window", f.window, 1, 1000);
         c.positive("field.yaw_scale", f.yaw_scale, 10.0);
-        c.range("field.grip_scale", f.grip_scale, 0.0, 100.0, false);
-        c.range("field.progress_scale", f.progress_scale, 0.0, 1.0, false);
+        c.range("field.tube", f.tube, 0.0, 0.5, false);
+        c.range("field.cone_slope", f.cone_slope, 0.0, 100.0, false);
         c.positive("field.max_attraction", f.max_attraction, 1.0);
         c.positive("field.speed_fraction", f.speed_fraction, 1.0);
         c.positive("field.capture_tol", f.capture_tol, 1.0);
@@ -852,12 +844,7 @@ impl Config {
         c.int_range("field.max_steps", f.max_steps, 1, 100_000);
         c.int_range("field.hold_steps", f.hold_steps, 0, 10_000);
         if f.object_latest != 0 {
-            c.int_range(
-                "field.object_latest",
-                f.object_latest,
-                1,
-                self.planner.t_lift_start,
-            );
+            c.int_range("field.object_latest", f.object_latest, 1, t.horizon);
         }
         c.int_range("field.on_policy.rounds", f.on_policy.rounds, 1, 100);
         c.range("field.on_policy.beta", f.on_policy.beta, 0.0, 1.0, false);

@@ -1,13 +1,16 @@
 //! Observation and action layouts, defined once for every crate and file format.
 //!
+//! Layout v2 appended `gripper_target` (the finger motors' commanded opening) to the observation:
+//! with it a policy can tell the steps of a closing gripper apart (v1 files are refused by name).
+//!
 //! The flat `[f32; N]` forms are what datasets and policies see; the named structs are what code
 //! reads. `FIELDS` lists the named slices in order so exports and plots can label columns.
 
 /// Version of the observation/action layout. Bump on any change to the field lists below.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// Number of floats in a flat observation.
-pub const OBS_DIM: usize = 16;
+pub const OBS_DIM: usize = 17;
 /// Number of floats in a flat action.
 pub const ACTION_DIM: usize = 5;
 
@@ -30,17 +33,21 @@ pub struct Observation {
     pub cube_quat: [f32; 4],
     /// Cube position minus end-effector position.
     pub cube_rel_ee: [f32; 3],
+    /// The finger motors' current opening target (m): where the gripper is being driven, so the
+    /// steps of a closing gripper differ even while the fingers already rest on the cube.
+    pub gripper_target: f32,
 }
 
 impl Observation {
     /// Column names and slices of the flat form, in order.
-    pub const FIELDS: [Field; 6] = [
+    pub const FIELDS: [Field; 7] = [
         ("ee_pos", 0, 3),
         ("ee_yaw_cos_sin", 3, 2),
         ("gripper_opening", 5, 1),
         ("cube_pos", 6, 3),
         ("cube_quat", 9, 4),
         ("cube_rel_ee", 13, 3),
+        ("gripper_target", 16, 1),
     ];
 
     /// The flat form, in the order of [`Self::FIELDS`].
@@ -52,6 +59,7 @@ impl Observation {
         a[6..9].copy_from_slice(&self.cube_pos);
         a[9..13].copy_from_slice(&self.cube_quat);
         a[13..16].copy_from_slice(&self.cube_rel_ee);
+        a[16] = self.gripper_target;
         a
     }
 
@@ -65,6 +73,7 @@ impl Observation {
             cube_pos: s3(6),
             cube_quat: [a[9], a[10], a[11], a[12]],
             cube_rel_ee: s3(13),
+            gripper_target: a[16],
         }
     }
 }

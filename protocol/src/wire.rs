@@ -18,7 +18,7 @@ use crate::layout::{ACTION_DIM, OBS_DIM};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire format; checked on both sides.
-pub const WIRE_VERSION: u32 = 2;
+pub const WIRE_VERSION: u32 = 3;
 
 /// Order kinds.
 pub mod order_kind {
@@ -144,7 +144,8 @@ pub struct ResultHeader {
     pub uniform: u32,
     /// Rollouts: distance to τ at 0, 10, 20, 40 steps.
     pub distance: [f32; 4],
-    /// Evaluations: bit 0 set for an evaluation result, bit 1 perturbed before the grasp.
+    /// Bit 0 set for an evaluation result, bit 1 perturbed before the grasp (evaluations), bit 2
+    /// the episode succeeded (every kept episode: on-policy episodes are kept either way).
     pub eval_flags: u32,
     /// Evaluations: the phase the re-placement landed in; bits 8.. the steps run.
     pub eval_phase_steps: u32,
@@ -227,6 +228,9 @@ fn read_steps(payload: &[u8], at: usize, steps: usize) -> Result<Steps, WireErro
     }
     Ok((obs, actions))
 }
+
+/// The bit of [`ResultHeader::eval_flags`] that says the episode succeeded.
+pub const SUCCESS_FLAG: u32 = 4;
 
 /// Payload bytes of an item result with `steps` steps.
 pub fn item_payload_len(steps: usize) -> usize {
@@ -324,7 +328,7 @@ pub fn decode_item(
         id,
         Ok(Episode {
             id,
-            success: true,
+            success: h.eval_flags & SUCCESS_FLAG != 0,
             init: h.init,
             obs,
             actions,
@@ -548,6 +552,7 @@ mod tests {
             demo_id: 7,
             steps: e.actions.len() as u32,
             init: e.init,
+            eval_flags: if e.success { SUCCESS_FLAG } else { 0 },
             ..Default::default()
         }
     }
@@ -562,6 +567,20 @@ mod tests {
         check_result_header(&h, 9, 100).expect("valid");
         let (_, out) = decode_item(&h, &bytes).expect("decodes");
         assert_eq!(out.expect("kept"), e);
+    }
+
+    /// Regression: every kept episode used to decode as successful, so the on-policy rounds'
+    /// `learner_succeeded` counted every episode.
+    #[test]
+    fn a_kept_failed_episode_decodes_as_failed() {
+        let mut e = ep(3);
+        e.success = false;
+        let mut buf = vec![MaybeUninit::<u8>::uninit(); item_payload_len(3)];
+        write_item_payload(&mut buf, &e);
+        let bytes: Vec<u8> = buf.iter().map(|b| unsafe { b.assume_init() }).collect();
+        let h = header(&e);
+        let (_, out) = decode_item(&h, &bytes).expect("decodes");
+        assert!(!out.expect("kept").success);
     }
 
     #[test]

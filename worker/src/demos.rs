@@ -2,9 +2,13 @@
 //! of [`crate::planner`], and execution in physics with a tracking controller.
 //!
 //! The executed states, not the plan, are the demonstration. The timing follows DESIGN.md: the
-//! approach spans steps 0–`t_pregrasp` (passing the pre-grasp pose with speed, not stopping), the
-//! gripper reaches the grasp pose at `t_grasp`, closes from `t_close` over `close_ramp` steps,
-//! and lifts from `t_lift_start` to `t_lift`.
+//! approach spans steps 0–`t_pregrasp` (passing the pre-grasp pose with speed, not stopping) and
+//! the gripper reaches the grasp pose at `t_grasp`, where the plan ends. What follows is the
+//! [`GraspLaw`], a function of the observation rather than of the clock: close (a constant
+//! "close" command; the observed `gripper_target` tells the closing steps apart), and lift as
+//! soon as the fingers hold the cube, at a speed set by the height (moving from the first step).
+//! The velocity field uses the same law, so demonstrations and recoveries agree wherever they
+//! meet.
 
 use crate::math::closest_quarter_turn;
 use crate::planner::{self, Obstacle, PlanError, Problem, Solution, Sphere, Waypoint};
@@ -12,7 +16,7 @@ use crate::scripted::grasp_height;
 use crate::sim::{CubeLiftEnv, InitialState};
 use std::time::Instant;
 use vfaug_protocol::episodes::{Episode, EpisodeId, FailReason, InitArray, Source};
-use vfaug_protocol::{Action, Config, Domain, Rng, TaskConfig};
+use vfaug_protocol::{Action, Config, Domain, Observation, Rng, TaskConfig};
 
 /// The gripper's collision model in the end-effector frame, fingers fully open: a chain of
 /// spheres along each finger and a row along the palm.
@@ -60,10 +64,91 @@ pub fn gripper_spheres(task: &TaskConfig) -> Vec<Sphere> {
 pub struct Keyframes {
     /// Pre-grasp pose above the cube.
     pub pregrasp: Waypoint,
-    /// Grasp pose (held from `t_grasp` to `t_lift_start`).
+    /// Grasp pose (the end of the plan, reached at `t_grasp`).
     pub grasp: Waypoint,
-    /// Lift pose (held from `t_lift` on).
+    /// Lift pose (the top of the lift).
     pub lift: Waypoint,
+}
+
+/// What happens from the grasp pose on, for demonstrations and the velocity field alike: close,
+/// and lift once the cube is held. Every decision reads the observation only, so the same
+/// observation always gets the same action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspLaw {
+    cube_size: f32,
+    squeeze: f32,
+    grasp_z: f32,
+    lift_z: f32,
+    v_max: f32,
+    v_start: f32,
+}
+
+impl GraspLaw {
+    /// The law of a configuration.
+    pub fn new(cfg: &Config) -> Self {
+        let p = &cfg.planner;
+        let grasp_z = grasp_height(&cfg.task);
+        let v_max = cfg.task.workspace.max_step * p.speed_fraction;
+        Self {
+            cube_size: cfg.task.cube.size,
+            squeeze: p.squeeze,
+            grasp_z,
+            lift_z: (grasp_z + p.lift_above).min(cfg.task.workspace.max[2]),
+            v_max,
+            v_start: v_max * p.lift_start_fraction,
+        }
+    }
+
+    /// The end-effector height of the lift pose.
+    pub fn lift_z(&self) -> f32 {
+        self.lift_z
+    }
+
+    /// The cube is between the jaws (within half an edge of the grasp axis, at the fingers'
+    /// height) and the fingers rest on it while the motors squeeze past its width.
+    pub fn cube_between_jaws(&self, o: &Observation) -> bool {
+        let half = 0.5 * self.cube_size;
+        let r = o.cube_rel_ee;
+        (r[0] * r[0] + r[1] * r[1]).sqrt() <= half && r[2].abs() <= half
+    }
+
+    /// The grasp is made: the cube between the jaws, the fingers on its faces and the motors
+    /// commanded `squeeze` inside its width.
+    pub fn held(&self, o: &Observation) -> bool {
+        self.cube_between_jaws(o)
+            && o.gripper_opening <= self.cube_size + 0.004
+            && o.gripper_opening >= 0.5 * self.cube_size
+            && o.gripper_target <= self.cube_size - self.squeeze
+    }
+
+    /// Closing at the grasp pose: stand still, close.
+    pub fn close(&self) -> Action {
+        Action {
+            delta_pos: [0.0; 3],
+            delta_yaw: 0.0,
+            grip: 1.0,
+        }
+    }
+
+    /// Lifting a held cube: straight up, at `v_start` at the grasp height, full speed 2 cm
+    /// higher, slowing down (30 % of the remaining height a step) before the lift pose.
+    pub fn lift(&self, o: &Observation) -> Action {
+        let z = o.ee_pos[2];
+        let ramp = ((z - self.grasp_z) / 0.02).clamp(0.0, 1.0);
+        let v = (self.v_start + (self.v_max - self.v_start) * ramp)
+            .min(0.3 * (self.lift_z - z))
+            .max(0.0);
+        Action {
+            delta_pos: [0.0, 0.0, v],
+            delta_yaw: 0.0,
+            grip: 1.0,
+        }
+    }
+
+    /// The lift pose is reached (within 1 mm).
+    pub fn at_top(&self, o: &Observation) -> bool {
+        o.ee_pos[2] >= self.lift_z - 0.001
+    }
 }
 
 /// Keyframes for a cube at `cube_xy`, `cube_yaw`, approached from a start yaw.
@@ -79,18 +164,6 @@ pub fn keyframes(cfg: &Config, cube_xy: [f32; 2], cube_yaw: f32, start_yaw: f32)
     }
 }
 
-/// The grip command at control step `t`: open, a linear ramp to closed, closed.
-pub fn grip_command(cfg: &Config, t: u32) -> f32 {
-    let p = &cfg.planner;
-    if t < p.t_close {
-        -1.0
-    } else if t >= p.t_close + p.close_ramp {
-        1.0
-    } else {
-        -1.0 + 2.0 * (t - p.t_close + 1) as f32 / p.close_ramp as f32
-    }
-}
-
 /// The optimization problem of a grasp demonstration from `start`.
 pub fn grasp_problem(
     cfg: &Config,
@@ -101,16 +174,15 @@ pub fn grasp_problem(
     let p = &cfg.planner;
     let t = &cfg.task;
     let k = keyframes(cfg, cube_xy, cube_yaw, start[3] as f32);
-    let end = (p.t_lift + p.hold_steps) as usize;
+    // The plan ends at the grasp pose, reached at rest (fixed for two more steps: zero velocity
+    // and acceleration on arrival); closing and lifting follow the GraspLaw.
+    let end = p.t_grasp as usize + 2;
     let mut fixed = vec![
         (0, start, "start".to_string()),
         (p.t_pregrasp as usize, k.pregrasp, "pre-grasp".to_string()),
     ];
-    for s in p.t_grasp..=p.t_lift_start {
-        fixed.push((s as usize, k.grasp, "grasp".to_string()));
-    }
-    for s in p.t_lift as usize..=end {
-        fixed.push((s, k.lift, "lift".to_string()));
+    for s in p.t_grasp as usize..=end {
+        fixed.push((s, k.grasp, "grasp".to_string()));
     }
     let w = &t.workspace;
     let ylim = w.yaw_limit_deg.to_radians() as f64;
@@ -120,8 +192,8 @@ pub fn grasp_problem(
         center: [cube_xy[0] as f64, cube_xy[1] as f64, half],
         half: [half; 3],
         yaw: cube_yaw as f64,
-        // The fingers straddle the cube from the grasp on; before closing they must stay clear.
-        active: (0, p.t_close as usize),
+        // The fingers straddle the cube at the grasp pose; before it they must stay clear.
+        active: (0, p.t_grasp as usize),
     }];
     for (i, o) in t.obstacles.iter().enumerate() {
         obstacles.push(Obstacle {
@@ -281,7 +353,13 @@ pub fn demo_episode_id(id: u64, random_start: bool) -> EpisodeId {
     }
 }
 
-/// Executes planned waypoints in physics with a tracking controller; records what happened.
+/// Control steps the gripper may close at the grasp pose before the demonstration counts as
+/// failed (closing takes about 5).
+const CLOSE_STEPS_MAX: u32 = 20;
+
+/// Executes planned waypoints in physics with a tracking controller up to the grasp pose (step
+/// `t_grasp`), then the [`GraspLaw`] until the lifted cube has been held at the lift pose for
+/// `hold_steps`; records what happened.
 pub fn execute(
     cfg: &Config,
     env: &mut CubeLiftEnv,
@@ -290,19 +368,42 @@ pub fn execute(
     id: EpisodeId,
 ) -> Episode {
     let mut obs = env.reset(init);
-    let steps = waypoints.len().saturating_sub(1);
+    let approach = (cfg.planner.t_grasp as usize).min(waypoints.len().saturating_sub(1));
+    let horizon = cfg.task.horizon as usize;
     let mut rec = Episode {
         id,
         success: false,
         init: init_array(init),
-        obs: Vec::with_capacity(steps),
-        actions: Vec::with_capacity(steps),
+        obs: Vec::with_capacity(horizon),
+        actions: Vec::with_capacity(horizon),
     };
-    for (t, next) in waypoints.iter().skip(1).enumerate() {
-        let a = track(env, next, grip_command(cfg, t as u32));
+    for next in waypoints.iter().skip(1).take(approach) {
+        let a = track(env, next, -1.0);
         rec.obs.push(obs.to_array());
         rec.actions.push(a.to_array());
         obs = env.step(&a);
+    }
+    let law = GraspLaw::new(cfg);
+    let (mut closing, mut held_at_top) = (0, 0);
+    while rec.actions.len() < horizon {
+        let a = if law.held(&obs) {
+            law.lift(&obs)
+        } else {
+            closing += 1;
+            if closing > CLOSE_STEPS_MAX {
+                break;
+            }
+            law.close()
+        };
+        rec.obs.push(obs.to_array());
+        rec.actions.push(a.to_array());
+        obs = env.step(&a);
+        if law.held(&obs) && law.at_top(&obs) && env.success() {
+            held_at_top += 1;
+            if held_at_top >= cfg.planner.hold_steps.max(1) {
+                break;
+            }
+        }
     }
     rec.success = env.success();
     rec

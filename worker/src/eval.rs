@@ -376,9 +376,7 @@ impl<'a> Runner<'a> {
             },
             Controller::Scripted => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
             Controller::Field => match generate_demo_from(cfg, env, init) {
-                Some(demo) => {
-                    Live::Field(Box::new(VelocityField::new(&demo, &cfg.field, &cfg.task)))
-                }
+                Some(demo) => Live::Field(Box::new(VelocityField::new(&demo, cfg))),
                 None => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
             },
         };

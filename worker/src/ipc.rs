@@ -78,7 +78,7 @@ impl PoolSizes {
         let p = &cfg.planner;
         let max_steps = (cfg.task.horizon as usize)
             .max(cfg.field.max_steps as usize)
-            .max((p.t_lift + p.hold_steps) as usize + 1);
+            .max((p.t_grasp + p.hold_steps) as usize + 1);
         Self {
             slots,
             shard_size,

@@ -19,7 +19,8 @@ use vfaug_protocol::{Action, Config, Domain, Rng};
 /// The perturbation trigger of on-policy episode (demo, k).
 fn draw_trigger(cfg: &Config, rng: &mut Rng) -> Trigger {
     if rng.unit() < 0.5 {
-        let latest = cfg.planner.t_lift_start;
+        // Up to the closing of a demonstration (the lift starts a few steps later).
+        let latest = cfg.planner.t_grasp + 6;
         Trigger::Step(((rng.unit() * (latest + 1) as f64) as u32).min(latest))
     } else {
         let i = ((rng.unit() * 3.0) as usize).min(2);
@@ -41,7 +42,7 @@ pub fn on_policy_episode(
     let trigger = draw_trigger(cfg, &mut rng);
     let init = demo_init(demo);
     let mut runner = Runner::new(cfg, env, learner, &init);
-    let mut field = VelocityField::new(demo, &cfg.field, &cfg.task);
+    let field = VelocityField::new(demo, cfg);
     let mut obs = env.reset(&init);
     let mut ep = Episode {
         id: EpisodeId {

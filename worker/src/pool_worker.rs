@@ -206,6 +206,9 @@ impl Worker {
                     h.status = 0;
                     h.steps = ep.actions.len() as u32;
                     h.init = ep.init;
+                    if ep.success {
+                        h.eval_flags |= vfaug_protocol::wire::SUCCESS_FLAG;
+                    }
                 }
                 Err(vfaug_protocol::episodes::FailReason::Plan) => h.status = 1,
                 Err(vfaug_protocol::episodes::FailReason::Execution) => h.status = 2,

@@ -320,6 +320,7 @@ mod tests {
             cube_pos: cube,
             cube_quat: [0.0, 0.0, 0.0, 1.0],
             cube_rel_ee: [cube[0], cube[1], cube[2] - 0.25],
+            gripper_target: 0.09,
         }
     }
 

@@ -11,9 +11,8 @@
 //!   the cube and table), the phase found by a global search;
 //! * **object** (`field.strategy = "object"`): the demo's world at a step j up to the lift
 //!   start — the gripper open, closing or closed — with the *cube* re-placed (a fresh pose clear
-//!   of the gripper, as the evaluation does) and the field re-anchored to it by a global phase
-//!   search before the closing, so the recovery reopens a closing gripper and goes after the
-//!   cube.
+//!   of the gripper, as the evaluation does); the field, a function of the observation, reopens a
+//!   closing gripper, rises and goes after the cube.
 
 use crate::demos::gripper_spheres;
 use crate::eval::replacement_pose;
@@ -145,23 +144,23 @@ pub fn unit_vector(rng: &mut Rng) -> [f32; 3] {
 pub fn perturbed_start(
     cfg: &Config,
     env: &mut CubeLiftEnv,
-    field: &mut VelocityField,
+    field: &VelocityField,
     demo: &Episode,
     rng: &mut Rng,
 ) -> PerturbedStart {
     let f = &cfg.field;
     let w = &cfg.task.workspace;
     if f.strategy == Strategy::Object {
+        let lift = field.reference().j_lift() as u32;
         let latest = if f.object_latest == 0 {
-            cfg.planner.t_lift_start
+            lift
         } else {
-            f.object_latest
+            f.object_latest.min(lift)
         };
         let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
         replay_to(env, demo, j as usize);
         let (xy, yaw) = replacement_pose(cfg, env, rng, None, None);
         env.teleport_cube(xy, yaw);
-        field.global_phase(&env.observe());
         return PerturbedStart {
             kind: StartKind::Object,
             demo_step: j,
@@ -189,7 +188,6 @@ pub fn perturbed_start(
         }
         let (pos, yaw) = start.unwrap_or((w.home, w.home_yaw_deg.to_radians()));
         env.teleport_ee(pos, yaw);
-        field.global_phase(&env.observe());
         return PerturbedStart {
             kind: StartKind::Uniform,
             demo_step: 0,
@@ -219,7 +217,6 @@ pub fn perturbed_start(
     }
     let (pos, yaw) = chosen.unwrap_or((base.to_array(), base_yaw));
     env.teleport_ee(pos, yaw);
-    field.set_phase(j as f32);
     PerturbedStart {
         kind: StartKind::Around,
         demo_step: j,
@@ -228,12 +225,12 @@ pub fn perturbed_start(
     }
 }
 
-/// Runs rollout k around `demo`: perturbed start, then the field until the reference's end has
-/// been held (`field.hold_steps`) or `field.max_steps`.
+/// Runs rollout k around `demo`: perturbed start, then the field until the lifted cube has been
+/// held for `field.hold_steps` or `field.max_steps`.
 pub fn rollout(cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, seed: u64, k: u32) -> Rollout {
     let mut rng = Rng::for_item(seed, Domain::Rollout, &[demo.id.demo_id, k as u64]);
-    let mut field = VelocityField::new(demo, &cfg.field, &cfg.task);
-    let start = perturbed_start(cfg, env, &mut field, demo, &mut rng);
+    let field = VelocityField::new(demo, cfg);
+    let start = perturbed_start(cfg, env, &field, demo, &mut rng);
     let cube = env.cube_pose();
     let id = EpisodeId {
         source: Source::Field,
@@ -258,16 +255,16 @@ pub fn rollout(cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, seed: u64, k
     };
     let mut distance = Vec::new();
     let mut obs = env.observe();
-    let mut at_end_for = 0;
+    let mut held = 0;
     for _ in 0..cfg.field.max_steps {
         let c = field.act(&obs);
         ep.obs.push(obs.to_array());
         ep.actions.push(c.action.to_array());
         distance.push(c.distance);
         obs = env.step(&c.action);
-        if field.at_end() {
-            at_end_for += 1;
-            if at_end_for >= cfg.field.hold_steps.max(1) {
+        if env.success() {
+            held += 1;
+            if held >= cfg.field.hold_steps.max(1) {
                 break;
             }
         }

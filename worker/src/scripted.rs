@@ -56,9 +56,10 @@ pub struct ScriptedGrasp {
     closed_for: u32,
 }
 
-/// The end-effector height at which the fingers straddle the cube's centre.
+/// The end-effector height at which the fingers straddle the cube's centre, kept at least 1 cm
+/// above the workspace floor so a small overshoot of the grasp is not frozen on the clip.
 pub fn grasp_height(cfg: &TaskConfig) -> f32 {
-    (0.5 * cfg.cube.size).max(cfg.workspace.min[2])
+    (0.5 * cfg.cube.size).max(cfg.workspace.min[2] + 0.01)
 }
 
 impl ScriptedGrasp {

@@ -359,6 +359,7 @@ impl CubeLiftEnv {
             cube_pos: cp.to_array(),
             cube_quat: [q.x, q.y, q.z, q.w],
             cube_rel_ee: (cp - ee).to_array(),
+            gripper_target: self.command.opening_target,
         }
     }
 

@@ -53,10 +53,12 @@ fn executed_demo_meets_its_keyframes() {
         let d = vfaug_worker::demos::execute(&cfg, &mut env, &init, &sol.waypoints, eid);
         assert!(d.success);
         // obs[t] is the state at step t: ee_pos is obs[0..3], yaw from (cos, sin) at obs[3..5].
+        // The lift is reached when the grasp law gets there, not at a clock step: its last state.
+        let top = (d.obs.len() - 1) as u32;
         for (t, key) in [
             (p.t_pregrasp, k.pregrasp),
             (p.t_grasp, k.grasp),
-            (p.t_lift, k.lift),
+            (top, k.lift),
         ] {
             let o = d.obs[t as usize];
             let dist = ((o[0] as f64 - key[0]).powi(2)

@@ -40,7 +40,7 @@ fn object_starts_are_deterministic_clear_of_the_gripper_and_recover() {
     for k in 0..n {
         let r = rollout(&cfg, &mut env, &d, 5, k);
         assert_eq!(r.start.kind, StartKind::Object);
-        assert!(r.start.demo_step <= cfg.planner.t_lift_start);
+        assert!(r.start.demo_step as usize <= VelocityField::new(&d, &cfg).reference().j_lift());
         let first = &r.episode.obs[0];
         let o = vfaug_protocol::Observation::from_array(first);
         let q = o.cube_quat;
@@ -130,7 +130,7 @@ fn on_policy_labels_come_from_the_field_and_episodes_are_deterministic() {
         assert!(!ep.obs.is_empty());
         assert_eq!(ep.init, d.init, "starts from the demo's initial state");
         assert_eq!(ep.obs.len(), ep.actions.len());
-        let mut field = VelocityField::new(&d, &cfg.field, &cfg.task);
+        let field = VelocityField::new(&d, &cfg);
         for (t, (o, a)) in ep.obs.iter().zip(&ep.actions).enumerate() {
             let want = field
                 .act(&vfaug_protocol::Observation::from_array(o))
