@@ -237,6 +237,10 @@ pub struct Cell {
     pub perturbed_successes: u64,
     /// Re-placements by phase (approach, descend, grasp, lifted, finished before t).
     pub phases: [u64; 5],
+    /// The control steps at which the really-perturbing re-placements happened.
+    pub fired_at: Vec<u32>,
+    /// The task's horizon (control steps), for the steps left after a re-placement.
+    pub horizon: u32,
 }
 
 impl Cell {
@@ -262,6 +266,7 @@ impl Cell {
         target: Target,
         pb: &indicatif::ProgressBar,
     ) -> anyhow::Result<()> {
+        self.horizon = cfg.task.horizon;
         exec.run(cfg, seed, kind, target, &mut |r| {
             if let Some(o) = r.eval {
                 self.add(&o);
@@ -279,6 +284,9 @@ impl Cell {
         self.perturbed += o.perturbed as u64;
         self.perturbed_successes += (o.perturbed && o.success) as u64;
         self.phases[o.phase as usize] += 1;
+        if let (true, Some(t)) = (o.perturbed, o.fired_at) {
+            self.fired_at.push(t);
+        }
     }
 
     /// JSON of the cell.
@@ -292,6 +300,13 @@ impl Cell {
         };
         let (lo, hi) = wilson(self.successes, self.episodes);
         let (plo, phi) = wilson(self.perturbed_successes, self.perturbed);
+        // Nearest-rank quantiles of the re-placement step over the really perturbed episodes.
+        let mut fired = self.fired_at.clone();
+        fired.sort_unstable();
+        let q = |p: f64| {
+            (!fired.is_empty()).then(|| fired[((p * (fired.len() - 1) as f64).round()) as usize])
+        };
+        let left = |t: Option<u32>| t.map(|t| self.horizon.saturating_sub(t));
         let names = [
             Phase::Approach,
             Phase::Descend,
@@ -312,6 +327,11 @@ impl Cell {
             "perturbed_success_rate": rate(self.perturbed_successes, self.perturbed),
             "perturbed_ci_low": plo,
             "perturbed_ci_high": phi,
+            "fired_step_median": q(0.5),
+            "fired_step_max": q(1.0),
+            "horizon": self.horizon,
+            "steps_left_median": left(q(0.5)),
+            "steps_left_min": left(q(1.0)),
             "phases": names.iter().map(|p| (p.name().to_string(), json!(self.phases[*p as usize]))).collect::<serde_json::Map<_, _>>(),
         })
     }

@@ -772,6 +772,7 @@ impl Pool {
                         perturbed: h.eval_flags & 2 != 0,
                         phase: Phase::from_u8((h.eval_phase_steps & 0xff) as u8),
                         steps: h.eval_phase_steps >> 8,
+                        fired_at: (h.eval_fired_at != u32::MAX).then_some(h.eval_fired_at),
                     }),
                 });
             }

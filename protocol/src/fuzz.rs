@@ -477,6 +477,7 @@ pub fn result_input(h: &ResultHeader, payload: &[u8]) -> Vec<u8> {
         distance,
         eval_flags,
         eval_phase_steps,
+        eval_fired_at,
     } = *h;
     let mut head = vec![0u8; size_of::<ResultHeader>()];
     put_fields!(
@@ -500,7 +501,8 @@ pub fn result_input(h: &ResultHeader, payload: &[u8]) -> Vec<u8> {
         uniform,
         distance,
         eval_flags,
-        eval_phase_steps
+        eval_phase_steps,
+        eval_fired_at
     );
     [&[0u8][..], &head, payload].concat()
 }

@@ -149,6 +149,8 @@ pub struct ResultHeader {
     pub eval_flags: u32,
     /// Evaluations: the phase the re-placement landed in; bits 8.. the steps run.
     pub eval_phase_steps: u32,
+    /// Evaluations: the control step at which the re-placement happened (`u32::MAX`: never).
+    pub eval_fired_at: u32,
 }
 
 /// Bytes of one step in a result payload: observation then action floats.

@@ -10,7 +10,7 @@
 //! The velocity field uses the same law, so demonstrations and recoveries agree wherever they
 //! meet.
 
-use crate::math::closest_quarter_turn;
+use crate::math::{closest_quarter_turn, wrap_pi};
 use crate::planner::{self, Obstacle, PlanError, Problem, Solution, Sphere, Waypoint};
 use crate::scripted::grasp_height;
 use crate::sim::{CubeLiftEnv, InitialState};
@@ -81,6 +81,12 @@ pub struct GraspLaw {
     lift_z: f32,
     v_max: f32,
     v_start: f32,
+    capture_tol: f32,
+    capture_yaw: f32,
+    /// The spring toward the grasp pose while closing: α·dt, saturation, speed cap.
+    k: f32,
+    max_attraction: f32,
+    max_step: f32,
 }
 
 impl GraspLaw {
@@ -96,7 +102,27 @@ impl GraspLaw {
             lift_z: (grasp_z + p.lift_above).min(cfg.task.workspace.max[2]),
             v_max,
             v_start: v_max * p.lift_start_fraction,
+            capture_tol: cfg.field.capture_tol,
+            capture_yaw: cfg.field.capture_yaw_deg.to_radians(),
+            k: cfg.field.alpha * cfg.task.control_dt(),
+            max_attraction: cfg.field.max_attraction,
+            max_step: cfg.task.workspace.max_step * cfg.field.speed_fraction,
         }
+    }
+
+    /// The grasp height (end effector).
+    pub fn grasp_z(&self) -> f32 {
+        self.grasp_z
+    }
+
+    /// The end effector at `x` (position, yaw) is close enough to the grasp pose `grasp` to
+    /// close: within `field.capture_tol` and `field.capture_yaw_deg`, half as much again once
+    /// the gripper is closing (so a closing does not flicker on the boundary).
+    pub fn captured(&self, x: [f32; 4], grasp: [f32; 4], closing: bool) -> bool {
+        let slack = if closing { 1.5 } else { 1.0 };
+        let d = [x[0] - grasp[0], x[1] - grasp[1], x[2] - grasp[2]];
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() <= slack * self.capture_tol
+            && wrap_pi(x[3] - grasp[3]).abs() <= slack * self.capture_yaw
     }
 
     /// The end-effector height of the lift pose.
@@ -121,11 +147,22 @@ impl GraspLaw {
             && o.gripper_target <= self.cube_size - self.squeeze
     }
 
-    /// Closing at the grasp pose: stand still, close.
-    pub fn close(&self) -> Action {
+    /// Closing near the grasp pose: close, with the field's spring (α, saturated, speed-capped)
+    /// taking the end effector the rest of the way to `grasp`.
+    pub fn close(&self, x: [f32; 4], grasp: [f32; 4]) -> Action {
+        let mut v = [
+            -self.k * (x[0] - grasp[0]),
+            -self.k * (x[1] - grasp[1]),
+            -self.k * (x[2] - grasp[2]),
+        ];
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let cap = self.max_attraction.min(self.max_step);
+        if n > cap {
+            v.iter_mut().for_each(|c| *c *= cap / n);
+        }
         Action {
-            delta_pos: [0.0; 3],
-            delta_yaw: 0.0,
+            delta_pos: v,
+            delta_yaw: -self.k * wrap_pi(x[3] - grasp[3]),
             grip: 1.0,
         }
     }
@@ -357,9 +394,10 @@ pub fn demo_episode_id(id: u64, random_start: bool) -> EpisodeId {
 /// failed (closing takes about 5).
 const CLOSE_STEPS_MAX: u32 = 20;
 
-/// Executes planned waypoints in physics with a tracking controller up to the grasp pose (step
-/// `t_grasp`), then the [`GraspLaw`] until the lifted cube has been held at the lift pose for
-/// `hold_steps`; records what happened.
+/// Executes planned waypoints in physics with a tracking controller until the end effector is
+/// captured by the grasp pose (the plan's pose at `t_grasp`; a few steps before it), then the
+/// [`GraspLaw`] — close, lift once held — until the lifted cube has been held at the lift pose
+/// for `hold_steps`; records what happened.
 pub fn execute(
     cfg: &Config,
     env: &mut CubeLiftEnv,
@@ -369,6 +407,14 @@ pub fn execute(
 ) -> Episode {
     let mut obs = env.reset(init);
     let approach = (cfg.planner.t_grasp as usize).min(waypoints.len().saturating_sub(1));
+    let grasp = waypoints
+        .get(approach)
+        .map_or([0.0; 4], |w| w.map(|c| c as f32));
+    let law = GraspLaw::new(cfg);
+    let pose = |env: &CubeLiftEnv| {
+        let e = env.ee_pos();
+        [e.x, e.y, e.z, env.ee_yaw()]
+    };
     let horizon = cfg.task.horizon as usize;
     let mut rec = Episode {
         id,
@@ -378,12 +424,14 @@ pub fn execute(
         actions: Vec::with_capacity(horizon),
     };
     for next in waypoints.iter().skip(1).take(approach) {
+        if law.captured(pose(env), grasp, false) {
+            break;
+        }
         let a = track(env, next, -1.0);
         rec.obs.push(obs.to_array());
         rec.actions.push(a.to_array());
         obs = env.step(&a);
     }
-    let law = GraspLaw::new(cfg);
     let (mut closing, mut held_at_top) = (0, 0);
     while rec.actions.len() < horizon {
         let a = if law.held(&obs) {
@@ -393,7 +441,7 @@ pub fn execute(
             if closing > CLOSE_STEPS_MAX {
                 break;
             }
-            law.close()
+            law.close(pose(env), grasp)
         };
         rec.obs.push(obs.to_array());
         rec.actions.push(a.to_array());

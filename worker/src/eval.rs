@@ -250,7 +250,7 @@ fn push_ee(cfg: &Config, env: &mut CubeLiftEnv, rng: &mut Rng, d: f32) {
 }
 
 /// Whether `trigger` fires in the current state at `step`.
-pub(crate) fn fires(cfg: &Config, env: &CubeLiftEnv, trigger: Trigger, step: u32) -> bool {
+pub fn fires(cfg: &Config, env: &CubeLiftEnv, trigger: Trigger, step: u32) -> bool {
     let near = |grasp: bool| {
         let c = env.cube_pose().translation;
         let k = keyframes(cfg, [c.x, c.y], env.cube_yaw(), env.ee_yaw());
@@ -291,6 +291,8 @@ pub struct EvalOutcome {
     pub phase: Phase,
     /// Control steps run.
     pub steps: u32,
+    /// The control step at which the re-placement happened, if it did.
+    pub fired_at: Option<u32>,
 }
 
 /// The cube stands between the jaws: under the palm within half an edge horizontally, and the
@@ -441,10 +443,12 @@ pub fn eval_episode(
         perturbed: false,
         phase: Phase::Finished,
         steps: 0,
+        fired_at: None,
     };
     for step in 0..cfg.task.horizon {
         if !fired && fires(cfg, env, pert.trigger, step) {
             fired = true;
+            out.fired_at = Some(step);
             out.phase = phase_of(cfg, env);
             out.perturbed = not_grasped(cfg, env, out.phase);
             let first = pert.cube_distance.is_none().then_some(fresh);

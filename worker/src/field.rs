@@ -53,7 +53,7 @@
 //! velocity filter in the spirit of a control barrier function).
 
 use crate::demos::{GraspLaw, gripper_spheres};
-use crate::math::wrap_pi;
+use crate::math::{cube_yaw_of, wrap_pi};
 use crate::planner::{Obstacle, Sphere, box_sdf, sphere_world};
 use crate::scripted::grasp_height;
 use vfaug_protocol::episodes::Episode;
@@ -212,16 +212,19 @@ pub struct VelocityField {
     cube_half: f64,
     max_opening: f32,
     pregrasp_z: f32,
+    grasp_z: f32,
+    /// The grasp yaw in the demonstration's cube frame (a multiple of a quarter turn).
+    grasp_yaw: f32,
+    /// End-effector height at which the open fingertips clear the cube's top by 1.5 cm.
+    clear_z: f32,
+    /// Horizontal distance from the cube within which the open gripper can touch it.
+    reach: f32,
 }
 
 /// Decomposes an observation: end-effector pose, cube xy and yaw.
 fn read_obs(o: &Observation) -> (Pose4, [f32; 2], f32) {
     let yaw = libm::atan2f(o.ee_yaw_cos_sin[1], o.ee_yaw_cos_sin[0]);
-    let q = o.cube_quat;
-    // Yaw of the cube's x axis projected on the table.
-    let xx = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
-    let xy = 2.0 * (q[0] * q[1] + q[3] * q[2]);
-    let cube_yaw = libm::atan2f(xy, xx);
+    let cube_yaw = cube_yaw_of(o.cube_quat);
     (
         [o.ee_pos[0], o.ee_pos[1], o.ee_pos[2], yaw],
         [o.cube_pos[0], o.cube_pos[1]],
@@ -238,8 +241,12 @@ impl VelocityField {
     pub fn new(demo: &Episode, cfg: &Config) -> Self {
         let task = &cfg.task;
         let field = &cfg.field;
+        let r = Reference::from_episode(demo);
+        let q = core::f32::consts::FRAC_PI_2;
+        let grasp_yaw = libm::roundf(r.x.last().map_or(0.0, |g| g[3]) / q) * q;
         Self {
-            r: Reference::from_episode(demo),
+            grasp_yaw,
+            r,
             p: field.clone(),
             law: GraspLaw::new(cfg),
             dt: task.control_dt(),
@@ -251,6 +258,13 @@ impl VelocityField {
             cube_half: 0.5 * task.cube.size as f64,
             max_opening: task.gripper.max_opening,
             pregrasp_z: grasp_height(task) + cfg.planner.pregrasp_above,
+            grasp_z: grasp_height(task),
+            clear_z: (task.cube.size + task.gripper.tip_below_ee + 0.015)
+                .max(grasp_height(task) + 0.01),
+            reach: 0.5 * task.gripper.palm_size[0].max(task.gripper.max_opening)
+                + task.gripper.finger_size[0]
+                + std::f32::consts::FRAC_1_SQRT_2 * task.cube.size
+                + 0.015,
         }
     }
 
@@ -263,7 +277,7 @@ impl VelocityField {
     /// rotations that map the demonstration's cube onto this one (every quarter turn), the one
     /// whose grasp yaw is closest to `ee_yaw` and inside the yaw limits.
     fn anchor(&self, cube_xy: [f32; 2], cube_yaw: f32, ee_yaw: f32) -> Anchor {
-        let grasp_rel = self.r.x.last().map_or(0.0, |g| g[3]);
+        let grasp_rel = self.grasp_yaw;
         let q = core::f32::consts::FRAC_PI_2;
         let base = cube_yaw - self.yaw0;
         let mut best = (f32::INFINITY, self.yaw0 + base);
@@ -406,22 +420,16 @@ impl VelocityField {
         }
         let (x, cube_xy, cube_yaw) = read_obs(obs);
         let anchor = self.anchor(cube_xy, cube_yaw, x[3]);
-        let grasp = anchor.pose(self.r.state(self.r.len().saturating_sub(1)));
-        let eg = [x[0] - grasp[0], x[1] - grasp[1], x[2] - grasp[2]];
-        let eg_yaw = wrap_pi(x[3] - grasp[3]).abs();
+        // The grasp keyframe in the cube frame: over the cube's centre at grasp height, turned
+        // by the quarter turn the demonstration grasped with.
+        let grasp = anchor.pose([0.0, 0.0, self.grasp_z, self.grasp_yaw]);
         let closing = obs.gripper_target < self.max_opening - 0.001;
-        let slack = if closing { 1.5 } else { 1.0 };
-        if norm3(eg) <= slack * self.p.capture_tol
-            && eg_yaw <= slack * self.p.capture_yaw_deg.to_radians()
-        {
-            let (v, vyaw) = self.spring(x, grasp, [0.0; 4]);
+        if self.law.captured(x, grasp, closing) {
+            let eg = [x[0] - grasp[0], x[1] - grasp[1], x[2] - grasp[2]];
+            let eg_yaw = wrap_pi(x[3] - grasp[3]).abs();
             let distance = (norm3(eg).powi(2) + (self.p.yaw_scale * eg_yaw).powi(2)).sqrt();
             return FieldCommand {
-                action: Action {
-                    delta_pos: v,
-                    delta_yaw: vyaw,
-                    grip: 1.0,
-                },
+                action: self.law.close(x, grasp),
                 phase: end,
                 distance,
                 raised: false,
@@ -442,7 +450,20 @@ impl VelocityField {
         let raise = (floor - target[2]).max(0.0);
         target[2] += raise;
         let w = (1.0 - raise / 0.01).clamp(0.0, 1.0);
-        let (mut v, vyaw) = self.spring(x, target, f.map(|c| c * w));
+        let (mut v, mut vyaw) = self.spring(x, target, f.map(|c| c * w));
+        if raise > 0.0 {
+            // Re-approaching near the cube with the fingertips below its top: rise first. A
+            // sideways move or a turn would sweep the open jaws (12 cm across) into the cube;
+            // full lateral speed and turning return as the tips clear the top.
+            let r = obs.cube_rel_ee;
+            if (r[0] * r[0] + r[1] * r[1]).sqrt() < self.reach {
+                let lam = ((x[2] - self.grasp_z) / (self.clear_z - self.grasp_z)).clamp(0.0, 1.0);
+                v[0] *= lam;
+                v[1] *= lam;
+                vyaw *= lam;
+                v[2] = v[2].max(self.p.max_attraction * (1.0 - lam));
+            }
+        }
         self.keep_clear(x, obs.cube_pos, cube_yaw, &mut v);
         FieldCommand {
             action: Action {

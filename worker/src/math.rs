@@ -18,6 +18,22 @@ pub fn yaw_of(q: Rotation) -> f32 {
     libm::atan2f(x.y, x.x)
 }
 
+/// Yaw of a cube's orientation, modulo the cube's quarter-turn symmetry: the heading of its body
+/// x axis, or of its y axis when the x axis points up or down (a cube knocked onto another face;
+/// the x axis' heading is then meaningless). Flat cubes keep the x axis, bit for bit.
+pub fn cube_yaw_of(q: [f32; 4]) -> f32 {
+    let [x, y, z, w] = q;
+    // Body x and y axes in the world (columns of the rotation matrix).
+    let ax = [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)];
+    let ay = [2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x)];
+    let a = if ax[2].abs() > 0.5 && ay[2].abs() < ax[2].abs() {
+        ay
+    } else {
+        ax
+    };
+    libm::atan2f(a[1], a[0])
+}
+
 /// `a` wrapped into (−π, π].
 pub fn wrap_pi(a: f32) -> f32 {
     let two_pi = 2.0 * core::f32::consts::PI;

@@ -200,6 +200,7 @@ impl Worker {
             if let Some(e) = r.eval {
                 h.eval_flags = 1 | ((e.perturbed as u32) << 1);
                 h.eval_phase_steps = e.phase as u32 | (e.steps << 8);
+                h.eval_fired_at = e.fired_at.unwrap_or(u32::MAX);
             }
             match &r.outcome {
                 Ok(ep) => {

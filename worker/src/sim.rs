@@ -258,8 +258,15 @@ impl CubeLiftEnv {
         let target_yaw = (prev.ee_yaw + dyaw).clamp(-ylim, ylim);
 
         let g = &self.cfg.gripper;
-        let grip = finite_or_zero(action.grip).clamp(-1.0, 1.0);
-        let commanded_opening = g.max_opening * 0.5 * (1.0 - grip);
+        // A binary gripper (grip > 0 closes, otherwise it opens), as on most real parallel-jaw
+        // grippers: a learned policy's grip output that drifts from −1 toward 0 would otherwise
+        // half-close the jaws in mid-air, an opening no demonstration shows there. The rate limit
+        // still makes the fingers close over several steps.
+        let commanded_opening = if finite_or_zero(action.grip) > 0.0 {
+            0.0
+        } else {
+            g.max_opening
+        };
         let rate = g.opening_rate;
         let opening_target =
             prev.opening_target + (commanded_opening - prev.opening_target).clamp(-rate, rate);
@@ -403,8 +410,16 @@ impl CubeLiftEnv {
     }
 
     /// Cube yaw (rad).
+    /// (Modulo its quarter-turn symmetry; see [`crate::math::cube_yaw_of`]: a cube knocked
+    /// onto another face is measured by its horizontal y axis.)
     pub fn cube_yaw(&self) -> f32 {
-        yaw_of(self.cube_pose().rotation)
+        let q = self.cube_pose().rotation;
+        let (ax, ay) = (q * Vector::X, q * Vector::Y);
+        if ax.z.abs() > 0.5 && ay.z.abs() < ax.z.abs() {
+            libm::atan2f(ay.y, ay.x)
+        } else {
+            yaw_of(q)
+        }
     }
 
     /// Measured distance between the inner finger faces (m).
