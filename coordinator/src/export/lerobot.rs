@@ -7,7 +7,7 @@
 //! meta/episodes/chunk-000/file-000.parquet       one row per episode: length, tasks, frame
 //!                                                range, data file, per-episode stats, and
 //!                                                vfaug's source / demo_id / k
-//! data/chunk-000/file-000.parquet                one row per frame: observation.state [16],
+//! data/chunk-000/file-000.parquet                one row per frame: observation.state [17],
 //!                                                action [5] (fixed-size float32 lists),
 //!                                                timestamp, frame_index, episode_index, index,
 //!                                                task_index
