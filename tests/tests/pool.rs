@@ -328,3 +328,57 @@ fn missing_worker_binary_is_a_clear_error() {
         stderr(&out)
     );
 }
+
+/// Regression: a worker's kept episode used to decode as successful whatever happened, so the
+/// on-policy rounds' `learner_succeeded` counted every episode on the pool (and the episode's
+/// `success` in the file differed from the in-process run). A barely trained learner driving
+/// alone (β = 0) fails most episodes: the pool must report the same failures as in-process, and
+/// failed evaluation episodes (a lift the task cannot reach) must arrive as failed on both.
+#[test]
+fn failed_episodes_arrive_as_failed_in_process_and_on_the_pool() {
+    let dir = TempDir::new("pool-failed");
+    let cfg = dir.join("onpolicy.toml");
+    std::fs::write(
+        &cfg,
+        "[dataset]\ndemos = 6\nrollouts = 12\nscene = false\n\
+         [field]\nstrategy = \"on-policy\"\n\
+         [field.on_policy]\nrounds = 1\nbeta = 0.0\nepochs = 1\n",
+    )
+    .expect("config");
+    let run = |name: &str, extra: &[&str]| {
+        let out = Command::new(bin("vfaug"))
+            .args(["generate", "--config", cfg.to_str().expect("utf-8"), "--out"])
+            .arg(dir.join(name))
+            .args(["--json", "-q"])
+            .args(extra)
+            .output()
+            .expect("run vfaug");
+        assert!(out.status.success(), "{}", stderr(&out));
+        last_json(&out)
+    };
+    let a = run("in-process", &["--in-process"]);
+    let b = run("pool", &["--workers", "2"]);
+    let rounds = |j: &serde_json::Value| j["on_policy_rounds"].clone();
+    let ok = a["on_policy_rounds"][0]["learner_succeeded"]
+        .as_u64()
+        .expect("learner_succeeded");
+    let n = a["on_policy_rounds"][0]["episodes"].as_u64().expect("episodes");
+    assert!(ok < n, "the test needs failed episodes: {ok}/{n} succeeded");
+    assert_eq!(rounds(&a), rounds(&b), "pool vs in-process");
+    assert_eq!(a["sha256"], b["sha256"]);
+
+    let hard = dir.join("unreachable.toml");
+    std::fs::write(&hard, "[task]\nsuccess_lift = 0.45\n").expect("config");
+    let eval = |extra: &[&str]| {
+        let out = Command::new(bin("vfaug"))
+            .args(["eval", "--model", "field", "--perturb-steps", "0", "--episodes", "4"])
+            .args(["--config", hard.to_str().expect("utf-8"), "--json", "-q"])
+            .args(extra)
+            .output()
+            .expect("run vfaug");
+        assert!(out.status.success(), "{}", stderr(&out));
+        last_json(&out)["steps"][0]["successes"].clone()
+    };
+    assert_eq!(eval(&["--in-process"]), serde_json::json!(0));
+    assert_eq!(eval(&["--workers", "2"]), serde_json::json!(0));
+}

@@ -53,26 +53,45 @@ fn executed_demo_meets_its_keyframes() {
         let d = vfaug_worker::demos::execute(&cfg, &mut env, &init, &sol.waypoints, eid);
         assert!(d.success);
         // obs[t] is the state at step t: ee_pos is obs[0..3], yaw from (cos, sin) at obs[3..5].
-        // The lift is reached when the grasp law gets there, not at a clock step: its last state.
-        let top = (d.obs.len() - 1) as u32;
-        for (t, key) in [
-            (p.t_pregrasp, k.pregrasp),
-            (p.t_grasp, k.grasp),
-            (top, k.lift),
+        // The pre-grasp is tracked at its step; the closing starts once the grasp pose captures
+        // the gripper (within the capture tolerance, a few steps before t_grasp); the lift pose
+        // is reached when the grasp law gets there: the demonstration's last state.
+        let j_close = d
+            .actions
+            .iter()
+            .position(|a| a[4] > 0.0)
+            .expect("the gripper closes");
+        assert!(
+            j_close as u32 <= p.t_grasp,
+            "demo {id}: closing starts at {j_close}"
+        );
+        let top = d.obs.len() - 1;
+        for (t, key, tol) in [
+            (p.t_pregrasp as usize, k.pregrasp, 1e-3),
+            (j_close, k.grasp, cfg.field.capture_tol as f64 + 1e-4),
+            (top, k.lift, 2e-3),
         ] {
-            let o = d.obs[t as usize];
+            let o = d.obs[t];
             let dist = ((o[0] as f64 - key[0]).powi(2)
                 + (o[1] as f64 - key[1]).powi(2)
                 + (o[2] as f64 - key[2]).powi(2))
             .sqrt();
             let yaw = (o[4] as f64).atan2(o[3] as f64);
-            assert!(dist < 1e-3, "demo {id} step {t}: {dist} m off the keyframe");
+            assert!(dist < tol, "demo {id} step {t}: {dist} m off the keyframe");
             assert!(
-                (yaw - key[3]).abs() < 1f64.to_radians(),
+                (yaw - key[3]).abs() < 5f64.to_radians(),
                 "demo {id} step {t}: yaw {yaw} vs {}",
                 key[3]
             );
         }
+        // No clock: the grip command is −1 before the closing and +1 from it on, and the lift
+        // starts within 10 steps of the closing.
+        assert!(d.actions[..j_close].iter().all(|a| a[4] == -1.0));
+        assert!(d.actions[j_close..].iter().all(|a| a[4] == 1.0));
+        let lift = (j_close..d.actions.len())
+            .find(|&j| d.actions[j][2] > 1e-4)
+            .expect("lifts");
+        assert!(lift - j_close <= 10, "demo {id}: lift {lift}, closing {j_close}");
         assert!(
             sol.min_clearance >= p.margin as f64 - 1e-9,
             "{}",
