@@ -347,7 +347,12 @@ fn failed_episodes_arrive_as_failed_in_process_and_on_the_pool() {
     .expect("config");
     let run = |name: &str, extra: &[&str]| {
         let out = Command::new(bin("vfaug"))
-            .args(["generate", "--config", cfg.to_str().expect("utf-8"), "--out"])
+            .args([
+                "generate",
+                "--config",
+                cfg.to_str().expect("utf-8"),
+                "--out",
+            ])
             .arg(dir.join(name))
             .args(["--json", "-q"])
             .args(extra)
@@ -362,7 +367,9 @@ fn failed_episodes_arrive_as_failed_in_process_and_on_the_pool() {
     let ok = a["on_policy_rounds"][0]["learner_succeeded"]
         .as_u64()
         .expect("learner_succeeded");
-    let n = a["on_policy_rounds"][0]["episodes"].as_u64().expect("episodes");
+    let n = a["on_policy_rounds"][0]["episodes"]
+        .as_u64()
+        .expect("episodes");
     assert!(ok < n, "the test needs failed episodes: {ok}/{n} succeeded");
     assert_eq!(rounds(&a), rounds(&b), "pool vs in-process");
     assert_eq!(a["sha256"], b["sha256"]);
@@ -371,7 +378,15 @@ fn failed_episodes_arrive_as_failed_in_process_and_on_the_pool() {
     std::fs::write(&hard, "[task]\nsuccess_lift = 0.45\n").expect("config");
     let eval = |extra: &[&str]| {
         let out = Command::new(bin("vfaug"))
-            .args(["eval", "--model", "field", "--perturb-steps", "0", "--episodes", "4"])
+            .args([
+                "eval",
+                "--model",
+                "field",
+                "--perturb-steps",
+                "0",
+                "--episodes",
+                "4",
+            ])
             .args(["--config", hard.to_str().expect("utf-8"), "--json", "-q"])
             .args(extra)
             .output()

@@ -24,8 +24,16 @@ pub fn yaw_of(q: Rotation) -> f32 {
 pub fn cube_yaw_of(q: [f32; 4]) -> f32 {
     let [x, y, z, w] = q;
     // Body x and y axes in the world (columns of the rotation matrix).
-    let ax = [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)];
-    let ay = [2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x)];
+    let ax = [
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y + w * z),
+        2.0 * (x * z - w * y),
+    ];
+    let ay = [
+        2.0 * (x * y - w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z + w * x),
+    ];
     let a = if ax[2].abs() > 0.5 && ay[2].abs() < ax[2].abs() {
         ay
     } else {

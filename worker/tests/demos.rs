@@ -91,7 +91,10 @@ fn executed_demo_meets_its_keyframes() {
         let lift = (j_close..d.actions.len())
             .find(|&j| d.actions[j][2] > 1e-4)
             .expect("lifts");
-        assert!(lift - j_close <= 10, "demo {id}: lift {lift}, closing {j_close}");
+        assert!(
+            lift - j_close <= 10,
+            "demo {id}: lift {lift}, closing {j_close}"
+        );
         assert!(
             sol.min_clearance >= p.margin as f64 - 1e-9,
             "{}",

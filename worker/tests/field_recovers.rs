@@ -83,10 +83,16 @@ fn run(
 
 fn check(name: &str, outcomes: &[Outcome]) {
     for (i, o) in outcomes.iter().enumerate() {
-        assert!(o.moved_at.is_some(), "{name} #{i}: the move never happened");
+        let moved = o
+            .moved_at
+            .unwrap_or_else(|| panic!("{name} #{i}: the move never happened"));
         assert!(
             o.success,
             "{name} #{i}: the field did not lift the cube: {o:?}"
+        );
+        assert!(
+            o.steps > moved,
+            "{name} #{i}: lifted before the move: {o:?}"
         );
     }
 }
