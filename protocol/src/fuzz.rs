@@ -179,7 +179,9 @@ fn check_result(h: &ResultHeader, payload: &[u8], max_steps: usize) -> Outcome {
         (s, o) => panic!("status {s} decoded as {o:?}"),
     };
     assert_eq!(ep.id, id);
-    assert!(ep.success);
+    // The success bit, not the status, says whether a kept episode succeeded (on-policy
+    // episodes are kept either way).
+    assert_eq!(ep.success, h.eval_flags & wire::SUCCESS_FLAG != 0);
     assert_eq!(bits(&ep.init), bits(&h.init));
     assert_eq!(ep.obs.len(), steps, "observation rows");
     assert_eq!(ep.actions.len(), steps, "action rows");
@@ -606,6 +608,11 @@ pub fn seed_corpus() -> Vec<(&'static str, Vec<u8>)> {
             steps: steps as u32,
             init: ep.init,
             distance: [0.01, 0.02, 0.03, 0.04],
+            eval_flags: if status == 0 && ep.success {
+                wire::SUCCESS_FLAG
+            } else {
+                0
+            },
             ..result(result_kind::ITEM)
         };
         let payload = encoded(wire::item_payload_len(steps), |b| {
