@@ -78,7 +78,10 @@ fn rollout_depends_only_on_seed_demo_and_k() {
 }
 
 /// Regression: a start displaced low beside the cube used to be pulled straight at the
-/// reference and knock the cube over (demo 1, k 0 of seed 1); the clearance filter prevents it.
+/// reference and knock the cube over (demo 1, k 0 of seed 1); the clearance filter prevented it.
+/// The stateless field recovers from this start with and without the filter (the cone's own
+/// test is `field::tests::beside_the_cube_at_grasp_height_the_field_rises`, and the failure
+/// geometries are in `field_recovers.rs`).
 #[test]
 fn low_start_beside_the_cube_does_not_knock_it_over() {
     let cfg = Config::default();
@@ -88,11 +91,8 @@ fn low_start_beside_the_cube_does_not_knock_it_over() {
         .expect("plans");
     let r = rollout(&cfg, &mut env, &d, 1, 0);
     assert!(r.episode.success, "{:?}", r.start);
-    let mut off = cfg.clone();
-    off.field.clearance = 0.0;
-    let r = rollout(&off, &mut env, &d, 1, 0);
-    assert!(
-        !r.episode.success,
-        "without the filter this start knocks the cube over"
-    );
+    let mut no_filter = cfg.clone();
+    no_filter.field.clearance = 0.0;
+    let r = rollout(&no_filter, &mut env, &d, 1, 0);
+    assert!(r.episode.success, "without the filter: {:?}", r.start);
 }

@@ -65,6 +65,18 @@ fn object_starts_are_deterministic_clear_of_the_gripper_and_recover() {
         assert_eq!(again.episode, r.episode, "k={k}: not deterministic");
     }
     assert!(ok >= n - 2, "{ok}/{n} object recoveries lifted the cube");
+    // The closing is a few steps of the demonstration: count over more starts (cheap: no
+    // rollout) that some have a closing or closed gripper.
+    let field = VelocityField::new(&d, &cfg);
+    for k in n..64 {
+        let mut rng = vfaug_protocol::Rng::for_item(
+            5,
+            vfaug_protocol::Domain::Rollout,
+            &[d.id.demo_id, k as u64],
+        );
+        vfaug_worker::rollout::perturbed_start(&cfg, &mut env, &field, &d, &mut rng);
+        closing += (env.opening() < cfg.task.gripper.max_opening - 0.003) as u32;
+    }
     assert!(closing >= 1, "some starts have a closing or closed gripper");
 }
 
