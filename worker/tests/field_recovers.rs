@@ -99,104 +99,78 @@ fn check(name: &str, outcomes: &[Outcome]) {
 
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
 
+/// Runs every seed with the move `mv` at the first step `when` holds; each must recover.
+fn all_recover(name: &str, cfg: &Config, when: impl Fn(&CubeLiftEnv, u32) -> bool, mv: &Move) {
+    let mut env = CubeLiftEnv::new(&cfg.task);
+    let out: Vec<_> = SEEDS
+        .iter()
+        .map(|&s| run(cfg, &mut env, s, &when, mv, None))
+        .collect();
+    check(name, &out);
+}
+
 #[test]
 fn cube_moved_under_the_descending_gripper() {
     let cfg = Config::default();
-    let mut env = CubeLiftEnv::new(&cfg.task);
     let low = grasp_height(&cfg.task) + 0.045;
     // The cube shifted along the jaw axis so that a finger hangs right above it, turned by 30°.
     let mv = Move {
         offsets: &[(0.045, 0.0, 0.5), (0.05, 0.0, 0.5), (0.055, 0.01, 0.5)],
     };
-    let out: Vec<_> = SEEDS
-        .iter()
-        .map(|&s| {
-            run(
-                &cfg,
-                &mut env,
-                s,
-                |e, t| t > 40 && e.ee_pos().z < low,
-                &mv,
-                None,
-            )
-        })
-        .collect();
-    check("under the descending gripper", &out);
+    all_recover(
+        "under the descending gripper",
+        &cfg,
+        |e, t| t > 40 && e.ee_pos().z < low,
+        &mv,
+    );
 }
 
 #[test]
 fn cube_moved_beside_the_jaws_at_grasp_height() {
     let cfg = Config::default();
-    let mut env = CubeLiftEnv::new(&cfg.task);
     let near = grasp_height(&cfg.task) + 0.003;
     // Across the jaws (the open fingers would sweep into it), still on the table.
     let mv = Move {
         offsets: &[(0.0, 0.05, 0.2), (0.0, 0.055, 0.2), (0.0, 0.06, 0.2)],
     };
-    let out: Vec<_> = SEEDS
-        .iter()
-        .map(|&s| {
-            run(
-                &cfg,
-                &mut env,
-                s,
-                |e, t| t > 40 && e.ee_pos().z < near,
-                &mv,
-                None,
-            )
-        })
-        .collect();
-    check("beside the jaws at grasp height", &out);
+    all_recover(
+        "beside the jaws at grasp height",
+        &cfg,
+        |e, t| t > 40 && e.ee_pos().z < near,
+        &mv,
+    );
 }
 
 #[test]
 fn cube_moved_while_the_fingers_close() {
     let cfg = Config::default();
-    let mut env = CubeLiftEnv::new(&cfg.task);
     let max = cfg.task.gripper.max_opening;
     let mv = Move {
         offsets: &[(0.0, 0.06, -0.4), (0.0, -0.07, 0.4), (0.08, 0.08, 0.0)],
     };
-    let out: Vec<_> = SEEDS
-        .iter()
-        .map(|&s| {
-            run(
-                &cfg,
-                &mut env,
-                s,
-                |e, _| e.opening() < max - 0.003 && e.cube_lift() < 0.002,
-                &mv,
-                None,
-            )
-        })
-        .collect();
-    check("while the fingers close", &out);
+    all_recover(
+        "while the fingers close",
+        &cfg,
+        |e, _| e.opening() < max - 0.003 && e.cube_lift() < 0.002,
+        &mv,
+    );
 }
 
 #[test]
 fn cube_moved_beside_the_jaws_after_closing() {
     let cfg = Config::default();
-    let mut env = CubeLiftEnv::new(&cfg.task);
     let law = GraspLaw::new(&cfg);
     // The fingers hold the cube, the lift has not started: the cube is pulled out and put down
     // beside the closed jaws.
     let mv = Move {
         offsets: &[(0.0, 0.055, 0.3), (0.0, -0.06, 0.3), (0.0, 0.07, 0.0)],
     };
-    let out: Vec<_> = SEEDS
-        .iter()
-        .map(|&s| {
-            run(
-                &cfg,
-                &mut env,
-                s,
-                |e, _| law.held(&e.observe()) && e.cube_lift() < 0.001,
-                &mv,
-                None,
-            )
-        })
-        .collect();
-    check("beside the jaws after closing", &out);
+    all_recover(
+        "beside the jaws after closing",
+        &cfg,
+        |e, _| law.held(&e.observe()) && e.cube_lift() < 0.001,
+        &mv,
+    );
 }
 
 #[test]
