@@ -1,7 +1,20 @@
 //! `vfaug train` and `vfaug eval` end to end: evaluation results are identical for any worker
 //! count, and the reference controllers behave as expected.
 
-use vfaug_tests::{TempDir, generate_small, last_json, stderr, vfaug};
+use std::process::{Command, Output};
+use vfaug_tests::{TempDir, bin, generate_small, last_json, stderr};
+
+/// Runs `vfaug` with a hang timeout long enough for one evaluation episode of a debug-build
+/// Diffusion Policy (2.3 s measured unloaded, more on a busy 2-core machine; a worker heartbeats
+/// between items, and the default 3 s made the pool restart it on the same item over and over).
+/// These tests are about the policies; hang detection has its own tests (`pool.rs`, `stress.rs`).
+fn vfaug(args: &[&str]) -> Output {
+    Command::new(bin("vfaug"))
+        .args(args)
+        .env("VFAUG_HANG_TIMEOUT_MS", "30000")
+        .output()
+        .expect("spawning vfaug")
+}
 
 fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
     let mut args = vec![

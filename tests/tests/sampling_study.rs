@@ -20,6 +20,9 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
         ])
         .arg("--out")
         .arg(&out)
+        // A debug-build Diffusion Policy episode takes seconds and a worker heartbeats between
+        // items: the default 3 s hang timeout would restart it on the same item (policy_cli.rs).
+        .env("VFAUG_HANG_TIMEOUT_MS", "30000")
         .output()
         .expect("run the study");
     assert!(o.status.success(), "study failed: {}", stderr(&o));
