@@ -87,6 +87,7 @@ pub struct GraspLaw {
     k: f32,
     max_attraction: f32,
     max_step: f32,
+    max_yaw_step: f32,
 }
 
 impl GraspLaw {
@@ -107,6 +108,7 @@ impl GraspLaw {
             k: cfg.field.alpha * cfg.task.control_dt(),
             max_attraction: cfg.field.max_attraction,
             max_step: cfg.task.workspace.max_step * cfg.field.speed_fraction,
+            max_yaw_step: cfg.task.workspace.max_yaw_step_deg.to_radians(),
         }
     }
 
@@ -147,22 +149,37 @@ impl GraspLaw {
             && o.gripper_target <= self.cube_size - self.squeeze
     }
 
-    /// Closing near the grasp pose: close, with the field's spring (α, saturated, speed-capped)
-    /// taking the end effector the rest of the way to `grasp`.
-    pub fn close(&self, x: [f32; 4], grasp: [f32; 4]) -> Action {
-        let mut v = [
-            -self.k * (x[0] - grasp[0]),
-            -self.k * (x[1] - grasp[1]),
-            -self.k * (x[2] - grasp[2]),
+    /// The field's spring: −α·dt·(x − target), saturated at `field.max_attraction`, plus
+    /// `feed` (a reference velocity), capped at the speed limits; (Δposition, Δyaw).
+    pub fn spring(&self, x: [f32; 4], target: [f32; 4], feed: [f32; 4]) -> ([f32; 3], f32) {
+        let norm = |v: [f32; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let mut att = [
+            -self.k * (x[0] - target[0]),
+            -self.k * (x[1] - target[1]),
+            -self.k * (x[2] - target[2]),
         ];
-        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let cap = self.max_attraction.min(self.max_step);
-        if n > cap {
-            v.iter_mut().for_each(|c| *c *= cap / n);
+        let n_att = norm(att);
+        if n_att > self.max_attraction {
+            att.iter_mut()
+                .for_each(|v| *v *= self.max_attraction / n_att);
         }
+        let mut v = [feed[0] + att[0], feed[1] + att[1], feed[2] + att[2]];
+        let nv = norm(v);
+        if nv > self.max_step {
+            v.iter_mut().for_each(|c| *c *= self.max_step / nv);
+        }
+        let vyaw = (feed[3] - self.k * wrap_pi(x[3] - target[3]))
+            .clamp(-self.max_yaw_step, self.max_yaw_step);
+        (v, vyaw)
+    }
+
+    /// Closing near the grasp pose: close, with the field's spring taking the end effector the
+    /// rest of the way to `grasp`.
+    pub fn close(&self, x: [f32; 4], grasp: [f32; 4]) -> Action {
+        let (delta_pos, delta_yaw) = self.spring(x, grasp, [0.0; 4]);
         Action {
-            delta_pos: v,
-            delta_yaw: -self.k * wrap_pi(x[3] - grasp[3]),
+            delta_pos,
+            delta_yaw,
             grip: 1.0,
         }
     }

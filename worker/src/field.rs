@@ -203,9 +203,6 @@ pub struct VelocityField {
     r: Reference,
     p: FieldConfig,
     law: GraspLaw,
-    dt: f32,
-    max_step: f32,
-    max_yaw_step: f32,
     yaw_limit: f32,
     yaw0: f32,
     spheres: Vec<Sphere>,
@@ -249,9 +246,6 @@ impl VelocityField {
             r,
             p: field.clone(),
             law: GraspLaw::new(cfg),
-            dt: task.control_dt(),
-            max_step: task.workspace.max_step * field.speed_fraction,
-            max_yaw_step: task.workspace.max_yaw_step_deg.to_radians(),
             yaw_limit: task.workspace.yaw_limit_deg.to_radians(),
             yaw0: demo.init[7],
             spheres: gripper_spheres(task),
@@ -381,31 +375,6 @@ impl VelocityField {
         (j as f32 + u, a.pose(x_ref), a.vel(f_ref))
     }
 
-    /// A spring −α·e toward a target (saturated at `max_attraction`), plus `feed`, capped at the
-    /// speed limits; returns (Δposition, Δyaw).
-    fn spring(&self, x: Pose4, target: Pose4, feed: Pose4) -> ([f32; 3], f32) {
-        let k = self.p.alpha * self.dt;
-        let e = [
-            x[0] - target[0],
-            x[1] - target[1],
-            x[2] - target[2],
-            wrap_pi(x[3] - target[3]),
-        ];
-        let mut att = [-k * e[0], -k * e[1], -k * e[2]];
-        let n_att = norm3(att);
-        if n_att > self.p.max_attraction {
-            att.iter_mut()
-                .for_each(|v| *v *= self.p.max_attraction / n_att);
-        }
-        let mut v = [feed[0] + att[0], feed[1] + att[1], feed[2] + att[2]];
-        let nv = norm3(v);
-        if nv > self.max_step {
-            v.iter_mut().for_each(|c| *c *= self.max_step / nv);
-        }
-        let vyaw = (feed[3] - k * e[3]).clamp(-self.max_yaw_step, self.max_yaw_step);
-        (v, vyaw)
-    }
-
     /// The field's command at an observed state.
     pub fn act(&self, obs: &Observation) -> FieldCommand {
         let end = self.r.len().saturating_sub(1) as f32;
@@ -450,7 +419,7 @@ impl VelocityField {
         let raise = (floor - target[2]).max(0.0);
         target[2] += raise;
         let w = (1.0 - raise / 0.01).clamp(0.0, 1.0);
-        let (mut v, mut vyaw) = self.spring(x, target, f.map(|c| c * w));
+        let (mut v, mut vyaw) = self.law.spring(x, target, f.map(|c| c * w));
         if raise > 0.0 {
             // Re-approaching near the cube with the fingertips below its top: rise first. A
             // sideways move or a turn would sweep the open jaws (12 cm across) into the cube;
