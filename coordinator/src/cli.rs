@@ -487,6 +487,9 @@ pub struct StressArgs {
     /// Mean time between injected faults (ms).
     #[arg(long, default_value_t = 40)]
     pub fault_interval_ms: u64,
+    /// Faults injected in one round at most; then the round runs to its end undisturbed.
+    #[arg(long, default_value_t = 60)]
+    pub faults_per_round: u64,
     /// The pool's hang timeout (ms): a worker silent this long is killed and its shards redone.
     #[arg(long, default_value_t = 1500)]
     pub hang_timeout_ms: u64,

@@ -6,7 +6,8 @@
 //! with one-item shards while a fault injector picks a random live worker every few tens of
 //! milliseconds and SIGKILLs it, SIGSTOPs it for a moment and SIGCONTs it (shorter than the
 //! hang timeout: the pool must ride it out), or SIGSTOPs it for good (a hang the pool must
-//! detect, kill and redispatch). The rounds rotate between three kinds:
+//! detect, kill and redispatch), up to `--faults-per-round` faults, after which the round runs to
+//! its end undisturbed (so it always ends). The rounds rotate between three kinds:
 //!
 //! * **faults** — the pool in this process, faults as above;
 //! * **faults + slow consumer** — the same with a consumer that sleeps after every result, so
@@ -91,6 +92,7 @@ impl Injector {
         interval: Duration,
         hang_timeout: Duration,
         seed: u64,
+        budget: u64,
     ) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
@@ -99,7 +101,10 @@ impl Injector {
             let mut rng = Rng::for_item(seed, Domain::Eval, &[0x57e5]);
             let mut stopped = Vec::new();
             let mut paused: Vec<(u32, Instant)> = Vec::new();
-            while !s.load(Ordering::Relaxed) {
+            // A budget per round: where an item outlasts the mean time between faults (a slow
+            // build, many workers on few cores) faults without end would leave no worker alive
+            // long enough to finish one, and the round would never end.
+            while !s.load(Ordering::Relaxed) && counts.get().iter().sum::<u64>() < budget {
                 let jitter = 0.5 + rng.unit();
                 std::thread::sleep(interval.mul_f64(jitter));
                 let now = Instant::now();
@@ -226,6 +231,7 @@ struct Ctx<'a> {
     workers: usize,
     interval: Duration,
     hang_timeout: Duration,
+    budget: u64,
     dir: PathBuf,
 }
 
@@ -263,6 +269,7 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> anyhow::Result<Round> {
         ctx.interval,
         ctx.hang_timeout,
         ctx.seed ^ round,
+        ctx.budget,
     );
     let g = build_variant(
         ctx.cfg,
@@ -400,6 +407,7 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
         ctx.interval * 2,
         ctx.hang_timeout,
         ctx.seed ^ round,
+        ctx.budget,
     );
     let mut restarts = 0u64;
     let mut next_kill_units = 1 + (rng.unit() * 3.0) as u64;
@@ -491,6 +499,10 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
         args.fault_interval_ms >= 1,
         "--fault-interval-ms must be at least 1"
     );
+    anyhow::ensure!(
+        args.faults_per_round >= 1,
+        "--faults-per-round must be at least 1"
+    );
     let seed = args.seed;
     // Dead nodes are the point here: iceoryx2's warnings about cleaning them up are noise.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
@@ -535,6 +547,7 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
         workers: args.workers,
         interval: Duration::from_millis(args.fault_interval_ms),
         hang_timeout: Duration::from_millis(args.hang_timeout_ms),
+        budget: args.faults_per_round,
         dir: dir.clone(),
     };
     let start = Instant::now();

@@ -159,7 +159,10 @@ fn worker_sigstop_hang_is_detected_and_redispatched() {
         &["--workers", "2"],
         &[("VFAUG_HANG_TIMEOUT_MS", "800")],
         |_, t, workers| {
-            if stopped.is_none() && t > Duration::from_millis(300) && !workers.is_empty() {
+            // Well into the rollouts: a hang in the short demos phase can outlive the phase
+            // (the other worker meets its target), and the worker is then restarted at the
+            // next phase's start with nothing left to redispatch.
+            if stopped.is_none() && t > Duration::from_millis(3000) && !workers.is_empty() {
                 signal(workers[0], "STOP");
                 stopped = Some(workers[0]);
             }

@@ -16,6 +16,13 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
             "--quick",
             "--workers",
             "2",
+            // Small cells: the test checks the study's shape, not its numbers, and a
+            // debug-build, one-epoch Diffusion Policy fails its episodes at the full horizon
+            // (the default quick cells, 5 to 12 episodes, took 10 of CI's 90 minutes).
+            "--min-perturbed",
+            "2",
+            "--max-episodes",
+            "4",
             "-q",
         ])
         .arg("--out")

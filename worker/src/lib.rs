@@ -11,6 +11,7 @@ pub mod onpolicy;
 pub mod planner;
 pub mod pool_worker;
 pub mod procs;
+pub mod pulse;
 pub mod render;
 pub mod rollout;
 pub mod scene;

@@ -1,7 +1,7 @@
 //! The worker process loop: open the run's services, handshake READY/GO, then wait on a WaitSet
 //! (wake-up event + heartbeat interval, never spinning), run each shard it is given item by item,
-//! stream the results with backpressure, and send DONE(n). It heartbeats between items and while
-//! idle, and exits cleanly — dropping its ports so no shared-memory files are left — when told to,
+//! stream the results with backpressure, and send DONE(n). It heartbeats while idle, between
+//! items and, through [`crate::pulse`], from inside an item at every control step, and exits cleanly — dropping its ports so no shared-memory files are left — when told to,
 //! when the coordinator process is gone, or when a send cannot be delivered within the deadline.
 
 use crate::CubeLiftEnv;
@@ -10,6 +10,8 @@ use crate::ipc::{self, Ipc, IpcError, PoolSizes, ice};
 use crate::job::{Cache, EvalSpec, ItemResult, JobKind, run_item};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use std::cell::Cell;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::wire::{
@@ -61,6 +63,18 @@ pub const SEND_DEADLINE: Duration = Duration::from_secs(5);
 /// Heartbeat period.
 pub const HEARTBEAT: Duration = Duration::from_millis(200);
 
+fn beat(
+    coord: &iceoryx2::port::notifier::Notifier<Ipc>,
+    last: &Cell<Instant>,
+    slot: usize,
+    force: bool,
+) {
+    if force || last.get().elapsed() >= HEARTBEAT {
+        let _ = coord.notify_with_custom_event_id(EventId::new(slot + 1));
+        last.set(Instant::now());
+    }
+}
+
 fn parent_alive(parent: u32) -> bool {
     std::os::unix::process::parent_id() == parent
 }
@@ -69,7 +83,8 @@ struct Ports {
     orders: ipc::OrderSubscriber,
     results: ipc::ResultPublisher,
     wake: iceoryx2::port::listener::Listener<Ipc>,
-    coord: iceoryx2::port::notifier::Notifier<Ipc>,
+    /// Shared with the in-item pulse.
+    coord: Rc<iceoryx2::port::notifier::Notifier<Ipc>>,
 }
 
 struct Worker {
@@ -79,7 +94,8 @@ struct Worker {
     sizes: PoolSizes,
     env: CubeLiftEnv,
     cache: Cache,
-    last_beat: Instant,
+    /// Shared with the in-item pulse.
+    last_beat: Rc<Cell<Instant>>,
     /// Test hooks (fault injection for the stress suite), off unless the variables are set.
     hooks: TestHooks,
     items_sent: u64,
@@ -106,12 +122,7 @@ impl TestHooks {
 
 impl Worker {
     fn beat(&mut self, p: &Ports, force: bool) {
-        if force || self.last_beat.elapsed() >= HEARTBEAT {
-            let _ = p
-                .coord
-                .notify_with_custom_event_id(EventId::new(self.args.slot + 1));
-            self.last_beat = Instant::now();
-        }
+        beat(&p.coord, &self.last_beat, self.args.slot, force);
     }
 
     fn send(
@@ -347,11 +358,13 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
             .listener_builder()
             .create()
             .map_err(ice("wake listener"))?,
-        coord: coord_svc
-            .notifier_builder()
-            .default_event_id(EventId::new(args.slot + 1))
-            .create()
-            .map_err(ice("coordinator notifier"))?,
+        coord: Rc::new(
+            coord_svc
+                .notifier_builder()
+                .default_event_id(EventId::new(args.slot + 1))
+                .create()
+                .map_err(ice("coordinator notifier"))?,
+        ),
     };
     let mut w = Worker {
         env: CubeLiftEnv::new(&cfg.task),
@@ -360,7 +373,7 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
         config_hash,
         sizes,
         args,
-        last_beat: Instant::now(),
+        last_beat: Rc::new(Cell::new(Instant::now())),
         hooks: TestHooks::from_env(),
         items_sent: 0,
     };
@@ -392,6 +405,16 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
         }
     }
     w.beat(&ports, true);
+    // Declared after the ports, so dropped before them: the closure's share of the notifier
+    // goes first and the ports are released in full on every exit path.
+    let _pulse = {
+        let (coord, last, slot) = (
+            Rc::clone(&ports.coord),
+            Rc::clone(&w.last_beat),
+            w.args.slot,
+        );
+        crate::pulse::install(move || beat(&coord, &last, slot, false))
+    };
 
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)

@@ -245,6 +245,7 @@ impl CubeLiftEnv {
 
     /// Applies one action (clipped to the speed limits and the workspace) over one control step.
     pub fn step(&mut self, action: &Action) -> Observation {
+        crate::pulse::tick();
         let w = &self.cfg.workspace;
         let prev = self.command;
         let d = clamp_norm(Vector::from(action.delta_pos), w.max_step);
