@@ -5,6 +5,7 @@ use crate::cli::{AugmentArgs, GenerateArgs, Variant};
 use crate::demos::build_demo_set;
 use crate::exec::{ExecStats, Executor, Target};
 use crate::mcap_io::{DatasetCounts, DatasetWriter, Provenance};
+use crate::shard::{PhaseKind, PhaseSpec, PhaseWalk};
 use crate::{output, progress};
 use anyhow::Context;
 use serde_json::json;
@@ -143,7 +144,7 @@ pub fn augment_cmd(args: &AugmentArgs) -> anyhow::Result<()> {
         (Some(k), None) => Target::Attempts(k as u64 * n),
         (None, Some(m)) => Target::Kept {
             n: m,
-            limit: 20 * m,
+            limit: crate::shard::rollout_limit(m),
         },
         _ => anyhow::bail!("give exactly one of --per-demo K or --total M"),
     };
@@ -225,23 +226,19 @@ pub fn build_variant(
     quiet: bool,
     quiet_report: bool,
 ) -> anyhow::Result<Generated> {
-    let d = &cfg.dataset;
-    let (n_demos, random) = match variant {
-        Variant::WoAug | Variant::WAug => (d.demos, false),
-        Variant::Rnd => (d.rnd_demos, true),
+    // The run's plan, the one that shards, merge and serve walk too.
+    let plan = crate::shard::phases(cfg, variant);
+    let (demo_phase, next) = (plan[0], plan.get(1).copied());
+    let PhaseKind::Demos {
+        random_start: random,
+    } = demo_phase.kind
+    else {
+        anyhow::bail!("a run starts with its demonstrations");
     };
+    let n_demos = demo_phase.want;
     let pb = progress::bar(n_demos, "demos", quiet);
-    let (set, mut es, _) = build_demo_set(
-        cfg,
-        exec,
-        seed,
-        Target::Kept {
-            n: n_demos,
-            limit: 2 * n_demos + 10,
-        },
-        random,
-        || pb.inc(1),
-    )?;
+    let (set, mut es, _) =
+        build_demo_set(cfg, exec, seed, demo_phase.target(), random, || pb.inc(1))?;
     pb.finish_and_clear();
     let demos_kept = set.episodes.len() as u64;
     anyhow::ensure!(
@@ -273,37 +270,36 @@ pub fn build_variant(
     for ep in &set.episodes {
         w.write(ep)?;
     }
-    if variant == Variant::WAug && cfg.field.strategy == vfaug_protocol::Strategy::OnPolicy {
+    if let Some(
+        spec @ PhaseSpec {
+            kind: PhaseKind::OnPolicy { .. },
+            ..
+        },
+    ) = next
+    {
         // DAgger rounds: the learners are intermediate, trained beside the output and removed.
-        let rounds = cfg.field.on_policy.rounds.max(1) as u64;
-        let round_size = d.rollouts.div_ceil(rounds).max(1);
         let work = path.with_extension("learners.tmp");
-        let mut eps = Vec::new();
-        let log = crate::sampling::on_policy_recoveries(
+        let mut walk = PhaseWalk::new(spec, true);
+        let log = crate::shard::walk_on_policy(
             cfg,
             exec,
             seed,
             &set.episodes,
-            &mut eps,
-            d.rollouts,
-            round_size,
+            &mut walk,
+            &mut w,
             &work,
             quiet,
+            &mut |_, round| round(),
         );
         let _ = std::fs::remove_dir_all(&work);
         let log = log?;
-        for ep in &eps {
-            w.write(ep)?;
-        }
+        walk.finish()?;
         summary["strategy"] = json!("on-policy");
         summary["on_policy_rounds"] = json!(log);
-    } else if variant == Variant::WAug {
+    } else if let Some(spec) = next {
         summary["strategy"] = json!(cfg.field.strategy.name());
-        let pb = progress::bar(d.rollouts, "rollouts", quiet);
-        let target = Target::Kept {
-            n: d.rollouts,
-            limit: 20 * d.rollouts,
-        };
+        let pb = progress::bar(spec.want, "rollouts", quiet);
+        let target = spec.target();
         let (stats, res) = stream_rollouts(cfg, exec, &set.episodes, seed, target, &mut w, |ok| {
             if ok {
                 pb.inc(1)
@@ -316,9 +312,9 @@ pub fn build_variant(
         es.stale_messages += res.stale_messages;
         let kept = stats.totals().1;
         anyhow::ensure!(
-            kept == d.rollouts,
+            kept == spec.want,
             "only {kept} of {} rollouts succeeded in {} attempts",
-            d.rollouts,
+            spec.want,
             stats.totals().0
         );
         summary["rollouts"] = stats.report(!quiet_report);

@@ -12,6 +12,7 @@ use crate::cli::PolicyClass;
 use crate::exec::{Executor, Target};
 use crate::policies::{TrainRequest, train_episodes};
 use crate::progress;
+use crate::shard::Part;
 use anyhow::Context;
 use serde_json::json;
 use std::path::Path;
@@ -40,7 +41,7 @@ pub fn field_recoveries(
     };
     let target = Target::Kept {
         n,
-        limit: 20 * n.max(1),
+        limit: crate::shard::rollout_limit(n.max(1)),
     };
     exec.run(cfg, seed, &kind, target, &mut |r| {
         if let Ok(ep) = r.outcome {
@@ -83,69 +84,115 @@ pub fn on_policy_recoveries(
         "{} earlier on-policy episodes are not whole rounds of {round_size}",
         have.len()
     );
-    std::fs::create_dir_all(workdir).with_context(|| format!("creating {}", workdir.display()))?;
-    let op = &cfg.field.on_policy;
     let mut log = Vec::new();
     while (have.len() as u64) < n {
         let start = have.len() as u64;
-        let r = start / round_size;
         let end = (start + round_size).min(n);
-        let mut data = demos.to_vec();
-        data.extend(have.iter().cloned());
-        let model = workdir.join(format!("learner-{r:03}"));
-        let req = TrainRequest {
-            class: PolicyClass::Mlp,
-            epochs: op.epochs as usize,
-            seed,
-            obs_horizon: None,
+        let round = Round {
+            start,
+            end,
+            size: round_size,
         };
-        let label = format!("on-policy round {}", r + 1);
-        let source = format!(
-            "on-policy round {r} of seed {seed}: {} episodes",
-            data.len()
-        );
-        let tj = train_episodes(&data, &source, &label, &model, req, None, quiet)?;
-        let model = std::fs::canonicalize(&model)?;
-        let beta = op.beta.powi(r as i32 + 1);
-        let kind = JobKind::OnPolicy {
-            demos: demos.to_vec(),
-            model,
-            beta,
-        };
-        let pb = progress::bar(end - start, &label, quiet);
-        let (mut ok, mut steps) = (0u64, 0usize);
-        exec.run(cfg, seed, &kind, Target::Range { start, end }, &mut |res| {
-            if let Ok(ep) = res.outcome {
-                ok += ep.success as u64;
-                steps += ep.actions.len();
-                have.push(ep);
-            }
-            pb.inc(1);
-            Ok(())
-        })?;
-        pb.finish_and_clear();
-        anyhow::ensure!(
-            have.len() as u64 == end,
-            "on-policy round {}: {} of {} episodes came back",
-            r + 1,
-            have.len() as u64 - start,
-            end - start
-        );
-        log.push(json!({
-            "round": r + 1,
-            "beta": beta,
-            "episodes": end - start,
-            "learner_succeeded": ok,
-            "transitions": steps,
-            "learner_final_loss": tj["final_loss"],
-        }));
-        if !quiet {
-            eprintln!(
-                "on-policy round {}: β {beta:.3}, {ok}/{} episodes lifted the cube, {steps} labelled states",
-                r + 1,
-                end - start
-            );
-        }
+        let (part, entry) = on_policy_round(cfg, exec, seed, demos, have, round, workdir, quiet)?;
+        have.extend(part.set.episodes);
+        log.push(entry);
     }
     Ok(log)
+}
+
+/// The items of one on-policy round.
+#[derive(Debug, Clone, Copy)]
+pub struct Round {
+    /// First item (a multiple of `size`).
+    pub start: u64,
+    /// One past the last item.
+    pub end: u64,
+    /// Items per round.
+    pub size: u64,
+}
+
+/// Round `start / size` of the on-policy phase: an MLP learner trained on `demos` and `have`
+/// (the episodes of every earlier round, in item order), then rolled out on the round's items
+/// (`JobKind::OnPolicy`) with every visited state labelled by the field. The learner is saved
+/// under `workdir`. Returns the round's part (every item must come back as an episode) and its
+/// log entry. `generate`, `merge` and `serve` all run the rounds through this function.
+#[allow(clippy::too_many_arguments)]
+pub fn on_policy_round(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    demos: &[Episode],
+    have: &[Episode],
+    round: Round,
+    workdir: &Path,
+    quiet: bool,
+) -> anyhow::Result<(Part, serde_json::Value)> {
+    let Round { start, end, size } = round;
+    anyhow::ensure!(
+        size > 0 && start.is_multiple_of(size) && start < end && have.len() as u64 == start,
+        "on-policy round over items {start}..{end} (rounds of {size}) after {} earlier episodes",
+        have.len()
+    );
+    std::fs::create_dir_all(workdir).with_context(|| format!("creating {}", workdir.display()))?;
+    let op = &cfg.field.on_policy;
+    let r = start / size;
+    let mut data = demos.to_vec();
+    data.extend(have.iter().cloned());
+    let model = workdir.join(format!("learner-{r:03}"));
+    let req = TrainRequest {
+        class: PolicyClass::Mlp,
+        epochs: op.epochs as usize,
+        seed,
+        obs_horizon: None,
+    };
+    let label = format!("on-policy round {}", r + 1);
+    let source = format!(
+        "on-policy round {r} of seed {seed}: {} episodes",
+        data.len()
+    );
+    let tj = train_episodes(&data, &source, &label, &model, req, None, quiet)?;
+    let model = std::fs::canonicalize(&model)?;
+    let beta = op.beta.powi(r as i32 + 1);
+    let kind = JobKind::OnPolicy {
+        demos: demos.to_vec(),
+        model,
+        beta,
+    };
+    let pb = progress::bar(end - start, &label, quiet);
+    let (part, _) = Part::compute(
+        cfg,
+        exec,
+        seed,
+        &kind,
+        Target::Range { start, end },
+        &mut |_| pb.inc(1),
+    )?;
+    pb.finish_and_clear();
+    let eps = &part.set.episodes;
+    anyhow::ensure!(
+        eps.len() as u64 == end - start,
+        "on-policy round {}: {} of {} episodes came back",
+        r + 1,
+        eps.len(),
+        end - start
+    );
+    // The header's success bit: whether the learner (mixed with the field) lifted the cube.
+    let ok = eps.iter().filter(|e| e.success).count();
+    let steps: usize = eps.iter().map(|e| e.actions.len()).sum();
+    if !quiet {
+        eprintln!(
+            "on-policy round {}: β {beta:.3}, {ok}/{} episodes lifted the cube, {steps} labelled states",
+            r + 1,
+            end - start
+        );
+    }
+    let entry = json!({
+        "round": r + 1,
+        "beta": beta,
+        "episodes": end - start,
+        "learner_succeeded": ok,
+        "transitions": steps,
+        "learner_final_loss": tj["final_loss"],
+    });
+    Ok((part, entry))
 }

@@ -15,7 +15,8 @@
 //! ```
 //!
 //! A job runs as the phases `generate` runs (`crate::shard::phases`), each as a sequence of
-//! *units*: item ranges of `--unit-items` items computed on the pool and committed (the `.vfe`
+//! *units*: item ranges of `--unit-items` items (an on-policy round is one unit, its learner
+//! trained in the job directory) computed on the pool and committed (the `.vfe`
 //! part, then its `.json` sidecar, whose presence marks the commit). The dataset is streamed
 //! from the committed units in item order with `generate`'s stopping rule, the same walk `vfaug
 //! merge` uses, so the output is the file `vfaug generate` writes with the same configuration.
@@ -218,11 +219,18 @@ struct WarmPool {
 }
 
 /// How a job's run ended.
+#[derive(Debug, Clone, Copy)]
 enum RunEnd {
     Done,
     Cancelled,
     Drained,
 }
+
+/// A run stopped between two on-policy rounds (cancelled or drained), carried out of the round
+/// walk as an error.
+#[derive(Debug, thiserror::Error)]
+#[error("the job was interrupted between two on-policy rounds")]
+struct Interrupt(RunEnd);
 
 impl Daemon {
     fn job_dir(&self, id: &str) -> PathBuf {
@@ -480,7 +488,55 @@ impl Daemon {
         for (i, ph) in specs.iter().enumerate() {
             let demos = walks.last().map(|w| w.kept.clone()).unwrap_or_default();
             let kind = ph.kind(&demos);
-            let mut walk = PhaseWalk::new(*ph, i + 1 < specs.len());
+            let mut walk = PhaseWalk::new(*ph, i + 1 < specs.len() || !ph.sliced());
+            if !ph.sliced() {
+                // On-policy rounds: a unit is a round, computed as `generate` computes it.
+                let work = dir.join("learners");
+                let r = crate::shard::walk_on_policy(
+                    &cfg,
+                    exec,
+                    spec.seed,
+                    &demos,
+                    &mut walk,
+                    &mut w,
+                    &work,
+                    true,
+                    &mut |start, round| {
+                        if let Some(p) = find_unit(&units, i, start)? {
+                            st.units_replayed += 1;
+                            return Ok(p);
+                        }
+                        if self.cancelled(id) {
+                            return Err(Interrupt(RunEnd::Cancelled).into());
+                        }
+                        if self.poll_stop() {
+                            return Err(Interrupt(RunEnd::Drained).into());
+                        }
+                        let p = round()?;
+                        commit_unit(&units, i, &p)?;
+                        st.units_computed += 1;
+                        if let Ok(mut sh) = self.shared.lock() {
+                            sh.progress = Progress {
+                                job: Some(id.to_string()),
+                                phase: ph.name().into(),
+                                kept: p.end,
+                                want: ph.want,
+                                items: p.end,
+                                units: st.units_computed + st.units_replayed,
+                            };
+                        }
+                        Ok(p)
+                    },
+                );
+                let _ = std::fs::remove_dir_all(&work);
+                match r {
+                    Err(e) => match e.downcast::<Interrupt>() {
+                        Ok(Interrupt(end)) => return Ok(end),
+                        Err(e) => return Err(e),
+                    },
+                    Ok(_) => {}
+                }
+            }
             while !walk.done() {
                 let start = walk.next_item();
                 let part = match find_unit(&units, i, start)? {
@@ -513,7 +569,7 @@ impl Daemon {
                 if let Ok(mut sh) = self.shared.lock() {
                     sh.progress = Progress {
                         job: Some(id.to_string()),
-                        phase: ph.name.into(),
+                        phase: ph.name().into(),
                         kept: walk.kept_count,
                         want: ph.want,
                         items: walk.attempted,

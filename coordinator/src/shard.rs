@@ -17,11 +17,18 @@
 //! margin for the items that fail). `merge` checks the manifests, walks the parts in order and,
 //! should the planned range hold too few successes (a configuration with a low acceptance rate),
 //! computes the missing items itself — the result is the same either way.
+//!
+//! On-policy rounds (`field.strategy = "on-policy"`) are the exception: round r's learner is
+//! trained on every round before it, so their items cannot be split. A shard marks that phase
+//! `deferred` (no items) and `merge` runs the rounds after the shards' demonstrations, through
+//! the same [`walk_on_policy`] that `generate` and `serve` use ([`phases`] is the one plan all
+//! of them walk).
 
 use crate::augment::{Generated, RolloutStats};
 use crate::cli::Variant;
 use crate::exec::{ExecStats, Executor, Target};
 use crate::mcap_io::{DatasetWriter, Provenance};
+use crate::sampling::{Round, on_policy_round};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -171,13 +178,30 @@ pub fn resolve(
     Ok(Some(r))
 }
 
+/// What a phase computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PhaseKind {
+    /// Planned demonstrations (from random starts for the "rnd" baseline).
+    Demos {
+        /// Random starts instead of the home pose.
+        random_start: bool,
+    },
+    /// Field rollouts from perturbed states around the demonstrations.
+    Rollouts,
+    /// DAgger rounds (`field.strategy = "on-policy"`): each round's learner is trained on the
+    /// demonstrations and every earlier round, so the rounds run one after the other, never
+    /// split between shards: a shard computes the phases before, `merge` runs the rounds.
+    OnPolicy {
+        /// Items of one round (the last round may be shorter).
+        round_size: u64,
+    },
+}
+
 /// One phase of a variant: which job, and how many of its items are kept.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PhaseSpec {
-    /// `demos` or `rollouts`.
-    pub name: &'static str,
-    /// Demonstrations from random starts (the "rnd" baseline); unused for rollouts.
-    pub random_start: bool,
+    /// What it computes.
+    pub kind: PhaseKind,
     /// Successful items kept.
     pub want: u64,
     /// Items attempted at most.
@@ -185,6 +209,15 @@ pub struct PhaseSpec {
 }
 
 impl PhaseSpec {
+    /// The phase's name (in manifests, part files and progress).
+    pub fn name(&self) -> &'static str {
+        match self.kind {
+            PhaseKind::Demos { .. } => "demos",
+            PhaseKind::Rollouts => "rollouts",
+            PhaseKind::OnPolicy { .. } => "on-policy",
+        }
+    }
+
     /// The target `generate` runs this phase with.
     pub fn target(&self) -> Target {
         Target::Kept {
@@ -193,17 +226,27 @@ impl PhaseSpec {
         }
     }
 
-    /// The job of this phase, given the demonstrations kept by the phase before (rollouts).
+    /// The job of this phase, given the demonstrations kept by the phase before. For on-policy
+    /// rounds this is the job's shape only (item ids and outcomes); each round's job, with its
+    /// learner, is made by [`crate::sampling::on_policy_round`].
     pub fn kind(&self, demos: &[Episode]) -> JobKind {
-        if self.name == "rollouts" {
-            JobKind::Rollouts {
+        match self.kind {
+            PhaseKind::Demos { random_start } => JobKind::Demos { random_start },
+            PhaseKind::Rollouts => JobKind::Rollouts {
                 demos: demos.to_vec(),
-            }
-        } else {
-            JobKind::Demos {
-                random_start: self.random_start,
-            }
+            },
+            PhaseKind::OnPolicy { .. } => JobKind::OnPolicy {
+                demos: demos.to_vec(),
+                model: PathBuf::new(),
+                beta: 0.0,
+            },
         }
+    }
+
+    /// Whether shards split this phase's items (the last phase, unless its items depend on
+    /// each other).
+    pub fn sliced(&self) -> bool {
+        !matches!(self.kind, PhaseKind::OnPolicy { .. })
     }
 
     /// The items a sharded run splits between its shards: the target plus a margin of 10 %
@@ -217,25 +260,48 @@ impl PhaseSpec {
     }
 }
 
-/// The phases `generate` runs for `variant`, in order (the same limits as `build_variant`).
+/// Demonstrations attempted at most for `n` kept.
+pub fn demo_limit(n: u64) -> u64 {
+    2 * n + 10
+}
+
+/// Rollouts attempted at most for `n` kept.
+pub fn rollout_limit(n: u64) -> u64 {
+    20 * n
+}
+
+/// The phases of `variant`, in order: the one plan that `generate` (sharded or not), `merge`
+/// and `serve` all walk, so the same configuration gives the same dataset on every path.
 pub fn phases(cfg: &Config, variant: Variant) -> Vec<PhaseSpec> {
     let d = &cfg.dataset;
     let demos = |n: u64, random_start| PhaseSpec {
-        name: "demos",
-        random_start,
+        kind: PhaseKind::Demos { random_start },
         want: n,
-        limit: 2 * n + 10,
+        limit: demo_limit(n),
     };
     match variant {
         Variant::WoAug => vec![demos(d.demos, false)],
         Variant::Rnd => vec![demos(d.rnd_demos, true)],
+        Variant::WAug if cfg.field.strategy == vfaug_protocol::Strategy::OnPolicy => {
+            let rounds = cfg.field.on_policy.rounds.max(1) as u64;
+            vec![
+                demos(d.demos, false),
+                PhaseSpec {
+                    kind: PhaseKind::OnPolicy {
+                        round_size: d.rollouts.div_ceil(rounds).max(1),
+                    },
+                    // Every on-policy item comes back as an episode (a round fails otherwise).
+                    want: d.rollouts,
+                    limit: d.rollouts,
+                },
+            ]
+        }
         Variant::WAug => vec![
             demos(d.demos, false),
             PhaseSpec {
-                name: "rollouts",
-                random_start: false,
+                kind: PhaseKind::Rollouts,
                 want: d.rollouts,
-                limit: 20 * d.rollouts,
+                limit: rollout_limit(d.rollouts),
             },
         ],
     }
@@ -431,18 +497,25 @@ pub fn generate_shard(
         let kind = spec.kind(&demos);
         let (target, mode, planned, len) = if i < last {
             (spec.target(), "full", 0, spec.want)
+        } else if !spec.sliced() {
+            // The merge runs it, after every shard's phases before it (PhaseKind::OnPolicy).
+            (Target::Range { start: 0, end: 0 }, "deferred", 0, 0)
         } else {
             let planned = spec.planned_items();
             let (a, b) = slice(planned, shard.spec);
             (Target::Range { start: a, end: b }, "slice", planned, b - a)
         };
-        let pb = crate::progress::bar(len, spec.name, quiet);
+        let pb = crate::progress::bar(len, spec.name(), quiet);
         let per_item = mode == "slice";
-        let (part, st) = Part::compute(cfg, exec, seed, &kind, target, &mut |ok| {
-            if ok || per_item {
-                pb.inc(1)
-            }
-        })?;
+        let (part, st) = if mode == "deferred" {
+            (Part::new(cfg, seed, 0), ExecStats::default())
+        } else {
+            Part::compute(cfg, exec, seed, &kind, target, &mut |ok| {
+                if ok || per_item {
+                    pb.inc(1)
+                }
+            })?
+        };
         pb.finish_and_clear();
         merge_stats(&mut es, &st);
         if i < last {
@@ -451,17 +524,17 @@ pub fn generate_shard(
                 "only {} of {} {} succeeded in {} attempts",
                 part.set.episodes.len(),
                 spec.want,
-                spec.name,
+                spec.name(),
                 part.set.attempted
             );
             demos = part.set.episodes.clone();
         }
-        let file = format!("{}.vfe", spec.name);
+        let file = format!("{}.vfe", spec.name());
         let bytes = part.set.to_bytes();
         write_atomic(&dir.join(&file), &bytes)
             .with_context(|| format!("writing {}", dir.join(&file).display()))?;
         entries.push(PhaseEntry {
-            phase: spec.name.into(),
+            phase: spec.name().into(),
             mode: mode.into(),
             items: [part.start, part.end],
             planned_items: planned,
@@ -548,7 +621,7 @@ impl ShardDir {
         }
         let cfg = Config::from_toml_str(&m.config_toml, &path.display().to_string())?;
         let specs = phases(&cfg, variant);
-        let names: Vec<&str> = specs.iter().map(|s| s.name).collect();
+        let names: Vec<&str> = specs.iter().map(|s| s.name()).collect();
         let got: Vec<&str> = m.phases.iter().map(|p| p.phase.as_str()).collect();
         if names != got {
             return Err(bad(format!(
@@ -559,7 +632,9 @@ impl ShardDir {
         for (i, (p, spec)) in m.phases.iter().zip(&specs).enumerate() {
             let last = i + 1 == specs.len();
             let [a, b] = p.items;
-            let ok = if last {
+            let ok = if last && !spec.sliced() {
+                p.mode == "deferred" && (a, b) == (0, 0) && p.kept == 0
+            } else if last {
                 p.mode == "slice"
                     && p.planned_items == spec.planned_items()
                     && (a, b) == slice(p.planned_items, m.shard)
@@ -701,7 +776,7 @@ pub struct PhaseWalk {
     spec: PhaseSpec,
     /// Items walked.
     pub attempted: u64,
-    /// Kept episodes (only retained for phases a later phase depends on).
+    /// Kept episodes (only retained for phases a later phase or round depends on).
     pub kept: Vec<Episode>,
     /// Kept items walked.
     pub kept_count: u64,
@@ -744,7 +819,7 @@ impl PhaseWalk {
         anyhow::ensure!(
             part.start == self.attempted,
             "{}: a part starting at item {} where item {} is next (a gap or an overlap)",
-            self.spec.name,
+            self.spec.name(),
             part.start,
             self.attempted
         );
@@ -775,11 +850,58 @@ impl PhaseWalk {
             "only {} of {} {} succeeded in {} attempts",
             self.kept_count,
             self.spec.want,
-            self.spec.name,
+            self.spec.name(),
             self.attempted
         );
         Ok(())
     }
+}
+
+/// Runs the on-policy rounds `walk` still needs, round by round, writing their episodes to
+/// `out`. `unit` gets each round's first item and the computation of that round and returns the
+/// round's part (`serve` replays a round it committed before instead of computing it). Returns
+/// the log entries of the rounds computed.
+#[allow(clippy::too_many_arguments)]
+pub fn walk_on_policy(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    demos: &[Episode],
+    walk: &mut PhaseWalk,
+    out: &mut DatasetWriter,
+    workdir: &Path,
+    quiet: bool,
+    unit: &mut dyn FnMut(u64, &mut dyn FnMut() -> anyhow::Result<Part>) -> anyhow::Result<Part>,
+) -> anyhow::Result<Vec<serde_json::Value>> {
+    let PhaseKind::OnPolicy { round_size } = walk.spec.kind else {
+        anyhow::bail!("{} is not an on-policy phase", walk.spec.name());
+    };
+    anyhow::ensure!(
+        walk.retain,
+        "an on-policy walk keeps its rounds (the learners' data)"
+    );
+    let kind = walk.spec.kind(demos);
+    let mut log = Vec::new();
+    while !walk.done() {
+        let start = walk.next_item();
+        let round = Round {
+            start,
+            end: (start + round_size).min(walk.spec.want),
+            size: round_size,
+        };
+        let part = {
+            let have = &walk.kept;
+            let mut compute = || {
+                let (p, entry) =
+                    on_policy_round(cfg, exec, seed, demos, have, round, workdir, quiet)?;
+                log.push(entry);
+                Ok(p)
+            };
+            unit(start, &mut compute)?
+        };
+        walk.feed(&part, &kind, out)?;
+    }
+    Ok(log)
 }
 
 /// Items a merge computes at a time when the shards hold too few successes.
@@ -946,7 +1068,7 @@ pub fn merge_into(
     for (i, spec) in specs.iter().enumerate() {
         let demos = walks.last().map(|w| w.kept.clone()).unwrap_or_default();
         let kind = spec.kind(&demos);
-        let mut walk = PhaseWalk::new(*spec, i < last);
+        let mut walk = PhaseWalk::new(*spec, i < last || !spec.sliced());
         if i < last {
             // Every shard computed this phase in full: they must agree bit for bit.
             let sha0 = &first.manifest.phases[i].sha256;
@@ -957,11 +1079,11 @@ pub fn merge_into(
                     "{}'s {} (sha256 {}…) differ from {}'s ({}…): the shards did not compute \
                      the same {}; were they built from different vfaug sources?",
                     s.dir.display(),
-                    spec.name,
+                    spec.name(),
                     sha.get(..12).unwrap_or(sha),
                     first.dir.display(),
                     sha0.get(..12).unwrap_or(sha0),
-                    spec.name
+                    spec.name()
                 );
             }
             for s in &shards[1..] {
@@ -977,6 +1099,31 @@ pub fn merge_into(
                         .with_context(|| format!("merging {}", s.dir.display()))?;
                 }
             }
+            if !walk.done() && !spec.sliced() {
+                // Deferred by every shard: the rounds run here, as `generate` runs them.
+                if exec.is_none() {
+                    exec = Some(topup(&cfg)?);
+                }
+                let e = exec
+                    .as_mut()
+                    .context("no executor for the on-policy rounds")?;
+                let work = path.with_extension("learners.tmp");
+                let before = walk.attempted;
+                let r = walk_on_policy(
+                    &cfg,
+                    e.as_mut(),
+                    seed,
+                    &demos,
+                    &mut walk,
+                    &mut w,
+                    &work,
+                    true,
+                    &mut |_, round| round(),
+                );
+                let _ = std::fs::remove_dir_all(&work);
+                r?;
+                computed += walk.attempted - before;
+            }
             if !walk.done() {
                 if exec.is_none() {
                     exec = Some(topup(&cfg)?);
@@ -984,7 +1131,7 @@ pub fn merge_into(
                 eprintln!(
                     "the shards' {} planned {} hold {} of {} successes: computing the rest here",
                     spec.planned_items(),
-                    spec.name,
+                    spec.name(),
                     walk.kept_count,
                     spec.want
                 );
@@ -1134,8 +1281,10 @@ pub fn verify_shard(dir: &Path) -> anyhow::Result<serde_json::Value> {
     for (i, spec) in specs.iter().enumerate() {
         let kind = spec.kind(&demos);
         let part = s.part(i, &kind)?;
-        out.push(json!({"phase": spec.name, "items": [part.start, part.end],
-            "kept": part.set.episodes.len(), "sha256": s.manifest.phases[i].sha256}));
+        out.push(
+            json!({"phase": spec.name(), "items": [part.start, part.end],
+            "kept": part.set.episodes.len(), "sha256": s.manifest.phases[i].sha256}),
+        );
         if i + 1 < specs.len() {
             demos = part.set.episodes;
         }

@@ -295,7 +295,7 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     let mut exec = args.pool.executor(&base)?;
     let demo_target = |n: u64| Target::Kept {
         n,
-        limit: 2 * n + 10,
+        limit: crate::shard::demo_limit(n),
     };
     let pb = progress::bar(plan.demos, "demos", quiet);
     let (set, _, _) = build_demo_set(

@@ -280,3 +280,87 @@ fn sigterm_mid_job_drains_and_cancel_stops_a_job() {
     signal(d.id(), "TERM");
     assert!(d.wait().expect("wait").success());
 }
+
+/// DAgger rounds through every path. A regression: the shards' and the service's plan had no
+/// on-policy phase and ran plain field rollouts instead, so `field.strategy = "on-policy"` gave
+/// another dataset sharded or served than from `vfaug generate`.
+#[test]
+fn on_policy_strategy_gives_one_file_unsharded_sharded_and_served() {
+    const ON_POLICY: &str = "[dataset]\ndemos = 4\nrollouts = 6\n\n[field]\nstrategy = \
+                             \"on-policy\"\n\n[field.on_policy]\nrounds = 2\nepochs = 2\n";
+    let dir = TempDir::new("serve-on-policy");
+    let cfg = dir.join("op.toml");
+    std::fs::write(&cfg, ON_POLICY).expect("config");
+    let direct = direct_sha(&dir, &cfg, "direct", &["--seed", "4"]);
+
+    // Two shards (one in-process, one on the pool) and their merge.
+    for (i, ex) in [["--in-process", ""], ["--workers", "2"]]
+        .iter()
+        .enumerate()
+    {
+        let out = dir.join(&format!("s{i}"));
+        let idx = i.to_string();
+        let mut a = vec![
+            "generate",
+            "--config",
+            s(&cfg),
+            "--seed",
+            "4",
+            "--out",
+            s(&out),
+            "--shard-index",
+            &idx,
+            "--shard-count",
+            "2",
+            "--json",
+            "-q",
+        ];
+        a.extend(ex.iter().filter(|x| !x.is_empty()));
+        let o = vfaug(&a);
+        assert!(o.status.success(), "shard {i}: {}", stderr(&o));
+        let j = last_json(&o);
+        assert_eq!(j["phases"][1]["phase"], "on-policy", "{j}");
+        assert_eq!(j["phases"][1]["mode"], "deferred", "{j}");
+    }
+    let merged = dir.join("merged");
+    let o = vfaug(&[
+        "merge",
+        s(&dir.join("s1")),
+        s(&dir.join("s0")),
+        "--out",
+        s(&merged),
+        "--in-process",
+        "--json",
+    ]);
+    assert!(o.status.success(), "merge: {}", stderr(&o));
+    let mj = last_json(&o);
+    assert_eq!(
+        mj["sha256"].as_str(),
+        Some(direct.as_str()),
+        "merge == generate"
+    );
+    assert_eq!(
+        mj["items_computed_by_merge"], 6,
+        "the merge ran both rounds"
+    );
+
+    // The service, one round per unit.
+    let state = dir.join("state");
+    let mut d = start_daemon(&state);
+    wait_up(&state);
+    let id = submit(&state, &cfg, &["--seed", "4"]);
+    let jobs = wait_done(&state, &[&id], Duration::from_secs(300));
+    assert_eq!(
+        job(&jobs, &id)["sha256"].as_str(),
+        Some(direct.as_str()),
+        "serve == generate"
+    );
+    let units = job(&jobs, &id)["units_computed"].as_u64().expect("units");
+    assert!(
+        units >= 3,
+        "the demonstrations and one unit per round: {units}"
+    );
+    signal(d.id(), "TERM");
+    let st = d.wait().expect("wait");
+    assert!(st.success(), "{st:?}");
+}
