@@ -16,13 +16,17 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
             "--quick",
             "--workers",
             "2",
-            // Small cells: the test checks the study's shape, not its numbers, and a
-            // debug-build, one-epoch Diffusion Policy fails its episodes at the full horizon
-            // (the default quick cells, 5 to 12 episodes, took 10 of CI's 90 minutes).
+            // Small cells of MLPs: the test checks the study's shape, not its numbers. A
+            // debug-build, one-epoch Diffusion Policy fails its episodes at the full horizon,
+            // one after another (the default quick cells took 10 of CI's 90 minutes, and cells
+            // of 2-4 episodes still over 9 minutes here); the DP's evaluation on the pool is
+            // tested in policy_cli.rs (Table I's quick run and train-then-eval).
             "--min-perturbed",
             "2",
             "--max-episodes",
             "4",
+            "--policies",
+            "mlp",
             "-q",
         ])
         .arg("--out")
@@ -87,8 +91,7 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
             e["perturbed_episodes"].as_u64().expect("p"),
         );
         assert!(p <= n, "{e}");
-        let policy = e["policy"].as_str().expect("policy");
-        assert!(policy == "mlp" || policy == "dp", "{e}");
+        assert_eq!(e["policy"], "mlp", "{e}");
     }
     // t = 0 perturbs every episode: the cube moves before anything happened.
     for e in equal.iter().filter(|e| e["trigger"] == "t=0") {
