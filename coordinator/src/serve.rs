@@ -529,12 +529,11 @@ impl Daemon {
                     },
                 );
                 let _ = std::fs::remove_dir_all(&work);
-                match r {
-                    Err(e) => match e.downcast::<Interrupt>() {
-                        Ok(Interrupt(end)) => return Ok(end),
-                        Err(e) => return Err(e),
-                    },
-                    Ok(_) => {}
+                if let Err(e) = r {
+                    return match e.downcast::<Interrupt>() {
+                        Ok(Interrupt(end)) => Ok(end),
+                        Err(e) => Err(e),
+                    };
                 }
             }
             while !walk.done() {

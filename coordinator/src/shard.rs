@@ -857,6 +857,11 @@ impl PhaseWalk {
     }
 }
 
+/// How a walk of on-policy rounds gets one round's part: called with the round's first item
+/// and the computation of the round.
+pub type RoundUnit<'a> =
+    dyn FnMut(u64, &mut dyn FnMut() -> anyhow::Result<Part>) -> anyhow::Result<Part> + 'a;
+
 /// Runs the on-policy rounds `walk` still needs, round by round, writing their episodes to
 /// `out`. `unit` gets each round's first item and the computation of that round and returns the
 /// round's part (`serve` replays a round it committed before instead of computing it). Returns
@@ -871,7 +876,7 @@ pub fn walk_on_policy(
     out: &mut DatasetWriter,
     workdir: &Path,
     quiet: bool,
-    unit: &mut dyn FnMut(u64, &mut dyn FnMut() -> anyhow::Result<Part>) -> anyhow::Result<Part>,
+    unit: &mut RoundUnit<'_>,
 ) -> anyhow::Result<Vec<serde_json::Value>> {
     let PhaseKind::OnPolicy { round_size } = walk.spec.kind else {
         anyhow::bail!("{} is not an on-policy phase", walk.spec.name());
