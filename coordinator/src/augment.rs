@@ -278,7 +278,6 @@ pub fn build_variant(
     ) = next
     {
         // DAgger rounds: the learners are intermediate, trained beside the output and removed.
-        let work = path.with_extension("learners.tmp");
         let mut walk = PhaseWalk::new(spec, true);
         let log = crate::shard::walk_on_policy(
             cfg,
@@ -287,12 +286,10 @@ pub fn build_variant(
             &set.episodes,
             &mut walk,
             &mut w,
-            &work,
+            &path.with_extension("learners.tmp"),
             quiet,
             &mut |_, round| round(),
-        );
-        let _ = std::fs::remove_dir_all(&work);
-        let log = log?;
+        )?;
         walk.finish()?;
         summary["strategy"] = json!("on-policy");
         summary["on_policy_rounds"] = json!(log);

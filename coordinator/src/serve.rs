@@ -27,7 +27,7 @@
 
 use crate::exec::Target;
 use crate::mcap_io::{DatasetWriter, Provenance};
-use crate::shard::{Part, PhaseWalk, phases, variant_arg};
+use crate::shard::{Part, PhaseSpec, PhaseWalk, phases, variant_arg};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -277,6 +277,48 @@ impl Daemon {
         })
     }
 
+    /// One unit of phase `phase` starting at item `start`: replayed if committed before;
+    /// otherwise, unless the job is cancelled or the daemon drains (returned as the run's end),
+    /// computed and committed.
+    fn unit(
+        &self,
+        id: &str,
+        units: &Path,
+        phase: usize,
+        start: u64,
+        st: &mut JobState,
+        compute: &mut dyn FnMut() -> anyhow::Result<Part>,
+    ) -> anyhow::Result<Result<Part, RunEnd>> {
+        if let Some(p) = find_unit(units, phase, start)? {
+            st.units_replayed += 1;
+            return Ok(Ok(p));
+        }
+        if self.cancelled(id) {
+            return Ok(Err(RunEnd::Cancelled));
+        }
+        if self.poll_stop() {
+            return Ok(Err(RunEnd::Drained));
+        }
+        let p = compute()?;
+        commit_unit(units, phase, &p)?;
+        st.units_computed += 1;
+        Ok(Ok(p))
+    }
+
+    /// Publishes a running job's progress to `status`.
+    fn publish(&self, id: &str, ph: &PhaseSpec, kept: u64, items: u64, st: &JobState) {
+        if let Ok(mut sh) = self.shared.lock() {
+            sh.progress = Progress {
+                job: Some(id.to_string()),
+                phase: ph.name().into(),
+                kept,
+                want: ph.want,
+                items,
+                units: st.units_computed + st.units_replayed,
+            };
+        }
+    }
+
     fn cancelled(&self, id: &str) -> bool {
         self.job_dir(id).join("cancel").exists()
     }
@@ -491,7 +533,6 @@ impl Daemon {
             let mut walk = PhaseWalk::new(*ph, i + 1 < specs.len() || !ph.sliced());
             if !ph.sliced() {
                 // On-policy rounds: a unit is a round, computed as `generate` computes it.
-                let work = dir.join("learners");
                 let r = crate::shard::walk_on_policy(
                     &cfg,
                     exec,
@@ -499,36 +540,16 @@ impl Daemon {
                     &demos,
                     &mut walk,
                     &mut w,
-                    &work,
+                    &dir.join("learners"),
                     true,
                     &mut |start, round| {
-                        if let Some(p) = find_unit(&units, i, start)? {
-                            st.units_replayed += 1;
-                            return Ok(p);
-                        }
-                        if self.cancelled(id) {
-                            return Err(Interrupt(RunEnd::Cancelled).into());
-                        }
-                        if self.poll_stop() {
-                            return Err(Interrupt(RunEnd::Drained).into());
-                        }
-                        let p = round()?;
-                        commit_unit(&units, i, &p)?;
-                        st.units_computed += 1;
-                        if let Ok(mut sh) = self.shared.lock() {
-                            sh.progress = Progress {
-                                job: Some(id.to_string()),
-                                phase: ph.name().into(),
-                                kept: p.end,
-                                want: ph.want,
-                                items: p.end,
-                                units: st.units_computed + st.units_replayed,
-                            };
-                        }
+                        let p = self
+                            .unit(id, &units, i, start, &mut st, round)?
+                            .map_err(Interrupt)?;
+                        self.publish(id, ph, p.end, p.end, &st);
                         Ok(p)
                     },
                 );
-                let _ = std::fs::remove_dir_all(&work);
                 if let Err(e) = r {
                     return match e.downcast::<Interrupt>() {
                         Ok(Interrupt(end)) => Ok(end),
@@ -538,43 +559,24 @@ impl Daemon {
             }
             while !walk.done() {
                 let start = walk.next_item();
-                let part = match find_unit(&units, i, start)? {
-                    Some(p) => {
-                        st.units_replayed += 1;
-                        p
-                    }
-                    None => {
-                        if self.cancelled(id) {
-                            return Ok(RunEnd::Cancelled);
-                        }
-                        if self.poll_stop() {
-                            return Ok(RunEnd::Drained);
-                        }
-                        let end = (start + unit_items).min(ph.limit);
-                        let (p, _) = Part::compute(
-                            &cfg,
-                            exec,
-                            spec.seed,
-                            &kind,
-                            Target::Range { start, end },
-                            &mut |_| {},
-                        )?;
-                        commit_unit(&units, i, &p)?;
-                        st.units_computed += 1;
-                        p
-                    }
+                let end = (start + unit_items).min(ph.limit);
+                let compute = &mut || {
+                    let (p, _) = Part::compute(
+                        &cfg,
+                        exec,
+                        spec.seed,
+                        &kind,
+                        Target::Range { start, end },
+                        &mut |_| {},
+                    )?;
+                    Ok(p)
+                };
+                let part = match self.unit(id, &units, i, start, &mut st, compute)? {
+                    Ok(p) => p,
+                    Err(end) => return Ok(end),
                 };
                 walk.feed(&part, &kind, &mut w)?;
-                if let Ok(mut sh) = self.shared.lock() {
-                    sh.progress = Progress {
-                        job: Some(id.to_string()),
-                        phase: ph.name().into(),
-                        kept: walk.kept_count,
-                        want: ph.want,
-                        items: walk.attempted,
-                        units: st.units_computed + st.units_replayed,
-                    };
-                }
+                self.publish(id, ph, walk.kept_count, walk.attempted, &st);
             }
             walk.finish()?;
             walks.push(walk);

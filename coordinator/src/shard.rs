@@ -864,8 +864,9 @@ pub type RoundUnit<'a> =
 
 /// Runs the on-policy rounds `walk` still needs, round by round, writing their episodes to
 /// `out`. `unit` gets each round's first item and the computation of that round and returns the
-/// round's part (`serve` replays a round it committed before instead of computing it). Returns
-/// the log entries of the rounds computed.
+/// round's part (`serve` replays a round it committed before instead of computing it). The
+/// learners are intermediate: trained under `workdir`, which is removed at the end, also on
+/// failure. Returns the log entries of the rounds computed.
 #[allow(clippy::too_many_arguments)]
 pub fn walk_on_policy(
     cfg: &Config,
@@ -885,6 +886,26 @@ pub fn walk_on_policy(
         walk.retain,
         "an on-policy walk keeps its rounds (the learners' data)"
     );
+    let r = walk_rounds(
+        cfg, exec, seed, demos, walk, out, workdir, quiet, round_size, unit,
+    );
+    let _ = std::fs::remove_dir_all(workdir);
+    r
+}
+
+#[allow(clippy::too_many_arguments)]
+fn walk_rounds(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    demos: &[Episode],
+    walk: &mut PhaseWalk,
+    out: &mut DatasetWriter,
+    workdir: &Path,
+    quiet: bool,
+    round_size: u64,
+    unit: &mut RoundUnit<'_>,
+) -> anyhow::Result<Vec<serde_json::Value>> {
     let kind = walk.spec.kind(demos);
     let mut log = Vec::new();
     while !walk.done() {
@@ -1112,21 +1133,18 @@ pub fn merge_into(
                 let e = exec
                     .as_mut()
                     .context("no executor for the on-policy rounds")?;
-                let work = path.with_extension("learners.tmp");
                 let before = walk.attempted;
-                let r = walk_on_policy(
+                walk_on_policy(
                     &cfg,
                     e.as_mut(),
                     seed,
                     &demos,
                     &mut walk,
                     &mut w,
-                    &work,
+                    &path.with_extension("learners.tmp"),
                     true,
                     &mut |_, round| round(),
-                );
-                let _ = std::fs::remove_dir_all(&work);
-                r?;
+                )?;
                 computed += walk.attempted - before;
             }
             if !walk.done() {
