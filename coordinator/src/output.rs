@@ -60,3 +60,13 @@ pub fn peak_rss_kb() -> Option<u64> {
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
 }
+
+/// Removes a scratch directory when dropped: on success, on an error and on a panic alike.
+#[derive(Debug)]
+pub struct RemoveDirOnDrop(pub std::path::PathBuf);
+
+impl Drop for RemoveDirOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}

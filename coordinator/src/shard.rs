@@ -886,26 +886,7 @@ pub fn walk_on_policy(
         walk.retain,
         "an on-policy walk keeps its rounds (the learners' data)"
     );
-    let r = walk_rounds(
-        cfg, exec, seed, demos, walk, out, workdir, quiet, round_size, unit,
-    );
-    let _ = std::fs::remove_dir_all(workdir);
-    r
-}
-
-#[allow(clippy::too_many_arguments)]
-fn walk_rounds(
-    cfg: &Config,
-    exec: &mut dyn Executor,
-    seed: u64,
-    demos: &[Episode],
-    walk: &mut PhaseWalk,
-    out: &mut DatasetWriter,
-    workdir: &Path,
-    quiet: bool,
-    round_size: u64,
-    unit: &mut RoundUnit<'_>,
-) -> anyhow::Result<Vec<serde_json::Value>> {
+    let _scratch = crate::output::RemoveDirOnDrop(workdir.to_path_buf());
     let kind = walk.spec.kind(demos);
     let mut log = Vec::new();
     while !walk.done() {

@@ -508,13 +508,7 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let dir = std::env::temp_dir().join(format!("vfaug-stress-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    struct Cleanup(PathBuf);
-    impl Drop for Cleanup {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-    let _cleanup = Cleanup(dir.clone());
+    let _cleanup = crate::output::RemoveDirOnDrop(dir.clone());
     let say = |s: String| {
         if !args.quiet {
             eprintln!("{s}");
