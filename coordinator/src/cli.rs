@@ -479,7 +479,7 @@ pub struct ReproduceArgs {
 #[derive(Debug, Args)]
 pub struct StressArgs {
     /// How long to keep injecting (e.g. 60s, 5m, 1h); at least one round of each kind runs.
-    #[arg(long, default_value = "60s", value_parser = crate::stress::parse_duration)]
+    #[arg(long, default_value = "60s", value_parser = crate::faults::parse_duration)]
     pub duration: std::time::Duration,
     /// Worker processes (many on few cores is the point).
     #[arg(long, default_value_t = 8)]

@@ -1,26 +1,17 @@
 //! The `vfaug` command line: each subcommand is a function here, `main.rs` only parses and maps
 //! errors to exit codes.
 
-pub mod augment;
 pub mod bench;
 pub mod cli;
-pub mod demos;
+pub mod dataset;
 pub mod exec;
-pub mod export;
-pub mod foxglove;
-pub mod mcap_io;
-pub mod output;
-pub mod plot;
-pub mod policies;
-pub mod pool;
-pub mod progress;
-pub mod sampling;
+pub mod faults;
+pub mod generate;
 pub mod serve;
 pub mod shard;
-pub mod sim;
-pub mod stress;
-pub mod stress_policy;
-pub mod study;
+pub mod studies;
+pub mod train;
+pub mod util;
 
 use anyhow::Context;
 use std::path::Path;

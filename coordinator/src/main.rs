@@ -3,7 +3,10 @@
 
 use clap::Parser;
 use vfaug_coordinator::cli::{BenchCommand, Cli, Command, PlotCommand};
-use vfaug_coordinator::{EXIT_CONFIG, augment, bench, demos, plot, policies, serve, shard, sim};
+use vfaug_coordinator::generate::{demos, sim, variant as augment};
+use vfaug_coordinator::train as policies;
+use vfaug_coordinator::util::plot;
+use vfaug_coordinator::{EXIT_CONFIG, bench, serve, shard};
 use vfaug_protocol::{Config, ConfigError};
 
 fn main() {
@@ -19,13 +22,13 @@ fn main() {
         Command::Submit(a) => serve::submit_cmd(a),
         Command::Status(a) => serve::status_cmd(a),
         Command::Cancel(a) => serve::cancel_cmd(a),
-        Command::Inspect(a) => vfaug_coordinator::mcap_io::inspect_cmd(a),
-        Command::Export(a) => vfaug_coordinator::export::export_cmd(a),
+        Command::Inspect(a) => vfaug_coordinator::dataset::mcap::inspect_cmd(a),
+        Command::Export(a) => vfaug_coordinator::dataset::export::export_cmd(a),
         Command::Train(a) => policies::train_cmd(a),
         Command::Eval(a) => policies::eval_cmd(a),
         Command::Reproduce(a) => policies::reproduce_cmd(a),
-        Command::Stress(a) => vfaug_coordinator::stress::stress_cmd(a),
-        Command::StressPolicy(a) => vfaug_coordinator::stress_policy::stress_policy_cmd(a),
+        Command::Stress(a) => vfaug_coordinator::faults::stress_cmd(a),
+        Command::StressPolicy(a) => vfaug_coordinator::studies::stress_policy::stress_policy_cmd(a),
         Command::Plot { what } => match what {
             PlotCommand::Trajectories(a) => plot::trajectories_cmd(a),
         },
@@ -47,7 +50,7 @@ fn main() {
         let code = if e.downcast_ref::<ConfigError>().is_some() {
             EXIT_CONFIG
         } else if e
-            .downcast_ref::<vfaug_coordinator::pool::Interrupted>()
+            .downcast_ref::<vfaug_coordinator::exec::pool::Interrupted>()
             .is_some()
         {
             130

@@ -24,11 +24,11 @@
 //! the same [`walk_on_policy`] that `generate` and `serve` use ([`phases`] is the one plan all
 //! of them walk).
 
-use crate::augment::{Generated, RolloutStats};
 use crate::cli::Variant;
+use crate::dataset::mcap::{DatasetWriter, Provenance};
 use crate::exec::{ExecStats, Executor, Target};
-use crate::mcap_io::{DatasetWriter, Provenance};
-use crate::sampling::{Round, on_policy_round};
+use crate::generate::sampling::{Round, on_policy_round};
+use crate::generate::variant::{Generated, RolloutStats};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -228,7 +228,7 @@ impl PhaseSpec {
 
     /// The job of this phase, given the demonstrations kept by the phase before. For on-policy
     /// rounds this is the job's shape only (item ids and outcomes); each round's job, with its
-    /// learner, is made by [`crate::sampling::on_policy_round`].
+    /// learner, is made by [`crate::generate::sampling::on_policy_round`].
     pub fn kind(&self, demos: &[Episode]) -> JobKind {
         match self.kind {
             PhaseKind::Demos { random_start } => JobKind::Demos { random_start },
@@ -481,7 +481,7 @@ pub fn generate_shard(
     quiet: bool,
 ) -> anyhow::Result<(Manifest, ExecStats)> {
     let manifest_path = dir.join(MANIFEST);
-    crate::output::check_writable(&manifest_path, force)?;
+    crate::util::output::check_writable(&manifest_path, force)?;
     // Replacing a shard: drop the old manifest first, so the directory never pairs it with
     // new parts (a merge would then see sha256 mismatches instead of an incomplete shard).
     if manifest_path.exists() {
@@ -505,7 +505,7 @@ pub fn generate_shard(
             let (a, b) = slice(planned, shard.spec);
             (Target::Range { start: a, end: b }, "slice", planned, b - a)
         };
-        let pb = crate::progress::bar(len, spec.name(), quiet);
+        let pb = crate::util::progress::bar(len, spec.name(), quiet);
         let per_item = mode == "slice";
         let (part, st) = if mode == "deferred" {
             (Part::new(cfg, seed, 0), ExecStats::default())
@@ -540,7 +540,7 @@ pub fn generate_shard(
             planned_items: planned,
             kept: part.set.episodes.len() as u64,
             file,
-            sha256: crate::output::sha256_hex(&bytes),
+            sha256: crate::util::output::sha256_hex(&bytes),
             rollout_info: part.info_rows(),
         });
     }
@@ -551,7 +551,7 @@ pub fn generate_shard(
         vfaug_version: env!("CARGO_PKG_VERSION").into(),
         variant: variant_arg(variant).into(),
         seed,
-        config_sha256: crate::output::sha256_hex(toml.as_bytes()),
+        config_sha256: crate::util::output::sha256_hex(toml.as_bytes()),
         config_toml: toml,
         shard: shard.spec,
         shard_source: shard.source.clone(),
@@ -604,7 +604,7 @@ impl ShardDir {
                 m.format, m.version
             )));
         }
-        if crate::output::sha256_hex(m.config_toml.as_bytes()) != m.config_sha256 {
+        if crate::util::output::sha256_hex(m.config_toml.as_bytes()) != m.config_sha256 {
             return Err(bad("config_sha256 does not match config_toml".into()));
         }
         let variant = parse_variant(&m.variant).ok_or_else(|| {
@@ -674,7 +674,7 @@ impl ShardDir {
         let e = &self.manifest.phases[i];
         let path = self.dir.join(&e.file);
         let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-        let sha = crate::output::sha256_hex(&bytes);
+        let sha = crate::util::output::sha256_hex(&bytes);
         anyhow::ensure!(
             sha == e.sha256,
             "{}: sha256 {}… but the manifest says {}… (the file was changed or damaged)",
@@ -886,7 +886,7 @@ pub fn walk_on_policy(
         walk.retain,
         "an on-policy walk keeps its rounds (the learners' data)"
     );
-    let _scratch = crate::output::RemoveDirOnDrop(workdir.to_path_buf());
+    let _scratch = crate::util::output::RemoveDirOnDrop(workdir.to_path_buf());
     let kind = walk.spec.kind(demos);
     let mut log = Vec::new();
     while !walk.done() {
@@ -947,7 +947,7 @@ pub fn summary(
     variant: Variant,
     seed: u64,
     walks: &[PhaseWalk],
-    counts: &crate::mcap_io::DatasetCounts,
+    counts: &crate::dataset::mcap::DatasetCounts,
 ) -> serde_json::Value {
     let mut s = json!({
         "variant": variant.name(),
@@ -1186,7 +1186,7 @@ pub fn generate_shard_cmd(
     )?;
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
-    let manifest_sha = crate::augment::sha256_file(&args.out.join(MANIFEST))?;
+    let manifest_sha = crate::generate::variant::sha256_file(&args.out.join(MANIFEST))?;
     let phases: Vec<String> = m
         .phases
         .iter()
@@ -1231,7 +1231,7 @@ pub fn generate_shard_cmd(
 pub fn merge_cmd(args: &crate::cli::MergeArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let data_path = args.out.join("dataset.mcap");
-    crate::output::check_writable(&data_path, args.force)?;
+    crate::util::output::check_writable(&data_path, args.force)?;
     let shards = args
         .shards
         .iter()
@@ -1240,7 +1240,7 @@ pub fn merge_cmd(args: &crate::cli::MergeArgs) -> anyhow::Result<()> {
     let shards = check_set(shards)?;
     let pool = args.pool.clone();
     let (g, computed) = merge_into(&shards, &data_path, &mut |cfg| pool.executor(cfg))?;
-    let sha = crate::augment::sha256_file(&data_path)?;
+    let sha = crate::generate::variant::sha256_file(&data_path)?;
     let secs = t0.elapsed().as_secs_f64();
     let mut s = g.summary;
     s["shards"] = json!(shards.len());
@@ -1305,7 +1305,7 @@ pub fn verify_shard(dir: &Path) -> anyhow::Result<serde_json::Value> {
 /// Verifies a dataset file: the MCAP reader checks chunk and summary CRCs, ours the episode
 /// order, lengths, values and the metadata counts.
 pub fn verify_dataset(path: &Path) -> anyhow::Result<serde_json::Value> {
-    let d = crate::mcap_io::read_dataset(path)?;
+    let d = crate::dataset::mcap::read_dataset(path)?;
     let transitions: u64 = d.episodes.iter().map(|e| e.actions.len() as u64).sum();
     let meta = |k: &str| d.metadata.get(k).and_then(|v| v.parse::<u64>().ok());
     anyhow::ensure!(
@@ -1325,7 +1325,7 @@ pub fn verify_dataset(path: &Path) -> anyhow::Result<serde_json::Value> {
         "kind": "dataset",
         "episodes": d.episodes.len(),
         "transitions": transitions,
-        "sha256": crate::augment::sha256_file(path)?,
+        "sha256": crate::generate::variant::sha256_file(path)?,
     }))
 }
 
@@ -1371,7 +1371,7 @@ pub fn verify_cmd(args: &crate::cli::VerifyArgs) -> anyhow::Result<()> {
         if &head[..n.min(8)] == b"VFAUGEPS" {
             let set = EpisodeSet::read(p)?;
             json!({"kind": "episodes", "episodes": set.episodes.len(),
-                "attempted": set.attempted, "sha256": crate::augment::sha256_file(p)?})
+                "attempted": set.attempted, "sha256": crate::generate::variant::sha256_file(p)?})
         } else {
             verify_dataset(p)?
         }

@@ -14,7 +14,7 @@
 //! Time base: simulated time. Episodes follow each other on one clock, 50 ms a control step with
 //! a 1 s gap between episodes, so Foxglove plays them one after another.
 
-use crate::foxglove;
+use crate::dataset::foxglove;
 use anyhow::Context;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
@@ -421,7 +421,7 @@ impl DatasetWriter {
             ("config_toml", self.prov.config_toml.clone()),
             (
                 "config_sha256",
-                crate::output::sha256_hex(self.prov.config_toml.as_bytes()),
+                crate::util::output::sha256_hex(self.prov.config_toml.as_bytes()),
             ),
             ("observation_fields", fields(&Observation::FIELDS)),
             ("action_fields", fields(&Action::FIELDS)),

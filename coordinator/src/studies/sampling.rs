@@ -18,15 +18,15 @@
 //! the output.
 
 use crate::cli::{PolicyClass, ReproduceArgs};
-use crate::demos::build_demo_set;
+use crate::dataset::mcap::{DatasetWriter, Provenance};
 use crate::exec::{Executor, Target};
-use crate::mcap_io::{DatasetWriter, Provenance};
-use crate::policies::{
+use crate::generate::demos::build_demo_set;
+use crate::generate::sampling::{field_recoveries, on_policy_recoveries};
+use crate::train::{
     Cell, CellBudget, TrainRequest, controller_of, evaluate_until, run_parallel, train_episodes,
     wilson,
 };
-use crate::progress;
-use crate::sampling::{field_recoveries, on_policy_recoveries};
+use crate::util::progress;
 use anyhow::Context;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -217,7 +217,7 @@ fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> anyh
         w.write(e)?;
     }
     w.finish()?;
-    crate::augment::sha256_file(path)
+    crate::generate::variant::sha256_file(path)
 }
 
 /// A model to train: (arm, recoveries, class) → directory.
@@ -750,7 +750,7 @@ fn plot_equal_budget(
     table: &[(String, String, Vec<Cell>)],
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    crate::plot::register_font()?;
+    crate::util::plot::register_font()?;
     let tmp = path.with_extension("tmp.png");
     let classes: Vec<String> = {
         let mut v: Vec<String> = table.iter().map(|(p, _, _)| p.clone()).collect();
@@ -843,7 +843,7 @@ fn plot_equal_budget(
 
 fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    crate::plot::register_font()?;
+    crate::util::plot::register_font()?;
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();

@@ -25,8 +25,8 @@
 //! Jobs run one after another, in submission order; the pool stays warm across jobs with the
 //! same configuration (the workers load it at start) and is restarted for another one.
 
+use crate::dataset::mcap::{DatasetWriter, Provenance};
 use crate::exec::Target;
-use crate::mcap_io::{DatasetWriter, Provenance};
 use crate::shard::{Part, PhaseSpec, PhaseWalk, phases, variant_arg};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -173,7 +173,7 @@ fn find_unit(units: &Path, phase: usize, start: u64) -> anyhow::Result<Option<Pa
         let vfe = e.path().with_extension("vfe");
         let bytes = std::fs::read(&vfe).with_context(|| format!("reading {}", vfe.display()))?;
         anyhow::ensure!(
-            crate::output::sha256_hex(&bytes) == meta.sha256,
+            crate::util::output::sha256_hex(&bytes) == meta.sha256,
             "{}: sha256 differs from its sidecar's",
             vfe.display()
         );
@@ -198,7 +198,7 @@ fn commit_unit(units: &Path, phase: usize, part: &Part) -> anyhow::Result<()> {
         phase,
         start: part.start,
         end: part.end,
-        sha256: crate::output::sha256_hex(&bytes),
+        sha256: crate::util::output::sha256_hex(&bytes),
         rollout_info: part
             .rollout_info
             .iter()
@@ -215,7 +215,7 @@ fn commit_unit(units: &Path, phase: usize, part: &Part) -> anyhow::Result<()> {
 /// The warm pool and the configuration it was started for.
 struct WarmPool {
     config_sha256: String,
-    pool: crate::pool::Pool,
+    pool: crate::exec::pool::Pool,
 }
 
 /// How a job's run ended.
@@ -359,7 +359,7 @@ impl Daemon {
             id: id.clone(),
             variant: variant_arg(variant).into(),
             seed,
-            config_sha256: crate::output::sha256_hex(text.as_bytes()),
+            config_sha256: crate::util::output::sha256_hex(text.as_bytes()),
             source,
         };
         write_json(&tmp.join("job.json"), &spec)?;
@@ -502,11 +502,11 @@ impl Daemon {
         {
             // Another configuration: the workers load theirs at start, so start new ones.
             *pool = None;
-            let mut opts = crate::pool::PoolOptions::new(workers);
+            let mut opts = crate::exec::pool::PoolOptions::new(workers);
             opts.handle_signals = false;
             *pool = Some(WarmPool {
                 config_sha256: spec.config_sha256.clone(),
-                pool: crate::pool::Pool::start(&cfg, opts)?,
+                pool: crate::exec::pool::Pool::start(&cfg, opts)?,
             });
         }
         let exec = &mut pool.as_mut().context("no pool")?.pool;
@@ -582,7 +582,7 @@ impl Daemon {
             walks.push(walk);
         }
         let counts = w.finish()?;
-        let sha = crate::augment::sha256_file(&data_path)?;
+        let sha = crate::generate::variant::sha256_file(&data_path)?;
         let mut summary = crate::shard::summary(variant, spec.seed, &walks, &counts);
         summary["sha256"] = json!(sha);
         summary["dataset"] = json!(data_path.display().to_string());
@@ -677,7 +677,7 @@ pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
                         "vfaug serve: job {id} stopped at a committed unit; resumes on restart"
                     );
                 }
-                Err(e) if e.downcast_ref::<crate::pool::Interrupted>().is_some() => {
+                Err(e) if e.downcast_ref::<crate::exec::pool::Interrupted>().is_some() => {
                     d.stop.store(true, Ordering::SeqCst);
                 }
                 Err(e) => {

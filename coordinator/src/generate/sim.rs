@@ -1,7 +1,7 @@
 //! `vfaug sim`: scripted grasp episodes on randomized cube poses, with grasp-quality statistics.
 
 use crate::cli::SimArgs;
-use crate::progress;
+use crate::util::progress;
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::{Domain, Rng, TaskConfig};

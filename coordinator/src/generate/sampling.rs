@@ -10,9 +10,9 @@
 
 use crate::cli::PolicyClass;
 use crate::exec::{Executor, Target};
-use crate::policies::{TrainRequest, train_episodes};
-use crate::progress;
 use crate::shard::Part;
+use crate::train::{TrainRequest, train_episodes};
+use crate::util::progress;
 use anyhow::Context;
 use serde_json::json;
 use std::path::Path;

@@ -5,7 +5,7 @@
 //! * [`lerobot`]: a LeRobot v3.0 dataset (parquet through the `parquet`/`arrow` crates, JSON
 //!   metadata).
 //!
-//! Both read the dataset with [`crate::mcap_io::read_dataset`] (the same validation as `vfaug
+//! Both read the dataset with [`crate::dataset::mcap::read_dataset`] (the same validation as `vfaug
 //! inspect`), flatten it into [`Table`] and write into a hidden temporary directory beside `--out`
 //! that is renamed into place when complete, so a failed export leaves nothing behind. The same
 //! dataset gives the same bytes.
@@ -14,7 +14,7 @@ pub mod lerobot;
 pub mod zarr;
 
 use crate::cli::{ExportArgs, ExportFormat};
-use crate::mcap_io::Dataset;
+use crate::dataset::mcap::Dataset;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use vfaug_protocol::layout::{ACTION_DIM, Field, OBS_DIM};
@@ -206,7 +206,7 @@ impl OutDir {
             .unwrap_or(Path::new("."));
         std::fs::create_dir_all(parent)
             .with_context(|| format!("creating {}", parent.display()))?;
-        crate::output::check_dir_writable(parent)?;
+        crate::util::output::check_dir_writable(parent)?;
         let tmp = parent.join(format!(".{name}.{}.tmp", std::process::id()));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
@@ -310,7 +310,7 @@ fn dir_size(p: &Path) -> anyhow::Result<(usize, u64)> {
 /// The `vfaug export` command.
 pub fn export_cmd(args: &ExportArgs) -> anyhow::Result<()> {
     let out = OutDir::create(&args.out, args.force)?;
-    let d = crate::mcap_io::read_dataset_with(&args.dataset, true)?;
+    let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
     let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
     match args.format {
         ExportFormat::Zarr => zarr::write(&table, &out)?,

@@ -2,11 +2,11 @@
 //! paper's three datasets ("w/o aug", "w/ aug", "rnd"), streamed into an MCAP file.
 
 use crate::cli::{AugmentArgs, GenerateArgs, Variant};
-use crate::demos::build_demo_set;
+use crate::dataset::mcap::{DatasetCounts, DatasetWriter, Provenance};
 use crate::exec::{ExecStats, Executor, Target};
-use crate::mcap_io::{DatasetCounts, DatasetWriter, Provenance};
+use crate::generate::demos::build_demo_set;
 use crate::shard::{PhaseKind, PhaseSpec, PhaseWalk};
-use crate::{output, progress};
+use crate::{util::output, util::progress};
 use anyhow::Context;
 use serde_json::json;
 use std::path::Path;
@@ -371,7 +371,7 @@ pub fn generate_cmd(args: &GenerateArgs) -> anyhow::Result<()> {
     }
     summary["sha256"] = json!(sha);
     summary["dataset"] = json!(data_path.display().to_string());
-    if let Some(kb) = crate::output::peak_rss_kb() {
+    if let Some(kb) = crate::util::output::peak_rss_kb() {
         summary["coordinator_peak_rss_kb"] = json!(kb);
     }
     let text = serde_json::to_string_pretty(&summary).context("encoding the summary")?;

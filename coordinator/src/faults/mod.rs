@@ -21,9 +21,9 @@
 //! memory does not grow from round to round. The last line of `--json` is the summary with
 //! `faults_injected`, `redispatched` and `verified` (true only if every round matched).
 
-use crate::augment::build_variant;
 use crate::cli::{StressArgs, Variant};
-use crate::pool::{Pool, PoolOptions};
+use crate::exec::pool::{Pool, PoolOptions};
+use crate::generate::variant::build_variant;
 use anyhow::Context;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -283,7 +283,7 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> anyhow::Result<Round> {
     inj.finish();
     drop(pool);
     let g = g?;
-    let sha = crate::augment::sha256_file(&path)?;
+    let sha = crate::generate::variant::sha256_file(&path)?;
     let _ = std::fs::remove_file(&path);
     let mut workers = seen.lock().map(|s| s.clone()).unwrap_or_default();
     workers.extend(procs::children_named(me, "vfaug-worker"));
@@ -508,7 +508,7 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let dir = std::env::temp_dir().join(format!("vfaug-stress-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let _cleanup = crate::output::RemoveDirOnDrop(dir.clone());
+    let _cleanup = crate::util::output::RemoveDirOnDrop(dir.clone());
     let say = |s: String| {
         if !args.quiet {
             eprintln!("{s}");
@@ -526,7 +526,7 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
         true,
         true,
     )?;
-    let reference = crate::augment::sha256_file(&reference_path)?;
+    let reference = crate::generate::variant::sha256_file(&reference_path)?;
     say(format!(
         "reference (in-process, fault-free): {} trajectories, {} transitions, sha256 {}… in {:.1} s",
         g.counts.episodes(),

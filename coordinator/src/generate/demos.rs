@@ -2,7 +2,7 @@
 
 use crate::cli::DemosArgs;
 use crate::exec::{ExecStats, Executor, Target};
-use crate::{output, progress};
+use crate::{util::output, util::progress};
 use anyhow::Context;
 use serde_json::json;
 use std::time::Instant;

@@ -77,8 +77,8 @@ fn path(e: &Episode, a: usize, b: usize) -> Vec<(f64, f64)> {
 
 /// The `vfaug plot trajectories` command.
 pub fn trajectories_cmd(args: &PlotTrajectoriesArgs) -> anyhow::Result<()> {
-    let episodes = crate::mcap_io::load_episodes(&args.dataset)?;
-    crate::output::check_writable(&args.out, args.force)?;
+    let episodes = crate::dataset::mcap::load_episodes(&args.dataset)?;
+    crate::util::output::check_writable(&args.out, args.force)?;
     register_font()?;
     let demo_ids: Vec<u64> = episodes
         .iter()

@@ -1,6 +1,8 @@
 //! Executors: who computes a job's items. The in-process executor runs them one after another in
-//! this process; the pool (`crate::pool`) shards them over worker processes. Both hand results
+//! this process; the pool (`crate::exec::pool`) shards them over worker processes. Both hand results
 //! to the caller in canonical index order, so the output is the same bit for bit.
+
+pub mod pool;
 
 use vfaug_protocol::Config;
 use vfaug_worker::CubeLiftEnv;
@@ -144,7 +146,7 @@ impl crate::cli::PoolArgs {
             .workers
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         anyhow::ensure!(n >= 1, "--workers must be at least 1");
-        let pool = crate::pool::Pool::start(cfg, crate::pool::PoolOptions::new(n))?;
+        let pool = crate::exec::pool::Pool::start(cfg, crate::exec::pool::PoolOptions::new(n))?;
         Ok(Box::new(pool))
     }
 }

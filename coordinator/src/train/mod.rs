@@ -3,7 +3,7 @@
 
 use crate::cli::{EvalArgs, PolicyClass, ReproduceArgs, TrainArgs, Variant};
 use crate::exec::{Executor, Target};
-use crate::{output, progress};
+use crate::{util::output, util::progress};
 use anyhow::Context;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -84,13 +84,13 @@ pub fn train_file(
     multi: Option<&indicatif::MultiProgress>,
     quiet: bool,
 ) -> anyhow::Result<serde_json::Value> {
-    let episodes = crate::mcap_io::load_episodes(dataset)?;
+    let episodes = crate::dataset::mcap::load_episodes(dataset)?;
     anyhow::ensure!(
         !episodes.is_empty(),
         "{} holds no episodes",
         dataset.display()
     );
-    let sha = crate::augment::sha256_file(dataset)?;
+    let sha = crate::generate::variant::sha256_file(dataset)?;
     let what = dataset
         .parent()
         .and_then(|p| p.file_name())
@@ -523,7 +523,7 @@ const PAPER: [(&str, [f64; 3]); 6] = [
 /// The `vfaug reproduce` command.
 pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     if args.study == crate::cli::Study::Sampling {
-        return crate::study::sampling_cmd(args);
+        return crate::studies::sampling::sampling_cmd(args);
     }
     let mut cfg = crate::load_config(args.common.config.as_deref())?;
     let (episodes, epochs, dp_epochs) = if args.quick {
@@ -571,7 +571,7 @@ pub fn reproduce_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         let dir = args.out.join("datasets").join(tag);
         std::fs::create_dir_all(&dir)?;
         let path = dir.join("dataset.mcap");
-        let g = crate::augment::build_variant(
+        let g = crate::generate::variant::build_variant(
             &cfg,
             exec.as_mut(),
             seed,
@@ -772,7 +772,7 @@ pub fn record(results: &mut Vec<serde_json::Value>, dataset: &str, policy: &str,
 
 fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    crate::plot::register_font()?;
+    crate::util::plot::register_font()?;
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (1000, 650)).into_drawing_area();

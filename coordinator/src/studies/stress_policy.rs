@@ -8,8 +8,8 @@
 
 use crate::cli::StressPolicyArgs;
 use crate::exec::Target;
-use crate::policies::{Cell, controller_of};
-use crate::progress;
+use crate::train::{Cell, controller_of};
+use crate::util::progress;
 use anyhow::Context;
 use serde_json::json;
 use std::path::Path;
@@ -187,7 +187,7 @@ fn heat_map(
     episodes: u64,
 ) -> anyhow::Result<()> {
     use plotters::prelude::*;
-    crate::plot::register_font()?;
+    crate::util::plot::register_font()?;
     let tmp = path.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&tmp, (1400, 560)).into_drawing_area();

@@ -6,7 +6,7 @@
 //! Both sides are measured alternately, so machine noise hits them alike.
 
 use crate::cli::BenchSimArgs;
-use crate::progress;
+use crate::util::progress;
 use anyhow::Context;
 use rapier3d::math::Pose;
 use serde_json::json;
@@ -157,8 +157,8 @@ pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
         }
         let mode = if random_start { "random" } else { "home" };
         let (med, p95) = (
-            crate::demos::quantile(&ms, 0.5),
-            crate::demos::quantile(&ms, 0.95),
+            crate::generate::demos::quantile(&ms, 0.5),
+            crate::generate::demos::quantile(&ms, 0.95),
         );
         let it = median(&mut iters);
         pb.println(format!(
@@ -281,8 +281,15 @@ fn timed_generate(
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
     let t = Instant::now();
-    let g =
-        crate::augment::build_variant(cfg, exec, 0, crate::cli::Variant::WAug, &path, true, true)?;
+    let g = crate::generate::variant::build_variant(
+        cfg,
+        exec,
+        0,
+        crate::cli::Variant::WAug,
+        &path,
+        true,
+        true,
+    )?;
     let rate = g.counts.transitions as f64 / t.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
     Ok(rate)
@@ -343,7 +350,8 @@ pub fn pool(args: &crate::cli::BenchPoolArgs) -> anyhow::Result<()> {
         in_proc.push(base);
         pb.inc(1);
         for (k, &w) in args.workers.iter().enumerate() {
-            let mut p = crate::pool::Pool::start(&cfg, crate::pool::PoolOptions::new(w))?;
+            let mut p =
+                crate::exec::pool::Pool::start(&cfg, crate::exec::pool::PoolOptions::new(w))?;
             let r = timed_generate(&cfg, &mut p)?;
             drop(p);
             pool_rates[k].push(r);
@@ -452,7 +460,7 @@ pub fn render(args: &crate::cli::BenchRenderArgs) -> anyhow::Result<()> {
             .unwrap_or(&states[states.len() / 2]);
         for id in CameraId::ALL {
             let f = render_camera(&cfg.task, o, id, cam.width, cam.height, false);
-            let png = crate::export::lerobot::png_rgb(f.width, f.height, &f.rgb)?;
+            let png = crate::dataset::export::lerobot::png_rgb(f.width, f.height, &f.rgb)?;
             let p = dir.join(format!("camera_{}.png", id.name()));
             vfaug_protocol::episodes::write_atomic(&p, &png)?;
             println!("wrote {}", p.display());
@@ -499,7 +507,7 @@ pub fn train(args: &crate::cli::BenchTrainArgs) -> anyhow::Result<()> {
             Some(p) => p.clone(),
             None => {
                 let p = scratch.join("dataset.mcap");
-                crate::augment::build_variant(
+                crate::generate::variant::build_variant(
                     &cfg,
                     &mut crate::exec::InProcess,
                     cfg.run.seed,
@@ -511,7 +519,7 @@ pub fn train(args: &crate::cli::BenchTrainArgs) -> anyhow::Result<()> {
                 p
             }
         };
-        let episodes = crate::mcap_io::load_episodes(&dataset)?;
+        let episodes = crate::dataset::mcap::load_episodes(&dataset)?;
         let obs: Vec<Vec<f32>> = episodes
             .iter()
             .flat_map(|e| e.obs.iter().map(|o| o.to_vec()))
@@ -525,10 +533,10 @@ pub fn train(args: &crate::cli::BenchTrainArgs) -> anyhow::Result<()> {
         let mut rows = Vec::new();
         for &class in &args.policies {
             let dir = scratch.join(class.name());
-            let j = crate::policies::train_file(
+            let j = crate::train::train_file(
                 &dataset,
                 &dir,
-                crate::policies::TrainRequest {
+                crate::train::TrainRequest {
                     class,
                     epochs: args.epochs,
                     seed: cfg.run.seed,
