@@ -1,9 +1,23 @@
-//! The `vfaug` command line: each subcommand is a function here, `main.rs` only parses and maps
-//! errors to exit codes.
+//! vfaug's coordinator library: everything the `vfaug` binary does, in layers that only use the
+//! layers below them (`tests/layers.rs` checks it):
+//!
+//! | layer | modules | for |
+//! |---|---|---|
+//! | 0 | [`error`], [`util`] | errors, statistics, hashing, atomic output, progress, plot fonts |
+//! | 1 | [`exec`] | executors: in-process, the iceoryx2 worker pool |
+//! | 2 | [`dataset`] | the MCAP dataset, Foxglove messages, exports, inspect |
+//! | 3 | [`train`] | training and evaluating policies |
+//! | 4 | [`generate`] | the plan of a run, demos, rollouts, sampling, the summary |
+//! | 5 | [`shard`] | shards, merge, verify |
+//! | 6 | [`serve`] | the generation service |
+//! | 7 | [`studies`], [`faults`], [`bench`] | Table I and the studies, fault injection, benchmarks |
+//!
+//! The binary (`src/bin/vfaug`) turns flags into these modules' option types and prints what
+//! they return; no library function takes a command-line type.
 
 pub mod bench;
-pub mod cli;
 pub mod dataset;
+pub mod error;
 pub mod exec;
 pub mod faults;
 pub mod generate;
@@ -13,22 +27,4 @@ pub mod studies;
 pub mod train;
 pub mod util;
 
-use anyhow::Context;
-use std::path::Path;
-use vfaug_protocol::Config;
-
-/// Exit code for configuration errors (bad file, bad value, unknown field).
-pub const EXIT_CONFIG: i32 = 2;
-
-/// Loads the configuration file if one is given, else the built-in default. Errors keep their
-/// `ConfigError` type so `main` can map them to [`EXIT_CONFIG`].
-pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
-    Ok(Config::load_or_default(path)?)
-}
-
-/// Prints one JSON object as the last line of stdout.
-pub fn print_json(value: &serde_json::Value) -> anyhow::Result<()> {
-    let line = serde_json::to_string(value).context("encoding the JSON summary")?;
-    println!("{line}");
-    Ok(())
-}
+pub use error::{Context, EXIT_CONFIG, Error, Result};

@@ -5,44 +5,83 @@
 //! episodes as bare `PhysicsPipeline::step` calls with the recorded palm and finger targets.
 //! Both sides are measured alternately, so machine noise hits them alike.
 
-use crate::cli::BenchSimArgs;
+pub mod render;
+pub mod train;
+
 use crate::util::progress;
-use anyhow::Context;
 use rapier3d::math::Pose;
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::{Domain, Rng, TaskConfig};
 use vfaug_worker::{CubeLiftEnv, InitialState, ScriptedGrasp, ScriptedParams};
 
-/// The median of a non-empty sample (mean of the middle two for even sizes).
-pub fn median(xs: &mut [f64]) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        xs[n / 2]
-    } else {
-        0.5 * (xs[n / 2 - 1] + xs[n / 2])
-    }
+/// Options of `vfaug bench pool`.
+#[derive(Debug, Clone)]
+pub struct BenchPoolOptions {
+    /// Demonstrations per measured run.
+    pub demos: u64,
+    /// Rollouts per measured run.
+    pub rollouts: u64,
+    /// Worker counts measured.
+    pub workers: Vec<usize>,
+    /// Measurements of each (the median is reported).
+    pub repeats: u32,
+    /// Also measure the coordinator's peak RSS generating 700 and 7,000 trajectories.
+    pub rss: bool,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
+
+/// Options of `vfaug bench field`.
+#[derive(Debug, Clone)]
+pub struct BenchFieldOptions {
+    /// Demonstrations (each gives one recorded rollout to replay).
+    pub demos: u64,
+    /// Measurements (the median is reported).
+    pub repeats: u32,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
+
+/// Options of `vfaug bench plan`.
+#[derive(Debug, Clone)]
+pub struct BenchPlanOptions {
+    /// Demonstrations planned per start mode.
+    pub count: u64,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
+
+/// Options of `vfaug bench sim`.
+#[derive(Debug, Clone)]
+pub struct BenchSimOptions {
+    /// Episodes per measurement.
+    pub episodes: u64,
+    /// Measurements of each side (the median is reported).
+    pub repeats: u32,
+    /// Shared options.
+    pub common: crate::util::Common,
 }
 
 /// One recorded episode: its start and, per control step, the palm substep targets and the
 /// finger-motor target.
-struct Recorded {
+pub(crate) struct Recorded {
     init: InitialState,
     steps: Vec<(Vec<Pose>, f32)>,
 }
 
-fn episode_inits(cfg: &TaskConfig, n: u64) -> Vec<InitialState> {
+pub(crate) fn episode_inits(cfg: &TaskConfig, n: u64) -> Vec<InitialState> {
     (0..n)
         .map(|i| InitialState::sample_home(cfg, &mut Rng::for_item(0, Domain::Sim, &[i])))
         .collect()
 }
 
 /// Runs the scripted episodes through the environment; returns control steps run.
-fn run_env(env: &mut CubeLiftEnv, inits: &[InitialState], record: bool) -> (u64, Vec<Recorded>) {
+pub(crate) fn run_env(
+    env: &mut CubeLiftEnv,
+    inits: &[InitialState],
+    record: bool,
+) -> (u64, Vec<Recorded>) {
     let mut steps = 0;
     let mut recs = Vec::new();
     for init in inits {
@@ -83,9 +122,9 @@ fn run_bare(env: &mut CubeLiftEnv, recs: &[Recorded]) -> u64 {
 }
 
 /// The `vfaug bench sim` command.
-pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(
+pub fn sim(args: &BenchSimOptions) -> crate::Result<()> {
+    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    crate::ensure!(
         args.episodes > 0 && args.repeats > 0,
         "--episodes and --repeats must be ≥ 1"
     );
@@ -108,9 +147,9 @@ pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
     }
     pb.finish_and_clear();
     let (env_m, bare_m, ratio_m) = (
-        median(&mut env_rates),
-        median(&mut bare_rates),
-        median(&mut ratios),
+        crate::util::stats::median(&env_rates),
+        crate::util::stats::median(&bare_rates),
+        crate::util::stats::median(&ratios),
     );
     let physics_step_us = 1e6 / (bare_m * cfg.task.substeps as f64);
     println!(
@@ -119,7 +158,7 @@ pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
         args.episodes, args.repeats, env_m, bare_m, physics_step_us, ratio_m
     );
     if args.common.json {
-        crate::print_json(&json!({
+        crate::util::print_json(&json!({
             "bench": "sim",
             "episodes": args.episodes,
             "repeats": args.repeats,
@@ -133,10 +172,10 @@ pub fn sim(args: &BenchSimArgs) -> anyhow::Result<()> {
 }
 
 /// The `vfaug bench plan` command: planning time per demonstration, both start modes.
-pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
+pub fn plan(args: &BenchPlanOptions) -> crate::Result<()> {
     use vfaug_worker::demos::{demo_initial_state, plan_grasp};
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(args.count > 0, "--count must be at least 1");
+    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    crate::ensure!(args.count > 0, "--count must be at least 1");
     let pb = progress::bar(2 * args.count, "plans", args.common.quiet);
     let mut report = serde_json::Map::new();
     for random_start in [false, true] {
@@ -157,10 +196,10 @@ pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
         }
         let mode = if random_start { "random" } else { "home" };
         let (med, p95) = (
-            crate::generate::demos::quantile(&ms, 0.5),
-            crate::generate::demos::quantile(&ms, 0.95),
+            crate::util::stats::quantile(&ms, 0.5),
+            crate::util::stats::quantile(&ms, 0.95),
         );
-        let it = median(&mut iters);
+        let it = crate::util::stats::median(&iters);
         pb.println(format!(
             "bench plan ({mode} start): {} plans, median {med:.2} ms, p95 {p95:.2} ms, \
              median {it} Gauss-Newton iterations, {failed} infeasible",
@@ -173,7 +212,7 @@ pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
     }
     pb.finish_and_clear();
     if args.common.json {
-        crate::print_json(&serde_json::Value::Object(report))?;
+        crate::util::print_json(&serde_json::Value::Object(report))?;
     }
     Ok(())
 }
@@ -183,13 +222,13 @@ pub fn plan(args: &crate::cli::BenchPlanArgs) -> anyhow::Result<()> {
 /// Records one rollout around each demo (its observations and the palm/finger targets), then
 /// alternately times (a) `VelocityField::act` over the recorded observations and (b) the same
 /// control steps as bare `PhysicsPipeline::step` calls. Reports the median ratio per call.
-pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
+pub fn field(args: &BenchFieldOptions) -> crate::Result<()> {
     use vfaug_protocol::Observation;
     use vfaug_worker::demos::generate_demo;
     use vfaug_worker::field::VelocityField;
     use vfaug_worker::rollout::rollout;
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(
+    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    crate::ensure!(
         args.demos > 0 && args.repeats > 0,
         "--demos and --repeats must be ≥ 1"
     );
@@ -218,7 +257,7 @@ pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
         let obs: Vec<Observation> = r.episode.obs.iter().map(Observation::from_array).collect();
         cases.push((d, obs, snap, targets, start.demo_step));
     }
-    anyhow::ensure!(!cases.is_empty(), "no demonstration could be planned");
+    crate::ensure!(!cases.is_empty(), "no demonstration could be planned");
     let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
     let (mut field_ns, mut step_ns, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..args.repeats {
@@ -248,9 +287,9 @@ pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
     }
     pb.finish_and_clear();
     let (f_m, s_m, r_m) = (
-        median(&mut field_ns),
-        median(&mut step_ns),
-        median(&mut ratios),
+        crate::util::stats::median(&field_ns),
+        crate::util::stats::median(&step_ns),
+        crate::util::stats::median(&ratios),
     );
     println!(
         "bench field: {} rollouts × {} repeats; field {:.2} µs a call, physics {:.1} µs a control \
@@ -262,7 +301,7 @@ pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
         100.0 * r_m
     );
     if args.common.json {
-        crate::print_json(&json!({
+        crate::util::print_json(&json!({
             "bench": "field",
             "field_us_per_call": f_m / 1e3,
             "physics_us_per_control_step": s_m / 1e3,
@@ -276,7 +315,7 @@ pub fn field(args: &crate::cli::BenchFieldArgs) -> anyhow::Result<()> {
 fn timed_generate(
     cfg: &vfaug_protocol::Config,
     exec: &mut dyn crate::exec::Executor,
-) -> anyhow::Result<f64> {
+) -> crate::Result<f64> {
     let dir = std::env::temp_dir().join(format!("vfaug-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
@@ -285,18 +324,18 @@ fn timed_generate(
         cfg,
         exec,
         0,
-        crate::cli::Variant::WAug,
+        crate::generate::plan::Variant::WAug,
         &path,
         true,
         true,
     )?;
-    let rate = g.counts.transitions as f64 / t.elapsed().as_secs_f64();
+    let rate = g.built.counts.transitions as f64 / t.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
     Ok(rate)
 }
 
 /// Peak RSS of a `vfaug generate` subprocess producing `demos` + `rollouts` trajectories.
-fn generate_rss(demos: u64, rollouts: u64) -> anyhow::Result<(u64, f64)> {
+fn generate_rss(demos: u64, rollouts: u64) -> crate::Result<(u64, f64)> {
     let dir =
         std::env::temp_dir().join(format!("vfaug-bench-rss-{}-{rollouts}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
@@ -312,7 +351,7 @@ fn generate_rss(demos: u64, rollouts: u64) -> anyhow::Result<(u64, f64)> {
         .arg(&dir)
         .output()?;
     let _ = std::fs::remove_dir_all(&dir);
-    anyhow::ensure!(
+    crate::ensure!(
         out.status.success(),
         "generate failed: {}",
         String::from_utf8_lossy(&out.stderr)
@@ -322,18 +361,18 @@ fn generate_rss(demos: u64, rollouts: u64) -> anyhow::Result<(u64, f64)> {
         .lines()
         .rev()
         .find_map(|l| serde_json::from_str(l).ok())
-        .ok_or_else(|| anyhow::anyhow!("generate printed no JSON"))?;
+        .ok_or_else(|| crate::err!("generate printed no JSON"))?;
     let kb = j["coordinator_peak_rss_kb"].as_u64().unwrap_or(0);
     Ok((kb, j["seconds"].as_f64().unwrap_or(0.0)))
 }
 
 /// The `vfaug bench pool` command.
-pub fn pool(args: &crate::cli::BenchPoolArgs) -> anyhow::Result<()> {
-    let mut cfg = crate::load_config(args.common.config.as_deref())?;
+pub fn pool(args: &BenchPoolOptions) -> crate::Result<()> {
+    let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
     cfg.dataset.demos = args.demos;
     cfg.dataset.rollouts = args.rollouts;
     cfg.validate()?;
-    anyhow::ensure!(
+    crate::ensure!(
         args.repeats > 0 && !args.workers.is_empty(),
         "nothing to measure"
     );
@@ -360,7 +399,7 @@ pub fn pool(args: &crate::cli::BenchPoolArgs) -> anyhow::Result<()> {
         }
     }
     pb.finish_and_clear();
-    let base = median(&mut in_proc);
+    let base = crate::util::stats::median(&in_proc);
     println!(
         "bench pool: {} demos + {} rollouts a run, {} repeats; in-process {base:.0} transitions/s",
         args.demos, args.rollouts, args.repeats
@@ -368,7 +407,10 @@ pub fn pool(args: &crate::cli::BenchPoolArgs) -> anyhow::Result<()> {
     let mut report = serde_json::Map::new();
     report.insert("in_process_transitions_per_s".into(), json!(base));
     for (k, &w) in args.workers.iter().enumerate() {
-        let (r, q) = (median(&mut pool_rates[k]), median(&mut ratios[k]));
+        let (r, q) = (
+            crate::util::stats::median(&pool_rates[k]),
+            crate::util::stats::median(&ratios[k]),
+        );
         println!("  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median)");
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
@@ -386,222 +428,7 @@ pub fn pool(args: &crate::cli::BenchPoolArgs) -> anyhow::Result<()> {
         report.insert("rss_ratio".into(), json!(ratio));
     }
     if args.common.json {
-        crate::print_json(&serde_json::Value::Object(report))?;
+        crate::util::print_json(&serde_json::Value::Object(report))?;
     }
     Ok(())
-}
-
-/// The `vfaug bench render` command: the cost of the camera observations.
-///
-/// Records the observations of scripted grasp episodes, then times rendering both cameras (RGB,
-/// and depth when configured) at the configured size over those states against one control
-/// step of the environment. With `--save-png DIR`, writes the scene and wrist frames of the
-/// state just after the grasp closes (the frame in docs/).
-pub fn render(args: &crate::cli::BenchRenderArgs) -> anyhow::Result<()> {
-    use vfaug_worker::render::{CameraId, render_camera};
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(
-        args.episodes > 0 && args.repeats > 0,
-        "--episodes and --repeats must be ≥ 1"
-    );
-    let cam = &cfg.dataset.cameras;
-    let inits = episode_inits(&cfg.task, args.episodes);
-    let mut env = CubeLiftEnv::new(&cfg.task);
-    let mut states = Vec::new();
-    for init in &inits {
-        let mut o = env.reset(init);
-        let mut ctrl = ScriptedGrasp::new(ScriptedParams::default());
-        while env.step_count() < env.config().horizon && !env.success() {
-            states.push(o);
-            let a = ctrl.act(&env);
-            o = env.step(&a);
-        }
-    }
-    anyhow::ensure!(!states.is_empty(), "no states recorded");
-    let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
-    let (mut per_frame_us, mut per_step_ratio) = (Vec::new(), Vec::new());
-    let mut checksum = 0u64;
-    for _ in 0..args.repeats {
-        let t = Instant::now();
-        for o in &states {
-            for id in CameraId::ALL {
-                let f = render_camera(&cfg.task, o, id, cam.width, cam.height, cam.depth);
-                checksum = checksum.wrapping_add(f.rgb[f.rgb.len() / 2] as u64);
-            }
-        }
-        let frame_us = t.elapsed().as_secs_f64() * 1e6 / (2 * states.len()) as f64;
-        let t = Instant::now();
-        let (n, _) = run_env(&mut env, &inits, false);
-        let step_us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
-        per_frame_us.push(frame_us);
-        per_step_ratio.push(2.0 * frame_us / step_us);
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let (us, ratio) = (median(&mut per_frame_us), median(&mut per_step_ratio));
-    println!(
-        "bench render: {}×{} {}, {} states × 2 cameras × {} repeats; {us:.0} µs a frame \
-         ({:.0} frames/s), both cameras = {ratio:.2}× a control step of physics (median)",
-        cam.width,
-        cam.height,
-        if cam.depth { "RGB + depth" } else { "RGB" },
-        states.len(),
-        args.repeats,
-        1e6 / us
-    );
-    if let Some(dir) = &args.save_png {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        // The first state with the gripper closed on the cube.
-        let o = states
-            .iter()
-            .find(|o| {
-                o.gripper_opening < cfg.task.cube.size + 0.002 && o.cube_rel_ee[2].abs() < 0.01
-            })
-            .unwrap_or(&states[states.len() / 2]);
-        for id in CameraId::ALL {
-            let f = render_camera(&cfg.task, o, id, cam.width, cam.height, false);
-            let png = crate::dataset::export::lerobot::png_rgb(f.width, f.height, &f.rgb)?;
-            let p = dir.join(format!("camera_{}.png", id.name()));
-            vfaug_protocol::episodes::write_atomic(&p, &png)?;
-            println!("wrote {}", p.display());
-        }
-    }
-    if args.common.json {
-        crate::print_json(&json!({
-            "bench": "render",
-            "width": cam.width,
-            "height": cam.height,
-            "depth": cam.depth,
-            "states": states.len(),
-            "repeats": args.repeats,
-            "frame_us": us,
-            "frames_per_s": 1e6 / us,
-            "both_cameras_per_control_step": ratio,
-            "checksum": checksum,
-        }))?;
-    }
-    Ok(())
-}
-
-/// `vfaug bench train`: seconds per training epoch and per inference call of each policy class,
-/// on one dataset in one run. An epoch is one pass over every transition at the class's batch
-/// size (MLP 256, DP 256 windows); a DP inference call is one chunk plan (DDIM), an MLP call one
-/// action.
-pub fn train(args: &crate::cli::BenchTrainArgs) -> anyhow::Result<()> {
-    use crate::cli::PolicyClass;
-    use vfaug_policy::Policy;
-    use vfaug_protocol::layout::LAYOUT_VERSION;
-    anyhow::ensure!(
-        args.epochs > 0 && args.calls > 0,
-        "--epochs and --calls must be ≥ 1"
-    );
-    anyhow::ensure!(
-        !args.policies.is_empty(),
-        "--policies needs at least one class"
-    );
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    let scratch = std::env::temp_dir().join(format!("vfaug-bench-train-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch)?;
-    let result = (|| -> anyhow::Result<()> {
-        let dataset = match &args.dataset {
-            Some(p) => p.clone(),
-            None => {
-                let p = scratch.join("dataset.mcap");
-                crate::generate::variant::build_variant(
-                    &cfg,
-                    &mut crate::exec::InProcess,
-                    cfg.run.seed,
-                    crate::cli::Variant::WAug,
-                    &p,
-                    args.common.quiet,
-                    true,
-                )?;
-                p
-            }
-        };
-        let episodes = crate::dataset::mcap::load_episodes(&dataset)?;
-        let obs: Vec<Vec<f32>> = episodes
-            .iter()
-            .flat_map(|e| e.obs.iter().map(|o| o.to_vec()))
-            .take(args.calls * 2)
-            .collect();
-        anyhow::ensure!(
-            obs.len() >= 2,
-            "{} holds too few observations",
-            dataset.display()
-        );
-        let mut rows = Vec::new();
-        for &class in &args.policies {
-            let dir = scratch.join(class.name());
-            let j = crate::train::train_file(
-                &dataset,
-                &dir,
-                crate::train::TrainRequest {
-                    class,
-                    epochs: args.epochs,
-                    seed: cfg.run.seed,
-                    obs_horizon: None,
-                },
-                None,
-                args.common.quiet,
-            )?;
-            let policy = Policy::load(&dir, LAYOUT_VERSION)?;
-            let mut times = Vec::with_capacity(args.calls);
-            for i in 0..args.calls {
-                let o = &obs[(2 * i) % (obs.len() - 1)];
-                let t0 = Instant::now();
-                match &policy {
-                    Policy::Mlp(m) => {
-                        let mut hist = o.clone();
-                        if m.sidecar.mlp.obs_horizon > 1 {
-                            hist.extend_from_slice(&obs[(2 * i) % (obs.len() - 1) + 1]);
-                        }
-                        std::hint::black_box(m.act_batch(&hist));
-                    }
-                    Policy::Dp(d) => {
-                        let mut hist = o.clone();
-                        hist.extend_from_slice(&obs[(2 * i) % (obs.len() - 1) + 1]);
-                        std::hint::black_box(d.plan(&hist, i as u64));
-                    }
-                }
-                times.push(t0.elapsed().as_secs_f64() * 1e3);
-            }
-            let infer_ms = median(&mut times);
-            let per_epoch = j["seconds_per_epoch_median"].as_f64().unwrap_or(f64::NAN);
-            let samples = j["samples"].as_u64().unwrap_or(0);
-            println!(
-                "{:<4} {samples} samples: {per_epoch:.2} s an epoch (median of {}), {:.0} samples/s; \
-                 inference {infer_ms:.3} ms a call{}",
-                class.name(),
-                args.epochs,
-                samples as f64 / per_epoch,
-                if class == PolicyClass::Dp {
-                    " (one chunk plan)"
-                } else {
-                    ""
-                }
-            );
-            rows.push(json!({
-                "policy": class.name(),
-                "samples": samples,
-                "epochs": args.epochs,
-                "seconds_per_epoch_median": per_epoch,
-                "inference_ms_median": infer_ms,
-                "parameters": j.get("parameters"),
-            }));
-        }
-        if let [a, b] = rows.as_slice() {
-            let ratio = b["seconds_per_epoch_median"].as_f64().unwrap_or(f64::NAN)
-                / a["seconds_per_epoch_median"].as_f64().unwrap_or(f64::NAN);
-            println!("epoch time {} / {}: {ratio:.1}×", b["policy"], a["policy"]);
-        }
-        if args.common.json {
-            crate::print_json(
-                &json!({"bench": "train", "dataset": dataset.display().to_string(), "policies": rows}),
-            )?;
-        }
-        Ok(())
-    })();
-    let _ = std::fs::remove_dir_all(&scratch);
-    result
 }

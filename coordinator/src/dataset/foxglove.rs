@@ -6,7 +6,7 @@
 //! ROS 2 bags store them, so `mcap-ros2-support` decodes the messages and Foxglove renders them
 //! by their schema name. Field names and order follow the `foxglove_msgs` package.
 
-use crate::dataset::mcap::Cdr;
+use crate::dataset::cdr::Cdr;
 use vfaug_protocol::Observation;
 use vfaug_worker::render::Frame;
 use vfaug_worker::scene::SceneBox;

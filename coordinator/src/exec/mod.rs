@@ -2,150 +2,33 @@
 //! this process; the pool (`crate::exec::pool`) shards them over worker processes. Both hand results
 //! to the caller in canonical index order, so the output is the same bit for bit.
 
+pub mod executor;
 pub mod pool;
 
+pub use executor::{ExecStats, Executor, InProcess, Target};
+
 use vfaug_protocol::Config;
-use vfaug_worker::CubeLiftEnv;
-use vfaug_worker::job::{Cache, ItemResult, JobKind, run_item};
 
-/// How many items to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Target {
-    /// Items `0..n`, whatever their outcome.
-    Attempts(u64),
-    /// Items 0, 1, ... until `n` have been kept (succeeded), or `limit` attempted.
-    Kept {
-        /// Kept items wanted.
-        n: u64,
-        /// Attempts at most.
-        limit: u64,
-    },
-    /// Items `start..end`, whatever their outcome: one slice of a job (a shard on another
-    /// machine, or a unit the service commits), whose results depend on the item ids alone.
-    Range {
-        /// First item.
-        start: u64,
-        /// One past the last item.
-        end: u64,
-    },
-}
-
-impl Target {
-    /// The largest number of items this target can need.
-    pub fn max_items(&self) -> u64 {
-        match *self {
-            Target::Attempts(n) => n,
-            Target::Kept { limit, .. } => limit,
-            Target::Range { start, end } => end.saturating_sub(start),
-        }
-    }
-
-    /// The first item's index (0 but for a range).
-    pub fn start(&self) -> u64 {
-        match *self {
-            Target::Range { start, .. } => start,
-            _ => 0,
-        }
-    }
-
-    /// Whether the `attempted` items run so far (from [`Target::start`]), `kept` of them kept,
-    /// already meet the target.
-    pub fn met(&self, attempted: u64, kept: u64) -> bool {
-        match *self {
-            Target::Attempts(n) => attempted >= n,
-            Target::Kept { n, limit } => kept >= n || attempted >= limit,
-            Target::Range { .. } => attempted >= self.max_items(),
-        }
-    }
-}
-
-/// What running a job took.
+/// Where a command's items run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ExecStats {
-    /// Items handed to the caller.
-    pub attempted: u64,
-    /// Of those, kept.
-    pub kept: u64,
-    /// Shards dispatched again after a worker died or hung.
-    pub redispatched: u64,
-    /// Worker processes started in all (restarts included); 0 in-process.
-    pub workers_started: u64,
-    /// Messages rejected by validation (malformed, another run or wire version).
-    pub rejected_messages: u64,
-    /// Valid messages ignored as stale (a superseded attempt, a job already finished).
-    pub stale_messages: u64,
+pub struct Placement {
+    /// Worker processes (default: the number of cores).
+    pub workers: Option<usize>,
+    /// In this process, without workers (the reference for determinism).
+    pub in_process: bool,
 }
 
-/// Something that runs jobs.
-pub trait Executor {
-    /// Runs items of `kind` in canonical order until `target` is met, passing each result to
-    /// `sink` in index order.
-    fn run(
-        &mut self,
-        cfg: &Config,
-        seed: u64,
-        kind: &JobKind,
-        target: Target,
-        sink: &mut dyn FnMut(ItemResult) -> anyhow::Result<()>,
-    ) -> anyhow::Result<ExecStats>;
-
-    /// Number of worker processes (0 in-process).
-    fn workers(&self) -> usize;
-
-    /// The iceoryx2 prefix of the run's shared-memory files, if there are any.
-    fn run_prefix(&self) -> Option<String> {
-        None
-    }
-}
-
-/// Runs items in this process, one after another.
-#[derive(Debug, Default)]
-pub struct InProcess;
-
-impl Executor for InProcess {
-    fn run(
-        &mut self,
-        cfg: &Config,
-        seed: u64,
-        kind: &JobKind,
-        target: Target,
-        sink: &mut dyn FnMut(ItemResult) -> anyhow::Result<()>,
-    ) -> anyhow::Result<ExecStats> {
-        let mut env = CubeLiftEnv::new(&cfg.task);
-        let mut cache = Cache::default();
-        let mut stats = ExecStats::default();
-        if let JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } = kind
-            && demos.is_empty()
-        {
-            return Ok(stats);
-        }
-        while !target.met(stats.attempted, stats.kept) {
-            let index = target.start() + stats.attempted;
-            let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)
-                .map_err(|e| anyhow::anyhow!(e))?;
-            stats.attempted += 1;
-            stats.kept += r.outcome.is_ok() as u64;
-            sink(r)?;
-        }
-        Ok(stats)
-    }
-
-    fn workers(&self) -> usize {
-        0
-    }
-}
-
-impl crate::cli::PoolArgs {
+impl Placement {
     /// The executor these options ask for: the pool (default: one worker per core), or
     /// in-process.
-    pub fn executor(&self, cfg: &Config) -> anyhow::Result<Box<dyn Executor>> {
+    pub fn executor(&self, cfg: &Config) -> crate::Result<Box<dyn Executor>> {
         if self.in_process {
             return Ok(Box::new(InProcess));
         }
         let n = self
             .workers
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        anyhow::ensure!(n >= 1, "--workers must be at least 1");
+        crate::ensure!(n >= 1, "--workers must be at least 1");
         let pool = crate::exec::pool::Pool::start(cfg, crate::exec::pool::PoolOptions::new(n))?;
         Ok(Box::new(pool))
     }

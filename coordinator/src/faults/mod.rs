@@ -21,170 +21,46 @@
 //! memory does not grow from round to round. The last line of `--json` is the summary with
 //! `faults_injected`, `redispatched` and `verified` (true only if every round matched).
 
-use crate::cli::{StressArgs, Variant};
+pub mod injector;
+
+use crate::Context;
 use crate::exec::pool::{Pool, PoolOptions};
+use crate::generate::plan::Variant;
 use crate::generate::variant::build_variant;
-use anyhow::Context;
+use injector::{Counts, Injector};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use vfaug_protocol::{Config, Domain, Rng};
 use vfaug_worker::procs::{self, Sig};
 
+/// Options of `vfaug stress`.
+#[derive(Debug, Clone)]
+pub struct StressOptions {
+    /// How long to keep injecting (e.g. 60s, 5m, 1h); at least one round of each kind runs.
+    pub duration: std::time::Duration,
+    /// Worker processes (many on few cores is the point).
+    pub workers: usize,
+    /// Mean time between injected faults (ms).
+    pub fault_interval_ms: u64,
+    /// Faults injected in one round at most; then the round runs to its end undisturbed.
+    pub faults_per_round: u64,
+    /// The pool's hang timeout (ms): a worker silent this long is killed and its shards redone.
+    pub hang_timeout_ms: u64,
+    /// Run seed of the dataset (and of the fault schedule).
+    pub seed: u64,
+    /// The dataset's configuration (default: 4 demos, 24 rollouts, no scene topics).
+    pub config: Option<std::path::PathBuf>,
+    /// End with a JSON summary line (`faults_injected`, `redispatched`, `verified`, ...).
+    pub json: bool,
+    /// Only the summary.
+    pub quiet: bool,
+}
+
 /// The stress dataset unless `--config` is given: small, so a round takes seconds.
 const STRESS_CONFIG: &str = "[dataset]\ndemos = 4\nrollouts = 24\nscene = false\n";
-
-/// Parses `60s`, `5m`, `1h`, `90` (seconds) or `250ms`.
-pub fn parse_duration(s: &str) -> Result<Duration, String> {
-    let s = s.trim();
-    let (num, unit) = match s.find(|c: char| !c.is_ascii_digit() && c != '.') {
-        Some(i) => s.split_at(i),
-        None => (s, "s"),
-    };
-    let v: f64 = num
-        .parse()
-        .map_err(|_| format!("`{s}`: expected a duration such as 60s, 5m or 1h"))?;
-    let secs = match unit {
-        "ms" => v / 1e3,
-        "s" | "" => v,
-        "m" | "min" => v * 60.0,
-        "h" => v * 3600.0,
-        u => return Err(format!("`{s}`: unknown unit `{u}` (use ms, s, m or h)")),
-    };
-    if !(secs.is_finite() && secs > 0.0) {
-        return Err(format!("`{s}`: the duration must be positive"));
-    }
-    Ok(Duration::from_secs_f64(secs))
-}
-
-/// Faults injected, by kind.
-#[derive(Debug, Default)]
-struct Counts {
-    kills: AtomicU64,
-    pauses: AtomicU64,
-    hangs: AtomicU64,
-}
-
-impl Counts {
-    fn get(&self) -> [u64; 3] {
-        [
-            self.kills.load(Ordering::Relaxed),
-            self.pauses.load(Ordering::Relaxed),
-            self.hangs.load(Ordering::Relaxed),
-        ]
-    }
-}
-
-/// Injects faults into the `vfaug-worker` children of whatever `parents` returns, from a
-/// background thread, until dropped. Every worker it stopped is continued at the end, so none
-/// is left stopped by the injector itself.
-struct Injector {
-    stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Injector {
-    fn start(
-        parents: Arc<dyn Fn() -> Vec<u32> + Send + Sync>,
-        counts: Arc<Counts>,
-        interval: Duration,
-        hang_timeout: Duration,
-        seed: u64,
-        budget: u64,
-    ) -> Self {
-        let stop = Arc::new(AtomicBool::new(false));
-        let s = stop.clone();
-        let thread = std::thread::spawn(move || {
-            // The schedule is seeded (the data never depends on it: that is what is tested).
-            let mut rng = Rng::for_item(seed, Domain::Eval, &[0x57e5]);
-            let mut stopped = Vec::new();
-            let mut paused: Vec<(u32, Instant)> = Vec::new();
-            // A budget per round: where an item outlasts the mean time between faults (a slow
-            // build, many workers on few cores) faults without end would leave no worker alive
-            // long enough to finish one, and the round would never end.
-            while !s.load(Ordering::Relaxed) && counts.get().iter().sum::<u64>() < budget {
-                let jitter = 0.5 + rng.unit();
-                std::thread::sleep(interval.mul_f64(jitter));
-                let now = Instant::now();
-                paused.retain(|&(pid, until)| {
-                    if now >= until {
-                        procs::send(pid, Sig::Cont);
-                        false
-                    } else {
-                        true
-                    }
-                });
-                let parents = parents();
-                // A hung worker the pool has killed is gone; one whose coordinator was killed
-                // can never be reaped by it, so it is continued (and exits by itself).
-                stopped.retain(|&pid| {
-                    let ours = procs::parent_of(pid).is_some_and(|pp| parents.contains(&pp));
-                    if procs::alive(pid) && !ours {
-                        procs::send(pid, Sig::Cont);
-                    }
-                    ours && procs::alive(pid)
-                });
-                let workers: Vec<u32> = parents
-                    .iter()
-                    .flat_map(|&p| procs::children_named(p, "vfaug-worker"))
-                    .filter(|p| !stopped.contains(p) && !paused.iter().any(|(q, _)| q == p))
-                    .collect();
-                if workers.is_empty() {
-                    continue;
-                }
-                let victim = workers[(rng.unit() * workers.len() as f64) as usize % workers.len()];
-                let u = rng.unit();
-                if u < 0.5 {
-                    if procs::send(victim, Sig::Kill) {
-                        counts.kills.fetch_add(1, Ordering::Relaxed);
-                    }
-                } else if u < 0.8 {
-                    // A pause well inside the hang timeout: not a failure.
-                    let d = hang_timeout.mul_f64(0.05 + 0.25 * rng.unit());
-                    if procs::send(victim, Sig::Stop) {
-                        paused.push((victim, now + d));
-                        counts.pauses.fetch_add(1, Ordering::Relaxed);
-                    }
-                } else if stopped.len() * 4 >= workers.len() + stopped.len() {
-                    // At most a quarter of the pool hung at once, so the run still moves.
-                    if procs::send(victim, Sig::Kill) {
-                        counts.kills.fetch_add(1, Ordering::Relaxed);
-                    }
-                } else if procs::send(victim, Sig::Stop) {
-                    stopped.push(victim);
-                    counts.hangs.fetch_add(1, Ordering::Relaxed);
-                }
-            }
-            // Nothing the injector stopped stays stopped (the pool has killed most of them).
-            for pid in paused.into_iter().map(|(p, _)| p).chain(stopped) {
-                procs::send(pid, Sig::Cont);
-            }
-        });
-        Self {
-            stop,
-            thread: Some(thread),
-        }
-    }
-
-    /// Stops injecting and continues every worker it left stopped.
-    fn finish(mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for Injector {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
 
 /// What one round saw.
 #[derive(Debug)]
@@ -235,7 +111,7 @@ struct Ctx<'a> {
     dir: PathBuf,
 }
 
-fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> anyhow::Result<Round> {
+fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> crate::Result<Round> {
     let t0 = Instant::now();
     let counts = Arc::new(Counts::default());
     let me = std::process::id();
@@ -283,7 +159,7 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> anyhow::Result<Round> {
     inj.finish();
     drop(pool);
     let g = g?;
-    let sha = crate::generate::variant::sha256_file(&path)?;
+    let sha = crate::util::hash::sha256_file(&path)?;
     let _ = std::fs::remove_file(&path);
     let mut workers = seen.lock().map(|s| s.clone()).unwrap_or_default();
     workers.extend(procs::children_named(me, "vfaug-worker"));
@@ -322,7 +198,7 @@ fn log_tail(state: &Path) -> String {
     lines[lines.len().saturating_sub(15)..].join("\n")
 }
 
-fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> anyhow::Result<std::process::Child> {
+fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> crate::Result<std::process::Child> {
     let exe = std::env::current_exe()?;
     let log = std::fs::OpenOptions::new()
         .create(true)
@@ -343,8 +219,8 @@ fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> anyhow::Result<std::process::Chi
         .spawn()
         .context("starting vfaug serve")?;
     let t0 = Instant::now();
-    while crate::serve::request(state, &json!({"op": "status"})).is_err() {
-        anyhow::ensure!(
+    while crate::serve::client::request(state, &json!({"op": "status"})).is_err() {
+        crate::ensure!(
             t0.elapsed() < Duration::from_secs(30),
             "vfaug serve did not come up on {}",
             state.display()
@@ -354,7 +230,7 @@ fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> anyhow::Result<std::process::Chi
     Ok(child)
 }
 
-fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
+fn service_round(ctx: &Ctx<'_>, round: u64) -> crate::Result<Round> {
     let t0 = Instant::now();
     let state = ctx.dir.join(format!("serve-{round}"));
     let counts = Arc::new(Counts::default());
@@ -389,7 +265,7 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
     let mut daemon = Daemon(spawn_daemon(ctx, &state)?);
     let mut daemons = vec![daemon.0.id()];
     daemon_pid.store(daemon.0.id() as u64, Ordering::Relaxed);
-    let resp = crate::serve::request(
+    let resp = crate::serve::client::request(
         &state,
         &json!({
             "op": "submit",
@@ -413,18 +289,18 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
     let mut next_kill_units = 1 + (rng.unit() * 3.0) as u64;
     let mut rss = 0;
     let result = loop {
-        let st = match crate::serve::request(&state, &json!({"op": "status", "job": job})) {
+        let st = match crate::serve::client::request(&state, &json!({"op": "status", "job": job})) {
             Ok(st) => st,
             Err(e) => {
                 // A request can race the daemon's shutdown of a connection; a daemon that died
                 // by itself is a failure.
                 if let Ok(Some(status)) = daemon.0.try_wait() {
-                    anyhow::bail!(
+                    crate::bail!(
                         "vfaug serve exited by itself ({status}) during the stress job:\n{}",
                         log_tail(&state)
                     );
                 }
-                anyhow::ensure!(
+                crate::ensure!(
                     t0.elapsed() < Duration::from_secs(600),
                     "status requests keep failing ({e:#}):\n{}",
                     log_tail(&state)
@@ -437,11 +313,11 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
         match j["state"].as_str() {
             Some("done") => break j,
             Some("failed") | Some("cancelled") => {
-                anyhow::bail!("stress job {job}: {}", j)
+                crate::bail!("stress job {job}: {}", j)
             }
             _ => {}
         }
-        anyhow::ensure!(
+        crate::ensure!(
             t0.elapsed() < Duration::from_secs(600),
             "the stress job did not finish in 10 minutes: {j}\n{}",
             log_tail(&state)
@@ -463,7 +339,7 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
     rss = rss.max(procs::rss_kb(daemon.0.id()).unwrap_or(0));
     procs::send(daemon.0.id(), Sig::Term);
     let exited = daemon.0.wait()?;
-    anyhow::ensure!(
+    crate::ensure!(
         exited.success(),
         "vfaug serve exited with {exited} on SIGTERM"
     );
@@ -489,17 +365,17 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> anyhow::Result<Round> {
 }
 
 /// The `vfaug stress` command.
-pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
+pub fn stress_cmd(args: &StressOptions) -> crate::Result<()> {
     let cfg = match &args.config {
         Some(p) => Config::load(p)?,
         None => Config::from_toml_str(STRESS_CONFIG, "<vfaug stress default>")?,
     };
-    anyhow::ensure!(args.workers >= 1, "--workers must be at least 1");
-    anyhow::ensure!(
+    crate::ensure!(args.workers >= 1, "--workers must be at least 1");
+    crate::ensure!(
         args.fault_interval_ms >= 1,
         "--fault-interval-ms must be at least 1"
     );
-    anyhow::ensure!(
+    crate::ensure!(
         args.faults_per_round >= 1,
         "--faults-per-round must be at least 1"
     );
@@ -526,11 +402,11 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
         true,
         true,
     )?;
-    let reference = crate::generate::variant::sha256_file(&reference_path)?;
+    let reference = crate::util::hash::sha256_file(&reference_path)?;
     say(format!(
         "reference (in-process, fault-free): {} trajectories, {} transitions, sha256 {}… in {:.1} s",
-        g.counts.episodes(),
-        g.counts.transitions,
+        g.built.counts.episodes(),
+        g.built.counts.transitions,
         &reference[..12],
         t0.elapsed().as_secs_f64()
     ));
@@ -615,7 +491,7 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
         if memory_bounded { "bounded" } else { "GROWING" }
     );
     if args.json {
-        crate::print_json(&json!({
+        crate::util::print_json(&json!({
             "faults_injected": faults,
             "sigkill": by_kind(0),
             "sigstop_sigcont": by_kind(1),
@@ -635,6 +511,6 @@ pub fn stress_cmd(args: &StressArgs) -> anyhow::Result<()> {
             "verified": verified,
         }))?;
     }
-    anyhow::ensure!(verified, "stress: verification failed (see above)");
+    crate::ensure!(verified, "stress: verification failed (see above)");
     Ok(())
 }

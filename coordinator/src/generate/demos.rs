@@ -1,14 +1,32 @@
 //! `vfaug demos`: plan demonstrations, execute them in physics, keep the successful ones.
 
-use crate::cli::DemosArgs;
+use crate::Context;
 use crate::exec::{ExecStats, Executor, Target};
 use crate::{util::output, util::progress};
-use anyhow::Context;
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::Config;
 use vfaug_protocol::episodes::EpisodeSet;
 use vfaug_worker::job::JobKind;
+
+/// Options of `vfaug demos`.
+#[derive(Debug, Clone)]
+pub struct DemosOptions {
+    /// Demonstrations to plan (the failed ones are counted and reported, not kept).
+    pub count: u64,
+    /// Start each demo from a pose uniform in the workspace (the "rnd" baseline).
+    pub random_start: bool,
+    /// Run seed (default: the config's `run.seed`).
+    pub seed: Option<u64>,
+    /// Output file.
+    pub out: std::path::PathBuf,
+    /// Replace the output file if it exists.
+    pub force: bool,
+    /// Worker pool options.
+    pub pool: crate::exec::Placement,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
 
 /// Plans and executes demos of the run `seed` in id order on `exec`.
 pub fn build_demo_set(
@@ -18,7 +36,7 @@ pub fn build_demo_set(
     target: Target,
     random_start: bool,
     mut on_done: impl FnMut(),
-) -> anyhow::Result<(EpisodeSet, ExecStats, Vec<f64>)> {
+) -> crate::Result<(EpisodeSet, ExecStats, Vec<f64>)> {
     let mut set = EpisodeSet {
         config_toml: cfg.to_toml_string(),
         seed,
@@ -41,21 +59,10 @@ pub fn build_demo_set(
     Ok((set, stats, plan_ms))
 }
 
-/// The p-quantile (nearest rank) of a sample.
-pub fn quantile(xs: &[f64], p: f64) -> f64 {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let k = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[k - 1]
-}
-
 /// The `vfaug demos` command.
-pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(args.count > 0, "--count must be at least 1");
+pub fn cmd(args: &DemosOptions) -> crate::Result<()> {
+    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    crate::ensure!(args.count > 0, "--count must be at least 1");
     output::check_writable(&args.out, args.force)?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let mut exec = args.pool.executor(&cfg)?;
@@ -77,7 +84,10 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     let ok = set.episodes.len();
     let rate = ok as f64 / args.count as f64;
-    let (med, p95) = (quantile(&plan_ms, 0.5), quantile(&plan_ms, 0.95));
+    let (med, p95) = (
+        crate::util::stats::quantile(&plan_ms, 0.5),
+        crate::util::stats::quantile(&plan_ms, 0.95),
+    );
     let mode = if args.random_start { "random" } else { "home" };
     println!(
         "{} demos planned ({mode} start, seed {seed}): {ok} succeeded in physics ({:.1} %); \
@@ -90,7 +100,7 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
         println!("  not kept: demo {} ({reason:?})", id.demo_id);
     }
     if args.common.json {
-        crate::print_json(&json!({
+        crate::util::print_json(&json!({
             "planned": args.count,
             "succeeded": ok,
             "success_rate": rate,
@@ -102,7 +112,7 @@ pub fn cmd(args: &DemosArgs) -> anyhow::Result<()> {
             "workers": stats.workers_started,
             "redispatched": stats.redispatched,
             "out": args.out.display().to_string(),
-            "sha256": output::sha256_hex(&bytes),
+            "sha256": crate::util::hash::sha256_hex(&bytes),
             "seconds": secs,
         }))?;
     }

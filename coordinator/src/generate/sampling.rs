@@ -8,12 +8,12 @@
 //! so a longer run extends a shorter one item for item (the data-efficiency curve relies on
 //! that), and everything depends only on (config, seed, item).
 
-use crate::cli::PolicyClass;
+use crate::Context;
 use crate::exec::{Executor, Target};
-use crate::shard::Part;
+use crate::generate::part::Part;
+use crate::train::PolicyClass;
 use crate::train::{TrainRequest, train_episodes};
 use crate::util::progress;
-use anyhow::Context;
 use serde_json::json;
 use std::path::Path;
 use vfaug_protocol::episodes::Episode;
@@ -29,8 +29,8 @@ pub fn field_recoveries(
     demos: &[Episode],
     n: u64,
     quiet: bool,
-) -> anyhow::Result<Vec<Episode>> {
-    anyhow::ensure!(
+) -> crate::Result<Vec<Episode>> {
+    crate::ensure!(
         cfg.field.strategy != Strategy::OnPolicy,
         "on-policy recoveries need rounds of training: use on_policy_recoveries"
     );
@@ -41,7 +41,7 @@ pub fn field_recoveries(
     };
     let target = Target::Kept {
         n,
-        limit: crate::shard::rollout_limit(n.max(1)),
+        limit: crate::generate::plan::rollout_limit(n.max(1)),
     };
     exec.run(cfg, seed, &kind, target, &mut |r| {
         if let Ok(ep) = r.outcome {
@@ -51,7 +51,7 @@ pub fn field_recoveries(
         Ok(())
     })?;
     pb.finish_and_clear();
-    anyhow::ensure!(
+    crate::ensure!(
         out.len() as u64 == n,
         "only {} of {n} {} rollouts succeeded",
         out.len(),
@@ -74,12 +74,12 @@ pub fn on_policy_recoveries(
     round_size: u64,
     workdir: &Path,
     quiet: bool,
-) -> anyhow::Result<Vec<serde_json::Value>> {
-    anyhow::ensure!(
+) -> crate::Result<Vec<serde_json::Value>> {
+    crate::ensure!(
         round_size > 0,
         "an on-policy round needs at least one episode"
     );
-    anyhow::ensure!(
+    crate::ensure!(
         (have.len() as u64).is_multiple_of(round_size),
         "{} earlier on-policy episodes are not whole rounds of {round_size}",
         have.len()
@@ -126,9 +126,9 @@ pub fn on_policy_round(
     round: Round,
     workdir: &Path,
     quiet: bool,
-) -> anyhow::Result<(Part, serde_json::Value)> {
+) -> crate::Result<(Part, serde_json::Value)> {
     let Round { start, end, size } = round;
-    anyhow::ensure!(
+    crate::ensure!(
         size > 0 && start.is_multiple_of(size) && start < end && have.len() as u64 == start,
         "on-policy round over items {start}..{end} (rounds of {size}) after {} earlier episodes",
         have.len()
@@ -169,7 +169,7 @@ pub fn on_policy_round(
     )?;
     pb.finish_and_clear();
     let eps = &part.set.episodes;
-    anyhow::ensure!(
+    crate::ensure!(
         eps.len() as u64 == end - start,
         "on-policy round {}: {} of {} episodes came back",
         r + 1,

@@ -1,12 +1,22 @@
 //! `vfaug sim`: scripted grasp episodes on randomized cube poses, with grasp-quality statistics.
 
-use crate::cli::SimArgs;
 use crate::util::progress;
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::{Domain, Rng, TaskConfig};
 use vfaug_worker::math::Fnv;
 use vfaug_worker::{CubeLiftEnv, InitialState, ScriptedParams, run_scripted};
+
+/// Options of `vfaug sim`.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    /// Number of episodes.
+    pub episodes: u64,
+    /// Run seed (default: the config's `run.seed`).
+    pub seed: Option<u64>,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
 
 /// What a batch of scripted episodes measured.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,9 +76,9 @@ pub fn run_episodes(
 }
 
 /// The `vfaug sim` command.
-pub fn cmd(args: &SimArgs) -> anyhow::Result<()> {
-    let cfg = crate::load_config(args.common.config.as_deref())?;
-    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+pub fn cmd(args: &SimOptions) -> crate::Result<()> {
+    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let pb = progress::bar(args.episodes, "episodes", args.common.quiet);
     let t0 = Instant::now();
@@ -91,7 +101,7 @@ pub fn cmd(args: &SimArgs) -> anyhow::Result<()> {
         println!("failed episodes: {:?}", s.failed);
     }
     if args.common.json {
-        crate::print_json(&json!({
+        crate::util::print_json(&json!({
             "episodes": s.episodes,
             "successes": s.successes,
             "success_rate": rate,

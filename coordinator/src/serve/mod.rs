@@ -14,7 +14,7 @@
 //!                /out/dataset.mcap, summary.json  the result
 //! ```
 //!
-//! A job runs as the phases `generate` runs (`crate::shard::phases`), each as a sequence of
+//! A job runs as the phases `generate` runs (`crate::generate::plan::phases`), each as a sequence of
 //! *units*: item ranges of `--unit-items` items (an on-policy round is one unit, its learner
 //! trained in the job directory) computed on the pool and committed (the `.vfe`
 //! part, then its `.json` sidecar, whose presence marks the commit). The dataset is streamed
@@ -25,11 +25,18 @@
 //! Jobs run one after another, in submission order; the pool stays warm across jobs with the
 //! same configuration (the workers load it at start) and is restarted for another one.
 
+pub mod client;
+pub mod queue;
+
+pub use queue::{JobSpec, JobState};
+use queue::{commit_unit, find_unit, read_json, remove_stale_tmp, write_json};
+
+use crate::Context;
 use crate::dataset::mcap::{DatasetWriter, Provenance};
 use crate::exec::Target;
-use crate::shard::{Part, PhaseSpec, PhaseWalk, phases, variant_arg};
-use anyhow::Context;
-use serde::{Deserialize, Serialize};
+use crate::generate::part::{Part, PhaseWalk};
+use crate::generate::plan::{PhaseSpec, phases};
+use crate::generate::summary::{Built, RunFacts};
 use serde_json::json;
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::fs::PermissionsExt;
@@ -39,14 +46,25 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
-use vfaug_protocol::episodes::{EpisodeSet, write_atomic};
+use vfaug_protocol::episodes::write_atomic;
+
+/// Options of `vfaug serve`.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// The queue's directory (default: $XDG_STATE_HOME/vfaug, else ~/.local/state/vfaug).
+    pub state_dir: Option<std::path::PathBuf>,
+    /// Worker processes of the warm pool (default: the number of cores).
+    pub workers: Option<usize>,
+    /// Items per committed unit: what a crash can lose, and how often the daemon commits.
+    pub unit_items: u64,
+}
 
 /// The socket's file name in the state directory.
 pub const SOCKET: &str = "serve.sock";
 
 /// The state directory: `--state-dir`, else `$XDG_STATE_HOME/vfaug`, else
 /// `~/.local/state/vfaug`.
-pub fn state_dir(arg: Option<&Path>) -> anyhow::Result<PathBuf> {
+pub fn state_dir(arg: Option<&Path>) -> crate::Result<PathBuf> {
     if let Some(p) = arg {
         return Ok(p.to_path_buf());
     }
@@ -55,69 +73,6 @@ pub fn state_dir(arg: Option<&Path>) -> anyhow::Result<PathBuf> {
     }
     let home = std::env::var_os("HOME").context("neither --state-dir, XDG_STATE_HOME nor HOME")?;
     Ok(PathBuf::from(home).join(".local/state/vfaug"))
-}
-
-/// A job as submitted (`job.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct JobSpec {
-    /// Job id (`j000001`, …), in submission order.
-    pub id: String,
-    /// Dataset variant (`w-aug`, `wo-aug`, `rnd`).
-    pub variant: String,
-    /// Run seed.
-    pub seed: u64,
-    /// SHA-256 of `config.toml`.
-    pub config_sha256: String,
-    /// Where the configuration came from (the client's file name).
-    pub source: String,
-}
-
-/// A job's state (`state.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct JobState {
-    /// `queued`, `running`, `done`, `failed` or `cancelled`.
-    pub state: String,
-    /// The dataset's sha256 (done).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sha256: Option<String>,
-    /// The dataset's path (done).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dataset: Option<String>,
-    /// Why it failed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-    /// Units computed by this daemon run and units replayed from disk (done).
-    #[serde(default)]
-    pub units_computed: u64,
-    /// Committed units found on disk when the job (re)started.
-    #[serde(default)]
-    pub units_replayed: u64,
-}
-
-impl JobState {
-    fn new(state: &str) -> Self {
-        Self {
-            state: state.into(),
-            sha256: None,
-            dataset: None,
-            error: None,
-            units_computed: 0,
-            units_replayed: 0,
-        }
-    }
-}
-
-fn write_json<T: Serialize>(path: &Path, v: &T) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(v).context("encoding JSON")?;
-    write_atomic(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))
-}
-
-fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{} is not valid", path.display()))
 }
 
 /// Live progress of the running job, for `status`.
@@ -141,75 +96,6 @@ struct Daemon {
     jobs: PathBuf,
     shared: Mutex<Shared>,
     stop: AtomicBool,
-}
-
-/// A committed unit's sidecar (`units/P-START-END.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct UnitMeta {
-    phase: usize,
-    start: u64,
-    end: u64,
-    sha256: String,
-    rollout_info: Vec<[f32; 5]>,
-}
-
-fn unit_name(phase: usize, start: u64, end: u64) -> String {
-    format!("{phase}-{start:012}-{end:012}")
-}
-
-/// The committed unit of `phase` starting at `start`, if there is one.
-fn find_unit(units: &Path, phase: usize, start: u64) -> anyhow::Result<Option<Part>> {
-    let prefix = format!("{phase}-{start:012}-");
-    let Ok(rd) = std::fs::read_dir(units) else {
-        return Ok(None);
-    };
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if !(name.starts_with(&prefix) && name.ends_with(".json")) {
-            continue;
-        }
-        let meta: UnitMeta = read_json(&e.path())?;
-        let vfe = e.path().with_extension("vfe");
-        let bytes = std::fs::read(&vfe).with_context(|| format!("reading {}", vfe.display()))?;
-        anyhow::ensure!(
-            crate::util::output::sha256_hex(&bytes) == meta.sha256,
-            "{}: sha256 differs from its sidecar's",
-            vfe.display()
-        );
-        let set = EpisodeSet::from_bytes(&bytes, &vfe.display().to_string())?;
-        return Ok(Some(Part {
-            start: meta.start,
-            end: meta.end,
-            set,
-            rollout_info: Part::info_from_rows(&meta.rollout_info),
-        }));
-    }
-    Ok(None)
-}
-
-fn commit_unit(units: &Path, phase: usize, part: &Part) -> anyhow::Result<()> {
-    std::fs::create_dir_all(units).with_context(|| format!("creating {}", units.display()))?;
-    let name = unit_name(phase, part.start, part.end);
-    let bytes = part.set.to_bytes();
-    let vfe = units.join(format!("{name}.vfe"));
-    write_atomic(&vfe, &bytes).with_context(|| format!("writing {}", vfe.display()))?;
-    let meta = UnitMeta {
-        phase,
-        start: part.start,
-        end: part.end,
-        sha256: crate::util::output::sha256_hex(&bytes),
-        rollout_info: part
-            .rollout_info
-            .iter()
-            .map(|i| {
-                let d = i.distance;
-                [i.uniform as u8 as f32, d[0], d[1], d[2], d[3]]
-            })
-            .collect(),
-    };
-    // The sidecar last: its presence is the commit.
-    write_json(&units.join(format!("{name}.json")), &meta)
 }
 
 /// The warm pool and the configuration it was started for.
@@ -259,11 +145,11 @@ impl Daemon {
         ids
     }
 
-    fn state(&self, id: &str) -> anyhow::Result<JobState> {
+    fn state(&self, id: &str) -> crate::Result<JobState> {
         read_json(&self.job_dir(id).join("state.json"))
     }
 
-    fn set_state(&self, id: &str, st: &JobState) -> anyhow::Result<()> {
+    fn set_state(&self, id: &str, st: &JobState) -> crate::Result<()> {
         write_json(&self.job_dir(id).join("state.json"), st)
     }
 
@@ -287,8 +173,8 @@ impl Daemon {
         phase: usize,
         start: u64,
         st: &mut JobState,
-        compute: &mut dyn FnMut() -> anyhow::Result<Part>,
-    ) -> anyhow::Result<Result<Part, RunEnd>> {
+        compute: &mut dyn FnMut() -> crate::Result<Part>,
+    ) -> crate::Result<Result<Part, RunEnd>> {
         if let Some(p) = find_unit(units, phase, start)? {
             st.units_replayed += 1;
             return Ok(Ok(p));
@@ -323,14 +209,14 @@ impl Daemon {
         self.job_dir(id).join("cancel").exists()
     }
 
-    fn submit(&self, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+    fn submit(&self, req: &serde_json::Value) -> crate::Result<serde_json::Value> {
         let toml = req["config_toml"]
             .as_str()
             .context("submit: no config_toml")?;
         let source = req["source"].as_str().unwrap_or("<submitted>").to_string();
         let cfg = Config::from_toml_str(toml, &source)?;
         let variant_s = req["variant"].as_str().unwrap_or("w-aug");
-        let variant = crate::shard::parse_variant(variant_s).with_context(|| {
+        let variant = crate::generate::plan::Variant::from_arg(variant_s).with_context(|| {
             format!("submit: unknown variant {variant_s:?} (expected w-aug, wo-aug or rnd)")
         })?;
         let seed = match &req["seed"] {
@@ -343,7 +229,7 @@ impl Daemon {
         let _g = self
             .shared
             .lock()
-            .map_err(|_| anyhow::anyhow!("state lock poisoned"))?;
+            .map_err(|_| crate::err!("state lock poisoned"))?;
         let n = self
             .job_ids()
             .last()
@@ -357,9 +243,9 @@ impl Daemon {
         write_atomic(&tmp.join("config.toml"), text.as_bytes())?;
         let spec = JobSpec {
             id: id.clone(),
-            variant: variant_arg(variant).into(),
+            variant: variant.arg().into(),
             seed,
-            config_sha256: crate::util::output::sha256_hex(text.as_bytes()),
+            config_sha256: crate::util::hash::sha256_hex(text.as_bytes()),
             source,
         };
         write_json(&tmp.join("job.json"), &spec)?;
@@ -368,7 +254,7 @@ impl Daemon {
         Ok(json!({"ok": true, "job": id, "variant": spec.variant, "seed": seed}))
     }
 
-    fn describe(&self, id: &str) -> anyhow::Result<serde_json::Value> {
+    fn describe(&self, id: &str) -> crate::Result<serde_json::Value> {
         let spec: JobSpec = read_json(&self.job_dir(id).join("job.json"))?;
         let st = self.state(id)?;
         let cancelling = (st.state == "queued" || st.state == "running") && self.cancelled(id);
@@ -403,26 +289,26 @@ impl Daemon {
         Ok(j)
     }
 
-    fn status(&self, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+    fn status(&self, req: &serde_json::Value) -> crate::Result<serde_json::Value> {
         if let Some(id) = req["job"].as_str() {
-            anyhow::ensure!(self.job_dir(id).join("job.json").exists(), "no job {id:?}");
+            crate::ensure!(self.job_dir(id).join("job.json").exists(), "no job {id:?}");
             return Ok(json!({"ok": true, "jobs": [self.describe(id)?]}));
         }
         let jobs = self
             .job_ids()
             .iter()
             .map(|id| self.describe(id))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+            .collect::<crate::Result<Vec<_>>>()?;
         Ok(json!({"ok": true, "jobs": jobs}))
     }
 
-    fn cancel(&self, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+    fn cancel(&self, req: &serde_json::Value) -> crate::Result<serde_json::Value> {
         let id = req["job"].as_str().context("cancel: no job id")?;
-        anyhow::ensure!(self.job_dir(id).join("job.json").exists(), "no job {id:?}");
+        crate::ensure!(self.job_dir(id).join("job.json").exists(), "no job {id:?}");
         let _g = self
             .shared
             .lock()
-            .map_err(|_| anyhow::anyhow!("state lock poisoned"))?;
+            .map_err(|_| crate::err!("state lock poisoned"))?;
         let st = self.state(id)?;
         match st.state.as_str() {
             "queued" | "running" => {
@@ -430,12 +316,12 @@ impl Daemon {
                 write_atomic(&self.job_dir(id).join("cancel"), b"")?;
                 Ok(json!({"ok": true, "job": id, "state": "cancelling"}))
             }
-            s => anyhow::bail!("job {id} is {s}, nothing to cancel"),
+            s => crate::bail!("job {id} is {s}, nothing to cancel"),
         }
     }
 
     fn handle(&self, line: &str) -> serde_json::Value {
-        let r = (|| -> anyhow::Result<serde_json::Value> {
+        let r = (|| -> crate::Result<serde_json::Value> {
             let req: serde_json::Value =
                 serde_json::from_str(line).context("the request is not a JSON object")?;
             match req["op"].as_str() {
@@ -443,7 +329,7 @@ impl Daemon {
                 Some("status") => self.status(&req),
                 Some("cancel") => self.cancel(&req),
                 Some("ping") => Ok(json!({"ok": true, "pid": std::process::id()})),
-                other => anyhow::bail!("unknown op {other:?} (submit, status, cancel, ping)"),
+                other => crate::bail!("unknown op {other:?} (submit, status, cancel, ping)"),
             }
         })();
         r.unwrap_or_else(|e| json!({"ok": false, "error": format!("{e:#}")}))
@@ -468,7 +354,7 @@ impl Daemon {
         }
     }
 
-    fn connection(&self, stream: UnixStream) -> anyhow::Result<()> {
+    fn connection(&self, stream: UnixStream) -> crate::Result<()> {
         stream.set_nonblocking(false)?;
         stream.set_read_timeout(Some(Duration::from_secs(10)))?;
         let mut line = String::new();
@@ -488,13 +374,13 @@ impl Daemon {
         pool: &mut Option<WarmPool>,
         workers: usize,
         unit_items: u64,
-    ) -> anyhow::Result<RunEnd> {
+    ) -> crate::Result<RunEnd> {
         let dir = self.job_dir(id);
         let spec: JobSpec = read_json(&dir.join("job.json"))?;
         let toml = std::fs::read_to_string(dir.join("config.toml"))
             .with_context(|| format!("reading {}", dir.join("config.toml").display()))?;
         let cfg = Config::from_toml_str(&toml, &dir.join("config.toml").display().to_string())?;
-        let variant = crate::shard::parse_variant(&spec.variant)
+        let variant = crate::generate::plan::Variant::from_arg(&spec.variant)
             .with_context(|| format!("job {id}: unknown variant {}", spec.variant))?;
         if pool
             .as_ref()
@@ -527,13 +413,14 @@ impl Daemon {
         )?;
         let specs = phases(&cfg, variant);
         let mut walks: Vec<PhaseWalk> = Vec::new();
+        let mut rounds = None;
         for (i, ph) in specs.iter().enumerate() {
             let demos = walks.last().map(|w| w.kept.clone()).unwrap_or_default();
             let kind = ph.kind(&demos);
             let mut walk = PhaseWalk::new(*ph, i + 1 < specs.len() || !ph.sliced());
             if !ph.sliced() {
                 // On-policy rounds: a unit is a round, computed as `generate` computes it.
-                let r = crate::shard::walk_on_policy(
+                let r = crate::generate::walk::walk_on_policy(
                     &cfg,
                     exec,
                     spec.seed,
@@ -545,16 +432,19 @@ impl Daemon {
                     &mut |start, round| {
                         let p = self
                             .unit(id, &units, i, start, &mut st, round)?
-                            .map_err(Interrupt)?;
+                            .map_err(|end| crate::Error::Source(Box::new(Interrupt(end))))?;
                         self.publish(id, ph, p.end, p.end, &st);
                         Ok(p)
                     },
                 );
-                if let Err(e) = r {
-                    return match e.downcast::<Interrupt>() {
-                        Ok(Interrupt(end)) => Ok(end),
-                        Err(e) => Err(e),
-                    };
+                match r {
+                    Ok(log) => rounds = Some(log),
+                    Err(e) => {
+                        return match e.find::<Interrupt>() {
+                            Some(Interrupt(end)) => Ok(*end),
+                            None => Err(e),
+                        };
+                    }
                 }
             }
             while !walk.done() {
@@ -582,12 +472,15 @@ impl Daemon {
             walks.push(walk);
         }
         let counts = w.finish()?;
-        let sha = crate::generate::variant::sha256_file(&data_path)?;
-        let mut summary = crate::shard::summary(variant, spec.seed, &walks, &counts);
-        summary["sha256"] = json!(sha);
-        summary["dataset"] = json!(data_path.display().to_string());
-        summary["job"] = json!(id);
-        write_json(&out_dir.join("summary.json"), &summary)?;
+        let summary = Built::of_walks(&cfg, variant, spec.seed, &walks, rounds, counts).summary(
+            &data_path,
+            RunFacts {
+                job: Some(id.to_string()),
+                ..RunFacts::default()
+            },
+        )?;
+        summary.write(&out_dir.join("summary.json"))?;
+        let sha = summary.sha256;
         st.state = "done".into();
         st.sha256 = Some(sha);
         st.dataset = Some(data_path.display().to_string());
@@ -598,20 +491,8 @@ impl Daemon {
     }
 }
 
-/// Removes temporary dataset files a killed daemon left behind.
-fn remove_stale_tmp(dir: &Path) {
-    if let Ok(rd) = std::fs::read_dir(dir) {
-        for e in rd.flatten() {
-            let n = e.file_name().to_string_lossy().into_owned();
-            if n.starts_with('.') && n.ends_with(".tmp") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-}
-
 /// The `vfaug serve` command.
-pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
+pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     let dir = state_dir(args.state_dir.as_deref())?;
     std::fs::create_dir_all(dir.join("jobs"))
         .with_context(|| format!("creating {}", dir.display()))?;
@@ -619,7 +500,7 @@ pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
         .with_context(|| format!("restricting {} to its owner", dir.display()))?;
     let sock = dir.join(SOCKET);
     if UnixStream::connect(&sock).is_ok() {
-        anyhow::bail!(
+        crate::bail!(
             "a vfaug serve is already running on {} ({})",
             dir.display(),
             sock.display()
@@ -637,8 +518,8 @@ pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    anyhow::ensure!(workers >= 1, "--workers must be at least 1");
-    anyhow::ensure!(args.unit_items >= 1, "--unit-items must be at least 1");
+    crate::ensure!(workers >= 1, "--workers must be at least 1");
+    crate::ensure!(args.unit_items >= 1, "--unit-items must be at least 1");
     let d = Arc::new(Daemon {
         jobs: dir.join("jobs"),
         dir: dir.clone(),
@@ -654,7 +535,7 @@ pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
         args.unit_items
     );
     let mut pool: Option<WarmPool> = None;
-    let result = (|| -> anyhow::Result<()> {
+    let result = (|| -> crate::Result<()> {
         while !d.poll_stop() {
             let Some(id) = d.next_job() else {
                 std::thread::sleep(Duration::from_millis(100));
@@ -677,7 +558,7 @@ pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
                         "vfaug serve: job {id} stopped at a committed unit; resumes on restart"
                     );
                 }
-                Err(e) if e.downcast_ref::<crate::exec::pool::Interrupted>().is_some() => {
+                Err(e) if e.is_interrupted() => {
                     d.stop.store(true, Ordering::SeqCst);
                 }
                 Err(e) => {
@@ -704,7 +585,7 @@ pub fn serve_cmd(args: &crate::cli::ServeArgs) -> anyhow::Result<()> {
 }
 
 impl Daemon {
-    fn finish_cancel(&self, id: &str) -> anyhow::Result<()> {
+    fn finish_cancel(&self, id: &str) -> crate::Result<()> {
         let dir = self.job_dir(id);
         let _ = std::fs::remove_dir_all(dir.join("units"));
         remove_stale_tmp(&dir.join("out"));
@@ -712,119 +593,4 @@ impl Daemon {
         eprintln!("vfaug serve: job {id} cancelled");
         Ok(())
     }
-}
-
-/// Sends one request to the daemon on `dir` and returns its response (an error if `ok` is
-/// false).
-pub fn request(dir: &Path, req: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
-    let sock = dir.join(SOCKET);
-    let stream = UnixStream::connect(&sock).with_context(|| {
-        format!(
-            "no vfaug serve is listening on {} (start one with `vfaug serve --state-dir {}`)",
-            sock.display(),
-            dir.display()
-        )
-    })?;
-    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
-    let mut w = &stream;
-    writeln!(w, "{}", serde_json::to_string(req)?)?;
-    w.flush()?;
-    let mut line = String::new();
-    BufReader::new(&stream)
-        .read_line(&mut line)
-        .context("reading the daemon's response")?;
-    let resp: serde_json::Value = serde_json::from_str(line.trim())
-        .with_context(|| format!("the daemon's response is not JSON: {line:?}"))?;
-    if resp["ok"] != true {
-        anyhow::bail!(
-            "{}",
-            resp["error"]
-                .as_str()
-                .unwrap_or("the daemon refused the request")
-        );
-    }
-    Ok(resp)
-}
-
-/// The `vfaug submit` command.
-pub fn submit_cmd(args: &crate::cli::SubmitArgs) -> anyhow::Result<()> {
-    // Checked here first, so a bad file fails with the configuration error's exit code.
-    let cfg = Config::load(&args.job)?;
-    let dir = state_dir(args.state_dir.as_deref())?;
-    let resp = request(
-        &dir,
-        &json!({
-            "op": "submit",
-            "config_toml": cfg.to_toml_string(),
-            "variant": variant_arg(args.variant),
-            "seed": args.seed,
-            "source": args.job.display().to_string(),
-        }),
-    )?;
-    println!(
-        "submitted {} as job {} ({}, seed {})",
-        args.job.display(),
-        resp["job"].as_str().unwrap_or("?"),
-        resp["variant"].as_str().unwrap_or("?"),
-        resp["seed"]
-    );
-    if args.json {
-        crate::print_json(&resp)?;
-    }
-    Ok(())
-}
-
-/// The `vfaug status` command.
-pub fn status_cmd(args: &crate::cli::StatusArgs) -> anyhow::Result<()> {
-    let dir = state_dir(args.state_dir.as_deref())?;
-    let mut req = json!({"op": "status"});
-    if let Some(j) = &args.job {
-        req["job"] = json!(j);
-    }
-    let resp = request(&dir, &req)?;
-    for j in resp["jobs"].as_array().into_iter().flatten() {
-        let mut line = format!(
-            "{} {:<9} {} seed {}",
-            j["job"].as_str().unwrap_or("?"),
-            j["state"].as_str().unwrap_or("?"),
-            j["variant"].as_str().unwrap_or("?"),
-            j["seed"]
-        );
-        if let Some(p) = j.get("progress") {
-            line += &format!(
-                "  {} {}/{} kept, {} items, {} units",
-                p["phase"].as_str().unwrap_or(""),
-                p["kept"],
-                p["want"],
-                p["items"],
-                p["units"]
-            );
-        }
-        if let Some(s) = j["sha256"].as_str() {
-            line += &format!("  sha256 {}", s.get(..12).unwrap_or(s));
-        }
-        if let Some(e) = j["error"].as_str() {
-            line += &format!("  error: {e}");
-        }
-        println!("{line}");
-    }
-    if args.json {
-        crate::print_json(&resp)?;
-    }
-    Ok(())
-}
-
-/// The `vfaug cancel` command.
-pub fn cancel_cmd(args: &crate::cli::CancelArgs) -> anyhow::Result<()> {
-    let dir = state_dir(args.state_dir.as_deref())?;
-    let resp = request(&dir, &json!({"op": "cancel", "job": args.job}))?;
-    println!(
-        "job {}: {}",
-        args.job,
-        resp["state"].as_str().unwrap_or("?")
-    );
-    if args.json {
-        crate::print_json(&resp)?;
-    }
-    Ok(())
 }

@@ -6,25 +6,49 @@
 //! `Rng(seed, Eval, [t, i])`, so all radii of a step share their episodes' initial states and
 //! directions: the rows differ only in the distance.
 
-use crate::cli::StressPolicyArgs;
+use crate::Context;
 use crate::exec::Target;
-use crate::train::{Cell, controller_of};
+use crate::train::eval::{Cell, controller_of};
 use crate::util::progress;
-use anyhow::Context;
 use serde_json::json;
 use std::path::Path;
 use std::time::Instant;
 use vfaug_worker::eval::{Perturbation, Trigger};
 use vfaug_worker::job::JobKind;
 
+/// Options of `vfaug stress-policy`.
+#[derive(Debug, Clone)]
+pub struct StressPolicyOptions {
+    /// The policy's checkpoint directory (or `scripted`, `field`).
+    pub model: String,
+    /// Perturbation steps as START:END:STEP (END inclusive), e.g. 0:100:10.
+    pub steps: String,
+    /// Cube re-placement distances as START:END:COUNT (m, evenly spaced), e.g. 0.02:0.15:5.
+    pub radius: String,
+    /// Also push the end effector this far (m) in a random direction at the perturbation.
+    pub push: f32,
+    /// Episodes per cell.
+    pub episodes: u64,
+    /// The policy's name in the plot's title (default: the checkpoint directory's name).
+    pub label: Option<String>,
+    /// Output directory (results.json, heatmap.png).
+    pub out: std::path::PathBuf,
+    /// Seed (default: the config's `run.seed`).
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    pub pool: crate::exec::Placement,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
+
 /// Parses `START:END:STEP` (integers, END inclusive).
-pub fn parse_steps(s: &str) -> anyhow::Result<Vec<u32>> {
+pub fn parse_steps(s: &str) -> crate::Result<Vec<u32>> {
     let p: Vec<&str> = s.split(':').collect();
-    let bad = || anyhow::anyhow!("--steps {s}: expected START:END:STEP, e.g. 0:100:10");
-    anyhow::ensure!(p.len() == 3, bad());
+    let bad = || crate::err!("--steps {s}: expected START:END:STEP, e.g. 0:100:10");
+    crate::ensure!(p.len() == 3, bad());
     let n = |x: &str| x.trim().parse::<u32>().map_err(|_| bad());
     let (a, b, st) = (n(p[0])?, n(p[1])?, n(p[2])?);
-    anyhow::ensure!(
+    crate::ensure!(
         st > 0 && a <= b,
         "--steps {s}: needs STEP > 0 and START <= END"
     );
@@ -32,18 +56,18 @@ pub fn parse_steps(s: &str) -> anyhow::Result<Vec<u32>> {
 }
 
 /// Parses `START:END:COUNT` (metres, COUNT evenly spaced values, both ends included).
-pub fn parse_radii(s: &str) -> anyhow::Result<Vec<f32>> {
+pub fn parse_radii(s: &str) -> crate::Result<Vec<f32>> {
     let p: Vec<&str> = s.split(':').collect();
-    let bad = || anyhow::anyhow!("--radius {s}: expected START:END:COUNT, e.g. 0.02:0.15:5");
-    anyhow::ensure!(p.len() == 3, bad());
+    let bad = || crate::err!("--radius {s}: expected START:END:COUNT, e.g. 0.02:0.15:5");
+    crate::ensure!(p.len() == 3, bad());
     let f = |x: &str| x.trim().parse::<f32>().map_err(|_| bad());
     let (a, b) = (f(p[0])?, f(p[1])?);
     let n: usize = p[2].trim().parse().map_err(|_| bad())?;
-    anyhow::ensure!(
+    crate::ensure!(
         a.is_finite() && b.is_finite() && (0.0..=1.0).contains(&a) && (a..=1.0).contains(&b),
         "--radius {s}: distances must be finite, in [0, 1] m, START <= END"
     );
-    anyhow::ensure!(n >= 1, "--radius {s}: COUNT must be at least 1");
+    crate::ensure!(n >= 1, "--radius {s}: COUNT must be at least 1");
     Ok((0..n)
         .map(|i| {
             if n == 1 {
@@ -56,18 +80,18 @@ pub fn parse_radii(s: &str) -> anyhow::Result<Vec<f32>> {
 }
 
 /// The `vfaug stress-policy` command.
-pub fn stress_policy_cmd(args: &StressPolicyArgs) -> anyhow::Result<()> {
-    let cfg = crate::load_config(args.common.config.as_deref())?;
+pub fn stress_policy_cmd(args: &StressPolicyOptions) -> crate::Result<()> {
+    let cfg = crate::util::load_config(args.common.config.as_deref())?;
     let steps = parse_steps(&args.steps)?;
     let radii = parse_radii(&args.radius)?;
-    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    anyhow::ensure!(
+    crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    crate::ensure!(
         args.push.is_finite() && (0.0..=1.0).contains(&args.push),
         "--push {}: expected a distance in [0, 1] m",
         args.push
     );
     if let Some(&t) = steps.iter().find(|&&t| t >= cfg.task.horizon) {
-        anyhow::bail!(
+        crate::bail!(
             "--steps: step {t} is not below the horizon ({})",
             cfg.task.horizon
         );
@@ -162,7 +186,7 @@ pub fn stress_policy_cmd(args: &StressPolicyArgs) -> anyhow::Result<()> {
         args.out.join("heatmap.png").display()
     );
     if args.common.json {
-        crate::print_json(&res)?;
+        crate::util::print_json(&res)?;
     }
     Ok(())
 }
@@ -185,7 +209,7 @@ fn heat_map(
     radii: &[f32],
     grid: &[Vec<Cell>],
     episodes: u64,
-) -> anyhow::Result<()> {
+) -> crate::Result<()> {
     use plotters::prelude::*;
     crate::util::plot::register_font()?;
     let tmp = path.with_extension("tmp.png");

@@ -1,6 +1,30 @@
 //! Layer 0: helpers every other layer uses and that know nothing of vfaug's pipeline: atomic
 //! output, hashing, statistics, progress bars and plot fonts.
 
+pub mod hash;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod stats;
+
+/// Options every command shares.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Common {
+    /// TOML configuration file (default: the built-in configuration).
+    pub config: Option<std::path::PathBuf>,
+    /// End with a JSON summary line on stdout.
+    pub json: bool,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// Loads the configuration file if one is given, else the built-in default.
+pub fn load_config(path: Option<&std::path::Path>) -> crate::Result<vfaug_protocol::Config> {
+    Ok(vfaug_protocol::Config::load_or_default(path)?)
+}
+
+/// Prints one JSON object as the last line of stdout.
+pub fn print_json(value: &serde_json::Value) -> crate::Result<()> {
+    println!("{}", serde_json::to_string(value)?);
+    Ok(())
+}

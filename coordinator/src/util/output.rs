@@ -1,14 +1,13 @@
 //! Output files: refusing to clobber, checksums.
 
-use sha2::{Digest, Sha256};
 use std::path::Path;
 
 /// Fails unless `path` can be written: it must not exist (unless `force`), its directory is
 /// created if missing, and a file can be created in that directory — so a read-only or
 /// unwritable directory is reported before any work is done, not when the output is written.
-pub fn check_writable(path: &Path, force: bool) -> anyhow::Result<()> {
+pub fn check_writable(path: &Path, force: bool) -> crate::Result<()> {
     if path.exists() && !force {
-        anyhow::bail!(
+        crate::bail!(
             "{} already exists; pass --force to replace it",
             path.display()
         );
@@ -18,13 +17,13 @@ pub fn check_writable(path: &Path, force: bool) -> anyhow::Result<()> {
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("cannot create directory {}: {e}", dir.display()))?;
+        .map_err(|e| crate::err!("cannot create directory {}: {e}", dir.display()))?;
     check_dir_writable(dir)
 }
 
 /// Fails unless a file can be created in the existing directory `dir` (probed with a hidden
 /// file that is removed again).
-pub fn check_dir_writable(dir: &Path) -> anyhow::Result<()> {
+pub fn check_dir_writable(dir: &Path) -> crate::Result<()> {
     let probe = dir.join(format!(".vfaug-write-test.{}", std::process::id()));
     match std::fs::OpenOptions::new()
         .write(true)
@@ -38,19 +37,11 @@ pub fn check_dir_writable(dir: &Path) -> anyhow::Result<()> {
         }
         // A probe left by an earlier run of this pid: the directory is writable.
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
-        Err(e) => anyhow::bail!(
+        Err(e) => crate::bail!(
             "cannot write to the output directory {}: {e}",
             dir.display()
         ),
     }
-}
-
-/// Lower-case hex SHA-256 of `bytes`.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
 }
 
 /// This process's peak resident set size (VmHWM, KiB), where /proc has it.

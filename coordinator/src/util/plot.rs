@@ -1,12 +1,7 @@
-//! `vfaug plot trajectories`: the paper's Fig. 1 — end-effector paths of demonstrations (blue)
-//! and of velocity-field rollouts (red, a dot at each perturbed start), as a top view (x–y) and
-//! a side view (x–z).
+//! Plot fonts: plotters' pure-Rust text renderer needs a TrueType font registered once.
 
-use crate::cli::PlotTrajectoriesArgs;
-use anyhow::Context;
 use plotters::prelude::*;
 use std::path::PathBuf;
-use vfaug_protocol::episodes::{Episode, Source};
 
 /// Font files tried in order (the DejaVu fonts Debian ships); `VFAUG_FONT` overrides.
 const FONT_PATHS: [&str; 3] = [
@@ -16,7 +11,7 @@ const FONT_PATHS: [&str; 3] = [
 ];
 
 /// Registers a TrueType font as plotters' "sans-serif" (its pure-Rust text renderer needs one).
-pub fn register_font() -> anyhow::Result<()> {
+pub fn register_font() -> crate::Result<()> {
     let candidates: Vec<PathBuf> = std::env::var_os("VFAUG_FONT")
         .map(PathBuf::from)
         .into_iter()
@@ -31,7 +26,7 @@ pub fn register_font() -> anyhow::Result<()> {
             }
         }
     }
-    anyhow::bail!(
+    crate::bail!(
         "no usable TrueType font for plot labels (tried {}); install fonts-dejavu-core or set \
          VFAUG_FONT to a .ttf file",
         candidates
@@ -40,123 +35,4 @@ pub fn register_font() -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     )
-}
-
-/// The cube's outline at the episode's start: its yawed square seen from above (`axis` 1) or
-/// its side (`axis` 2).
-fn cube_outline(e: &Episode, axis: usize) -> Vec<(f64, f64)> {
-    let o = &e.obs[0];
-    let (cx, cy, cz) = (o[6] as f64, o[7] as f64, o[8] as f64);
-    let h = cz; // resting on the table: half the edge
-    if axis == 2 {
-        return vec![
-            (cx - h, 0.0),
-            (cx + h, 0.0),
-            (cx + h, 2.0 * h),
-            (cx - h, 2.0 * h),
-            (cx - h, 0.0),
-        ];
-    }
-    let yaw = e.init[7] as f64;
-    let (s, c) = (yaw.sin(), yaw.cos());
-    [
-        (-1.0, -1.0),
-        (1.0, -1.0),
-        (1.0, 1.0),
-        (-1.0, 1.0),
-        (-1.0, -1.0),
-    ]
-    .iter()
-    .map(|(u, v)| (cx + h * (c * u - s * v), cy + h * (s * u + c * v)))
-    .collect()
-}
-
-fn path(e: &Episode, a: usize, b: usize) -> Vec<(f64, f64)> {
-    e.obs.iter().map(|o| (o[a] as f64, o[b] as f64)).collect()
-}
-
-/// The `vfaug plot trajectories` command.
-pub fn trajectories_cmd(args: &PlotTrajectoriesArgs) -> anyhow::Result<()> {
-    let episodes = crate::dataset::mcap::load_episodes(&args.dataset)?;
-    crate::util::output::check_writable(&args.out, args.force)?;
-    register_font()?;
-    let demo_ids: Vec<u64> = episodes
-        .iter()
-        .filter(|e| e.id.source != Source::Field)
-        .map(|e| e.id.demo_id)
-        .take(args.demos)
-        .collect();
-    anyhow::ensure!(
-        !demo_ids.is_empty(),
-        "{} holds no demonstrations to plot",
-        args.dataset.display()
-    );
-    let shown: Vec<&Episode> = episodes
-        .iter()
-        .filter(|e| demo_ids.contains(&e.id.demo_id))
-        .collect();
-    let n_field = shown
-        .iter()
-        .filter(|e| e.id.source == Source::Field)
-        .count();
-    let tmp = args.out.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (1600, 760)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let (title, body) = root.split_vertically(50);
-        title.titled(
-            &format!(
-                "End-effector paths: {} demonstrations (blue), {} velocity-field rollouts (red)",
-                demo_ids.len(),
-                n_field
-            ),
-            ("sans-serif", 26),
-        )?;
-        let panels = body.split_evenly((1, 2));
-        let views = [
-            ("top view", 1usize, "y (m)"),
-            ("side view", 2usize, "z (m)"),
-        ];
-        for (area, (name, axis, label)) in panels.iter().zip(views) {
-            let yr = if axis == 1 { -0.25..0.25 } else { 0.0..0.32 };
-            let mut chart = ChartBuilder::on(area)
-                .caption(name, ("sans-serif", 22))
-                .margin(15)
-                .x_label_area_size(45)
-                .y_label_area_size(60)
-                .build_cartesian_2d(-0.25..0.25, yr)?;
-            chart
-                .configure_mesh()
-                .light_line_style(WHITE)
-                .x_desc("x (m)")
-                .y_desc(label)
-                .label_style(("sans-serif", 16))
-                .draw()?;
-            let red = RGBColor(215, 40, 40);
-            let blue = RGBColor(30, 80, 200);
-            for e in shown.iter().filter(|e| e.id.source == Source::Field) {
-                let p = path(e, 0, axis);
-                chart.draw_series(LineSeries::new(p.clone(), red.mix(0.55).stroke_width(1)))?;
-                if let Some(&s) = p.first() {
-                    chart.draw_series(std::iter::once(Circle::new(s, 3, red.filled())))?;
-                }
-            }
-            for e in shown.iter().filter(|e| e.id.source != Source::Field) {
-                chart.draw_series(LineSeries::new(path(e, 0, axis), blue.stroke_width(3)))?;
-                chart.draw_series(std::iter::once(PathElement::new(
-                    cube_outline(e, axis),
-                    BLACK.mix(0.45).stroke_width(1),
-                )))?;
-            }
-        }
-        root.present().context("rendering the figure")?;
-    }
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
-    println!(
-        "wrote {} ({} demonstrations, {} rollouts)",
-        args.out.display(),
-        demo_ids.len(),
-        n_field
-    );
-    Ok(())
 }

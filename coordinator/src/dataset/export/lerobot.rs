@@ -16,8 +16,8 @@
 //! Data files roll over at LeRobot's 100 MB default, at episode boundaries (an episode lives in
 //! one file); 1000 files a chunk directory. Parquet with Snappy, as LeRobot writes it.
 
-use super::{OutDir, Table};
-use anyhow::Context;
+use super::table::{OutDir, Table, action_names, observation_names};
+use crate::Context;
 use arrow_array::builder::{ListBuilder, StringBuilder};
 use arrow_array::{
     ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Int64Array, ListArray, RecordBatch,
@@ -176,7 +176,7 @@ fn feature_stats(t: &Table, eps: std::ops::Range<usize>) -> BTreeMap<String, Sta
     m
 }
 
-fn float_list(values: &[f32], dim: usize) -> anyhow::Result<ArrayRef> {
+fn float_list(values: &[f32], dim: usize) -> crate::Result<ArrayRef> {
     let item = Arc::new(Field::new("item", DataType::Float32, true));
     Ok(Arc::new(FixedSizeListArray::try_new(
         item,
@@ -198,7 +198,7 @@ fn image_type() -> DataType {
 }
 
 /// PNG encoding of one RGB frame.
-pub fn png_rgb(w: u32, h: u32, rgb: &[u8]) -> anyhow::Result<Vec<u8>> {
+pub fn png_rgb(w: u32, h: u32, rgb: &[u8]) -> crate::Result<Vec<u8>> {
     let mut buf = Vec::new();
     {
         let mut e = png::Encoder::new(&mut buf, w, h);
@@ -220,7 +220,7 @@ struct Images {
 }
 
 impl Images {
-    fn of(t: &Table) -> anyhow::Result<Self> {
+    fn of(t: &Table) -> crate::Result<Self> {
         let mut s = Self {
             keys: Vec::new(),
             shapes: Vec::new(),
@@ -233,7 +233,7 @@ impl Images {
                 c.data
                     .chunks_exact(c.frame_bytes())
                     .map(|f| png_rgb(c.width, c.height, f))
-                    .collect::<anyhow::Result<_>>()?,
+                    .collect::<crate::Result<_>>()?,
             );
         }
         Ok(s)
@@ -269,7 +269,7 @@ fn props() -> WriterProperties {
         .build()
 }
 
-fn write_parquet(out: &OutDir, rel: &str, batches: &[RecordBatch]) -> anyhow::Result<()> {
+fn write_parquet(out: &OutDir, rel: &str, batches: &[RecordBatch]) -> crate::Result<()> {
     let path = out.file(rel)?;
     let schema = batches.first().context("no batch")?.schema();
     let file = std::fs::File::create(&path).with_context(|| format!("creating {rel}"))?;
@@ -287,7 +287,7 @@ fn frames_batch(
     t: &Table,
     images: &Images,
     eps: std::ops::Range<usize>,
-) -> anyhow::Result<RecordBatch> {
+) -> crate::Result<RecordBatch> {
     let s = Scalars { t };
     let (from, to) = (
         t.episodes[eps.start].from,
@@ -367,11 +367,11 @@ fn info(t: &Table, images: &Images, files: usize) -> serde_json::Value {
     let mut features = serde_json::Map::new();
     features.insert(
         "observation.state".into(),
-        json!({"dtype": "float32", "shape": [OBS_DIM], "names": super::observation_names()}),
+        json!({"dtype": "float32", "shape": [OBS_DIM], "names": observation_names()}),
     );
     features.insert(
         "action".into(),
-        json!({"dtype": "float32", "shape": [ACTION_DIM], "names": super::action_names()}),
+        json!({"dtype": "float32", "shape": [ACTION_DIM], "names": action_names()}),
     );
     for (name, dtype) in SCALARS {
         features.insert(name.into(), scalar(dtype));
@@ -409,7 +409,7 @@ fn info(t: &Table, images: &Images, files: usize) -> serde_json::Value {
 
 /// `meta/tasks.parquet`: pandas reads it back with the task text as the index, as LeRobot
 /// expects (`pandas` schema metadata naming `task` the index column).
-fn tasks_batch() -> anyhow::Result<RecordBatch> {
+fn tasks_batch() -> crate::Result<RecordBatch> {
     let pandas = json!({
         "index_columns": ["task"],
         "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode",
@@ -440,7 +440,7 @@ fn tasks_batch() -> anyhow::Result<RecordBatch> {
 }
 
 /// Writes the LeRobot v3.0 dataset of `t` into `out`.
-pub fn write(t: &Table, out: &OutDir) -> anyhow::Result<()> {
+pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
     // Episodes → data files, rolling over at the size limit on episode boundaries.
     let images = Images::of(t)?;
     let mut files: Vec<std::ops::Range<usize>> = Vec::new();

@@ -19,8 +19,8 @@
 //! decodes without Blosc. zarr v2 is small enough to write directly: per array a `.zarray` JSON
 //! and one file per chunk named by its chunk index (`3.0`).
 
-use super::{OutDir, Table};
-use anyhow::Context;
+use super::table::{OutDir, Table, action_names, observation_names};
+use crate::Context;
 use serde_json::json;
 use std::io::Write;
 use vfaug_protocol::Observation;
@@ -76,10 +76,10 @@ pub fn write_array(
     shape: &[usize],
     dtype: Dtype,
     bytes: &[u8],
-) -> anyhow::Result<()> {
+) -> crate::Result<()> {
     let row_elems: usize = shape[1..].iter().product();
     let row_bytes = row_elems * dtype.size();
-    anyhow::ensure!(
+    crate::ensure!(
         bytes.len() == shape[0] * row_bytes,
         "{rel}: {} bytes for shape {shape:?}",
         bytes.len()
@@ -117,7 +117,7 @@ pub fn write_array(
     Ok(())
 }
 
-fn group(out: &OutDir, rel: &str, attrs: Option<serde_json::Value>) -> anyhow::Result<()> {
+fn group(out: &OutDir, rel: &str, attrs: Option<serde_json::Value>) -> crate::Result<()> {
     let prefix = if rel.is_empty() {
         String::new()
     } else {
@@ -134,7 +134,7 @@ fn group(out: &OutDir, rel: &str, attrs: Option<serde_json::Value>) -> anyhow::R
 }
 
 /// Writes the replay buffer of `t` into `out`.
-pub fn write(t: &Table, out: &OutDir) -> anyhow::Result<()> {
+pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
     let n = t.frames();
     let m = &t.metadata;
     group(
@@ -147,8 +147,8 @@ pub fn write(t: &Table, out: &OutDir) -> anyhow::Result<()> {
                 "seed": m.get("seed"),
                 "config_sha256": m.get("config_sha256"),
                 "fps": t.fps(),
-                "observation_names": super::observation_names(),
-                "action_names": super::action_names(),
+                "observation_names": observation_names(),
+                "action_names": action_names(),
             }
         })),
     )?;

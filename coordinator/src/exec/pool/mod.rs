@@ -21,20 +21,18 @@
 //! `rejected_messages` and dropped, and its sender is restarted like a dead worker: its shards go
 //! out again, so a worker that sends garbage delays the run but never enters the dataset.
 
-use crate::exec::{ExecStats, Executor, Target};
+use crate::exec::executor::ExecStats;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, WireError, order_kind, result_kind};
-use vfaug_worker::eval::{EvalOutcome, Phase};
 use vfaug_worker::ipc::{self, Ipc, PoolSizes};
-use vfaug_worker::job::{EvalSpec, ItemResult, JobKind, RolloutInfo, item_id};
 
 /// Pool tunables.
 #[derive(Debug, Clone)]
@@ -53,7 +51,7 @@ pub struct PoolOptions {
     pub result_buffer: usize,
     /// Test-only: sleep this long after each received result (a slow consumer).
     pub consumer_delay: Option<Duration>,
-    /// SIGINT/SIGTERM abort a run with [`Interrupted`] (a command); off, the pool finishes its
+    /// SIGINT/SIGTERM abort a run with [`crate::Error::Interrupted`] (a command); off, the pool finishes its
     /// run and leaves the signal to the caller (`vfaug serve` drains).
     pub handle_signals: bool,
 }
@@ -154,10 +152,10 @@ impl std::fmt::Debug for Pool {
 }
 
 /// The `vfaug-worker` binary: `VFAUG_WORKER`, else next to this executable.
-pub fn worker_binary() -> anyhow::Result<PathBuf> {
+pub fn worker_binary() -> crate::Result<PathBuf> {
     if let Some(p) = std::env::var_os("VFAUG_WORKER") {
         let p = PathBuf::from(p);
-        anyhow::ensure!(
+        crate::ensure!(
             p.is_file(),
             "the worker binary {} (from VFAUG_WORKER) is missing",
             p.display()
@@ -166,7 +164,7 @@ pub fn worker_binary() -> anyhow::Result<PathBuf> {
     }
     let exe = std::env::current_exe()?;
     let p = exe.with_file_name("vfaug-worker");
-    anyhow::ensure!(
+    crate::ensure!(
         p.exists(),
         "the worker binary {} is missing (build it with `cargo build --workspace --bins`, \
          set VFAUG_WORKER, or run with --in-process)",
@@ -208,7 +206,7 @@ fn random_tag() -> u64 {
 
 impl Pool {
     /// Starts `opts.workers` workers for configuration `cfg`.
-    pub fn start(cfg: &Config, opts: PoolOptions) -> anyhow::Result<Self> {
+    pub fn start(cfg: &Config, opts: PoolOptions) -> crate::Result<Self> {
         let worker_bin = worker_binary()?;
         clean_stale_runs();
         let tag = random_tag();
@@ -253,7 +251,7 @@ impl Pool {
         Ok(pool)
     }
 
-    fn spawn(&mut self, slot: usize, generation: u32) -> anyhow::Result<Slot> {
+    fn spawn(&mut self, slot: usize, generation: u32) -> crate::Result<Slot> {
         let tag = ipc::worker_tag(slot, generation);
         let orders_svc = ipc::orders_service(&self.node, &tag, &self.sizes, true)?;
         let results_svc = ipc::results_service(&self.node, &tag, &self.sizes, true)?;
@@ -296,7 +294,7 @@ impl Pool {
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .spawn()
-            .map_err(|e| anyhow::anyhow!("starting {}: {e}", self.worker_bin.display()))?;
+            .map_err(|e| crate::err!("starting {}: {e}", self.worker_bin.display()))?;
         self.stats.workers_started += 1;
         let now = Instant::now();
         Ok(Slot {
@@ -315,7 +313,7 @@ impl Pool {
         })
     }
 
-    fn wait_ready(&mut self) -> anyhow::Result<()> {
+    fn wait_ready(&mut self) -> crate::Result<()> {
         let mut restarts = 0;
         loop {
             let mut ignored = Vec::new();
@@ -332,12 +330,12 @@ impl Pool {
                     // Killed from outside (a fault, an OOM kill): start it again, a few times.
                     // Exiting by itself means a bad binary or configuration: say so.
                     use std::os::unix::process::ExitStatusExt;
-                    anyhow::ensure!(
+                    crate::ensure!(
                         status.signal().is_some() && !limit,
                         "worker {i} exited during start-up ({status})"
                     );
                 }
-                anyhow::ensure!(
+                crate::ensure!(
                     !limit,
                     "workers did not become ready within {:?}",
                     self.opts.start_timeout
@@ -350,7 +348,7 @@ impl Pool {
     }
 
     /// Waits for a worker's wake-up (or the timeout), recording heartbeats.
-    fn wait(&mut self, timeout: Duration) -> anyhow::Result<()> {
+    fn wait(&mut self, timeout: Duration) -> crate::Result<()> {
         let mode = if self.opts.handle_signals {
             SignalHandlingMode::HandleTerminationRequests
         } else {
@@ -385,7 +383,7 @@ impl Pool {
         }
         match r {
             WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
-                anyhow::bail!(Interrupted)
+                Err(crate::Error::Interrupted)
             }
             _ => Ok(()),
         }
@@ -393,7 +391,7 @@ impl Pool {
 
     /// Receives everything queued from all workers; READY is handled here, other messages are
     /// passed to `on` with the slot index.
-    fn drain(&mut self, on: &mut dyn FnMut(usize, Received)) -> anyhow::Result<()> {
+    fn drain(&mut self, on: &mut dyn FnMut(usize, Received)) -> crate::Result<()> {
         let run_id = self.run_id;
         let max_steps = self.sizes.max_steps;
         for i in 0..self.slots.len() {
@@ -407,7 +405,7 @@ impl Pool {
                 let h = *sample.user_header();
                 if let Err(e) = wire::check_result_header(&h, run_id, max_steps) {
                     if let (WireError::Version { got }, result_kind::READY) = (&e, h.kind) {
-                        anyhow::bail!(
+                        crate::bail!(
                             "the worker binary speaks wire version {got}, this vfaug speaks \
                              {WIRE_VERSION}: rebuild both (cargo build --workspace --bins)"
                         );
@@ -450,7 +448,7 @@ impl Pool {
     }
 
     /// Kills and replaces slot `i`'s worker; returns the shards it had outstanding.
-    fn restart(&mut self, i: usize) -> anyhow::Result<Vec<(u64, u32)>> {
+    fn restart(&mut self, i: usize) -> crate::Result<Vec<(u64, u32)>> {
         let generation = self.slots[i].generation + 1;
         {
             let s = &mut self.slots[i];
@@ -523,11 +521,6 @@ impl Pool {
     }
 }
 
-/// The run was interrupted by SIGINT/SIGTERM.
-#[derive(Debug, thiserror::Error)]
-#[error("interrupted by a termination signal")]
-pub struct Interrupted;
-
 struct Received {
     h: wire::ResultHeader,
     item: Option<(
@@ -550,14 +543,14 @@ fn send_order(
     h: &OrderHeader,
     refs: &[(u32, &vfaug_protocol::episodes::Episode)],
     tail: &[u8],
-) -> anyhow::Result<bool> {
+) -> crate::Result<bool> {
     let len = refs.iter().map(|(_, e)| wire::ref_len(e)).sum::<usize>() + tail.len();
     send_with(slot, h, len, |dst| {
         wire::write_refs_and(dst, refs, tail);
     })
 }
 
-fn send_bytes(slot: &mut Slot, h: &OrderHeader, bytes: &[u8]) -> anyhow::Result<bool> {
+fn send_bytes(slot: &mut Slot, h: &OrderHeader, bytes: &[u8]) -> crate::Result<bool> {
     send_with(slot, h, bytes.len(), |dst| {
         for (i, b) in dst.iter_mut().enumerate() {
             b.write(bytes.get(i).copied().unwrap_or(0));
@@ -572,7 +565,7 @@ fn send_with(
     h: &OrderHeader,
     len: usize,
     fill: impl FnOnce(&mut [core::mem::MaybeUninit<u8>]),
-) -> anyhow::Result<bool> {
+) -> crate::Result<bool> {
     let mut s = slot
         .orders
         .loan_slice_uninit(len.max(1))
@@ -595,293 +588,4 @@ impl Drop for Pool {
     }
 }
 
-struct JobState<'a> {
-    kind: &'a JobKind,
-    seed: u64,
-    base: u64,
-    /// Index of the job's first item (non-zero for a [`Target::Range`]).
-    first_item: u64,
-    n_items: u64,
-    n_shards: u64,
-    attempts: HashMap<u64, u32>,
-    partial: HashMap<u64, Vec<ItemResult>>,
-    committed: BTreeMap<u64, Vec<ItemResult>>,
-    pending: BTreeSet<u64>,
-    next_new: u64,
-    merge_front: u64,
-}
-
-impl JobState<'_> {
-    fn shard_range(&self, local: u64, shard_size: u64) -> (u64, u64) {
-        let first = local * shard_size;
-        (
-            self.first_item + first,
-            shard_size.min(self.n_items - first),
-        )
-    }
-}
-
-impl Executor for Pool {
-    fn run(
-        &mut self,
-        cfg: &Config,
-        seed: u64,
-        kind: &JobKind,
-        target: Target,
-        sink: &mut dyn FnMut(ItemResult) -> anyhow::Result<()>,
-    ) -> anyhow::Result<ExecStats> {
-        anyhow::ensure!(
-            wire::config_hash(&cfg.to_toml_string()) == self.config_hash,
-            "the pool was started for another configuration"
-        );
-        let before = self.stats;
-        let mut attempted = 0u64;
-        let mut kept = 0u64;
-        let s = self.opts.shard_size as u64;
-        let n_items = match kind {
-            JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } if demos.is_empty() => 0,
-            _ => target.max_items(),
-        };
-        let n_shards = n_items.div_ceil(s);
-        let mut st = JobState {
-            kind,
-            seed,
-            base: self.next_shard_base,
-            first_item: target.start(),
-            n_items,
-            n_shards,
-            attempts: HashMap::new(),
-            partial: HashMap::new(),
-            committed: BTreeMap::new(),
-            pending: BTreeSet::new(),
-            next_new: 0,
-            merge_front: 0,
-        };
-        self.next_shard_base += n_shards;
-        let window = (self.slots.len() * self.opts.inflight * 2).max(4) as u64;
-        while !target.met(attempted, kept) && st.merge_front < n_shards {
-            // 1. Results.
-            let mut got = Vec::new();
-            self.drain(&mut |i, r| got.push((i, r)))?;
-            for (i, r) in got {
-                self.accept(&mut st, i, r);
-            }
-            // 2. Merge in shard order.
-            while let Some(items) = st.committed.remove(&st.merge_front) {
-                for r in items {
-                    if target.met(attempted, kept) {
-                        break;
-                    }
-                    attempted += 1;
-                    kept += r.outcome.is_ok() as u64;
-                    sink(r)?;
-                }
-                st.merge_front += 1;
-            }
-            if target.met(attempted, kept) || st.merge_front >= n_shards {
-                break;
-            }
-            // 3. Health.
-            for i in self.failed_slots() {
-                for (shard, _) in self.restart(i)? {
-                    if shard >= st.base && shard - st.base < n_shards {
-                        let local = shard - st.base;
-                        st.partial.remove(&local);
-                        if !st.committed.contains_key(&local) {
-                            st.pending.insert(local);
-                            self.stats.redispatched += 1;
-                        }
-                    }
-                }
-            }
-            // 4. Dispatch.
-            self.dispatch(&mut st, window)?;
-            // 5. Wait for news.
-            self.wait(Duration::from_millis(50))?;
-        }
-        // Anything still outstanding belongs to a finished job: forget it.
-        for slot in &mut self.slots {
-            slot.outstanding
-                .retain(|(shard, _)| *shard >= st.base + n_shards);
-        }
-        let mut out = self.stats;
-        out.attempted = attempted;
-        out.kept = kept;
-        out.redispatched -= before.redispatched;
-        out.rejected_messages -= before.rejected_messages;
-        out.stale_messages -= before.stale_messages;
-        Ok(out)
-    }
-
-    fn workers(&self) -> usize {
-        self.slots.len()
-    }
-
-    fn run_prefix(&self) -> Option<String> {
-        Some(self.prefix.clone())
-    }
-}
-
-impl Pool {
-    fn accept(&mut self, st: &mut JobState<'_>, slot: usize, r: Received) {
-        let h = r.h;
-        let s = self.opts.shard_size as u64;
-        // Only the current attempt of a shard of this job, from the incarnation it went to.
-        let local = match h.shard.checked_sub(st.base) {
-            Some(l) if l < st.n_shards => l,
-            _ => {
-                self.stats.stale_messages += 1;
-                return;
-            }
-        };
-        let current = st.attempts.get(&local).copied();
-        let owned = self.slots[slot]
-            .outstanding
-            .iter()
-            .any(|&(sh, a)| sh == h.shard && a == h.attempt);
-        if current != Some(h.attempt) || !owned || st.committed.contains_key(&local) {
-            self.stats.stale_messages += 1;
-            return;
-        }
-        self.slots[slot].last_progress = Instant::now();
-        let (first, count) = st.shard_range(local, s);
-        let part = st.partial.entry(local).or_default();
-        match (h.kind, r.item) {
-            (result_kind::ITEM, Some((id, outcome))) => {
-                let expect = first + part.len() as u64;
-                if h.index != expect
-                    || h.seq as usize != part.len()
-                    || id != item_id(st.kind, h.index)
-                {
-                    self.stats.rejected_messages += 1;
-                    self.slots[slot].misbehaved = true;
-                    return;
-                }
-                part.push(ItemResult {
-                    index: h.index,
-                    id,
-                    outcome,
-                    plan_ms: h.plan_us as f64 / 1e3,
-                    rollout: matches!(st.kind, JobKind::Rollouts { .. } | JobKind::OnPolicy { .. })
-                        .then_some(RolloutInfo {
-                            uniform: h.uniform != 0,
-                            distance: h.distance,
-                        }),
-                    eval: matches!(st.kind, JobKind::Eval { .. }).then_some(EvalOutcome {
-                        success: h.status == 0,
-                        perturbed: h.eval_flags & 2 != 0,
-                        phase: Phase::from_u8((h.eval_phase_steps & 0xff) as u8),
-                        steps: h.eval_phase_steps >> 8,
-                        fired_at: (h.eval_fired_at != u32::MAX).then_some(h.eval_fired_at),
-                    }),
-                });
-            }
-            (result_kind::DONE, _) => {
-                if h.index == count && part.len() as u64 == count {
-                    let items = st.partial.remove(&local).unwrap_or_default();
-                    st.committed.insert(local, items);
-                    self.slots[slot]
-                        .outstanding
-                        .retain(|&(sh, a)| !(sh == h.shard && a == h.attempt));
-                } else {
-                    // A shard with items missing: it can never be committed as sent.
-                    self.stats.rejected_messages += 1;
-                    self.slots[slot].misbehaved = true;
-                }
-            }
-            _ => {
-                self.stats.rejected_messages += 1;
-                self.slots[slot].misbehaved = true;
-            }
-        }
-    }
-
-    fn dispatch(&mut self, st: &mut JobState<'_>, window: u64) -> anyhow::Result<()> {
-        let s = self.opts.shard_size as u64;
-        for i in 0..self.slots.len() {
-            while self.slots[i].ready && self.slots[i].outstanding.len() < self.opts.inflight {
-                let local = if let Some(l) = st.pending.pop_first() {
-                    l
-                } else if st.next_new < st.n_shards && st.next_new < st.merge_front + window {
-                    st.next_new += 1;
-                    st.next_new - 1
-                } else {
-                    return Ok(());
-                };
-                let attempt = st.attempts.get(&local).map_or(0, |a| a + 1);
-                st.attempts.insert(local, attempt);
-                let (first, count) = st.shard_range(local, s);
-                let mut h = OrderHeader {
-                    version: WIRE_VERSION,
-                    run_id: self.run_id,
-                    shard: st.base + local,
-                    attempt,
-                    first_index: first,
-                    count,
-                    seed: st.seed,
-                    config_hash: self.config_hash,
-                    ..Default::default()
-                };
-                let mut refs = Vec::new();
-                let mut path = Vec::new();
-                let mut tail = Vec::new();
-                match st.kind {
-                    JobKind::Eval {
-                        controller,
-                        perturbation,
-                    } => {
-                        h.kind = order_kind::EVAL;
-                        h.eval_step = perturbation.trigger.code();
-                        h.eval_radius = perturbation.cube_distance.unwrap_or(-1.0);
-                        h.eval_push = perturbation.push;
-                        h.controller = match controller {
-                            EvalSpec::Model(p) => {
-                                path = p.display().to_string().into_bytes();
-                                h.n_refs = path.len() as u32;
-                                wire::controller::MODEL
-                            }
-                            EvalSpec::Scripted => wire::controller::SCRIPTED,
-                            EvalSpec::Field => wire::controller::FIELD,
-                        };
-                    }
-                    JobKind::Demos { random_start } => {
-                        h.kind = order_kind::DEMOS;
-                        h.random_start = *random_start as u32;
-                    }
-                    JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } => {
-                        h.kind = order_kind::ROLLOUTS;
-                        if let JobKind::OnPolicy { model, beta, .. } = st.kind {
-                            tail = model.display().to_string().into_bytes();
-                            h.model_len = tail.len() as u32;
-                            h.beta = *beta;
-                        }
-                        let n = demos.len() as u64;
-                        h.n_demos = n as u32;
-                        let idx: BTreeSet<u64> = (first..first + count).map(|i| i % n).collect();
-                        refs = idx
-                            .into_iter()
-                            .map(|j| (j as u32, &demos[j as usize]))
-                            .collect();
-                        h.n_refs = refs.len() as u32;
-                    }
-                }
-                let slot = &mut self.slots[i];
-                if slot.outstanding.is_empty() {
-                    slot.last_progress = Instant::now();
-                }
-                slot.outstanding.push((h.shard, attempt));
-                let sent = if path.is_empty() {
-                    send_order(slot, &h, &refs, &tail)?
-                } else {
-                    send_bytes(slot, &h, &path)?
-                };
-                if !sent {
-                    // Not delivered: the worker is gone; the health check restarts it and
-                    // re-dispatches the shard.
-                    break;
-                }
-            }
-        }
-        Ok(())
-    }
-}
+mod dispatch;

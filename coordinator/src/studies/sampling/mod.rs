@@ -17,17 +17,20 @@
 //! Everything is seeded from the run seed; results.json, two plots and the printed tables are
 //! the output.
 
-use crate::cli::{PolicyClass, ReproduceArgs};
+mod plan;
+mod report;
+
+use crate::Context;
 use crate::dataset::mcap::{DatasetWriter, Provenance};
 use crate::exec::{Executor, Target};
 use crate::generate::demos::build_demo_set;
 use crate::generate::sampling::{field_recoveries, on_policy_recoveries};
-use crate::train::{
-    Cell, CellBudget, TrainRequest, controller_of, evaluate_until, run_parallel, train_episodes,
-    wilson,
-};
+use crate::studies::options::ReproduceOptions;
+use crate::train::eval::{Cell, CellBudget, controller_of, evaluate_until};
+use crate::train::{PolicyClass, TrainRequest, run_parallel, train_episodes};
 use crate::util::progress;
-use anyhow::Context;
+use plan::{Arm, Plan, ablations};
+use report::{plot_curve, plot_equal_budget, print_tables};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -37,142 +40,11 @@ use vfaug_protocol::{Config, Strategy};
 use vfaug_worker::eval::{Perturbation, Trigger};
 use vfaug_worker::job::EvalSpec;
 
-/// A source of recovery data: a sampling strategy, or random-start demonstrations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Arm {
-    Strategy(Strategy),
-    Rnd,
-}
-
-impl Arm {
-    fn name(self) -> &'static str {
-        match self {
-            Arm::Strategy(s) => s.name(),
-            Arm::Rnd => "rnd",
-        }
-    }
-}
-
-/// The sizes of a study.
-#[derive(Debug, Clone)]
-struct Plan {
-    demos: u64,
-    recoveries: u64,
-    round_size: u64,
-    curve: Vec<u64>,
-    mlp_epochs: usize,
-    dp_epochs: usize,
-    on_policy_epochs: u32,
-    mlp_budget: CellBudget,
-    dp_budget: CellBudget,
-    triggers: Vec<Trigger>,
-}
-
-impl Plan {
-    fn new(args: &ReproduceArgs) -> Self {
-        let q = args.quick;
-        let min = args.min_perturbed.unwrap_or(if q { 5 } else { 100 });
-        let max = |full: u64| args.max_episodes.unwrap_or(if q { 12 } else { full });
-        let steps: &[u32] = &[0, 30, 50, 70, 90];
-        let mut triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
-        triggers.extend(Trigger::EVENTS);
-        Self {
-            demos: if q { 10 } else { 200 },
-            recoveries: if q { 20 } else { 500 },
-            round_size: if q { 10 } else { 100 },
-            curve: if q {
-                vec![0, 10, 20, 40]
-            } else {
-                vec![0, 100, 250, 500, 1000]
-            },
-            mlp_epochs: args.epochs.unwrap_or(if q { 3 } else { 40 }),
-            dp_epochs: args.dp_epochs.unwrap_or(if q { 1 } else { 8 }),
-            on_policy_epochs: if q { 3 } else { 40 },
-            mlp_budget: CellBudget {
-                min_perturbed: min,
-                max_episodes: max(600),
-            },
-            dp_budget: CellBudget {
-                min_perturbed: min,
-                max_episodes: max(300),
-            },
-            triggers,
-        }
-    }
-
-    fn curve_max(&self) -> u64 {
-        self.curve
-            .iter()
-            .copied()
-            .max()
-            .unwrap_or(0)
-            .max(self.recoveries)
-    }
-}
-
-/// A field ablation: a name, the parameter and the change.
-struct Ablation {
-    parameter: &'static str,
-    value: String,
-    apply: Box<dyn Fn(&mut Config)>,
-}
-
-fn ablations(quick: bool) -> Vec<Ablation> {
-    let mut v: Vec<Ablation> = Vec::new();
-    let mut add = |parameter: &'static str, value: &str, apply: Box<dyn Fn(&mut Config)>| {
-        v.push(Ablation {
-            parameter,
-            value: value.to_string(),
-            apply,
-        })
-    };
-    add("alpha", "2", Box::new(|c| c.field.alpha = 2.0));
-    add(
-        "capture_tol",
-        "none (no gating)",
-        Box::new(|c| {
-            c.field.capture_tol = 1.0;
-            c.field.capture_yaw_deg = 180.0;
-        }),
-    );
-    if quick {
-        return v;
-    }
-    add("alpha", "12", Box::new(|c| c.field.alpha = 12.0));
-    add(
-        "capture_tol",
-        "0.004",
-        Box::new(|c| c.field.capture_tol = 0.004),
-    );
-    add(
-        "capture_tol",
-        "0.016",
-        Box::new(|c| c.field.capture_tol = 0.016),
-    );
-    add(
-        "cone_slope",
-        "0 (no cone)",
-        Box::new(|c| c.field.cone_slope = 0.0),
-    );
-    add("cone_slope", "4", Box::new(|c| c.field.cone_slope = 4.0));
-    add(
-        "radius",
-        "[0.01, 0.05]",
-        Box::new(|c| c.field.radius = [0.01, 0.05]),
-    );
-    add(
-        "radius",
-        "[0.05, 0.15]",
-        Box::new(|c| c.field.radius = [0.05, 0.15]),
-    );
-    v
-}
-
 /// One results.json entry: the cell with its strategy, dataset size and policy; `ci_low` and
 /// `ci_high` are the Wilson interval of the really-perturbed success rate.
 fn entry(strategy: &str, dataset_size: u64, policy: &str, c: &Cell) -> serde_json::Value {
     let mut j = c.json();
-    let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
+    let (lo, hi) = crate::util::stats::wilson(c.perturbed_successes, c.perturbed);
     j["all_ci_low"] = j["ci_low"].clone();
     j["all_ci_high"] = j["ci_high"].clone();
     j["ci_low"] = json!(lo);
@@ -181,14 +53,6 @@ fn entry(strategy: &str, dataset_size: u64, policy: &str, c: &Cell) -> serde_jso
     j["dataset_size"] = json!(dataset_size);
     j["policy"] = json!(policy);
     j
-}
-
-fn rate(k: u64, n: u64) -> f64 {
-    if n == 0 {
-        f64::NAN
-    } else {
-        k as f64 / n as f64
-    }
 }
 
 /// The configuration of an arm's rollouts.
@@ -201,7 +65,7 @@ fn arm_config(base: &Config, arm: Arm) -> Config {
 }
 
 /// Writes demos + recoveries as an MCAP dataset (for inspection; training reads memory).
-fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> anyhow::Result<String> {
+fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> crate::Result<String> {
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
@@ -217,7 +81,7 @@ fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> anyh
         w.write(e)?;
     }
     w.finish()?;
-    crate::generate::variant::sha256_file(path)
+    crate::util::hash::sha256_file(path)
 }
 
 /// A model to train: (arm, recoveries, class) → directory.
@@ -236,7 +100,7 @@ fn train_jobs(
     seed: u64,
     quiet: bool,
     log: &mut Vec<serde_json::Value>,
-) -> anyhow::Result<()> {
+) -> crate::Result<()> {
     let t0 = Instant::now();
     let results = run_parallel(jobs, |j, multi| {
         let req = TrainRequest {
@@ -265,14 +129,14 @@ fn train_jobs(
 }
 
 /// The `vfaug reproduce --study sampling` command.
-pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
-    let mut base = crate::load_config(args.common.config.as_deref())?;
+pub fn sampling_cmd(args: &ReproduceOptions) -> crate::Result<()> {
+    let mut base = crate::util::load_config(args.common.config.as_deref())?;
     let plan = Plan::new(args);
-    anyhow::ensure!(
+    crate::ensure!(
         plan.mlp_epochs > 0 && plan.dp_epochs > 0,
         "--epochs and --dp-epochs must be at least 1"
     );
-    anyhow::ensure!(
+    crate::ensure!(
         plan.mlp_budget.min_perturbed > 0 && plan.mlp_budget.max_episodes > 0,
         "--min-perturbed and --max-episodes must be at least 1"
     );
@@ -295,7 +159,7 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     let mut exec = args.pool.executor(&base)?;
     let demo_target = |n: u64| Target::Kept {
         n,
-        limit: crate::shard::demo_limit(n),
+        limit: crate::generate::plan::demo_limit(n),
     };
     let pb = progress::bar(plan.demos, "demos", quiet);
     let (set, _, _) = build_demo_set(
@@ -308,7 +172,7 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
     )?;
     pb.finish_and_clear();
     let demos = set.episodes;
-    anyhow::ensure!(
+    crate::ensure!(
         demos.len() as u64 == plan.demos,
         "only {} of {} demonstrations succeeded",
         demos.len(),
@@ -429,7 +293,7 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
                     spec: &EvalSpec,
                     triggers: &[Trigger],
                     budget: CellBudget|
-     -> anyhow::Result<Vec<Cell>> {
+     -> crate::Result<Vec<Cell>> {
         triggers
             .iter()
             .map(|&tr| evaluate_until(&base, exec, seed, spec, Perturbation::on(tr), budget, &pb))
@@ -475,7 +339,9 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
             .iter()
             .find(|(p, a, _)| p == policy && a == arm)
             .and_then(|(_, _, cells)| cells.iter().find(|c| c.trigger == Some(Trigger::Step(70))))
-            .map_or(-1.0, |c| rate(c.perturbed_successes, c.perturbed))
+            .map_or(-1.0, |c| {
+                crate::util::stats::rate(c.perturbed_successes, c.perturbed)
+            })
     };
     // Ties go to the strategy listed first in `Strategy::ALL`.
     let best = Strategy::ALL
@@ -666,244 +532,5 @@ pub fn sampling_cmd(args: &ReproduceArgs) -> anyhow::Result<()> {
         "wrote {}, sampling_equal_budget.png and sampling_curve.png",
         out.join("results.json").display()
     );
-    Ok(())
-}
-
-fn fmt_cell(c: &Cell) -> String {
-    if c.perturbed == 0 {
-        return format!("— (0/{})", c.episodes);
-    }
-    let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
-    format!(
-        "{:.2} [{lo:.2},{hi:.2}] {}/{}",
-        rate(c.perturbed_successes, c.perturbed),
-        c.perturbed_successes,
-        c.perturbed
-    )
-}
-
-fn print_tables(
-    plan: &Plan,
-    table: &[(String, String, Vec<Cell>)],
-    curve: &[(String, Vec<(u64, Cell)>)],
-    abl: &[serde_json::Value],
-) {
-    println!(
-        "\nEqual budget ({} demos + {} recoveries): success over really-perturbed episodes \
-         [95 % Wilson] successes/perturbed",
-        plan.demos, plan.recoveries
-    );
-    let mut head = format!("{:<4} {:<18}", "", "strategy");
-    for tr in &plan.triggers {
-        head += &format!(" {:>26}", tr.name());
-    }
-    println!("{head}");
-    for (policy, arm, cells) in table {
-        let mut line = format!("{policy:<4} {arm:<18}");
-        for c in cells {
-            line += &format!(" {:>26}", fmt_cell(c));
-        }
-        println!("{line}");
-        let mut all = format!("{:<4} {:<18}", "", "  all episodes");
-        for c in cells {
-            all += &format!(
-                " {:>26}",
-                format!(
-                    "{:.2} {}/{}",
-                    rate(c.successes, c.episodes),
-                    c.successes,
-                    c.episodes
-                )
-            );
-        }
-        println!("{all}");
-    }
-    println!("\nData efficiency (MLP, t = 70, really perturbed):");
-    for (arm, row) in curve {
-        let mut line = format!("  {arm:<10}");
-        for (n, c) in row {
-            line += &format!("  {n}: {}", fmt_cell(c));
-        }
-        println!("{line}");
-    }
-    if !abl.is_empty() {
-        println!("\nField ablations (around, MLP, really perturbed):");
-        for e in abl {
-            println!(
-                "  {:<12} {:<18} {:<10} {:.2} [{:.2},{:.2}] {}/{}",
-                e["parameter"].as_str().unwrap_or(""),
-                e["value"].as_str().unwrap_or(""),
-                e["trigger"].as_str().unwrap_or(""),
-                e["perturbed_success_rate"].as_f64().unwrap_or(f64::NAN),
-                e["ci_low"].as_f64().unwrap_or(f64::NAN),
-                e["ci_high"].as_f64().unwrap_or(f64::NAN),
-                e["perturbed_successes"],
-                e["perturbed_episodes"],
-            );
-        }
-    }
-}
-
-fn plot_equal_budget(
-    path: &Path,
-    plan: &Plan,
-    table: &[(String, String, Vec<Cell>)],
-) -> anyhow::Result<()> {
-    use plotters::prelude::*;
-    crate::util::plot::register_font()?;
-    let tmp = path.with_extension("tmp.png");
-    let classes: Vec<String> = {
-        let mut v: Vec<String> = table.iter().map(|(p, _, _)| p.clone()).collect();
-        v.dedup();
-        v.retain(|p| p != "field");
-        v
-    };
-    {
-        let root =
-            BitMapBackend::new(&tmp, (1300, 420 * classes.len().max(1) as u32)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let panels = root.split_evenly((classes.len().max(1), 1));
-        let nt = plan.triggers.len();
-        for (panel, class) in panels.iter().zip(&classes) {
-            let rows: Vec<&(String, String, Vec<Cell>)> = table
-                .iter()
-                .filter(|(p, _, _)| p == class || p == "field")
-                .collect();
-            let nr = rows.len().max(1) as f64;
-            let mut chart = ChartBuilder::on(panel)
-                .caption(
-                    format!("{class}: success over really-perturbed episodes (equal budget)"),
-                    ("sans-serif", 22),
-                )
-                .margin(15)
-                .x_label_area_size(40)
-                .y_label_area_size(50)
-                .build_cartesian_2d(0.0..nt as f64, 0.0..1.05)?;
-            let names: Vec<String> = plan.triggers.iter().map(|t| t.name()).collect();
-            chart
-                .configure_mesh()
-                .x_labels(nt * 2 + 1)
-                .x_label_formatter(&|x| {
-                    let i = (*x - 0.5).round();
-                    if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < names.len() {
-                        names[i as usize].clone()
-                    } else {
-                        String::new()
-                    }
-                })
-                .y_desc("success rate")
-                .light_line_style(WHITE)
-                .label_style(("sans-serif", 15))
-                .draw()?;
-            for (k, (policy, arm, cells)) in rows.iter().enumerate() {
-                let color = Palette99::pick(k).to_rgba();
-                let label = if policy == "field" {
-                    "field (reference)".to_string()
-                } else {
-                    arm.clone()
-                };
-                let w = 0.8 / nr;
-                for (i, c) in cells.iter().enumerate() {
-                    if c.perturbed == 0 {
-                        continue;
-                    }
-                    let x0 = i as f64 + 0.1 + k as f64 * w;
-                    let r = rate(c.perturbed_successes, c.perturbed);
-                    chart.draw_series(std::iter::once(Rectangle::new(
-                        [(x0, 0.0), (x0 + w * 0.9, r)],
-                        color.filled(),
-                    )))?;
-                    let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
-                    let xm = x0 + w * 0.45;
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(xm, lo), (xm, hi)],
-                        BLACK.stroke_width(1),
-                    )))?;
-                }
-                chart
-                    .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-                    .label(label)
-                    .legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled())
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()?;
-        }
-        root.present()?;
-    }
-    std::fs::rename(&tmp, path)?;
-    Ok(())
-}
-
-fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> anyhow::Result<()> {
-    use plotters::prelude::*;
-    crate::util::plot::register_font()?;
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let max_n = rows
-            .iter()
-            .flat_map(|(_, r)| r.iter().map(|(n, _)| *n))
-            .max()
-            .unwrap_or(1) as f64;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "MLP success at t = 70 (really perturbed) vs. recovery trajectories",
-                ("sans-serif", 22),
-            )
-            .margin(20)
-            .x_label_area_size(45)
-            .y_label_area_size(55)
-            .build_cartesian_2d(-0.02 * max_n..1.05 * max_n, 0.0..1.05)?;
-        chart
-            .configure_mesh()
-            .x_desc("recovery trajectories added to the demonstrations")
-            .y_desc("success rate")
-            .light_line_style(WHITE)
-            .label_style(("sans-serif", 16))
-            .draw()?;
-        for (k, (name, row)) in rows.iter().enumerate() {
-            let color = Palette99::pick(k).to_rgba();
-            let pts: Vec<(f64, f64)> = row
-                .iter()
-                .filter(|(_, c)| c.perturbed > 0)
-                .map(|(n, c)| (*n as f64, rate(c.perturbed_successes, c.perturbed)))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            for (n, c) in row {
-                if c.perturbed == 0 {
-                    continue;
-                }
-                let (lo, hi) = wilson(c.perturbed_successes, c.perturbed);
-                let x = *n as f64;
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x, lo), (x, hi)],
-                    color.stroke_width(1),
-                )))?;
-            }
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 16))
-            .draw()?;
-        root.present()?;
-    }
-    std::fs::rename(&tmp, path)?;
     Ok(())
 }

@@ -1,0 +1,360 @@
+//! The flags turned into the library's option types: the one place where the two meet.
+
+use super::generate::*;
+use super::policy::*;
+use super::service::*;
+use super::{Common, PoolArgs};
+use vfaug_coordinator as lib;
+
+impl From<Variant> for lib::generate::plan::Variant {
+    fn from(v: Variant) -> Self {
+        match v {
+            Variant::WoAug => Self::WoAug,
+            Variant::WAug => Self::WAug,
+            Variant::Rnd => Self::Rnd,
+        }
+    }
+}
+
+impl From<PolicyClass> for lib::train::PolicyClass {
+    fn from(v: PolicyClass) -> Self {
+        match v {
+            PolicyClass::Mlp => Self::Mlp,
+            PolicyClass::Dp => Self::Dp,
+        }
+    }
+}
+
+impl From<ExportFormat> for lib::dataset::export::Format {
+    fn from(v: ExportFormat) -> Self {
+        match v {
+            ExportFormat::Lerobot => Self::Lerobot,
+            ExportFormat::Zarr => Self::Zarr,
+        }
+    }
+}
+
+impl From<Study> for lib::studies::Study {
+    fn from(v: Study) -> Self {
+        match v {
+            Study::Table1 => Self::Table1,
+            Study::Sampling => Self::Sampling,
+        }
+    }
+}
+
+impl From<PoolArgs> for lib::exec::Placement {
+    fn from(a: PoolArgs) -> Self {
+        Self {
+            workers: a.workers,
+            in_process: a.in_process,
+        }
+    }
+}
+
+impl From<Common> for lib::util::Common {
+    fn from(a: Common) -> Self {
+        Self {
+            config: a.config,
+            json: a.json,
+            quiet: a.quiet,
+        }
+    }
+}
+
+impl From<SimArgs> for lib::generate::sim::SimOptions {
+    fn from(a: SimArgs) -> Self {
+        Self {
+            episodes: a.episodes,
+            seed: a.seed,
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<DemosArgs> for lib::generate::demos::DemosOptions {
+    fn from(a: DemosArgs) -> Self {
+        Self {
+            count: a.count,
+            random_start: a.random_start,
+            seed: a.seed,
+            out: a.out,
+            force: a.force,
+            pool: a.pool.into(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<AugmentArgs> for lib::generate::augment::AugmentOptions {
+    fn from(a: AugmentArgs) -> Self {
+        Self {
+            demos: a.demos,
+            per_demo: a.per_demo,
+            total: a.total,
+            seed: a.seed,
+            out: a.out,
+            force: a.force,
+            pool: a.pool.into(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<GenerateArgs> for lib::shard::GenerateOptions {
+    fn from(a: GenerateArgs) -> Self {
+        Self {
+            variant: a.variant.into(),
+            seed: a.seed,
+            out: a.out,
+            force: a.force,
+            shard_index: a.shard_index,
+            shard_count: a.shard_count,
+            pool: a.pool.into(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<MergeArgs> for lib::shard::merge::MergeOptions {
+    fn from(a: MergeArgs) -> Self {
+        Self {
+            shards: a.shards,
+            out: a.out,
+            force: a.force,
+            pool: a.pool.into(),
+            json: a.json,
+            quiet: a.quiet,
+        }
+    }
+}
+
+impl From<VerifyArgs> for lib::shard::verify::VerifyOptions {
+    fn from(a: VerifyArgs) -> Self {
+        Self {
+            path: a.path,
+            json: a.json,
+        }
+    }
+}
+
+impl From<ServeArgs> for lib::serve::ServeOptions {
+    fn from(a: ServeArgs) -> Self {
+        Self {
+            state_dir: a.state_dir,
+            workers: a.workers,
+            unit_items: a.unit_items,
+        }
+    }
+}
+
+impl From<SubmitArgs> for lib::serve::client::SubmitOptions {
+    fn from(a: SubmitArgs) -> Self {
+        Self {
+            job: a.job,
+            variant: a.variant.into(),
+            seed: a.seed,
+            state_dir: a.state_dir,
+            json: a.json,
+        }
+    }
+}
+
+impl From<StatusArgs> for lib::serve::client::StatusOptions {
+    fn from(a: StatusArgs) -> Self {
+        Self {
+            job: a.job,
+            state_dir: a.state_dir,
+            json: a.json,
+        }
+    }
+}
+
+impl From<CancelArgs> for lib::serve::client::CancelOptions {
+    fn from(a: CancelArgs) -> Self {
+        Self {
+            job: a.job,
+            state_dir: a.state_dir,
+            json: a.json,
+        }
+    }
+}
+
+impl From<InspectArgs> for lib::dataset::inspect::InspectOptions {
+    fn from(a: InspectArgs) -> Self {
+        Self {
+            file: a.file,
+            json: a.json,
+        }
+    }
+}
+
+impl From<ExportArgs> for lib::dataset::export::ExportOptions {
+    fn from(a: ExportArgs) -> Self {
+        Self {
+            dataset: a.dataset,
+            format: a.format.into(),
+            out: a.out,
+            force: a.force,
+            json: a.json,
+        }
+    }
+}
+
+impl From<TrainArgs> for lib::train::TrainOptions {
+    fn from(a: TrainArgs) -> Self {
+        Self {
+            dataset: a.dataset,
+            policy: a.policy.into(),
+            out: a.out,
+            epochs: a.epochs,
+            seed: a.seed,
+            obs_horizon: a.obs_horizon,
+            force: a.force,
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<EvalArgs> for lib::train::eval::EvalOptions {
+    fn from(a: EvalArgs) -> Self {
+        Self {
+            model: a.model,
+            perturb_steps: a.perturb_steps,
+            triggers: a.triggers,
+            episodes: a.episodes,
+            seed: a.seed,
+            pool: a.pool.into(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<ReproduceArgs> for lib::studies::ReproduceOptions {
+    fn from(a: ReproduceArgs) -> Self {
+        Self {
+            study: a.study.into(),
+            quick: a.quick,
+            min_perturbed: a.min_perturbed,
+            max_episodes: a.max_episodes,
+            no_ablations: a.no_ablations,
+            out: a.out,
+            episodes: a.episodes,
+            epochs: a.epochs,
+            dp_epochs: a.dp_epochs,
+            policies: a.policies.into_iter().map(Into::into).collect(),
+            seed: a.seed,
+            pool: a.pool.into(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<StressArgs> for lib::faults::StressOptions {
+    fn from(a: StressArgs) -> Self {
+        Self {
+            duration: a.duration,
+            workers: a.workers,
+            fault_interval_ms: a.fault_interval_ms,
+            faults_per_round: a.faults_per_round,
+            hang_timeout_ms: a.hang_timeout_ms,
+            seed: a.seed,
+            config: a.config,
+            json: a.json,
+            quiet: a.quiet,
+        }
+    }
+}
+
+impl From<StressPolicyArgs> for lib::studies::stress_policy::StressPolicyOptions {
+    fn from(a: StressPolicyArgs) -> Self {
+        Self {
+            model: a.model,
+            steps: a.steps,
+            radius: a.radius,
+            push: a.push,
+            episodes: a.episodes,
+            label: a.label,
+            out: a.out,
+            seed: a.seed,
+            pool: a.pool.into(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<PlotTrajectoriesArgs> for lib::dataset::figure::PlotTrajectoriesOptions {
+    fn from(a: PlotTrajectoriesArgs) -> Self {
+        Self {
+            dataset: a.dataset,
+            out: a.out,
+            demos: a.demos,
+            force: a.force,
+        }
+    }
+}
+
+impl From<BenchRenderArgs> for lib::bench::render::BenchRenderOptions {
+    fn from(a: BenchRenderArgs) -> Self {
+        Self {
+            episodes: a.episodes,
+            repeats: a.repeats,
+            save_png: a.save_png,
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<BenchTrainArgs> for lib::bench::train::BenchTrainOptions {
+    fn from(a: BenchTrainArgs) -> Self {
+        Self {
+            dataset: a.dataset,
+            epochs: a.epochs,
+            calls: a.calls,
+            policies: a.policies.into_iter().map(Into::into).collect(),
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<BenchPoolArgs> for lib::bench::BenchPoolOptions {
+    fn from(a: BenchPoolArgs) -> Self {
+        Self {
+            demos: a.demos,
+            rollouts: a.rollouts,
+            workers: a.workers,
+            repeats: a.repeats,
+            rss: a.rss,
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<BenchFieldArgs> for lib::bench::BenchFieldOptions {
+    fn from(a: BenchFieldArgs) -> Self {
+        Self {
+            demos: a.demos,
+            repeats: a.repeats,
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<BenchPlanArgs> for lib::bench::BenchPlanOptions {
+    fn from(a: BenchPlanArgs) -> Self {
+        Self {
+            count: a.count,
+            common: a.common.into(),
+        }
+    }
+}
+
+impl From<BenchSimArgs> for lib::bench::BenchSimOptions {
+    fn from(a: BenchSimArgs) -> Self {
+        Self {
+            episodes: a.episodes,
+            repeats: a.repeats,
+            common: a.common.into(),
+        }
+    }
+}

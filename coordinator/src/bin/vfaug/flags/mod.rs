@@ -1,0 +1,126 @@
+//! The command line (clap): flags, and their conversion into the library's option types, in
+//! this one place. No library module sees a type of this file.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+mod convert;
+mod generate;
+mod policy;
+mod service;
+
+pub use generate::*;
+pub use policy::*;
+pub use service::*;
+
+/// vfaug: velocity-field data augmentation for robot imitation learning.
+#[derive(Debug, Parser)]
+#[command(name = "vfaug", version, about)]
+pub struct Cli {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every command shares.
+#[derive(Debug, Args, Clone)]
+pub struct Common {
+    /// TOML configuration file (default: the built-in configuration).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Where the work runs.
+#[derive(Debug, Args, Clone)]
+pub struct PoolArgs {
+    /// Worker processes (default: the number of cores).
+    #[arg(long, value_name = "N", conflicts_with = "in_process")]
+    pub workers: Option<usize>,
+    /// Run the same code in this process, without workers (the reference for determinism).
+    #[arg(long)]
+    pub in_process: bool,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run scripted grasp episodes on randomized cube poses and report grasp quality.
+    Sim(SimArgs),
+    /// Plan motion-planned demonstrations and execute them in physics.
+    Demos(DemosArgs),
+    /// Velocity-field rollouts from perturbed starts around demonstrations.
+    Augment(AugmentArgs),
+    /// Build a dataset from the built-in (or given) configuration: the main job.
+    Generate(GenerateArgs),
+    /// Merge shard directories into the dataset an unsharded `generate` writes.
+    Merge(MergeArgs),
+    /// Re-check the checksums and completeness of a dataset, episode file or shard directory.
+    Verify(VerifyArgs),
+    /// Run the generation service: a warm worker pool and a persistent job queue.
+    Serve(ServeArgs),
+    /// Queue a job with a running `vfaug serve`.
+    Submit(SubmitArgs),
+    /// Jobs of a running `vfaug serve`: state, progress, results.
+    Status(StatusArgs),
+    /// Cancel a queued or running job.
+    Cancel(CancelArgs),
+    /// Summarise and validate a dataset file (non-zero exit on a bad file).
+    Inspect(InspectArgs),
+    /// Export a dataset as LeRobot v3.0 (parquet) or Diffusion Policy's zarr replay buffer.
+    Export(ExportArgs),
+    /// Train a policy on a dataset.
+    Train(TrainArgs),
+    /// Evaluate a policy (or the scripted/field reference controller) under cube re-placement.
+    Eval(EvalArgs),
+    /// Datasets → policies → Table I, in one command.
+    Reproduce(ReproduceArgs),
+    /// Stress the worker pool: random worker SIGKILL/SIGSTOP/SIGCONT, slow consumers and
+    /// service restarts, every output checked against a fault-free reference.
+    Stress(StressArgs),
+    /// Stress a policy: success over perturbation step × size (cube re-placement distance, and
+    /// an optional end-effector push), with a heat map.
+    StressPolicy(StressPolicyArgs),
+    /// Figures.
+    Plot {
+        /// Which figure.
+        #[command(subcommand)]
+        what: PlotCommand,
+    },
+    /// Benchmarks (ratios measured in one run).
+    Bench {
+        /// What to benchmark.
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+    /// Print the built-in default configuration as TOML.
+    DefaultConfig,
+}
+
+/// Parses `60s`, `5m`, `1h`, `90` (seconds) or `250ms`.
+pub(crate) fn parse_duration(s: &str) -> Result<std::time::Duration, String> {
+    let s = s.trim();
+    let (num, unit) = match s.find(|c: char| !c.is_ascii_digit() && c != '.') {
+        Some(i) => s.split_at(i),
+        None => (s, "s"),
+    };
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("`{s}`: expected a duration such as 60s, 5m or 1h"))?;
+    let secs = match unit {
+        "ms" => v / 1e3,
+        "s" | "" => v,
+        "m" | "min" => v * 60.0,
+        "h" => v * 3600.0,
+        u => return Err(format!("`{s}`: unknown unit `{u}` (use ms, s, m or h)")),
+    };
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("`{s}`: the duration must be positive"));
+    }
+    Ok(std::time::Duration::from_secs_f64(secs))
+}

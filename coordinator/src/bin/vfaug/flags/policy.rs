@@ -1,0 +1,277 @@
+//! Flags of the policy commands: train, eval, reproduce, stress-policy, bench.
+
+use super::{Common, PoolArgs};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+
+/// `vfaug train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset file (MCAP from generate/augment, or a demo file).
+    #[arg(long, value_name = "FILE")]
+    pub dataset: PathBuf,
+    /// Policy class: `mlp` or `dp` (Diffusion Policy).
+    #[arg(long, value_enum, default_value_t = PolicyClass::Mlp)]
+    pub policy: PolicyClass,
+    /// Output directory (model.safetensors + policy.json).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Seed of initialisation and shuffling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Observations the policy conditions on (default: 1 for the MLP, 2 for the Diffusion Policy).
+    #[arg(long)]
+    pub obs_horizon: Option<usize>,
+    /// Replace an existing checkpoint.
+    #[arg(long)]
+    pub force: bool,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// A policy class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyClass {
+    /// MLP behaviour cloning.
+    Mlp,
+    /// Diffusion Policy.
+    Dp,
+}
+
+/// `vfaug eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Checkpoint directory, or `scripted` / `field` for the reference controllers.
+    #[arg(long)]
+    pub model: String,
+    /// Control steps at which the cube is re-placed.
+    #[arg(long, value_delimiter = ',', default_value = "0,30,70")]
+    pub perturb_steps: Vec<u32>,
+    /// Event triggers evaluated as well: `pre-grasp` (the end effector first within 2 cm of the
+    /// pre-grasp pose), `grasp` (of the grasp pose), `closing` (the fingers start closing).
+    #[arg(long, value_delimiter = ',')]
+    pub triggers: Vec<String>,
+    /// Episodes per step.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u64,
+    /// Seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug reproduce`.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// Which study: the paper's Table I, or the sampling-strategy study (equal-budget table,
+    /// data-efficiency curve, field ablations).
+    #[arg(long, value_enum, default_value_t = Study::Table1)]
+    pub study: Study,
+    /// A small smoke version (small datasets, few epochs and episodes).
+    #[arg(long)]
+    pub quick: bool,
+    /// Sampling study: really-perturbed episodes wanted per cell (default 100; 5 with --quick).
+    #[arg(long)]
+    pub min_perturbed: Option<u64>,
+    /// Sampling study: episodes per cell at most (default 600 for MLP, 300 for DP).
+    #[arg(long)]
+    pub max_episodes: Option<u64>,
+    /// Sampling study: skip the field ablations.
+    #[arg(long)]
+    pub no_ablations: bool,
+    /// Output directory (datasets, models, results.json, table1.png).
+    #[arg(long, default_value = "out/reproduce")]
+    pub out: PathBuf,
+    /// Episodes per cell (default 100; 20 with --quick).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// MLP training epochs (default 40; 5 with --quick).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Diffusion Policy training epochs (default 15; 2 with --quick).
+    #[arg(long)]
+    pub dp_epochs: Option<usize>,
+    /// Policy classes to train and evaluate (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [PolicyClass::Mlp, PolicyClass::Dp])]
+    pub policies: Vec<PolicyClass>,
+    /// Seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug stress-policy`.
+#[derive(Debug, Args)]
+pub struct StressPolicyArgs {
+    /// The policy's checkpoint directory (or `scripted`, `field`).
+    #[arg(long)]
+    pub model: String,
+    /// Perturbation steps as START:END:STEP (END inclusive), e.g. 0:100:10.
+    #[arg(long, default_value = "0:100:10")]
+    pub steps: String,
+    /// Cube re-placement distances as START:END:COUNT (m, evenly spaced), e.g. 0.02:0.15:5.
+    #[arg(long, default_value = "0.02:0.15:5")]
+    pub radius: String,
+    /// Also push the end effector this far (m) in a random direction at the perturbation.
+    #[arg(long, default_value_t = 0.0)]
+    pub push: f32,
+    /// Episodes per cell.
+    #[arg(long, default_value_t = 20)]
+    pub episodes: u64,
+    /// The policy's name in the plot's title (default: the checkpoint directory's name).
+    #[arg(long)]
+    pub label: Option<String>,
+    /// Output directory (results.json, heatmap.png).
+    #[arg(long, default_value = "out/stress-policy")]
+    pub out: PathBuf,
+    /// Seed (default: the config's `run.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    #[command(flatten)]
+    pub pool: PoolArgs,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// The studies `vfaug reproduce` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Study {
+    /// The paper's Table I: w/o aug, w/ aug, rnd × MLP, DP at t = 0, 30, 70.
+    #[value(name = "table1")]
+    Table1,
+    /// Perturbation-sampling strategies at an equal budget, the data-efficiency curve and the
+    /// field ablations, on really-perturbed episodes and event triggers.
+    Sampling,
+}
+
+/// `vfaug bench ...`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Scripted episodes through the environment vs. bare `PhysicsPipeline::step` on the same scene.
+    Sim(BenchSimArgs),
+    /// Planning time per demonstration (median, p95), both start modes.
+    Plan(BenchPlanArgs),
+    /// Cost of one velocity-field evaluation as a fraction of one control step of physics.
+    Field(BenchFieldArgs),
+    /// Transitions/s in-process vs. on the pool with 1, 2, 4 workers; coordinator memory.
+    Pool(BenchPoolArgs),
+    /// Cost of rendering the camera observations (both cameras) against a control step.
+    Render(BenchRenderArgs),
+    /// Training time per epoch and inference time of the MLP and the Diffusion Policy.
+    Train(BenchTrainArgs),
+}
+
+/// `vfaug bench render`.
+#[derive(Debug, Args)]
+pub struct BenchRenderArgs {
+    /// Scripted episodes whose states are rendered.
+    #[arg(long, default_value_t = 5)]
+    pub episodes: u64,
+    /// Measurements (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: u32,
+    /// Also write the scene and wrist frames of a grasp as PNG files into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub save_png: Option<PathBuf>,
+    /// Shared options (`[dataset.cameras]` sets the image size and depth).
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug bench train`.
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// Dataset to train on (default: the "w/ aug" dataset of the config, generated in-process).
+    #[arg(long, value_name = "FILE")]
+    pub dataset: Option<PathBuf>,
+    /// Epochs timed per policy class (the median is reported).
+    #[arg(long, default_value_t = 2)]
+    pub epochs: usize,
+    /// Inference calls timed per policy class (the median is reported).
+    #[arg(long, default_value_t = 50)]
+    pub calls: usize,
+    /// Policy classes measured (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [PolicyClass::Mlp, PolicyClass::Dp])]
+    pub policies: Vec<PolicyClass>,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug bench pool`.
+#[derive(Debug, Args)]
+pub struct BenchPoolArgs {
+    /// Demonstrations per measured run.
+    #[arg(long, default_value_t = 40)]
+    pub demos: u64,
+    /// Rollouts per measured run.
+    #[arg(long, default_value_t = 160)]
+    pub rollouts: u64,
+    /// Worker counts measured.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4")]
+    pub workers: Vec<usize>,
+    /// Measurements of each (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: u32,
+    /// Also measure the coordinator's peak RSS generating 700 and 7,000 trajectories.
+    #[arg(long)]
+    pub rss: bool,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug bench field`.
+#[derive(Debug, Args)]
+pub struct BenchFieldArgs {
+    /// Demonstrations (each gives one recorded rollout to replay).
+    #[arg(long, default_value_t = 20)]
+    pub demos: u64,
+    /// Measurements (the median is reported).
+    #[arg(long, default_value_t = 7)]
+    pub repeats: u32,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug bench plan`.
+#[derive(Debug, Args)]
+pub struct BenchPlanArgs {
+    /// Demonstrations planned per start mode.
+    #[arg(long, default_value_t = 200)]
+    pub count: u64,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}
+
+/// `vfaug bench sim`.
+#[derive(Debug, Args)]
+pub struct BenchSimArgs {
+    /// Episodes per measurement.
+    #[arg(long, default_value_t = 50)]
+    pub episodes: u64,
+    /// Measurements of each side (the median is reported).
+    #[arg(long, default_value_t = 7)]
+    pub repeats: u32,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
+}

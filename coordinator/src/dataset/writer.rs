@@ -1,0 +1,388 @@
+//! The streaming dataset writer: episodes in canonical order into an MCAP file under a
+//! temporary name, renamed into place by `finish`; memory does not grow with the dataset.
+
+use crate::Context;
+use crate::dataset::cdr::Cdr;
+use crate::dataset::foxglove;
+use crate::dataset::schema::*;
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Compression, WriteOptions, Writer};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use vfaug_protocol::episodes::{Episode, Source};
+use vfaug_protocol::layout::LAYOUT_VERSION;
+use vfaug_protocol::{Action, CameraConfig, Config, Observation, TaskConfig};
+use vfaug_worker::render::{self, CameraId};
+
+/// Provenance stored in the dataset's metadata record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Provenance {
+    /// Run seed.
+    pub seed: u64,
+    /// The configuration (TOML).
+    pub config_toml: String,
+}
+
+/// Counts of a written dataset.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DatasetCounts {
+    /// Episodes by source: demo, field, rnd.
+    pub by_source: [u64; 3],
+    /// Control steps (transitions) in all.
+    pub transitions: u64,
+}
+
+impl DatasetCounts {
+    /// Episodes in all.
+    pub fn episodes(&self) -> u64 {
+        self.by_source.iter().sum()
+    }
+}
+
+/// Streams episodes into an MCAP file under a temporary name; `finish` renames it into place.
+pub struct DatasetWriter {
+    /// `None` once finished; dropping an unfinished writer removes the temporary file.
+    w: Option<Writer<BufWriter<File>>>,
+    tmp: PathBuf,
+    path: PathBuf,
+    episode_ch: u16,
+    step_ch: u16,
+    seq: u32,
+    clock_ns: u64,
+    dt_ns: u64,
+    /// The sampling strategy of the field rollouts (`field.strategy`).
+    strategy: &'static str,
+    prov: Provenance,
+    counts: DatasetCounts,
+    task: TaskConfig,
+    /// Channels of the scene and the frame transforms, when the scene is recorded.
+    scene: Option<(u16, u16)>,
+    cameras: CameraConfig,
+    /// Per camera: its id, RGB channel, depth channel.
+    camera_ch: Vec<(CameraId, u16, Option<u16>)>,
+}
+
+impl std::fmt::Debug for DatasetWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DatasetWriter")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+pub(crate) fn source_name(s: Source) -> &'static str {
+    s.name()
+}
+
+impl DatasetWriter {
+    /// Starts a dataset at `path` (written as a hidden temporary file beside it), recording
+    /// what `cfg.dataset` asks for (scene, cameras) with the geometry of `cfg.task`.
+    pub fn create(path: &Path, prov: Provenance, cfg: &Config) -> crate::Result<Self> {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "dataset.mcap".into());
+        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        // Read access too: the summary is reordered in place at the end.
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)
+            .with_context(|| format!("creating {}", tmp.display()))?;
+        let opts = WriteOptions::new()
+            .compression(Some(Compression::Lz4))
+            .profile("vfaug")
+            .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
+        let mut w = Writer::with_options(BufWriter::new(file), opts)?;
+        let step_schema =
+            w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
+        let ep_schema = w.add_schema(
+            "vfaug_msgs/msg/Episode",
+            "ros2msg",
+            EPISODE_SCHEMA.as_bytes(),
+        )?;
+        let none = BTreeMap::new();
+        let episode_ch = w.add_channel(ep_schema, EPISODE_TOPIC, "cdr", &none)?;
+        let step_ch = w.add_channel(step_schema, STEP_TOPIC, "cdr", &none)?;
+        let scene = if cfg.dataset.scene {
+            let su = w.add_schema(
+                foxglove::SCENE_UPDATE,
+                "ros2msg",
+                foxglove::scene_update_schema().as_bytes(),
+            )?;
+            let tf = w.add_schema(
+                foxglove::FRAME_TRANSFORMS,
+                "ros2msg",
+                foxglove::frame_transforms_schema().as_bytes(),
+            )?;
+            Some((
+                w.add_channel(su, SCENE_TOPIC, "cdr", &none)?,
+                w.add_channel(tf, TF_TOPIC, "cdr", &none)?,
+            ))
+        } else {
+            None
+        };
+        let mut camera_ch = Vec::new();
+        if cfg.dataset.cameras.enabled {
+            let img = w.add_schema(
+                foxglove::RAW_IMAGE,
+                "ros2msg",
+                foxglove::raw_image_schema().as_bytes(),
+            )?;
+            for id in CameraId::ALL {
+                let rgb = w.add_channel(img, &camera_topic(id, "rgb"), "cdr", &none)?;
+                let depth = if cfg.dataset.cameras.depth {
+                    Some(w.add_channel(img, &camera_topic(id, "depth"), "cdr", &none)?)
+                } else {
+                    None
+                };
+                camera_ch.push((id, rgb, depth));
+            }
+        }
+        Ok(Self {
+            w: Some(w),
+            tmp,
+            path: path.to_path_buf(),
+            episode_ch,
+            step_ch,
+            seq: 0,
+            clock_ns: 0,
+            dt_ns: (cfg.task.control_dt() as f64 * 1e9).round() as u64,
+            strategy: cfg.field.strategy.name(),
+            prov,
+            counts: DatasetCounts::default(),
+            task: cfg.task.clone(),
+            scene,
+            cameras: cfg.dataset.cameras.clone(),
+            camera_ch,
+        })
+    }
+
+    fn msg(&mut self, channel: u16, t: u64, data: &[u8]) -> crate::Result<()> {
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: self.seq,
+            log_time: t,
+            publish_time: t,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        self.w
+            .as_mut()
+            .context("the dataset writer is finished")?
+            .write_to_known_channel(&header, data)
+            .with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        Ok(())
+    }
+
+    /// Appends one episode (call in canonical order).
+    pub fn write(&mut self, ep: &Episode) -> crate::Result<()> {
+        let index = self.counts.episodes() as u32;
+        let t0 = self.clock_ns;
+        let mut c = Cdr::new();
+        c.u32(index);
+        c.string(source_name(ep.id.source));
+        c.u64(ep.id.demo_id);
+        c.u32(ep.id.k);
+        c.u64(self.prov.seed);
+        c.bool(ep.success);
+        c.u32(ep.actions.len() as u32);
+        c.f32s(&ep.init);
+        self.msg(self.episode_ch, t0, &c.0)?;
+        for (t, (o, a)) in ep.obs.iter().zip(&ep.actions).enumerate() {
+            let mut c = Cdr::new();
+            c.u32(index);
+            c.u32(t as u32);
+            c.f32s(o);
+            c.f32s(a);
+            let ts = t0 + t as u64 * self.dt_ns;
+            self.msg(self.step_ch, ts, &c.0)?;
+            let obs = Observation::from_array(o);
+            if let Some((scene_ch, tf_ch)) = self.scene {
+                let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
+                self.msg(scene_ch, ts, &foxglove::scene_update(ts, &boxes))?;
+                self.msg(tf_ch, ts, &foxglove::frame_transforms(ts, &obs))?;
+            }
+            for i in 0..self.camera_ch.len() {
+                let (id, rgb_ch, depth_ch) = self.camera_ch[i];
+                let c = &self.cameras;
+                let f = render::render_camera(&self.task, &obs, id, c.width, c.height, c.depth);
+                let frame_id = camera_frame(id);
+                self.msg(rgb_ch, ts, &foxglove::raw_rgb(ts, &frame_id, &f))?;
+                if let Some(d) = depth_ch {
+                    self.msg(d, ts, &foxglove::raw_depth(ts, &frame_id, &f))?;
+                }
+            }
+        }
+        self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
+        self.counts.by_source[ep.id.source as usize] += 1;
+        self.counts.transitions += ep.actions.len() as u64;
+        Ok(())
+    }
+
+    /// Counts so far.
+    pub fn counts(&self) -> &DatasetCounts {
+        &self.counts
+    }
+
+    /// Writes the metadata record and the summary, then renames the file into place.
+    pub fn finish(mut self) -> crate::Result<DatasetCounts> {
+        let mut m = BTreeMap::new();
+        let c = &self.counts;
+        let fields = |f: &[(&str, usize, usize)]| {
+            f.iter()
+                .map(|(n, _, l)| format!("{n}:{l}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        for (k, v) in [
+            ("dataset_version", DATASET_VERSION.to_string()),
+            ("layout_version", LAYOUT_VERSION.to_string()),
+            ("seed", self.prov.seed.to_string()),
+            ("config_toml", self.prov.config_toml.clone()),
+            (
+                "config_sha256",
+                crate::util::hash::sha256_hex(self.prov.config_toml.as_bytes()),
+            ),
+            ("observation_fields", fields(&Observation::FIELDS)),
+            ("action_fields", fields(&Action::FIELDS)),
+            ("episodes", c.episodes().to_string()),
+            ("episodes_demo", c.by_source[0].to_string()),
+            ("episodes_field", c.by_source[1].to_string()),
+            ("episodes_rnd", c.by_source[2].to_string()),
+            ("transitions", c.transitions.to_string()),
+            ("control_dt_ns", self.dt_ns.to_string()),
+            ("sampling_strategy", self.strategy.to_string()),
+            ("scene", self.scene.is_some().to_string()),
+            (
+                "cameras",
+                self.camera_ch
+                    .iter()
+                    .map(|c| c.0.name())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ),
+            ("camera_width", self.cameras.width.to_string()),
+            ("camera_height", self.cameras.height.to_string()),
+            ("camera_depth", self.cameras.depth.to_string()),
+        ] {
+            m.insert(k.to_string(), v);
+        }
+        let w = self.w.take().context("the dataset writer is finished")?;
+        // From here on `Drop` no longer sees a writer: remove the temporary on any failure here
+        // (a full disk fails in the summary or the flush), so no partial file remains.
+        let r = self.finish_file(w, m);
+        if r.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        Ok(self.counts.clone())
+    }
+
+    fn finish_file(
+        &self,
+        mut w: Writer<BufWriter<File>>,
+        metadata: BTreeMap<String, String>,
+    ) -> crate::Result<()> {
+        w.write_metadata(&Metadata {
+            name: "vfaug".into(),
+            metadata,
+        })?;
+        w.finish()?;
+        let file = w
+            .into_inner()
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .context("flushing")?;
+        canonicalize_summary(&file).context("ordering the summary")?;
+        file.sync_all().context("syncing")?;
+        std::fs::rename(&self.tmp, &self.path)
+            .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
+        Ok(())
+    }
+}
+
+impl Drop for DatasetWriter {
+    fn drop(&mut self) {
+        // Unfinished (an error or an interrupt): nothing may remain, not even the temporary.
+        if self.w.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Sorts the schema and channel records of the summary section by id and fixes the footer CRC.
+///
+/// mcap 0.24 writes the summary's repeated schemas and channels in `HashMap` order, which changes
+/// from run to run; readers need them (Python's `mcap` looks channels up in the summary), so
+/// instead of leaving them out we put them in id order. Records only move within their group,
+/// so every offset stays valid; only the summary CRC changes.
+fn canonicalize_summary(file: &File) -> crate::Result<()> {
+    use std::os::unix::fs::FileExt;
+    const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
+    const MAGIC_LEN: u64 = 8;
+    let len = file.metadata()?.len();
+    crate::ensure!(len > FOOTER_LEN + MAGIC_LEN, "file too short");
+    let footer_at = len - MAGIC_LEN - FOOTER_LEN;
+    let mut footer = [0u8; FOOTER_LEN as usize];
+    file.read_exact_at(&mut footer, footer_at)?;
+    crate::ensure!(footer[0] == 0x02, "no footer record");
+    let u64_at = |b: &[u8], o: usize| u64::from_le_bytes(b[o..o + 8].try_into().unwrap_or([0; 8]));
+    let summary_start = u64_at(&footer, 9);
+    let offsets_start = u64_at(&footer, 17);
+    if summary_start == 0 || offsets_start == 0 {
+        return Ok(());
+    }
+    let mut tail = vec![0u8; (footer_at - summary_start) as usize];
+    file.read_exact_at(&mut tail, summary_start)?;
+    // Summary offset records: opcode 0x0E, length, group opcode u8, group start u64, length u64.
+    let mut groups = Vec::new();
+    let mut at = (offsets_start - summary_start) as usize;
+    while at + 9 <= tail.len() {
+        let op = tail[at];
+        let rec_len = u64_at(&tail, at + 1) as usize;
+        let body = at + 9;
+        crate::ensure!(
+            body + rec_len <= tail.len(),
+            "summary offset runs past the footer"
+        );
+        if op == 0x0E && rec_len >= 17 {
+            groups.push((tail[body], u64_at(&tail, body + 1), u64_at(&tail, body + 9)));
+        }
+        at = body + rec_len;
+    }
+    for (op, start, glen) in groups {
+        if op != 0x03 && op != 0x04 {
+            continue;
+        }
+        let (s, e) = (
+            (start - summary_start) as usize,
+            (start - summary_start + glen) as usize,
+        );
+        crate::ensure!(e <= tail.len(), "summary group out of range");
+        let mut recs: Vec<(u16, Vec<u8>)> = Vec::new();
+        let mut p = s;
+        while p < e {
+            let rec_len = u64_at(&tail, p + 1) as usize;
+            let end = p + 9 + rec_len;
+            crate::ensure!(end <= e && rec_len >= 2, "malformed summary record");
+            let id = u16::from_le_bytes([tail[p + 9], tail[p + 10]]);
+            recs.push((id, tail[p..end].to_vec()));
+            p = end;
+        }
+        recs.sort_by_key(|r| r.0);
+        let sorted: Vec<u8> = recs.into_iter().flat_map(|r| r.1).collect();
+        tail[s..e].copy_from_slice(&sorted);
+    }
+    // The CRC covers the summary, the offsets and the footer up to its summary_offset_start.
+    let mut h = crc32fast::Hasher::new();
+    h.update(&tail);
+    h.update(&footer[..25]);
+    footer[25..29].copy_from_slice(&h.finalize().to_le_bytes());
+    file.write_all_at(&tail, summary_start)?;
+    file.write_all_at(&footer, footer_at)?;
+    Ok(())
+}

@@ -1,0 +1,302 @@
+//! Running a job on the pool: the dispatch window, accepting results in index order, and
+//! redispatching the shards of a dead or hung worker.
+
+use super::*;
+use crate::exec::executor::{ExecStats, Executor, Target};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::time::{Duration, Instant};
+use vfaug_protocol::Config;
+use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, order_kind, result_kind};
+use vfaug_worker::eval::{EvalOutcome, Phase};
+use vfaug_worker::job::{EvalSpec, ItemResult, JobKind, RolloutInfo, item_id};
+
+struct JobState<'a> {
+    kind: &'a JobKind,
+    seed: u64,
+    base: u64,
+    /// Index of the job's first item (non-zero for a [`Target::Range`]).
+    first_item: u64,
+    n_items: u64,
+    n_shards: u64,
+    attempts: HashMap<u64, u32>,
+    partial: HashMap<u64, Vec<ItemResult>>,
+    committed: BTreeMap<u64, Vec<ItemResult>>,
+    pending: BTreeSet<u64>,
+    next_new: u64,
+    merge_front: u64,
+}
+
+impl JobState<'_> {
+    fn shard_range(&self, local: u64, shard_size: u64) -> (u64, u64) {
+        let first = local * shard_size;
+        (
+            self.first_item + first,
+            shard_size.min(self.n_items - first),
+        )
+    }
+}
+
+impl Executor for Pool {
+    fn run(
+        &mut self,
+        cfg: &Config,
+        seed: u64,
+        kind: &JobKind,
+        target: Target,
+        sink: &mut dyn FnMut(ItemResult) -> crate::Result<()>,
+    ) -> crate::Result<ExecStats> {
+        crate::ensure!(
+            wire::config_hash(&cfg.to_toml_string()) == self.config_hash,
+            "the pool was started for another configuration"
+        );
+        let before = self.stats;
+        let mut attempted = 0u64;
+        let mut kept = 0u64;
+        let s = self.opts.shard_size as u64;
+        let n_items = match kind {
+            JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } if demos.is_empty() => 0,
+            _ => target.max_items(),
+        };
+        let n_shards = n_items.div_ceil(s);
+        let mut st = JobState {
+            kind,
+            seed,
+            base: self.next_shard_base,
+            first_item: target.start(),
+            n_items,
+            n_shards,
+            attempts: HashMap::new(),
+            partial: HashMap::new(),
+            committed: BTreeMap::new(),
+            pending: BTreeSet::new(),
+            next_new: 0,
+            merge_front: 0,
+        };
+        self.next_shard_base += n_shards;
+        let window = (self.slots.len() * self.opts.inflight * 2).max(4) as u64;
+        while !target.met(attempted, kept) && st.merge_front < n_shards {
+            // 1. Results.
+            let mut got = Vec::new();
+            self.drain(&mut |i, r| got.push((i, r)))?;
+            for (i, r) in got {
+                self.accept(&mut st, i, r);
+            }
+            // 2. Merge in shard order.
+            while let Some(items) = st.committed.remove(&st.merge_front) {
+                for r in items {
+                    if target.met(attempted, kept) {
+                        break;
+                    }
+                    attempted += 1;
+                    kept += r.outcome.is_ok() as u64;
+                    sink(r)?;
+                }
+                st.merge_front += 1;
+            }
+            if target.met(attempted, kept) || st.merge_front >= n_shards {
+                break;
+            }
+            // 3. Health.
+            for i in self.failed_slots() {
+                for (shard, _) in self.restart(i)? {
+                    if shard >= st.base && shard - st.base < n_shards {
+                        let local = shard - st.base;
+                        st.partial.remove(&local);
+                        if !st.committed.contains_key(&local) {
+                            st.pending.insert(local);
+                            self.stats.redispatched += 1;
+                        }
+                    }
+                }
+            }
+            // 4. Dispatch.
+            self.dispatch(&mut st, window)?;
+            // 5. Wait for news.
+            self.wait(Duration::from_millis(50))?;
+        }
+        // Anything still outstanding belongs to a finished job: forget it.
+        for slot in &mut self.slots {
+            slot.outstanding
+                .retain(|(shard, _)| *shard >= st.base + n_shards);
+        }
+        let mut out = self.stats;
+        out.attempted = attempted;
+        out.kept = kept;
+        out.redispatched -= before.redispatched;
+        out.rejected_messages -= before.rejected_messages;
+        out.stale_messages -= before.stale_messages;
+        Ok(out)
+    }
+
+    fn workers(&self) -> usize {
+        self.slots.len()
+    }
+
+    fn run_prefix(&self) -> Option<String> {
+        Some(self.prefix.clone())
+    }
+}
+
+impl Pool {
+    fn accept(&mut self, st: &mut JobState<'_>, slot: usize, r: Received) {
+        let h = r.h;
+        let s = self.opts.shard_size as u64;
+        // Only the current attempt of a shard of this job, from the incarnation it went to.
+        let local = match h.shard.checked_sub(st.base) {
+            Some(l) if l < st.n_shards => l,
+            _ => {
+                self.stats.stale_messages += 1;
+                return;
+            }
+        };
+        let current = st.attempts.get(&local).copied();
+        let owned = self.slots[slot]
+            .outstanding
+            .iter()
+            .any(|&(sh, a)| sh == h.shard && a == h.attempt);
+        if current != Some(h.attempt) || !owned || st.committed.contains_key(&local) {
+            self.stats.stale_messages += 1;
+            return;
+        }
+        self.slots[slot].last_progress = Instant::now();
+        let (first, count) = st.shard_range(local, s);
+        let part = st.partial.entry(local).or_default();
+        match (h.kind, r.item) {
+            (result_kind::ITEM, Some((id, outcome))) => {
+                let expect = first + part.len() as u64;
+                if h.index != expect
+                    || h.seq as usize != part.len()
+                    || id != item_id(st.kind, h.index)
+                {
+                    self.stats.rejected_messages += 1;
+                    self.slots[slot].misbehaved = true;
+                    return;
+                }
+                part.push(ItemResult {
+                    index: h.index,
+                    id,
+                    outcome,
+                    plan_ms: h.plan_us as f64 / 1e3,
+                    rollout: matches!(st.kind, JobKind::Rollouts { .. } | JobKind::OnPolicy { .. })
+                        .then_some(RolloutInfo {
+                            uniform: h.uniform != 0,
+                            distance: h.distance,
+                        }),
+                    eval: matches!(st.kind, JobKind::Eval { .. }).then_some(EvalOutcome {
+                        success: h.status == 0,
+                        perturbed: h.eval_flags & 2 != 0,
+                        phase: Phase::from_u8((h.eval_phase_steps & 0xff) as u8),
+                        steps: h.eval_phase_steps >> 8,
+                        fired_at: (h.eval_fired_at != u32::MAX).then_some(h.eval_fired_at),
+                    }),
+                });
+            }
+            (result_kind::DONE, _) => {
+                if h.index == count && part.len() as u64 == count {
+                    let items = st.partial.remove(&local).unwrap_or_default();
+                    st.committed.insert(local, items);
+                    self.slots[slot]
+                        .outstanding
+                        .retain(|&(sh, a)| !(sh == h.shard && a == h.attempt));
+                } else {
+                    // A shard with items missing: it can never be committed as sent.
+                    self.stats.rejected_messages += 1;
+                    self.slots[slot].misbehaved = true;
+                }
+            }
+            _ => {
+                self.stats.rejected_messages += 1;
+                self.slots[slot].misbehaved = true;
+            }
+        }
+    }
+
+    fn dispatch(&mut self, st: &mut JobState<'_>, window: u64) -> crate::Result<()> {
+        let s = self.opts.shard_size as u64;
+        for i in 0..self.slots.len() {
+            while self.slots[i].ready && self.slots[i].outstanding.len() < self.opts.inflight {
+                let local = if let Some(l) = st.pending.pop_first() {
+                    l
+                } else if st.next_new < st.n_shards && st.next_new < st.merge_front + window {
+                    st.next_new += 1;
+                    st.next_new - 1
+                } else {
+                    return Ok(());
+                };
+                let attempt = st.attempts.get(&local).map_or(0, |a| a + 1);
+                st.attempts.insert(local, attempt);
+                let (first, count) = st.shard_range(local, s);
+                let mut h = OrderHeader {
+                    version: WIRE_VERSION,
+                    run_id: self.run_id,
+                    shard: st.base + local,
+                    attempt,
+                    first_index: first,
+                    count,
+                    seed: st.seed,
+                    config_hash: self.config_hash,
+                    ..Default::default()
+                };
+                let mut refs = Vec::new();
+                let mut path = Vec::new();
+                let mut tail = Vec::new();
+                match st.kind {
+                    JobKind::Eval {
+                        controller,
+                        perturbation,
+                    } => {
+                        h.kind = order_kind::EVAL;
+                        h.eval_step = perturbation.trigger.code();
+                        h.eval_radius = perturbation.cube_distance.unwrap_or(-1.0);
+                        h.eval_push = perturbation.push;
+                        h.controller = match controller {
+                            EvalSpec::Model(p) => {
+                                path = p.display().to_string().into_bytes();
+                                h.n_refs = path.len() as u32;
+                                wire::controller::MODEL
+                            }
+                            EvalSpec::Scripted => wire::controller::SCRIPTED,
+                            EvalSpec::Field => wire::controller::FIELD,
+                        };
+                    }
+                    JobKind::Demos { random_start } => {
+                        h.kind = order_kind::DEMOS;
+                        h.random_start = *random_start as u32;
+                    }
+                    JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } => {
+                        h.kind = order_kind::ROLLOUTS;
+                        if let JobKind::OnPolicy { model, beta, .. } = st.kind {
+                            tail = model.display().to_string().into_bytes();
+                            h.model_len = tail.len() as u32;
+                            h.beta = *beta;
+                        }
+                        let n = demos.len() as u64;
+                        h.n_demos = n as u32;
+                        let idx: BTreeSet<u64> = (first..first + count).map(|i| i % n).collect();
+                        refs = idx
+                            .into_iter()
+                            .map(|j| (j as u32, &demos[j as usize]))
+                            .collect();
+                        h.n_refs = refs.len() as u32;
+                    }
+                }
+                let slot = &mut self.slots[i];
+                if slot.outstanding.is_empty() {
+                    slot.last_progress = Instant::now();
+                }
+                slot.outstanding.push((h.shard, attempt));
+                let sent = if path.is_empty() {
+                    send_order(slot, &h, &refs, &tail)?
+                } else {
+                    send_bytes(slot, &h, &path)?
+                };
+                if !sent {
+                    // Not delivered: the worker is gone; the health check restarts it and
+                    // re-dispatches the shard.
+                    break;
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,116 @@
+//! `vfaug augment`: velocity-field rollouts around the demonstrations of a demo file, streamed
+//! into a dataset.
+
+use crate::Context;
+use crate::dataset::mcap::{DatasetWriter, Provenance};
+use crate::exec::Target;
+use crate::generate::rollouts::stream_rollouts;
+use crate::util::{output, progress};
+use serde_json::json;
+use std::time::Instant;
+use vfaug_protocol::Config;
+use vfaug_protocol::episodes::EpisodeSet;
+
+/// Options of `vfaug augment`.
+#[derive(Debug, Clone)]
+pub struct AugmentOptions {
+    /// Demonstration file written by `vfaug demos`.
+    pub demos: std::path::PathBuf,
+    /// Rollouts attempted around each demonstration (failed ones are counted, not kept).
+    pub per_demo: Option<u32>,
+    /// Rollouts to keep in all, attempted in canonical order (demo i mod n, k = i / n).
+    pub total: Option<u64>,
+    /// Run seed (default: the demo file's seed).
+    pub seed: Option<u64>,
+    /// Output dataset file (demonstrations + kept rollouts).
+    pub out: std::path::PathBuf,
+    /// Replace the output file if it exists.
+    pub force: bool,
+    /// Worker pool options.
+    pub pool: crate::exec::Placement,
+    /// Shared options (`--config` overrides the configuration stored in the demo file).
+    pub common: crate::util::Common,
+}
+
+/// The `vfaug augment` command.
+pub fn augment_cmd(args: &AugmentOptions) -> crate::Result<()> {
+    let demos = EpisodeSet::read(&args.demos).context("reading --demos")?;
+    let cfg = match args.common.config.as_deref() {
+        Some(p) => Config::load(p)?,
+        None => Config::from_toml_str(&demos.config_toml, &args.demos.display().to_string())?,
+    };
+    output::check_writable(&args.out, args.force)?;
+    let seed = args.seed.unwrap_or(demos.seed);
+    crate::ensure!(
+        !demos.episodes.is_empty(),
+        "{} holds no demonstrations",
+        args.demos.display()
+    );
+    let n = demos.episodes.len() as u64;
+    let target = match (args.per_demo, args.total) {
+        // Items are k-major (k = i / n), so the first n·K items are k = 0..K around every demo.
+        (Some(k), None) => Target::Attempts(k as u64 * n),
+        (None, Some(m)) => Target::Kept {
+            n: m,
+            limit: crate::generate::plan::rollout_limit(m),
+        },
+        _ => crate::bail!("give exactly one of --per-demo K or --total M"),
+    };
+    let mut exec = args.pool.executor(&cfg)?;
+    let len = match target {
+        Target::Kept { n, .. } => n,
+        t => t.max_items(),
+    };
+    let pb = progress::bar(len, "rollouts", args.common.quiet);
+    let t0 = Instant::now();
+    let mut w = DatasetWriter::create(
+        &args.out,
+        Provenance {
+            seed,
+            config_toml: cfg.to_toml_string(),
+        },
+        &cfg,
+    )?;
+    for d in &demos.episodes {
+        w.write(d)?;
+    }
+    let per_attempt = matches!(target, Target::Attempts(_));
+    let (stats, es) = stream_rollouts(
+        &cfg,
+        exec.as_mut(),
+        &demos.episodes,
+        seed,
+        target,
+        &mut w,
+        |ok| {
+            if ok || per_attempt {
+                pb.inc(1)
+            }
+        },
+    )?;
+    pb.finish_and_clear();
+    drop(exec);
+    let counts = w.finish()?;
+    let secs = t0.elapsed().as_secs_f64();
+    let sha = crate::util::hash::sha256_file(&args.out)?;
+    let report = stats.report();
+    println!("{}", report.line());
+    let mut j = serde_json::to_value(&report)?;
+    println!(
+        "wrote {} ({} trajectories, {} transitions) in {secs:.1} s",
+        args.out.display(),
+        counts.episodes(),
+        counts.transitions
+    );
+    if args.common.json {
+        j["trajectories"] = json!(counts.episodes());
+        j["transitions"] = json!(counts.transitions);
+        j["seconds"] = json!(secs);
+        j["workers"] = json!(es.workers_started);
+        j["redispatched"] = json!(es.redispatched);
+        j["sha256"] = json!(sha);
+        j["out"] = json!(args.out.display().to_string());
+        crate::util::print_json(&j)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,247 @@
+//! `summary.json`: what a run produced, one type written by every path that builds a dataset
+//! (`generate`, `merge`, `serve`). The dataset facts are the same on every path for the same
+//! configuration and seed; the run facts (time, workers, shards, job) are those of the path.
+
+use crate::dataset::mcap::DatasetCounts;
+use crate::generate::part::PhaseWalk;
+use crate::generate::plan::{PhaseKind, Variant};
+use crate::generate::rollouts::RolloutReport;
+use crate::{Context, Result};
+use serde::Serialize;
+use std::path::Path;
+use vfaug_protocol::Config;
+
+/// Trajectories by source.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BySource {
+    /// Planned demonstrations.
+    pub demo: u64,
+    /// Velocity-field (or on-policy) recoveries.
+    pub field: u64,
+    /// Demonstrations from random starts.
+    pub rnd: u64,
+}
+
+/// A dataset's summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// The variant's name (`w/ aug`, `w/o aug`, `rnd`).
+    pub variant: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Demonstrations planned (attempted).
+    pub demos_planned: u64,
+    /// Demonstrations kept.
+    pub demos_kept: u64,
+    /// The recoveries' sampling strategy (variants with recoveries only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub strategy: Option<String>,
+    /// Field rollouts' acceptance and convergence.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rollouts: Option<RolloutReport>,
+    /// One entry per on-policy round (`field.strategy = "on-policy"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub on_policy_rounds: Option<Vec<serde_json::Value>>,
+    /// Trajectories written.
+    pub trajectories: u64,
+    /// Trajectories by source.
+    pub by_source: BySource,
+    /// Transitions written.
+    pub transitions: u64,
+    /// SHA-256 of the dataset file.
+    pub sha256: String,
+    /// The dataset file.
+    pub dataset: String,
+    /// Facts of the run that wrote it.
+    #[serde(flatten)]
+    pub run: RunFacts,
+}
+
+/// How the run that wrote a dataset went: each path fills what it knows.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RunFacts {
+    /// Wall time (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
+    /// Transitions per second of wall time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transitions_per_s: Option<f64>,
+    /// Worker processes (0 in-process).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub workers: Option<usize>,
+    /// Worker processes started in all.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub workers_started: Option<u64>,
+    /// Shards dispatched again after a worker died or hung.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub redispatched: Option<u64>,
+    /// Messages rejected by validation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rejected_messages: Option<u64>,
+    /// Valid messages ignored as stale.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_messages: Option<u64>,
+    /// The iceoryx2 prefix of the run's shared-memory files.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_prefix: Option<String>,
+    /// The coordinator's peak resident set size (KiB).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coordinator_peak_rss_kb: Option<u64>,
+    /// Shards merged (`merge`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shards: Option<usize>,
+    /// Items the merge computed itself (`merge`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub items_computed_by_merge: Option<u64>,
+    /// The job (`serve`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job: Option<String>,
+}
+
+/// What the phases of a run kept, before the file is hashed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Built {
+    /// The variant.
+    pub variant: Variant,
+    /// Run seed.
+    pub seed: u64,
+    /// Demonstrations attempted and kept.
+    pub demos: (u64, u64),
+    /// The recoveries' strategy, if the variant has recoveries.
+    pub strategy: Option<String>,
+    /// Field rollouts' statistics.
+    pub rollouts: Option<RolloutReport>,
+    /// On-policy rounds' log.
+    pub on_policy_rounds: Option<Vec<serde_json::Value>>,
+    /// Counts written.
+    pub counts: DatasetCounts,
+}
+
+impl Built {
+    /// What walking `walks` (the phases of `variant`, in order) kept; `rounds` is the log of
+    /// the on-policy rounds computed, if the run has them.
+    pub fn of_walks(
+        cfg: &Config,
+        variant: Variant,
+        seed: u64,
+        walks: &[PhaseWalk],
+        rounds: Option<Vec<serde_json::Value>>,
+        counts: DatasetCounts,
+    ) -> Self {
+        let second = walks.get(1);
+        let rollouts = second
+            .filter(|w| w.spec().kind == PhaseKind::Rollouts)
+            .map(|w| w.stats.report());
+        Self {
+            variant,
+            seed,
+            demos: walks
+                .first()
+                .map_or((0, 0), |w| (w.attempted, w.kept_count)),
+            strategy: second.map(|_| cfg.field.strategy.name().to_string()),
+            rollouts,
+            on_policy_rounds: rounds,
+            counts,
+        }
+    }
+
+    /// The summary of the file at `path` (hashed here), with the run's facts.
+    pub fn summary(&self, path: &Path, run: RunFacts) -> Result<Summary> {
+        let c = &self.counts;
+        Ok(Summary {
+            variant: self.variant.name().to_string(),
+            seed: self.seed,
+            demos_planned: self.demos.0,
+            demos_kept: self.demos.1,
+            strategy: self.strategy.clone(),
+            rollouts: self.rollouts.clone(),
+            on_policy_rounds: self.on_policy_rounds.clone(),
+            trajectories: c.episodes(),
+            by_source: BySource {
+                demo: c.by_source[0],
+                field: c.by_source[1],
+                rnd: c.by_source[2],
+            },
+            transitions: c.transitions,
+            sha256: crate::util::hash::sha256_file(path)?,
+            dataset: path.display().to_string(),
+            run,
+        })
+    }
+}
+
+impl Summary {
+    /// As JSON, keys in sorted order (as `summary.json` has always had them).
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+
+    /// Writes `summary.json` atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(&self.json()).context("encoding the summary")?;
+        vfaug_protocol::episodes::write_atomic(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(run: RunFacts) -> Summary {
+        Summary {
+            variant: "w/ aug".into(),
+            seed: 3,
+            demos_planned: 5,
+            demos_kept: 4,
+            strategy: Some("around".into()),
+            rollouts: None,
+            on_policy_rounds: None,
+            trajectories: 10,
+            by_source: BySource {
+                demo: 4,
+                field: 6,
+                rnd: 0,
+            },
+            transitions: 900,
+            sha256: "ab".into(),
+            dataset: "out/dataset.mcap".into(),
+            run,
+        }
+    }
+
+    #[test]
+    fn keys_are_sorted_and_absent_facts_are_left_out() {
+        let j = summary(RunFacts {
+            seconds: Some(1.5),
+            job: Some("j1".into()),
+            ..RunFacts::default()
+        })
+        .json();
+        let keys: Vec<&str> = j
+            .as_object()
+            .expect("object")
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        assert_eq!(keys, sorted);
+        assert_eq!(j["seconds"], 1.5);
+        assert_eq!(j["job"], "j1");
+        assert_eq!(j["by_source"]["field"], 6);
+        assert!(j.get("rollouts").is_none() && j.get("workers").is_none());
+    }
+
+    #[test]
+    fn written_summary_reads_back_as_the_same_json() {
+        let s = summary(RunFacts::default());
+        let p = std::env::temp_dir().join(format!("vfaug-summary-{}.json", std::process::id()));
+        s.write(&p).expect("write");
+        let back: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&p).expect("read")).expect("json");
+        assert_eq!(back, s.json());
+        let _ = std::fs::remove_file(&p);
+    }
+}

@@ -1,0 +1,43 @@
+//! What `vfaug reproduce` is asked to run.
+
+/// Options of `vfaug reproduce`.
+#[derive(Debug, Clone)]
+pub struct ReproduceOptions {
+    /// Which study: the paper's Table I, or the sampling-strategy study (equal-budget table,
+    /// data-efficiency curve, field ablations).
+    pub study: Study,
+    /// A small smoke version (small datasets, few epochs and episodes).
+    pub quick: bool,
+    /// Sampling study: really-perturbed episodes wanted per cell (default 100; 5 with --quick).
+    pub min_perturbed: Option<u64>,
+    /// Sampling study: episodes per cell at most (default 600 for MLP, 300 for DP).
+    pub max_episodes: Option<u64>,
+    /// Sampling study: skip the field ablations.
+    pub no_ablations: bool,
+    /// Output directory (datasets, models, results.json, table1.png).
+    pub out: std::path::PathBuf,
+    /// Episodes per cell (default 100; 20 with --quick).
+    pub episodes: Option<u64>,
+    /// MLP training epochs (default 40; 5 with --quick).
+    pub epochs: Option<usize>,
+    /// Diffusion Policy training epochs (default 15; 2 with --quick).
+    pub dp_epochs: Option<usize>,
+    /// Policy classes to train and evaluate (comma-separated).
+    pub policies: Vec<crate::train::PolicyClass>,
+    /// Seed (default: the config's `run.seed`).
+    pub seed: Option<u64>,
+    /// Worker pool options.
+    pub pool: crate::exec::Placement,
+    /// Shared options.
+    pub common: crate::util::Common,
+}
+
+/// The studies `vfaug reproduce` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Study {
+    /// The paper's Table I: w/o aug, w/ aug, rnd × MLP, DP at t = 0, 30, 70.
+    Table1,
+    /// Perturbation-sampling strategies at an equal budget, the data-efficiency curve and the
+    /// field ablations, on really-perturbed episodes and event triggers.
+    Sampling,
+}

@@ -1,0 +1,250 @@
+//! The sampling study's tables and figures: the equal-budget table, the data-efficiency curve
+//! and the ablations, printed and plotted.
+
+use super::plan::Plan;
+use crate::train::eval::Cell;
+use std::path::Path;
+
+pub(crate) fn fmt_cell(c: &Cell) -> String {
+    if c.perturbed == 0 {
+        return format!("— (0/{})", c.episodes);
+    }
+    let (lo, hi) = crate::util::stats::wilson(c.perturbed_successes, c.perturbed);
+    format!(
+        "{:.2} [{lo:.2},{hi:.2}] {}/{}",
+        crate::util::stats::rate(c.perturbed_successes, c.perturbed),
+        c.perturbed_successes,
+        c.perturbed
+    )
+}
+
+pub(crate) fn print_tables(
+    plan: &Plan,
+    table: &[(String, String, Vec<Cell>)],
+    curve: &[(String, Vec<(u64, Cell)>)],
+    abl: &[serde_json::Value],
+) {
+    println!(
+        "\nEqual budget ({} demos + {} recoveries): success over really-perturbed episodes \
+         [95 % Wilson] successes/perturbed",
+        plan.demos, plan.recoveries
+    );
+    let mut head = format!("{:<4} {:<18}", "", "strategy");
+    for tr in &plan.triggers {
+        head += &format!(" {:>26}", tr.name());
+    }
+    println!("{head}");
+    for (policy, arm, cells) in table {
+        let mut line = format!("{policy:<4} {arm:<18}");
+        for c in cells {
+            line += &format!(" {:>26}", fmt_cell(c));
+        }
+        println!("{line}");
+        let mut all = format!("{:<4} {:<18}", "", "  all episodes");
+        for c in cells {
+            all += &format!(
+                " {:>26}",
+                format!(
+                    "{:.2} {}/{}",
+                    crate::util::stats::rate(c.successes, c.episodes),
+                    c.successes,
+                    c.episodes
+                )
+            );
+        }
+        println!("{all}");
+    }
+    println!("\nData efficiency (MLP, t = 70, really perturbed):");
+    for (arm, row) in curve {
+        let mut line = format!("  {arm:<10}");
+        for (n, c) in row {
+            line += &format!("  {n}: {}", fmt_cell(c));
+        }
+        println!("{line}");
+    }
+    if !abl.is_empty() {
+        println!("\nField ablations (around, MLP, really perturbed):");
+        for e in abl {
+            println!(
+                "  {:<12} {:<18} {:<10} {:.2} [{:.2},{:.2}] {}/{}",
+                e["parameter"].as_str().unwrap_or(""),
+                e["value"].as_str().unwrap_or(""),
+                e["trigger"].as_str().unwrap_or(""),
+                e["perturbed_success_rate"].as_f64().unwrap_or(f64::NAN),
+                e["ci_low"].as_f64().unwrap_or(f64::NAN),
+                e["ci_high"].as_f64().unwrap_or(f64::NAN),
+                e["perturbed_successes"],
+                e["perturbed_episodes"],
+            );
+        }
+    }
+}
+
+pub(crate) fn plot_equal_budget(
+    path: &Path,
+    plan: &Plan,
+    table: &[(String, String, Vec<Cell>)],
+) -> crate::Result<()> {
+    use plotters::prelude::*;
+    crate::util::plot::register_font()?;
+    let tmp = path.with_extension("tmp.png");
+    let classes: Vec<String> = {
+        let mut v: Vec<String> = table.iter().map(|(p, _, _)| p.clone()).collect();
+        v.dedup();
+        v.retain(|p| p != "field");
+        v
+    };
+    {
+        let root =
+            BitMapBackend::new(&tmp, (1300, 420 * classes.len().max(1) as u32)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let panels = root.split_evenly((classes.len().max(1), 1));
+        let nt = plan.triggers.len();
+        for (panel, class) in panels.iter().zip(&classes) {
+            let rows: Vec<&(String, String, Vec<Cell>)> = table
+                .iter()
+                .filter(|(p, _, _)| p == class || p == "field")
+                .collect();
+            let nr = rows.len().max(1) as f64;
+            let mut chart = ChartBuilder::on(panel)
+                .caption(
+                    format!("{class}: success over really-perturbed episodes (equal budget)"),
+                    ("sans-serif", 22),
+                )
+                .margin(15)
+                .x_label_area_size(40)
+                .y_label_area_size(50)
+                .build_cartesian_2d(0.0..nt as f64, 0.0..1.05)?;
+            let names: Vec<String> = plan.triggers.iter().map(|t| t.name()).collect();
+            chart
+                .configure_mesh()
+                .x_labels(nt * 2 + 1)
+                .x_label_formatter(&|x| {
+                    let i = (*x - 0.5).round();
+                    if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < names.len() {
+                        names[i as usize].clone()
+                    } else {
+                        String::new()
+                    }
+                })
+                .y_desc("success rate")
+                .light_line_style(WHITE)
+                .label_style(("sans-serif", 15))
+                .draw()?;
+            for (k, (policy, arm, cells)) in rows.iter().enumerate() {
+                let color = Palette99::pick(k).to_rgba();
+                let label = if policy == "field" {
+                    "field (reference)".to_string()
+                } else {
+                    arm.clone()
+                };
+                let w = 0.8 / nr;
+                for (i, c) in cells.iter().enumerate() {
+                    if c.perturbed == 0 {
+                        continue;
+                    }
+                    let x0 = i as f64 + 0.1 + k as f64 * w;
+                    let r = crate::util::stats::rate(c.perturbed_successes, c.perturbed);
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        [(x0, 0.0), (x0 + w * 0.9, r)],
+                        color.filled(),
+                    )))?;
+                    let (lo, hi) = crate::util::stats::wilson(c.perturbed_successes, c.perturbed);
+                    let xm = x0 + w * 0.45;
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(xm, lo), (xm, hi)],
+                        BLACK.stroke_width(1),
+                    )))?;
+                }
+                chart
+                    .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled())
+                    });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()?;
+        }
+        root.present()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+pub(crate) fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> crate::Result<()> {
+    use plotters::prelude::*;
+    crate::util::plot::register_font()?;
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let max_n = rows
+            .iter()
+            .flat_map(|(_, r)| r.iter().map(|(n, _)| *n))
+            .max()
+            .unwrap_or(1) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "MLP success at t = 70 (really perturbed) vs. recovery trajectories",
+                ("sans-serif", 22),
+            )
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(-0.02 * max_n..1.05 * max_n, 0.0..1.05)?;
+        chart
+            .configure_mesh()
+            .x_desc("recovery trajectories added to the demonstrations")
+            .y_desc("success rate")
+            .light_line_style(WHITE)
+            .label_style(("sans-serif", 16))
+            .draw()?;
+        for (k, (name, row)) in rows.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            let pts: Vec<(f64, f64)> = row
+                .iter()
+                .filter(|(_, c)| c.perturbed > 0)
+                .map(|(n, c)| {
+                    (
+                        *n as f64,
+                        crate::util::stats::rate(c.perturbed_successes, c.perturbed),
+                    )
+                })
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+                .label(name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            for (n, c) in row {
+                if c.perturbed == 0 {
+                    continue;
+                }
+                let (lo, hi) = crate::util::stats::wilson(c.perturbed_successes, c.perturbed);
+                let x = *n as f64;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    color.stroke_width(1),
+                )))?;
+            }
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 16))
+            .draw()?;
+        root.present()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}

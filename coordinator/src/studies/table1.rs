@@ -1,0 +1,277 @@
+//! `vfaug reproduce`: the paper's Table I. Builds the three datasets, trains each policy class
+//! on each, and evaluates them under cube re-placement at fixed steps and event triggers.
+
+use crate::Context;
+use crate::generate::plan::Variant;
+use crate::studies::options::ReproduceOptions;
+use crate::train::eval::{Cell, evaluate, record};
+use crate::train::{PolicyClass, TrainRequest, run_parallel, train_file, train_threads};
+use crate::util::stats::wilson;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+use vfaug_worker::eval::Trigger;
+use vfaug_worker::job::EvalSpec;
+
+/// The paper's Table I (success rates), for the printout.
+const PAPER: [(&str, [f64; 3]); 6] = [
+    ("MLP w/o aug", [1.0, 0.15, 0.0]),
+    ("MLP w/ aug", [1.0, 0.6, 0.35]),
+    ("MLP rnd", [1.0, 0.6, 0.3]),
+    ("DP w/o aug", [1.0, 0.8, 0.3]),
+    ("DP w/ aug", [1.0, 0.95, 0.6]),
+    ("DP rnd", [1.0, 0.95, 0.9]),
+];
+
+/// The `vfaug reproduce` command.
+pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
+    let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let (episodes, epochs, dp_epochs) = if args.quick {
+        cfg.dataset.demos = 20;
+        cfg.dataset.rollouts = 50;
+        cfg.dataset.rnd_demos = 70;
+        (
+            args.episodes.unwrap_or(20),
+            args.epochs.unwrap_or(5),
+            args.dp_epochs.unwrap_or(2),
+        )
+    } else {
+        (
+            args.episodes.unwrap_or(100),
+            args.epochs.unwrap_or(40),
+            args.dp_epochs.unwrap_or(PolicyClass::Dp.default_epochs()),
+        )
+    };
+    crate::ensure!(
+        epochs > 0 && dp_epochs > 0,
+        "--epochs and --dp-epochs must be at least 1"
+    );
+    crate::ensure!(
+        !args.policies.is_empty(),
+        "--policies needs at least one class"
+    );
+    cfg.validate()?;
+    let steps = [0u32, 30, 70];
+    let seed = args.seed.unwrap_or(cfg.run.seed);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let t0 = Instant::now();
+    let mut exec = args.pool.executor(&cfg)?;
+    let mut results = Vec::new();
+    let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
+    let mut train_log = Vec::new();
+    // 1. The three datasets, on the pool.
+    let mut datasets = Vec::new();
+    for variant in [Variant::WoAug, Variant::WAug, Variant::Rnd] {
+        let tag = match variant {
+            Variant::WoAug => "wo-aug",
+            Variant::WAug => "w-aug",
+            Variant::Rnd => "rnd",
+        };
+        let dir = args.out.join("datasets").join(tag);
+        std::fs::create_dir_all(&dir)?;
+        let path = dir.join("dataset.mcap");
+        let g = crate::generate::variant::build_variant(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            variant,
+            &path,
+            args.common.quiet,
+            true,
+        )?;
+        println!(
+            "dataset {} ({}): {} trajectories, {} transitions",
+            variant.name(),
+            tag,
+            g.built.counts.episodes(),
+            g.built.counts.transitions
+        );
+        datasets.push((variant, tag, path));
+    }
+    // 2. Every model, one training per core at once (each is single-threaded and seeded, so
+    //    the models do not depend on the schedule); the longest first.
+    let mut jobs = Vec::new();
+    for &class in args.policies.iter().rev() {
+        for (variant, tag, path) in &datasets {
+            let model = args
+                .out
+                .join("models")
+                .join(format!("{tag}-{}", class.name()));
+            let ep = match class {
+                PolicyClass::Mlp => epochs,
+                PolicyClass::Dp => dp_epochs,
+            };
+            jobs.push((*variant, class, path.clone(), model, ep));
+        }
+    }
+    let threads = train_threads(jobs.len());
+    let t_train = Instant::now();
+    let trained = run_parallel(&jobs, |(_, class, path, model, ep), multi| {
+        let req = TrainRequest {
+            class: *class,
+            epochs: *ep,
+            seed,
+            obs_horizon: None,
+        };
+        train_file(path, model, req, Some(multi), args.common.quiet)
+    });
+    println!(
+        "trained {} models in {:.1} min on {threads} threads",
+        jobs.len(),
+        t_train.elapsed().as_secs_f64() / 60.0
+    );
+    for ((variant, class, _, _, ep), r) in jobs.iter().zip(trained) {
+        let tj = r?;
+        println!(
+            "  {} {}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs, {:.1} s an epoch)",
+            class.name(),
+            variant.name(),
+            tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
+            tj["final_loss"].as_f64().unwrap_or(f64::NAN),
+            tj["seconds"].as_f64().unwrap_or(0.0),
+            tj["seconds_per_epoch_median"].as_f64().unwrap_or(0.0),
+        );
+        train_log.push(json!({"dataset": variant.name(), "train": tj}));
+    }
+    // 3. Evaluation on the pool, in Table I's order, then the reference controllers.
+    let mut evals = Vec::new();
+    for &class in &args.policies {
+        for (variant, tag, _) in &datasets {
+            let name = class.name();
+            let model = args.out.join("models").join(format!("{tag}-{name}"));
+            let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
+            let row = format!("{} {}", name.to_uppercase(), variant.name());
+            evals.push((variant.name(), name, row, spec));
+        }
+    }
+    for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
+        evals.push(("reference", name, format!("{name} (ref)"), spec));
+    }
+    for (dataset, policy, row, spec) in evals {
+        let t_eval = Instant::now();
+        let triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
+        let cells = evaluate(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            &spec,
+            &triggers,
+            episodes,
+            args.common.quiet,
+        )?;
+        println!(
+            "  {row}: evaluated in {:.1} s",
+            t_eval.elapsed().as_secs_f64()
+        );
+        record(&mut results, dataset, policy, &cells);
+        rows.push((row, cells));
+    }
+    drop(exec);
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "\nTable I — success under cube re-placement at step t ({episodes} episodes a cell, 95 % Wilson intervals; paper in parentheses)"
+    );
+    println!(
+        "{:<18} {:>28} {:>28} {:>28}",
+        "", "t = 0", "t = 30", "t = 70"
+    );
+    for (name, cells) in &rows {
+        let paper = PAPER.iter().find(|(n, _)| n == name).map(|p| p.1);
+        let mut line = format!("{name:<18}");
+        for (i, c) in cells.iter().enumerate() {
+            let (lo, hi) = wilson(c.successes, c.episodes);
+            let r = c.successes as f64 / c.episodes.max(1) as f64;
+            let pp = paper.map_or("    ".to_string(), |p| format!("({:.2})", p[i]));
+            line += &format!(" {:>28}", format!("{r:.2} [{lo:.2},{hi:.2}] {pp}"));
+        }
+        println!("{line}");
+        let mut pl = format!("{:<18}", "  perturbed");
+        for c in cells {
+            let r = if c.perturbed == 0 {
+                f64::NAN
+            } else {
+                c.perturbed_successes as f64 / c.perturbed as f64
+            };
+            pl += &format!(
+                " {:>28}",
+                format!("{r:.2} ({}/{})", c.perturbed_successes, c.perturbed)
+            );
+        }
+        println!("{pl}");
+    }
+    println!("wall time {:.1} min", secs / 60.0);
+    let res = json!({
+        "seed": seed,
+        "quick": args.quick,
+        "episodes": episodes,
+        "epochs": {"mlp": epochs, "dp": dp_epochs},
+        "seconds": secs,
+        "training": train_log,
+        "cells": results,
+    });
+    let text = serde_json::to_string_pretty(&res)?;
+    vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
+    plot_results(&args.out.join("table1.png"), &rows, &steps)?;
+    println!(
+        "wrote {} and {}",
+        args.out.join("results.json").display(),
+        args.out.join("table1.png").display()
+    );
+    Ok(())
+}
+
+fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> crate::Result<()> {
+    use plotters::prelude::*;
+    crate::util::plot::register_font()?;
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (1000, 650)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let max_t = steps.iter().copied().max().unwrap_or(70) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Success vs. cube re-placement step", ("sans-serif", 24))
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(-2.0..max_t + 2.0, 0.0..1.05)?;
+        chart
+            .configure_mesh()
+            .x_desc("re-placement step t")
+            .y_desc("success rate")
+            .light_line_style(WHITE)
+            .label_style(("sans-serif", 16))
+            .draw()?;
+        for (i, (name, cells)) in rows.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            let pts: Vec<(f64, f64)> = cells
+                .iter()
+                .map(|c| (c.step as f64, c.successes as f64 / c.episodes.max(1) as f64))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+                .label(name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            for c in cells {
+                let (lo, hi) = wilson(c.successes, c.episodes);
+                let x = c.step as f64;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, lo), (x, hi)],
+                    color.stroke_width(1),
+                )))?;
+            }
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 16))
+            .draw()?;
+        root.present()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
