@@ -5,7 +5,7 @@
 
 use std::fmt::Display;
 
-/// Exit code for configuration errors (bad file, bad value, unknown field, bad flag value).
+/// Exit code for configuration errors (bad file, bad value, unknown field).
 pub const EXIT_CONFIG: i32 = 2;
 /// Exit code of a run stopped by SIGINT/SIGTERM (128 + SIGINT).
 pub const EXIT_INTERRUPTED: i32 = 130;
@@ -19,9 +19,6 @@ pub enum Error {
     /// A configuration file or value is bad.
     #[error(transparent)]
     Config(#[from] vfaug_protocol::ConfigError),
-    /// A value given on the command line (or in a request) is out of range.
-    #[error("{0}")]
-    Usage(String),
     /// The run was stopped by SIGINT/SIGTERM.
     #[error("interrupted by a termination signal")]
     Interrupted,
@@ -68,7 +65,7 @@ impl Error {
         None
     }
 
-    /// The process exit code this error asks for: 2 for configuration and usage errors, 130
+    /// The process exit code this error asks for: 2 for configuration errors, 130
     /// when interrupted, else 1. Context added on top does not change it.
     pub fn exit_code(&self) -> i32 {
         let mut e: Option<&(dyn std::error::Error + 'static)> = Some(self);
@@ -77,7 +74,7 @@ impl Error {
                 return EXIT_CONFIG;
             }
             match x.downcast_ref::<Error>() {
-                Some(Error::Config(_) | Error::Usage(_)) => return EXIT_CONFIG,
+                Some(Error::Config(_)) => return EXIT_CONFIG,
                 Some(Error::Interrupted) => return EXIT_INTERRUPTED,
                 _ => {}
             }
@@ -128,6 +125,7 @@ from_source!(
     vfaug_protocol::episodes::EpisodeFileError,
     vfaug_policy::PolicyError,
     vfaug_worker::ipc::IpcError,
+    vfaug_worker::job::JobError,
     std::string::FromUtf8Error,
     std::array::TryFromSliceError,
     plotters::drawing::DrawingAreaErrorKind<BitmapError>,

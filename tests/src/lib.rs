@@ -116,17 +116,73 @@ pub fn python_with_mcap() -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
+/// A path as `&str` for an argument list (the test directories are UTF-8).
+pub fn path_str(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+/// Runs `vfaug` with `args`, asserts it succeeded, and returns its JSON summary.
+pub fn run_ok(args: &[&str]) -> serde_json::Value {
+    let o = vfaug(args);
+    assert!(o.status.success(), "vfaug {args:?} failed:\n{}", stderr(&o));
+    last_json(&o)
+}
+
+/// Writes `text` to `dir/name` (under a temporary name first: tests of one binary may share the
+/// file) and returns its path.
+pub fn write_config(dir: &TempDir, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    let tmp = dir.join(&format!(".{name}.{}.tmp", std::process::id()));
+    std::fs::write(&tmp, text).expect("write the config");
+    std::fs::rename(&tmp, &p).expect("rename the config");
+    p
+}
+
+/// The arguments of `vfaug generate --seed SEED --config CONFIG --out OUT --json -q EXTRA..`,
+/// the one way the tests run the main job.
+pub fn generate_args(config: &Path, out: &Path, seed: &str, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "generate",
+        "--seed",
+        seed,
+        "--config",
+        path_str(config),
+        "--out",
+        path_str(out),
+        "--json",
+        "-q",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a
+}
+
+/// Runs [`generate_args`] and returns the JSON summary (the run must succeed).
+pub fn generate_json(config: &Path, out: &Path, seed: &str, extra: &[&str]) -> serde_json::Value {
+    let a = generate_args(config, out, seed, extra);
+    run_ok(&a.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// Copies the files of `src` (not recursively) into `dst`, creating it.
+pub fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).expect("mkdir");
+    for e in std::fs::read_dir(src).expect("read_dir").flatten() {
+        std::fs::copy(e.path(), dst.join(e.file_name())).expect("copy");
+    }
+}
+
 /// Runs `vfaug generate` with the TOML `config` into `dir/g` and returns `dir/g/dataset.mcap`.
 pub fn generate_small(dir: &TempDir, config: &str) -> PathBuf {
-    let cfg = dir.join("c.toml");
-    std::fs::write(&cfg, config).expect("write the config");
+    let cfg = write_config(dir, "c.toml", config);
     let out = dir.join("g");
     let g = vfaug(&[
         "generate",
         "--config",
-        cfg.to_str().expect("utf-8"),
+        path_str(&cfg),
         "--out",
-        out.to_str().expect("utf-8"),
+        path_str(&out),
         "-q",
     ]);
     assert!(g.status.success(), "{}", stderr(&g));

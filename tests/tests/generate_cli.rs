@@ -1,6 +1,6 @@
 //! `vfaug generate`, `augment` and `plot trajectories` end to end on a small configuration.
 
-use vfaug_tests::{TempDir, last_json, stderr, vfaug};
+use vfaug_tests::{TempDir, generate_json, last_json, stderr, vfaug, write_config};
 
 /// A small dataset so the test stays quick: 6 demos + 10 rollouts.
 const SMALL: &str = "[dataset]\ndemos = 6\nrollouts = 10\nrnd_demos = 5\n";
@@ -10,24 +10,8 @@ fn generate(dir: &TempDir, name: &str, extra: &[&str]) -> serde_json::Value {
 }
 
 fn generate_seeded(dir: &TempDir, name: &str, seed: &str, extra: &[&str]) -> serde_json::Value {
-    let cfg = dir.join("small.toml");
-    std::fs::write(&cfg, SMALL).expect("write config");
-    let out = dir.join(name);
-    let mut args = vec![
-        "generate",
-        "--seed",
-        seed,
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--config",
-        cfg.to_str().expect("utf-8"),
-        "--json",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    let o = vfaug(&args);
-    assert!(o.status.success(), "{}", stderr(&o));
-    last_json(&o)
+    let cfg = write_config(dir, "small.toml", SMALL);
+    generate_json(&cfg, &dir.join(name), seed, extra)
 }
 
 #[test]

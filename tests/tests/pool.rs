@@ -8,7 +8,8 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 use vfaug_protocol::{Domain, Rng};
 use vfaug_tests::{
-    TempDir, alive, bin, children_named, last_json, run_files, signal, stderr, wait_for_workers,
+    TempDir, alive, bin, children_named, generate_args, last_json, run_files, signal, stderr,
+    wait_for_workers, write_config,
 };
 
 /// Big enough that faults land mid-run: 24 demos + 96 rollouts.
@@ -17,32 +18,12 @@ const CONFIG: &str = "[dataset]\ndemos = 24\nrollouts = 96\n";
 /// Writes the config once per directory. (Rewriting it for every run let a starting run read
 /// a file another test had just truncated: an empty config is the valid default, 700
 /// trajectories, and a "different" dataset.)
-fn config_file(dir: &TempDir) -> String {
-    let p = dir.join("pool.toml");
-    if !p.exists() {
-        let tmp = dir.join(".pool.toml.tmp");
-        std::fs::write(&tmp, CONFIG).expect("config");
-        std::fs::rename(&tmp, &p).expect("config");
-    }
-    p.display().to_string()
-}
-
 fn generate_cmd(dir: &TempDir, name: &str, extra: &[&str]) -> Command {
+    let cfg = write_config(dir, "pool.toml", CONFIG);
     let mut c = Command::new(bin("vfaug"));
-    c.args([
-        "generate",
-        "--seed",
-        "21",
-        "--config",
-        &config_file(dir),
-        "--out",
-        dir.join(name).to_str().expect("utf-8"),
-        "--json",
-        "-q",
-    ])
-    .args(extra)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
+    c.args(generate_args(&cfg, &dir.join(name), "21", extra))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     c
 }
 

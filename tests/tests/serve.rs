@@ -14,9 +14,7 @@ use vfaug_tests::{
 const JOB_A: &str = "[run]\nseed = 3\n[dataset]\ndemos = 6\nrollouts = 24\n";
 const JOB_B: &str = "[dataset]\ndemos = 5\nrollouts = 8\n";
 
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
+use vfaug_tests::path_str as s;
 
 fn start_daemon(state: &Path) -> Child {
     Command::new(bin("vfaug"))

@@ -2,39 +2,15 @@
 //! the unsharded file byte for byte, `verify`, and the refusals (missing, duplicated, foreign or
 //! damaged shards).
 
-use std::path::Path;
 use std::process::Command;
-use vfaug_tests::{TempDir, bin, last_json, stderr, vfaug};
+use vfaug_tests::path_str as s;
+use vfaug_tests::{TempDir, bin, copy_dir, generate_json, last_json, stderr, vfaug};
 
 /// 6 demos + 10 rollouts: the rollouts' planned range (19 items) divides by neither 3 nor 7.
 const SMALL: &str = "[dataset]\ndemos = 6\nrollouts = 10\nrnd_demos = 5\n";
 
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
-
-fn run_ok(args: &[&str]) -> serde_json::Value {
-    let o = vfaug(args);
-    assert!(o.status.success(), "vfaug {args:?} failed:\n{}", stderr(&o));
-    last_json(&o)
-}
-
 fn generate(dir: &TempDir, out: &str, extra: &[&str]) -> serde_json::Value {
-    let cfg = dir.join("small.toml");
-    let out = dir.join(out);
-    let mut args = vec![
-        "generate",
-        "--config",
-        s(&cfg),
-        "--seed",
-        "5",
-        "--out",
-        s(&out),
-        "--json",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    run_ok(&args)
+    generate_json(&dir.join("small.toml"), &dir.join(out), "5", extra)
 }
 
 fn merge(dir: &TempDir, shards: &[&str], out: &str) -> std::process::Output {
@@ -234,13 +210,6 @@ fn one_shard_and_many_shards_and_the_slurm_environment_give_the_same_file() {
         .expect("spawn");
     assert!(!o.status.success());
     assert!(stderr(&o).contains("contradicts"), "{}", stderr(&o));
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).expect("mkdir");
-    for e in std::fs::read_dir(from).expect("read_dir").flatten() {
-        std::fs::copy(e.path(), to.join(e.file_name())).expect("copy");
-    }
 }
 
 #[test]

@@ -58,6 +58,25 @@ pub enum EvalSpec {
     Field,
 }
 
+/// Why an item could not be computed at all (as opposed to an episode that failed, which is an
+/// outcome: [`FailReason`]).
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    /// The policy's checkpoint could not be loaded.
+    #[error(transparent)]
+    Policy(#[from] vfaug_policy::PolicyError),
+    /// The checkpoint is of another task's dimensions.
+    #[error("{path}: a policy of {got:?} (observation, action) floats; this task has {want:?}")]
+    Dims {
+        /// The checkpoint.
+        path: std::path::PathBuf,
+        /// Its (observation, action) dimensions.
+        got: (usize, usize),
+        /// This task's.
+        want: (usize, usize),
+    },
+}
+
 /// What a worker keeps between items: the loaded policies.
 #[derive(Debug, Default)]
 pub struct Cache {
@@ -65,7 +84,7 @@ pub struct Cache {
 }
 
 impl Cache {
-    fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, String> {
+    fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, JobError> {
         let key = match spec {
             EvalSpec::Model(p) => p.clone(),
             EvalSpec::Scripted => "<scripted>".into(),
@@ -76,18 +95,17 @@ impl Cache {
         }
         let c = match spec {
             EvalSpec::Model(p) => {
-                let policy = vfaug_policy::Policy::load(p, vfaug_protocol::LAYOUT_VERSION)
-                    .map_err(|e| e.to_string())?;
+                let policy = vfaug_policy::Policy::load(p, vfaug_protocol::LAYOUT_VERSION)?;
                 let want = (
                     vfaug_protocol::layout::OBS_DIM,
                     vfaug_protocol::layout::ACTION_DIM,
                 );
                 if policy.dims() != want {
-                    return Err(format!(
-                        "{}: a policy of {:?} (observation, action) floats; this task has {want:?}",
-                        p.display(),
-                        policy.dims()
-                    ));
+                    return Err(JobError::Dims {
+                        path: p.clone(),
+                        got: policy.dims(),
+                        want,
+                    });
                 }
                 match policy {
                     vfaug_policy::Policy::Mlp(m) => Controller::Mlp(m),
@@ -158,7 +176,7 @@ pub fn run_item(
     seed: u64,
     kind: &JobKind,
     index: u64,
-) -> Result<ItemResult, String> {
+) -> Result<ItemResult, JobError> {
     let id = item_id(kind, index);
     let mut plan_ms = 0.0;
     let mut info = None;

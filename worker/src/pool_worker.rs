@@ -54,8 +54,8 @@ pub enum WorkerError {
     #[error("the coordinator does not take results any more: {0}")]
     Undeliverable(String),
     /// An item could not be computed (e.g. an unreadable checkpoint).
-    #[error("{0}")]
-    Item(String),
+    #[error(transparent)]
+    Item(#[from] crate::job::JobError),
 }
 
 /// How long a blocked send waits before the worker gives up.

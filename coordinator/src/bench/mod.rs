@@ -122,7 +122,7 @@ fn run_bare(env: &mut CubeLiftEnv, recs: &[Recorded]) -> u64 {
 }
 
 /// The `vfaug bench sim` command.
-pub fn sim(args: &BenchSimOptions) -> crate::Result<()> {
+pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure!(
         args.episodes > 0 && args.repeats > 0,
@@ -152,27 +152,28 @@ pub fn sim(args: &BenchSimOptions) -> crate::Result<()> {
         crate::util::stats::median(&ratios),
     );
     let physics_step_us = 1e6 / (bare_m * cfg.task.substeps as f64);
-    println!(
+    rep.line(format!(
         "bench sim: {} episodes × {} repeats; vfaug env {:.0} control steps/s, bare rapier {:.0} \
          control steps/s ({:.1} µs a physics step); ratio {:.3} (median)",
         args.episodes, args.repeats, env_m, bare_m, physics_step_us, ratio_m
-    );
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "bench": "sim",
-            "episodes": args.episodes,
-            "repeats": args.repeats,
-            "env_control_steps_per_s": env_m,
-            "bare_control_steps_per_s": bare_m,
-            "physics_step_us": physics_step_us,
-            "ratio": ratio_m,
-        }))?;
-    }
+    ));
+    rep.json(&json!({
+        "bench": "sim",
+        "episodes": args.episodes,
+        "repeats": args.repeats,
+        "env_control_steps_per_s": env_m,
+        "bare_control_steps_per_s": bare_m,
+        "physics_step_us": physics_step_us,
+        "ratio": ratio_m,
+    }));
     Ok(())
 }
 
 /// The `vfaug bench plan` command: planning time per demonstration, both start modes.
-pub fn plan(args: &BenchPlanOptions) -> crate::Result<()> {
+pub fn plan(
+    args: &BenchPlanOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     use vfaug_worker::demos::{demo_initial_state, plan_grasp};
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure!(args.count > 0, "--count must be at least 1");
@@ -211,9 +212,7 @@ pub fn plan(args: &BenchPlanOptions) -> crate::Result<()> {
         );
     }
     pb.finish_and_clear();
-    if args.common.json {
-        crate::util::print_json(&serde_json::Value::Object(report))?;
-    }
+    rep.json(&serde_json::Value::Object(report));
     Ok(())
 }
 
@@ -222,7 +221,10 @@ pub fn plan(args: &BenchPlanOptions) -> crate::Result<()> {
 /// Records one rollout around each demo (its observations and the palm/finger targets), then
 /// alternately times (a) `VelocityField::act` over the recorded observations and (b) the same
 /// control steps as bare `PhysicsPipeline::step` calls. Reports the median ratio per call.
-pub fn field(args: &BenchFieldOptions) -> crate::Result<()> {
+pub fn field(
+    args: &BenchFieldOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     use vfaug_protocol::Observation;
     use vfaug_worker::demos::generate_demo;
     use vfaug_worker::field::VelocityField;
@@ -291,7 +293,7 @@ pub fn field(args: &BenchFieldOptions) -> crate::Result<()> {
         crate::util::stats::median(&step_ns),
         crate::util::stats::median(&ratios),
     );
-    println!(
+    rep.line(format!(
         "bench field: {} rollouts × {} repeats; field {:.2} µs a call, physics {:.1} µs a control \
          step; field / physics = {:.2} % (median)",
         cases.len(),
@@ -299,15 +301,13 @@ pub fn field(args: &BenchFieldOptions) -> crate::Result<()> {
         f_m / 1e3,
         s_m / 1e3,
         100.0 * r_m
-    );
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "bench": "field",
-            "field_us_per_call": f_m / 1e3,
-            "physics_us_per_control_step": s_m / 1e3,
-            "ratio": r_m,
-        }))?;
-    }
+    ));
+    rep.json(&json!({
+        "bench": "field",
+        "field_us_per_call": f_m / 1e3,
+        "physics_us_per_control_step": s_m / 1e3,
+        "ratio": r_m,
+    }));
     Ok(())
 }
 
@@ -327,7 +327,7 @@ fn timed_generate(
         crate::generate::plan::Variant::WAug,
         &path,
         true,
-        true,
+        &mut crate::util::report::Discard,
     )?;
     let rate = g.built.counts.transitions as f64 / t.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
@@ -367,7 +367,10 @@ fn generate_rss(demos: u64, rollouts: u64) -> crate::Result<(u64, f64)> {
 }
 
 /// The `vfaug bench pool` command.
-pub fn pool(args: &BenchPoolOptions) -> crate::Result<()> {
+pub fn pool(
+    args: &BenchPoolOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
     cfg.dataset.demos = args.demos;
     cfg.dataset.rollouts = args.rollouts;
@@ -400,10 +403,10 @@ pub fn pool(args: &BenchPoolOptions) -> crate::Result<()> {
     }
     pb.finish_and_clear();
     let base = crate::util::stats::median(&in_proc);
-    println!(
+    rep.line(format!(
         "bench pool: {} demos + {} rollouts a run, {} repeats; in-process {base:.0} transitions/s",
         args.demos, args.rollouts, args.repeats
-    );
+    ));
     let mut report = serde_json::Map::new();
     report.insert("in_process_transitions_per_s".into(), json!(base));
     for (k, &w) in args.workers.iter().enumerate() {
@@ -411,7 +414,9 @@ pub fn pool(args: &BenchPoolOptions) -> crate::Result<()> {
             crate::util::stats::median(&pool_rates[k]),
             crate::util::stats::median(&ratios[k]),
         );
-        println!("  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median)");
+        rep.line(format!(
+            "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median)"
+        ));
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
     }
@@ -419,16 +424,14 @@ pub fn pool(args: &BenchPoolOptions) -> crate::Result<()> {
         let (small, s_secs) = generate_rss(200, 500)?;
         let (large, l_secs) = generate_rss(200, 6800)?;
         let ratio = large as f64 / small.max(1) as f64;
-        println!(
+        rep.line(format!(
             "  coordinator peak RSS: {small} KiB for 700 trajectories ({s_secs:.0} s), {large} KiB \
              for 7,000 ({l_secs:.0} s): ratio {ratio:.3}"
-        );
+        ));
         report.insert("rss_kb_700".into(), json!(small));
         report.insert("rss_kb_7000".into(), json!(large));
         report.insert("rss_ratio".into(), json!(ratio));
     }
-    if args.common.json {
-        crate::util::print_json(&serde_json::Value::Object(report))?;
-    }
+    rep.json(&serde_json::Value::Object(report));
     Ok(())
 }

@@ -26,7 +26,10 @@ pub struct BenchRenderOptions {
 /// and depth when configured) at the configured size over those states against one control
 /// step of the environment. With `--save-png DIR`, writes the scene and wrist frames of the
 /// state just after the grasp closes (the frame in docs/).
-pub fn render(args: &BenchRenderOptions) -> crate::Result<()> {
+pub fn render(
+    args: &BenchRenderOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     use vfaug_worker::render::{CameraId, render_camera};
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure!(
@@ -71,7 +74,7 @@ pub fn render(args: &BenchRenderOptions) -> crate::Result<()> {
         crate::util::stats::median(&per_frame_us),
         crate::util::stats::median(&per_step_ratio),
     );
-    println!(
+    rep.line(format!(
         "bench render: {}×{} {}, {} states × 2 cameras × {} repeats; {us:.0} µs a frame \
          ({:.0} frames/s), both cameras = {ratio:.2}× a control step of physics (median)",
         cam.width,
@@ -80,7 +83,7 @@ pub fn render(args: &BenchRenderOptions) -> crate::Result<()> {
         states.len(),
         args.repeats,
         1e6 / us
-    );
+    ));
     if let Some(dir) = &args.save_png {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         // The first state with the gripper closed on the cube.
@@ -95,22 +98,20 @@ pub fn render(args: &BenchRenderOptions) -> crate::Result<()> {
             let png = crate::dataset::export::lerobot::png_rgb(f.width, f.height, &f.rgb)?;
             let p = dir.join(format!("camera_{}.png", id.name()));
             vfaug_protocol::episodes::write_atomic(&p, &png)?;
-            println!("wrote {}", p.display());
+            rep.line(format!("wrote {}", p.display()));
         }
     }
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "bench": "render",
-            "width": cam.width,
-            "height": cam.height,
-            "depth": cam.depth,
-            "states": states.len(),
-            "repeats": args.repeats,
-            "frame_us": us,
-            "frames_per_s": 1e6 / us,
-            "both_cameras_per_control_step": ratio,
-            "checksum": checksum,
-        }))?;
-    }
+    rep.json(&json!({
+        "bench": "render",
+        "width": cam.width,
+        "height": cam.height,
+        "depth": cam.depth,
+        "states": states.len(),
+        "repeats": args.repeats,
+        "frame_us": us,
+        "frames_per_s": 1e6 / us,
+        "both_cameras_per_control_step": ratio,
+        "checksum": checksum,
+    }));
     Ok(())
 }

@@ -22,7 +22,10 @@ pub struct BenchTrainOptions {
 /// on one dataset in one run. An epoch is one pass over every transition at the class's batch
 /// size (MLP 256, DP 256 windows); a DP inference call is one chunk plan (DDIM), an MLP call one
 /// action.
-pub fn train(args: &BenchTrainOptions) -> crate::Result<()> {
+pub fn train(
+    args: &BenchTrainOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     use crate::train::PolicyClass;
     use vfaug_policy::Policy;
     use vfaug_protocol::layout::LAYOUT_VERSION;
@@ -49,7 +52,7 @@ pub fn train(args: &BenchTrainOptions) -> crate::Result<()> {
                     crate::generate::plan::Variant::WAug,
                     &p,
                     args.common.quiet,
-                    true,
+                    &mut crate::util::report::Discard,
                 )?;
                 p
             }
@@ -102,9 +105,9 @@ pub fn train(args: &BenchTrainOptions) -> crate::Result<()> {
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
             }
             let infer_ms = crate::util::stats::median(&times);
-            let per_epoch = j["seconds_per_epoch_median"].as_f64().unwrap_or(f64::NAN);
-            let samples = j["samples"].as_u64().unwrap_or(0);
-            println!(
+            let per_epoch = j.seconds_per_epoch_median;
+            let samples = j.samples as u64;
+            rep.line(format!(
                 "{:<4} {samples} samples: {per_epoch:.2} s an epoch (median of {}), {:.0} samples/s; \
                  inference {infer_ms:.3} ms a call{}",
                 class.name(),
@@ -115,26 +118,30 @@ pub fn train(args: &BenchTrainOptions) -> crate::Result<()> {
                 } else {
                     ""
                 }
-            );
+            ));
             rows.push(json!({
                 "policy": class.name(),
                 "samples": samples,
                 "epochs": args.epochs,
                 "seconds_per_epoch_median": per_epoch,
                 "inference_ms_median": infer_ms,
-                "parameters": j.get("parameters"),
+                "parameters": match j.model {
+                    crate::train::ModelSpec::Dp { parameters, .. } => Some(parameters),
+                    crate::train::ModelSpec::Mlp { .. } => None,
+                },
             }));
         }
         if let [a, b] = rows.as_slice() {
             let ratio = b["seconds_per_epoch_median"].as_f64().unwrap_or(f64::NAN)
                 / a["seconds_per_epoch_median"].as_f64().unwrap_or(f64::NAN);
-            println!("epoch time {} / {}: {ratio:.1}×", b["policy"], a["policy"]);
+            rep.line(format!(
+                "epoch time {} / {}: {ratio:.1}×",
+                b["policy"], a["policy"]
+            ));
         }
-        if args.common.json {
-            crate::util::print_json(
-                &json!({"bench": "train", "dataset": dataset.display().to_string(), "policies": rows}),
-            )?;
-        }
+        rep.json(
+            &json!({"bench": "train", "dataset": dataset.display().to_string(), "policies": rows}),
+        );
         Ok(())
     })();
     let _ = std::fs::remove_dir_all(&scratch);

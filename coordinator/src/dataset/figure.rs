@@ -55,7 +55,10 @@ fn path(e: &Episode, a: usize, b: usize) -> Vec<(f64, f64)> {
 }
 
 /// The `vfaug plot trajectories` command.
-pub fn trajectories_cmd(args: &PlotTrajectoriesOptions) -> crate::Result<()> {
+pub fn trajectories_cmd(
+    args: &PlotTrajectoriesOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let episodes = crate::dataset::mcap::load_episodes(&args.dataset)?;
     crate::util::output::check_writable(&args.out, args.force)?;
     register_font()?;
@@ -131,11 +134,11 @@ pub fn trajectories_cmd(args: &PlotTrajectoriesOptions) -> crate::Result<()> {
         root.present().context("rendering the figure")?;
     }
     std::fs::rename(&tmp, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
-    println!(
+    rep.line(format!(
         "wrote {} ({} demonstrations, {} rollouts)",
         args.out.display(),
         demo_ids.len(),
         n_field
-    );
+    ));
     Ok(())
 }

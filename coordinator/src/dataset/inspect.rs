@@ -8,20 +8,22 @@ use crate::dataset::reader::*;
 pub struct InspectOptions {
     /// The dataset (MCAP) or demo file.
     pub file: std::path::PathBuf,
-    /// Print a JSON summary as the last line of stdout.
-    pub json: bool,
 }
 
 /// `vfaug inspect` of an episode (demo) file: its checksum and structure are verified by
 /// reading it.
-fn inspect_episode_file(args: &InspectOptions, size: u64) -> crate::Result<()> {
+fn inspect_episode_file(
+    args: &InspectOptions,
+    size: u64,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let set = vfaug_protocol::episodes::EpisodeSet::read(&args.file)?;
     let mut by = [0u64; 3];
     for e in &set.episodes {
         by[e.id.source as usize] += 1;
     }
     let transitions = set.transitions();
-    println!(
+    rep.line(format!(
         "{}: valid vfaug episode file, {} episodes ({} demo, {} field, {} rnd) of {} attempted, {} transitions, seed {}, {} bytes",
         args.file.display(),
         set.episodes.len(),
@@ -32,20 +34,18 @@ fn inspect_episode_file(args: &InspectOptions, size: u64) -> crate::Result<()> {
         transitions,
         set.seed,
         size
-    );
-    if args.json {
-        crate::util::print_json(&serde_json::json!({
-            "file": args.file.display().to_string(),
-            "valid": true,
-            "kind": "episodes",
-            "episodes": set.episodes.len(),
-            "attempted": set.attempted,
-            "by_source": {"demo": by[0], "field": by[1], "rnd": by[2]},
-            "transitions": transitions,
-            "seed": set.seed,
-            "bytes": size,
-        }))?;
-    }
+    ));
+    rep.json(&serde_json::json!({
+        "file": args.file.display().to_string(),
+        "valid": true,
+        "kind": "episodes",
+        "episodes": set.episodes.len(),
+        "attempted": set.attempted,
+        "by_source": {"demo": by[0], "field": by[1], "rnd": by[2]},
+        "transitions": transitions,
+        "seed": set.seed,
+        "bytes": size,
+    }));
     Ok(())
 }
 
@@ -53,12 +53,15 @@ fn inspect_episode_file(args: &InspectOptions, size: u64) -> crate::Result<()> {
 /// first, then the mcap reader checks the chunk CRCs while decoding; our reader checks order,
 /// lengths, finite values and counts), then a summary. An episode (demo) file is recognised by
 /// its magic and verified by its SHA-256.
-pub fn inspect_cmd(args: &InspectOptions) -> crate::Result<()> {
+pub fn inspect_cmd(
+    args: &InspectOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let size = std::fs::metadata(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?
         .len();
     if &file_magic(&args.file)? == b"VFAUGEPS" {
-        return inspect_episode_file(args, size);
+        return inspect_episode_file(args, size, rep);
     }
     let d = read_dataset(&args.file)?;
     let mut by = [0u64; 3];
@@ -75,7 +78,7 @@ pub fn inspect_cmd(args: &InspectOptions) -> crate::Result<()> {
         "{}: {transitions} transitions, the metadata says {transitions_meta}",
         args.file.display()
     );
-    println!(
+    rep.line(format!(
         "{}: valid vfaug dataset v{} (layout v{}), {} episodes ({} demo, {} field, {} rnd), {} transitions, seed {}, config sha256 {}, {} bytes",
         args.file.display(),
         get("dataset_version"),
@@ -88,22 +91,20 @@ pub fn inspect_cmd(args: &InspectOptions) -> crate::Result<()> {
         d.provenance.seed,
         &get("config_sha256").chars().take(12).collect::<String>(),
         size
-    );
-    if args.json {
-        crate::util::print_json(&serde_json::json!({
-            "file": args.file.display().to_string(),
-            "valid": true,
-            "dataset_version": get("dataset_version"),
-            "layout_version": get("layout_version"),
-            "episodes": d.episodes.len(),
-            "by_source": {"demo": by[0], "field": by[1], "rnd": by[2]},
-            "transitions": transitions,
-            "seed": d.provenance.seed,
-            "config_sha256": get("config_sha256"),
-            // Files before the strategies were sampled `around`.
-            "sampling_strategy": m.get("sampling_strategy").map_or("around", |s| s.as_str()),
-            "bytes": size,
-        }))?;
-    }
+    ));
+    rep.json(&serde_json::json!({
+        "file": args.file.display().to_string(),
+        "valid": true,
+        "dataset_version": get("dataset_version"),
+        "layout_version": get("layout_version"),
+        "episodes": d.episodes.len(),
+        "by_source": {"demo": by[0], "field": by[1], "rnd": by[2]},
+        "transitions": transitions,
+        "seed": d.provenance.seed,
+        "config_sha256": get("config_sha256"),
+        // Files before the strategies were sampled `around`.
+        "sampling_strategy": m.get("sampling_strategy").map_or("around", |s| s.as_str()),
+        "bytes": size,
+    }));
     Ok(())
 }

@@ -77,6 +77,16 @@ pub(crate) fn source_name(s: Source) -> &'static str {
 }
 
 impl DatasetWriter {
+    /// Starts the dataset of a run of `cfg` with `seed` at `path` (its provenance: the seed and
+    /// the normalised configuration).
+    pub fn for_run(path: &Path, cfg: &Config, seed: u64) -> crate::Result<Self> {
+        let prov = Provenance {
+            seed,
+            config_toml: cfg.to_toml_string(),
+        };
+        Self::create(path, prov, cfg)
+    }
+
     /// Starts a dataset at `path` (written as a hidden temporary file beside it), recording
     /// what `cfg.dataset` asks for (scene, cameras) with the geometry of `cfg.task`.
     pub fn create(path: &Path, prov: Provenance, cfg: &Config) -> crate::Result<Self> {

@@ -130,8 +130,7 @@ impl Executor for InProcess {
         }
         while !target.met(stats.attempted, stats.kept) {
             let index = target.start() + stats.attempted;
-            let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)
-                .map_err(|e| crate::err!(e))?;
+            let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)?;
             stats.attempted += 1;
             stats.kept += r.outcome.is_ok() as u64;
             sink(r)?;

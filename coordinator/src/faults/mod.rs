@@ -53,8 +53,6 @@ pub struct StressOptions {
     pub seed: u64,
     /// The dataset's configuration (default: 4 demos, 24 rollouts, no scene topics).
     pub config: Option<std::path::PathBuf>,
-    /// End with a JSON summary line (`faults_injected`, `redispatched`, `verified`, ...).
-    pub json: bool,
     /// Only the summary.
     pub quiet: bool,
 }
@@ -154,7 +152,7 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> crate::Result<Round> {
         Variant::WAug,
         &path,
         true,
-        true,
+        &mut crate::util::report::Discard,
     );
     inj.finish();
     drop(pool);
@@ -302,7 +300,8 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> crate::Result<Round> {
                 }
                 crate::ensure!(
                     t0.elapsed() < Duration::from_secs(600),
-                    "status requests keep failing ({e:#}):\n{}",
+                    "status requests keep failing ({}):\n{}",
+                    e.chain(),
                     log_tail(&state)
                 );
                 std::thread::sleep(Duration::from_millis(50));
@@ -365,7 +364,10 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> crate::Result<Round> {
 }
 
 /// The `vfaug stress` command.
-pub fn stress_cmd(args: &StressOptions) -> crate::Result<()> {
+pub fn stress_cmd(
+    args: &StressOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let cfg = match &args.config {
         Some(p) => Config::load(p)?,
         None => Config::from_toml_str(STRESS_CONFIG, "<vfaug stress default>")?,
@@ -400,7 +402,7 @@ pub fn stress_cmd(args: &StressOptions) -> crate::Result<()> {
         Variant::WAug,
         &reference_path,
         true,
-        true,
+        &mut crate::util::report::Discard,
     )?;
     let reference = crate::util::hash::sha256_file(&reference_path)?;
     say(format!(
@@ -469,7 +471,7 @@ pub fn stress_cmd(args: &StressOptions) -> crate::Result<()> {
     let memory_bounded = last as f64 <= first as f64 * 1.25 + 16_384.0;
     let verified = all_sha && no_leaks && memory_bounded;
     let secs = start.elapsed().as_secs_f64();
-    println!(
+    rep.line(format!(
         "stress: {} rounds in {secs:.1} s; injected {faults} worker faults ({} SIGKILL, {} \
          SIGSTOP+SIGCONT pauses, {} SIGSTOP hangs) and {restarts} coordinator restarts; {redispatched} \
          shards redispatched",
@@ -477,8 +479,8 @@ pub fn stress_cmd(args: &StressOptions) -> crate::Result<()> {
         by_kind(0),
         by_kind(1),
         by_kind(2),
-    );
-    println!(
+    ));
+    rep.line(format!(
         "verified: every output {} the fault-free reference; {}; coordinator memory {} kB → {} kB ({})",
         if all_sha { "matched" } else { "did NOT match" },
         if no_leaks {
@@ -489,28 +491,26 @@ pub fn stress_cmd(args: &StressOptions) -> crate::Result<()> {
         first,
         last,
         if memory_bounded { "bounded" } else { "GROWING" }
-    );
-    if args.json {
-        crate::util::print_json(&json!({
-            "faults_injected": faults,
-            "sigkill": by_kind(0),
-            "sigstop_sigcont": by_kind(1),
-            "sigstop_hang": by_kind(2),
-            "redispatched": redispatched,
-            "coordinator_restarts": restarts,
-            "rejected_messages": rounds.iter().map(|r| r.rejected).sum::<u64>(),
-            "rounds": rounds.len(),
-            "seconds": secs,
-            "workers": args.workers,
-            "reference_sha256": reference,
-            "outputs_matched": all_sha,
-            "no_leaks": no_leaks,
-            "memory_bounded": memory_bounded,
-            "rss_kb_first": first,
-            "rss_kb_last": last,
-            "verified": verified,
-        }))?;
-    }
+    ));
+    rep.json(&json!({
+        "faults_injected": faults,
+        "sigkill": by_kind(0),
+        "sigstop_sigcont": by_kind(1),
+        "sigstop_hang": by_kind(2),
+        "redispatched": redispatched,
+        "coordinator_restarts": restarts,
+        "rejected_messages": rounds.iter().map(|r| r.rejected).sum::<u64>(),
+        "rounds": rounds.len(),
+        "seconds": secs,
+        "workers": args.workers,
+        "reference_sha256": reference,
+        "outputs_matched": all_sha,
+        "no_leaks": no_leaks,
+        "memory_bounded": memory_bounded,
+        "rss_kb_first": first,
+        "rss_kb_last": last,
+        "verified": verified,
+    }));
     crate::ensure!(verified, "stress: verification failed (see above)");
     Ok(())
 }

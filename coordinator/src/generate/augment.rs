@@ -2,7 +2,7 @@
 //! into a dataset.
 
 use crate::Context;
-use crate::dataset::mcap::{DatasetWriter, Provenance};
+use crate::dataset::mcap::DatasetWriter;
 use crate::exec::Target;
 use crate::generate::rollouts::stream_rollouts;
 use crate::util::{output, progress};
@@ -33,7 +33,10 @@ pub struct AugmentOptions {
 }
 
 /// The `vfaug augment` command.
-pub fn augment_cmd(args: &AugmentOptions) -> crate::Result<()> {
+pub fn augment_cmd(
+    args: &AugmentOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let demos = EpisodeSet::read(&args.demos).context("reading --demos")?;
     let cfg = match args.common.config.as_deref() {
         Some(p) => Config::load(p)?,
@@ -63,14 +66,7 @@ pub fn augment_cmd(args: &AugmentOptions) -> crate::Result<()> {
     };
     let pb = progress::bar(len, "rollouts", args.common.quiet);
     let t0 = Instant::now();
-    let mut w = DatasetWriter::create(
-        &args.out,
-        Provenance {
-            seed,
-            config_toml: cfg.to_toml_string(),
-        },
-        &cfg,
-    )?;
+    let mut w = DatasetWriter::for_run(&args.out, &cfg, seed)?;
     for d in &demos.episodes {
         w.write(d)?;
     }
@@ -94,23 +90,21 @@ pub fn augment_cmd(args: &AugmentOptions) -> crate::Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     let sha = crate::util::hash::sha256_file(&args.out)?;
     let report = stats.report();
-    println!("{}", report.line());
+    rep.line(report.line().to_string());
     let mut j = serde_json::to_value(&report)?;
-    println!(
+    rep.line(format!(
         "wrote {} ({} trajectories, {} transitions) in {secs:.1} s",
         args.out.display(),
         counts.episodes(),
         counts.transitions
-    );
-    if args.common.json {
-        j["trajectories"] = json!(counts.episodes());
-        j["transitions"] = json!(counts.transitions);
-        j["seconds"] = json!(secs);
-        j["workers"] = json!(es.workers_started);
-        j["redispatched"] = json!(es.redispatched);
-        j["sha256"] = json!(sha);
-        j["out"] = json!(args.out.display().to_string());
-        crate::util::print_json(&j)?;
-    }
+    ));
+    j["trajectories"] = json!(counts.episodes());
+    j["transitions"] = json!(counts.transitions);
+    j["seconds"] = json!(secs);
+    j["workers"] = json!(es.workers_started);
+    j["redispatched"] = json!(es.redispatched);
+    j["sha256"] = json!(sha);
+    j["out"] = json!(args.out.display().to_string());
+    rep.json(&j);
     Ok(())
 }

@@ -60,7 +60,7 @@ pub fn build_demo_set(
 }
 
 /// The `vfaug demos` command.
-pub fn cmd(args: &DemosOptions) -> crate::Result<()> {
+pub fn cmd(args: &DemosOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure!(args.count > 0, "--count must be at least 1");
     output::check_writable(&args.out, args.force)?;
@@ -89,32 +89,30 @@ pub fn cmd(args: &DemosOptions) -> crate::Result<()> {
         crate::util::stats::quantile(&plan_ms, 0.95),
     );
     let mode = if args.random_start { "random" } else { "home" };
-    println!(
+    rep.line(format!(
         "{} demos planned ({mode} start, seed {seed}): {ok} succeeded in physics ({:.1} %); \
          planning median {med:.2} ms, p95 {p95:.2} ms; wrote {} in {secs:.1} s",
         args.count,
         100.0 * rate,
         args.out.display()
-    );
+    ));
     for (id, reason) in &set.rejected {
-        println!("  not kept: demo {} ({reason:?})", id.demo_id);
+        rep.line(format!("  not kept: demo {} ({reason:?})", id.demo_id));
     }
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "planned": args.count,
-            "succeeded": ok,
-            "success_rate": rate,
-            "plan_ms_median": med,
-            "plan_ms_p95": p95,
-            "failed": set.rejected.iter().map(|(id, r)| json!({"id": id.demo_id, "reason": format!("{r:?}")})).collect::<Vec<_>>(),
-            "random_start": args.random_start,
-            "seed": seed,
-            "workers": stats.workers_started,
-            "redispatched": stats.redispatched,
-            "out": args.out.display().to_string(),
-            "sha256": crate::util::hash::sha256_hex(&bytes),
-            "seconds": secs,
-        }))?;
-    }
+    rep.json(&json!({
+        "planned": args.count,
+        "succeeded": ok,
+        "success_rate": rate,
+        "plan_ms_median": med,
+        "plan_ms_p95": p95,
+        "failed": set.rejected.iter().map(|(id, r)| json!({"id": id.demo_id, "reason": format!("{r:?}")})).collect::<Vec<_>>(),
+        "random_start": args.random_start,
+        "seed": seed,
+        "workers": stats.workers_started,
+        "redispatched": stats.redispatched,
+        "out": args.out.display().to_string(),
+        "sha256": crate::util::hash::sha256_hex(&bytes),
+        "seconds": secs,
+    }));
     Ok(())
 }

@@ -192,7 +192,7 @@ pub fn on_policy_round(
         "episodes": end - start,
         "learner_succeeded": ok,
         "transitions": steps,
-        "learner_final_loss": tj["final_loss"],
+        "learner_final_loss": tj.final_loss,
     });
     Ok((part, entry))
 }

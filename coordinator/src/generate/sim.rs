@@ -76,7 +76,7 @@ pub fn run_episodes(
 }
 
 /// The `vfaug sim` command.
-pub fn cmd(args: &SimOptions) -> crate::Result<()> {
+pub fn cmd(args: &SimOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let seed = args.seed.unwrap_or(cfg.run.seed);
@@ -87,7 +87,7 @@ pub fn cmd(args: &SimOptions) -> crate::Result<()> {
     pb.finish_and_clear();
     let rate = s.successes as f64 / s.episodes as f64;
     let steps_per_s = s.control_steps as f64 / secs.max(1e-9);
-    println!(
+    rep.line(format!(
         "{} scripted episodes (seed {seed}): {} succeeded ({:.1} %), worst slip {:.3} mm, \
          worst penetration {:.3} mm, {:.0} control steps/s",
         s.episodes,
@@ -96,22 +96,20 @@ pub fn cmd(args: &SimOptions) -> crate::Result<()> {
         s.max_slip * 1e3,
         s.max_penetration * 1e3,
         steps_per_s
-    );
+    ));
     if !s.failed.is_empty() {
-        println!("failed episodes: {:?}", s.failed);
+        rep.line(format!("failed episodes: {:?}", s.failed));
     }
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "episodes": s.episodes,
-            "successes": s.successes,
-            "success_rate": rate,
-            "max_slip_mm": s.max_slip as f64 * 1e3,
-            "max_penetration_mm": s.max_penetration as f64 * 1e3,
-            "control_steps_per_s": steps_per_s,
-            "control_steps": s.control_steps,
-            "seed": seed,
-            "state_hash": format!("{:016x}", s.run_hash),
-        }))?;
-    }
+    rep.json(&json!({
+        "episodes": s.episodes,
+        "successes": s.successes,
+        "success_rate": rate,
+        "max_slip_mm": s.max_slip as f64 * 1e3,
+        "max_penetration_mm": s.max_penetration as f64 * 1e3,
+        "control_steps_per_s": steps_per_s,
+        "control_steps": s.control_steps,
+        "seed": seed,
+        "state_hash": format!("{:016x}", s.run_hash),
+    }));
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! The paper's three datasets ("w/o aug", "w/ aug", "rnd") built on one executor and streamed
 //! into an MCAP file, phase by phase as [`crate::generate::plan::phases`] plans them.
 
-use crate::dataset::mcap::{DatasetWriter, Provenance};
+use crate::dataset::mcap::DatasetWriter;
 use crate::exec::{ExecStats, Executor};
 use crate::generate::demos::build_demo_set;
 use crate::generate::part::PhaseWalk;
@@ -22,7 +22,7 @@ pub struct Generated {
 }
 
 /// Builds the dataset of a variant on `exec` and streams it into `path`. `quiet` hides the
-/// progress bars, `quiet_report` the per-phase lines.
+/// progress bars; the per-phase lines go to `rep`.
 pub fn build_variant(
     cfg: &Config,
     exec: &mut dyn Executor,
@@ -30,7 +30,7 @@ pub fn build_variant(
     variant: Variant,
     path: &Path,
     quiet: bool,
-    quiet_report: bool,
+    rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<Generated> {
     // The run's plan, the one that shards, merge and serve walk too.
     let plan = phases(cfg, variant);
@@ -52,21 +52,14 @@ pub fn build_variant(
         "only {demos_kept} of {n_demos} demonstrations succeeded in {} attempts",
         set.attempted
     );
-    if !quiet_report {
-        println!(
+    {
+        rep.line(format!(
             "demos: {demos_kept} kept of {} planned ({} start)",
             set.attempted,
             if random { "random" } else { "home" }
-        );
+        ));
     }
-    let mut w = DatasetWriter::create(
-        path,
-        Provenance {
-            seed,
-            config_toml: cfg.to_toml_string(),
-        },
-        cfg,
-    )?;
+    let mut w = DatasetWriter::for_run(path, cfg, seed)?;
     for ep in &set.episodes {
         w.write(ep)?;
     }
@@ -115,9 +108,7 @@ pub fn build_variant(
             stats.totals().0
         );
         let report = stats.report();
-        if !quiet_report {
-            println!("{}", report.line());
-        }
+        rep.line(report.line());
         rollouts = Some(report);
     }
     let counts = w.finish()?;

@@ -20,8 +20,6 @@ pub struct SubmitOptions {
     pub seed: Option<u64>,
     /// The daemon's state directory.
     pub state_dir: Option<std::path::PathBuf>,
-    /// Print the response as JSON (last line of stdout).
-    pub json: bool,
 }
 
 /// Options of `vfaug status`.
@@ -31,8 +29,6 @@ pub struct StatusOptions {
     pub job: Option<String>,
     /// The daemon's state directory.
     pub state_dir: Option<std::path::PathBuf>,
-    /// Print the response as JSON (last line of stdout).
-    pub json: bool,
 }
 
 /// Options of `vfaug cancel`.
@@ -42,8 +38,6 @@ pub struct CancelOptions {
     pub job: String,
     /// The daemon's state directory.
     pub state_dir: Option<std::path::PathBuf>,
-    /// Print the response as JSON (last line of stdout).
-    pub json: bool,
 }
 
 /// Sends one request to the daemon on `dir` and returns its response (an error if `ok` is
@@ -79,7 +73,10 @@ pub fn request(dir: &Path, req: &serde_json::Value) -> crate::Result<serde_json:
 }
 
 /// The `vfaug submit` command.
-pub fn submit_cmd(args: &SubmitOptions) -> crate::Result<()> {
+pub fn submit_cmd(
+    args: &SubmitOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     // Checked here first, so a bad file fails with the configuration error's exit code.
     let cfg = Config::load(&args.job)?;
     let dir = state_dir(args.state_dir.as_deref())?;
@@ -93,21 +90,22 @@ pub fn submit_cmd(args: &SubmitOptions) -> crate::Result<()> {
             "source": args.job.display().to_string(),
         }),
     )?;
-    println!(
+    rep.line(format!(
         "submitted {} as job {} ({}, seed {})",
         args.job.display(),
         resp["job"].as_str().unwrap_or("?"),
         resp["variant"].as_str().unwrap_or("?"),
         resp["seed"]
-    );
-    if args.json {
-        crate::util::print_json(&resp)?;
-    }
+    ));
+    rep.json(&resp);
     Ok(())
 }
 
 /// The `vfaug status` command.
-pub fn status_cmd(args: &StatusOptions) -> crate::Result<()> {
+pub fn status_cmd(
+    args: &StatusOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let dir = state_dir(args.state_dir.as_deref())?;
     let mut req = json!({"op": "status"});
     if let Some(j) = &args.job {
@@ -138,25 +136,24 @@ pub fn status_cmd(args: &StatusOptions) -> crate::Result<()> {
         if let Some(e) = j["error"].as_str() {
             line += &format!("  error: {e}");
         }
-        println!("{line}");
+        rep.line(line.to_string());
     }
-    if args.json {
-        crate::util::print_json(&resp)?;
-    }
+    rep.json(&resp);
     Ok(())
 }
 
 /// The `vfaug cancel` command.
-pub fn cancel_cmd(args: &CancelOptions) -> crate::Result<()> {
+pub fn cancel_cmd(
+    args: &CancelOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let dir = state_dir(args.state_dir.as_deref())?;
     let resp = request(&dir, &json!({"op": "cancel", "job": args.job}))?;
-    println!(
+    rep.line(format!(
         "job {}: {}",
         args.job,
         resp["state"].as_str().unwrap_or("?")
-    );
-    if args.json {
-        crate::util::print_json(&resp)?;
-    }
+    ));
+    rep.json(&resp);
     Ok(())
 }

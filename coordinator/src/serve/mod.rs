@@ -332,7 +332,7 @@ impl Daemon {
                 other => crate::bail!("unknown op {other:?} (submit, status, cancel, ping)"),
             }
         })();
-        r.unwrap_or_else(|e| json!({"ok": false, "error": format!("{e:#}")}))
+        r.unwrap_or_else(|e| json!({"ok": false, "error": e.chain()}))
     }
 
     fn listen(&self, listener: UnixListener) {
@@ -340,7 +340,7 @@ impl Daemon {
             match listener.accept() {
                 Ok((stream, _)) => {
                     if let Err(e) = self.connection(stream) {
-                        eprintln!("vfaug serve: a client connection failed: {e:#}");
+                        eprintln!("vfaug serve: a client connection failed: {}", e.chain());
                     }
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
@@ -562,11 +562,11 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
                     d.stop.store(true, Ordering::SeqCst);
                 }
                 Err(e) => {
-                    eprintln!("vfaug serve: job {id} failed: {e:#}");
+                    eprintln!("vfaug serve: job {id} failed: {}", e.chain());
                     // A broken pool is not reused.
                     pool = None;
                     let mut st = JobState::new("failed");
-                    st.error = Some(format!("{e:#}"));
+                    st.error = Some(e.chain());
                     d.set_state(&id, &st)?;
                 }
             }

@@ -24,8 +24,6 @@ pub struct MergeOptions {
     pub force: bool,
     /// Where items run should the shards hold too few successes (rarely needed).
     pub pool: crate::exec::Placement,
-    /// Print a JSON summary as the last line of stdout.
-    pub json: bool,
     /// No progress bar.
     pub quiet: bool,
 }
@@ -142,7 +140,10 @@ pub fn merge_into(
 }
 
 /// The `vfaug merge` command.
-pub fn merge_cmd(args: &MergeOptions) -> crate::Result<()> {
+pub fn merge_cmd(
+    args: &MergeOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let t0 = std::time::Instant::now();
     let data_path = args.out.join("dataset.mcap");
     crate::util::output::check_writable(&data_path, args.force)?;
@@ -165,7 +166,7 @@ pub fn merge_cmd(args: &MergeOptions) -> crate::Result<()> {
         },
     )?;
     s.write(&args.out.join("summary.json"))?;
-    println!(
+    rep.line(format!(
         "merge: {} shards -> {} ({} trajectories: {} demo, {} field, {} rnd; {} transitions; \
          sha256 {}) in {secs:.1} s{}",
         shards.len(),
@@ -181,9 +182,7 @@ pub fn merge_cmd(args: &MergeOptions) -> crate::Result<()> {
         } else {
             String::new()
         }
-    );
-    if args.json {
-        crate::util::print_json(&s.json())?;
-    }
+    ));
+    rep.json(&s.json());
     Ok(())
 }

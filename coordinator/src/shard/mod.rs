@@ -161,12 +161,15 @@ pub fn generate_shard(
 }
 
 /// The `vfaug generate` command (the README's main job): unsharded, or one shard of a run.
-pub fn generate_cmd(args: &GenerateOptions) -> crate::Result<()> {
+pub fn generate_cmd(
+    args: &GenerateOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let env = |k: &str| std::env::var(k).ok();
     if let Some(shard) = env::resolve(args.shard_index, args.shard_count, &env)? {
-        return generate_shard_cmd(args, &cfg, seed, &shard);
+        return generate_shard_cmd(args, &cfg, seed, &shard, rep);
     }
     let data_path = args.out.join("dataset.mcap");
     crate::util::output::check_writable(&data_path, args.force)?;
@@ -184,7 +187,7 @@ pub fn generate_cmd(args: &GenerateOptions) -> crate::Result<()> {
         args.variant,
         &data_path,
         args.common.quiet,
-        false,
+        rep,
     )?;
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
@@ -205,7 +208,7 @@ pub fn generate_cmd(args: &GenerateOptions) -> crate::Result<()> {
         },
     )?;
     summary.write(&args.out.join("summary.json"))?;
-    println!(
+    rep.line(format!(
         "generate ({}): {} trajectories ({} demo, {} field, {} rnd), {} transitions in {secs:.1} s \
          on {} -> {} (sha256 {})",
         args.variant.name(),
@@ -221,10 +224,8 @@ pub fn generate_cmd(args: &GenerateOptions) -> crate::Result<()> {
         },
         data_path.display(),
         &summary.sha256[..12]
-    );
-    if args.common.json {
-        crate::util::print_json(&summary.json())?;
-    }
+    ));
+    rep.json(&summary.json());
     Ok(())
 }
 
@@ -234,6 +235,7 @@ pub fn generate_shard_cmd(
     cfg: &Config,
     seed: u64,
     shard: &Resolved,
+    rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     eprintln!(
         "shard {} of {} (from {})",
@@ -265,32 +267,30 @@ pub fn generate_shard_cmd(
             )
         })
         .collect();
-    println!(
+    rep.line(format!(
         "generate ({}) shard {} of {}: {} in {secs:.1} s -> {}",
         args.variant.name(),
         m.shard.index,
         m.shard.count,
         phases.join("; "),
         args.out.display()
-    );
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "variant": args.variant.name(),
-            "seed": seed,
-            "shard_index": m.shard.index,
-            "shard_count": m.shard.count,
-            "shard_source": m.shard_source,
-            "config_sha256": m.config_sha256,
-            "phases": m.phases.iter().map(|p| json!({
-                "phase": p.phase, "mode": p.mode, "items": p.items, "kept": p.kept,
-                "planned_items": p.planned_items, "file": p.file, "sha256": p.sha256,
-            })).collect::<Vec<_>>(),
-            "manifest": args.out.join(MANIFEST).display().to_string(),
-            "manifest_sha256": manifest_sha,
-            "workers": workers,
-            "redispatched": es.redispatched,
-            "seconds": secs,
-        }))?;
-    }
+    ));
+    rep.json(&json!({
+        "variant": args.variant.name(),
+        "seed": seed,
+        "shard_index": m.shard.index,
+        "shard_count": m.shard.count,
+        "shard_source": m.shard_source,
+        "config_sha256": m.config_sha256,
+        "phases": m.phases.iter().map(|p| json!({
+            "phase": p.phase, "mode": p.mode, "items": p.items, "kept": p.kept,
+            "planned_items": p.planned_items, "file": p.file, "sha256": p.sha256,
+        })).collect::<Vec<_>>(),
+        "manifest": args.out.join(MANIFEST).display().to_string(),
+        "manifest_sha256": manifest_sha,
+        "workers": workers,
+        "redispatched": es.redispatched,
+        "seconds": secs,
+    }));
     Ok(())
 }

@@ -13,8 +13,6 @@ pub struct VerifyOptions {
     /// A dataset (`.mcap`) or episode file, a shard directory, or an output directory holding
     /// `dataset.mcap` (and `summary.json`).
     pub path: std::path::PathBuf,
-    /// Print a JSON summary as the last line of stdout.
-    pub json: bool,
 }
 
 /// Verifies a shard directory: manifest, every part's sha256 and checksum, and that each part
@@ -73,7 +71,10 @@ pub fn verify_dataset(path: &Path) -> crate::Result<serde_json::Value> {
 }
 
 /// The `vfaug verify` command.
-pub fn verify_cmd(args: &VerifyOptions) -> crate::Result<()> {
+pub fn verify_cmd(
+    args: &VerifyOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let p = &args.path;
     let mut j = if p.is_dir() {
         if p.join(MANIFEST).exists() {
@@ -121,9 +122,11 @@ pub fn verify_cmd(args: &VerifyOptions) -> crate::Result<()> {
     };
     j["path"] = json!(p.display().to_string());
     j["ok"] = json!(true);
-    println!("{}: ok ({})", p.display(), j["kind"].as_str().unwrap_or(""));
-    if args.json {
-        crate::util::print_json(&j)?;
-    }
+    rep.line(format!(
+        "{}: ok ({})",
+        p.display(),
+        j["kind"].as_str().unwrap_or("")
+    ));
+    rep.json(&j);
     Ok(())
 }

@@ -9,9 +9,12 @@ pub mod table1;
 pub use options::{ReproduceOptions, Study};
 
 /// `vfaug reproduce`: the study `opts.study` names.
-pub fn reproduce_cmd(opts: &ReproduceOptions) -> crate::Result<()> {
+pub fn reproduce_cmd(
+    opts: &ReproduceOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     match opts.study {
-        Study::Table1 => table1::table1_cmd(opts),
-        Study::Sampling => sampling::sampling_cmd(opts),
+        Study::Table1 => table1::table1_cmd(opts, rep),
+        Study::Sampling => sampling::sampling_cmd(opts, rep),
     }
 }

@@ -80,7 +80,10 @@ pub fn parse_radii(s: &str) -> crate::Result<Vec<f32>> {
 }
 
 /// The `vfaug stress-policy` command.
-pub fn stress_policy_cmd(args: &StressPolicyOptions) -> crate::Result<()> {
+pub fn stress_policy_cmd(
+    args: &StressPolicyOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     let steps = parse_steps(&args.steps)?;
     let radii = parse_radii(&args.radius)?;
@@ -128,21 +131,21 @@ pub fn stress_policy_cmd(args: &StressPolicyOptions) -> crate::Result<()> {
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
 
-    println!(
+    rep.line(format!(
         "stress-policy {} ({} episodes a cell, push {} m, seed {seed}, {secs:.1} s): success rate",
         args.model, args.episodes, args.push
-    );
+    ));
     let mut head = format!("{:>9}", "radius\\t");
     for t in &steps {
         head += &format!(" {t:>5}");
     }
-    println!("{head}");
+    rep.line(head.to_string());
     for (r, row) in radii.iter().zip(&grid) {
         let mut line = format!("{:>8.3}m", r);
         for c in row {
             line += &format!(" {:>5.2}", c.successes as f64 / c.episodes.max(1) as f64);
         }
-        println!("{line}");
+        rep.line(line.to_string());
     }
     let mut cells = Vec::new();
     for (r, row) in radii.iter().zip(&grid) {
@@ -180,14 +183,12 @@ pub fn stress_policy_cmd(args: &StressPolicyOptions) -> crate::Result<()> {
         args.episodes,
     )
     .context("drawing the heat map")?;
-    println!(
+    rep.line(format!(
         "wrote {} and {}",
         args.out.join("results.json").display(),
         args.out.join("heatmap.png").display()
-    );
-    if args.common.json {
-        crate::util::print_json(&res)?;
-    }
+    ));
+    rep.json(&res);
     Ok(())
 }
 

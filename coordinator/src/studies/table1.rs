@@ -24,7 +24,10 @@ const PAPER: [(&str, [f64; 3]); 6] = [
 ];
 
 /// The `vfaug reproduce` command.
-pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
+pub fn table1_cmd(
+    args: &ReproduceOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
     let (episodes, epochs, dp_epochs) = if args.quick {
         cfg.dataset.demos = 20;
@@ -78,15 +81,15 @@ pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
             variant,
             &path,
             args.common.quiet,
-            true,
+            &mut crate::util::report::Discard,
         )?;
-        println!(
+        rep.line(format!(
             "dataset {} ({}): {} trajectories, {} transitions",
             variant.name(),
             tag,
             g.built.counts.episodes(),
             g.built.counts.transitions
-        );
+        ));
         datasets.push((variant, tag, path));
     }
     // 2. Every model, one training per core at once (each is single-threaded and seeded, so
@@ -116,23 +119,23 @@ pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
         };
         train_file(path, model, req, Some(multi), args.common.quiet)
     });
-    println!(
+    rep.line(format!(
         "trained {} models in {:.1} min on {threads} threads",
         jobs.len(),
         t_train.elapsed().as_secs_f64() / 60.0
-    );
+    ));
     for ((variant, class, _, _, ep), r) in jobs.iter().zip(trained) {
         let tj = r?;
-        println!(
+        rep.line(format!(
             "  {} {}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs, {:.1} s an epoch)",
             class.name(),
             variant.name(),
-            tj["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
-            tj["final_loss"].as_f64().unwrap_or(f64::NAN),
-            tj["seconds"].as_f64().unwrap_or(0.0),
-            tj["seconds_per_epoch_median"].as_f64().unwrap_or(0.0),
-        );
-        train_log.push(json!({"dataset": variant.name(), "train": tj}));
+            tj.first_epoch_loss.unwrap_or(f64::NAN),
+            tj.final_loss.unwrap_or(f64::NAN),
+            tj.seconds,
+            tj.seconds_per_epoch_median,
+        ));
+        train_log.push(json!({"dataset": variant.name(), "train": tj.json()}));
     }
     // 3. Evaluation on the pool, in Table I's order, then the reference controllers.
     let mut evals = Vec::new();
@@ -160,22 +163,22 @@ pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
             episodes,
             args.common.quiet,
         )?;
-        println!(
+        rep.line(format!(
             "  {row}: evaluated in {:.1} s",
             t_eval.elapsed().as_secs_f64()
-        );
+        ));
         record(&mut results, dataset, policy, &cells);
         rows.push((row, cells));
     }
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
-    println!(
+    rep.line(format!(
         "\nTable I — success under cube re-placement at step t ({episodes} episodes a cell, 95 % Wilson intervals; paper in parentheses)"
-    );
-    println!(
+    ));
+    rep.line(format!(
         "{:<18} {:>28} {:>28} {:>28}",
         "", "t = 0", "t = 30", "t = 70"
-    );
+    ));
     for (name, cells) in &rows {
         let paper = PAPER.iter().find(|(n, _)| n == name).map(|p| p.1);
         let mut line = format!("{name:<18}");
@@ -185,7 +188,7 @@ pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
             let pp = paper.map_or("    ".to_string(), |p| format!("({:.2})", p[i]));
             line += &format!(" {:>28}", format!("{r:.2} [{lo:.2},{hi:.2}] {pp}"));
         }
-        println!("{line}");
+        rep.line(line.to_string());
         let mut pl = format!("{:<18}", "  perturbed");
         for c in cells {
             let r = if c.perturbed == 0 {
@@ -198,9 +201,9 @@ pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
                 format!("{r:.2} ({}/{})", c.perturbed_successes, c.perturbed)
             );
         }
-        println!("{pl}");
+        rep.line(pl.to_string());
     }
-    println!("wall time {:.1} min", secs / 60.0);
+    rep.line(format!("wall time {:.1} min", secs / 60.0));
     let res = json!({
         "seed": seed,
         "quick": args.quick,
@@ -213,11 +216,11 @@ pub fn table1_cmd(args: &ReproduceOptions) -> crate::Result<()> {
     let text = serde_json::to_string_pretty(&res)?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
     plot_results(&args.out.join("table1.png"), &rows, &steps)?;
-    println!(
+    rep.line(format!(
         "wrote {} and {}",
         args.out.join("results.json").display(),
         args.out.join("table1.png").display()
-    );
+    ));
     Ok(())
 }
 

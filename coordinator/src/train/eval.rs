@@ -241,7 +241,7 @@ pub fn controller_of(model: &str) -> crate::Result<EvalSpec> {
     })
 }
 
-fn print_cells(name: &str, cells: &[Cell]) {
+fn print_cells(name: &str, cells: &[Cell], rep: &mut dyn crate::util::report::Report) {
     for c in cells {
         let (lo, hi) = crate::util::stats::wilson(c.successes, c.episodes);
         let p = if c.perturbed == 0 {
@@ -254,7 +254,7 @@ fn print_cells(name: &str, cells: &[Cell]) {
                 c.perturbed
             )
         };
-        println!(
+        rep.line(format!(
             "  {name:<14} {:<9} success {:.2} [{lo:.2}, {hi:.2}] ({}/{}); really perturbed (cube \
              not yet grasped): {p}; phases approach/descend/grasp/lifted/not-fired {:?}",
             c.trigger.map_or(format!("t={}", c.step), Trigger::name),
@@ -262,12 +262,15 @@ fn print_cells(name: &str, cells: &[Cell]) {
             c.successes,
             c.episodes,
             c.phases
-        );
+        ));
     }
 }
 
 /// The `vfaug eval` command.
-pub fn eval_cmd(args: &EvalOptions) -> crate::Result<()> {
+pub fn eval_cmd(
+    args: &EvalOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let steps = &args.perturb_steps;
@@ -303,22 +306,20 @@ pub fn eval_cmd(args: &EvalOptions) -> crate::Result<()> {
     )?;
     let workers = exec.workers();
     drop(exec);
-    println!(
+    rep.line(format!(
         "eval {} ({} episodes a step, seed {seed}, {:.1} s):",
         args.model,
         args.episodes,
         t0.elapsed().as_secs_f64()
-    );
-    print_cells(&args.model, &cells);
-    if args.common.json {
-        crate::util::print_json(&json!({
-            "model": args.model,
-            "seed": seed,
-            "workers": workers,
-            "seconds": t0.elapsed().as_secs_f64(),
-            "steps": cells.iter().map(Cell::json).collect::<Vec<_>>(),
-        }))?;
-    }
+    ));
+    print_cells(&args.model, &cells, rep);
+    rep.json(&json!({
+        "model": args.model,
+        "seed": seed,
+        "workers": workers,
+        "seconds": t0.elapsed().as_secs_f64(),
+        "steps": cells.iter().map(Cell::json).collect::<Vec<_>>(),
+    }));
     Ok(())
 }
 

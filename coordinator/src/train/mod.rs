@@ -4,7 +4,7 @@
 pub mod eval;
 
 use crate::{util::output, util::progress};
-use serde_json::json;
+use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
 use vfaug_policy::{DpSpec, MlpSpec, Samples, TrainSpec};
@@ -115,7 +115,7 @@ pub fn train_file(
     req: TrainRequest,
     multi: Option<&indicatif::MultiProgress>,
     quiet: bool,
-) -> crate::Result<serde_json::Value> {
+) -> crate::Result<TrainReport> {
     let episodes = crate::dataset::mcap::load_episodes(dataset)?;
     crate::ensure!(
         !episodes.is_empty(),
@@ -141,7 +141,7 @@ pub fn train_episodes(
     req: TrainRequest,
     multi: Option<&indicatif::MultiProgress>,
     quiet: bool,
-) -> crate::Result<serde_json::Value> {
+) -> crate::Result<TrainReport> {
     let TrainRequest {
         class,
         epochs,
@@ -169,7 +169,7 @@ pub fn train_episodes(
         pb.set_message(format!("{what} ep {e} loss {loss:.4}"));
     };
     let t0 = Instant::now();
-    let (stats, extra) = match class {
+    let (stats, model) = match class {
         PolicyClass::Mlp => {
             let spec = MlpSpec {
                 obs_dim: OBS_DIM,
@@ -180,7 +180,12 @@ pub fn train_episodes(
             };
             let p = vfaug_policy::train_mlp(&data, spec, train, sha, LAYOUT_VERSION, on_step)?;
             p.save(out)?;
-            (p.sidecar.stats.clone(), json!({"mlp": p.sidecar.mlp}))
+            (
+                p.sidecar.stats.clone(),
+                ModelSpec::Mlp {
+                    mlp: p.sidecar.mlp.clone(),
+                },
+            )
         }
         PolicyClass::Dp => {
             let spec = DpSpec {
@@ -191,31 +196,93 @@ pub fn train_episodes(
             p.save(out)?;
             (
                 p.sidecar.stats.clone(),
-                json!({"dp": p.sidecar.dp, "parameters": p.sidecar.parameters}),
+                ModelSpec::Dp {
+                    dp: p.sidecar.dp.clone(),
+                    parameters: p.sidecar.parameters,
+                },
             )
         }
     };
     pb.finish_and_clear();
-    let secs = t0.elapsed().as_secs_f64();
-    let per_epoch = stats.epoch_seconds.clone();
-    let mut j = json!({
-        "policy": class.name(),
-        "samples": stats.samples,
-        "epochs": epochs,
-        "first_epoch_loss": stats.epoch_loss.first(),
-        "final_loss": stats.epoch_loss.last(),
-        "seconds": secs,
-        "seconds_per_epoch_median": crate::util::stats::median(&per_epoch),
-        "out": out.display().to_string(),
-    });
-    if let (Some(o), Some(e)) = (j.as_object_mut(), extra.as_object()) {
-        o.extend(e.clone());
+    Ok(TrainReport {
+        policy: class.name(),
+        samples: stats.samples,
+        epochs,
+        first_epoch_loss: stats.epoch_loss.first().copied(),
+        final_loss: stats.epoch_loss.last().copied(),
+        seconds: t0.elapsed().as_secs_f64(),
+        seconds_per_epoch_median: crate::util::stats::median(&stats.epoch_seconds),
+        out: out.display().to_string(),
+        model,
+    })
+}
+
+/// The architecture a training produced (as its checkpoint's sidecar records it).
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum ModelSpec {
+    /// The MLP's.
+    Mlp {
+        /// Its layout.
+        mlp: vfaug_policy::MlpSpec,
+    },
+    /// The Diffusion Policy's.
+    Dp {
+        /// Its layout.
+        dp: vfaug_policy::DpSpec,
+        /// Trainable parameters.
+        parameters: usize,
+    },
+}
+
+/// What a training did.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainReport {
+    /// Policy class (`mlp`, `dp`).
+    pub policy: &'static str,
+    /// Training samples.
+    pub samples: usize,
+    /// Passes over the samples.
+    pub epochs: usize,
+    /// Mean loss of the first epoch.
+    pub first_epoch_loss: Option<f64>,
+    /// Mean loss of the last epoch.
+    pub final_loss: Option<f64>,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Median wall time of an epoch (s).
+    pub seconds_per_epoch_median: f64,
+    /// The checkpoint directory.
+    pub out: String,
+    /// The architecture.
+    #[serde(flatten)]
+    pub model: ModelSpec,
+}
+
+impl TrainReport {
+    /// As JSON (keys sorted, as the results files have them).
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
     }
-    Ok(j)
+
+    /// The one-line summary: `loss a → b in s s (e epochs, t s an epoch)`.
+    pub fn line(&self) -> String {
+        format!(
+            "loss {:.5} → {:.5} in {:.1} s ({} epochs, {:.2} s an epoch)",
+            self.first_epoch_loss.unwrap_or(f64::NAN),
+            self.final_loss.unwrap_or(f64::NAN),
+            self.seconds,
+            self.epochs,
+            self.seconds_per_epoch_median
+        )
+    }
 }
 
 /// The `vfaug train` command.
-pub fn train_cmd(args: &TrainOptions) -> crate::Result<()> {
+pub fn train_cmd(
+    args: &TrainOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let epochs = args.epochs.unwrap_or(args.policy.default_epochs());
     crate::ensure!(epochs > 0, "--epochs must be at least 1");
     crate::ensure!(
@@ -235,20 +302,18 @@ pub fn train_cmd(args: &TrainOptions) -> crate::Result<()> {
         None,
         args.common.quiet,
     )?;
-    println!(
+    rep.line(format!(
         "trained {} on {} samples for {} epochs: loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
         args.policy.name(),
-        j["samples"],
+        j.samples,
         epochs,
-        j["first_epoch_loss"].as_f64().unwrap_or(f64::NAN),
-        j["final_loss"].as_f64().unwrap_or(f64::NAN),
-        j["seconds"].as_f64().unwrap_or(0.0),
-        j["seconds_per_epoch_median"].as_f64().unwrap_or(0.0),
+        j.first_epoch_loss.unwrap_or(f64::NAN),
+        j.final_loss.unwrap_or(f64::NAN),
+        j.seconds,
+        j.seconds_per_epoch_median,
         args.out.display()
-    );
-    if args.common.json {
-        crate::util::print_json(&j)?;
-    }
+    ));
+    rep.json(&j.json());
     Ok(())
 }
 

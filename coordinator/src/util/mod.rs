@@ -5,6 +5,7 @@ pub mod hash;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod report;
 pub mod stats;
 
 /// Options every command shares.
@@ -12,8 +13,6 @@ pub mod stats;
 pub struct Common {
     /// TOML configuration file (default: the built-in configuration).
     pub config: Option<std::path::PathBuf>,
-    /// End with a JSON summary line on stdout.
-    pub json: bool,
     /// No progress bar.
     pub quiet: bool,
 }
@@ -21,10 +20,4 @@ pub struct Common {
 /// Loads the configuration file if one is given, else the built-in default.
 pub fn load_config(path: Option<&std::path::Path>) -> crate::Result<vfaug_protocol::Config> {
     Ok(vfaug_protocol::Config::load_or_default(path)?)
-}
-
-/// Prints one JSON object as the last line of stdout.
-pub fn print_json(value: &serde_json::Value) -> crate::Result<()> {
-    println!("{}", serde_json::to_string(value)?);
-    Ok(())
 }

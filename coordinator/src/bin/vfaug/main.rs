@@ -6,38 +6,39 @@ mod flags;
 
 use clap::Parser;
 use flags::{BenchCommand, Cli, Command, PlotCommand};
+use vfaug_coordinator::util::report::Report;
 use vfaug_coordinator::{self as lib, generate, serve, shard, studies, train};
 use vfaug_protocol::Config;
 
-fn run(command: Command) -> lib::Result<()> {
+fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
     match command {
-        Command::Sim(a) => generate::sim::cmd(&a.into()),
-        Command::Demos(a) => generate::demos::cmd(&a.into()),
-        Command::Augment(a) => generate::augment::augment_cmd(&a.into()),
-        Command::Generate(a) => shard::generate_cmd(&a.into()),
-        Command::Merge(a) => shard::merge::merge_cmd(&a.into()),
-        Command::Verify(a) => shard::verify::verify_cmd(&a.into()),
+        Command::Sim(a) => generate::sim::cmd(&a.into(), rep),
+        Command::Demos(a) => generate::demos::cmd(&a.into(), rep),
+        Command::Augment(a) => generate::augment::augment_cmd(&a.into(), rep),
+        Command::Generate(a) => shard::generate_cmd(&a.into(), rep),
+        Command::Merge(a) => shard::merge::merge_cmd(&a.into(), rep),
+        Command::Verify(a) => shard::verify::verify_cmd(&a.into(), rep),
         Command::Serve(a) => serve::serve_cmd(&a.into()),
-        Command::Submit(a) => serve::client::submit_cmd(&a.into()),
-        Command::Status(a) => serve::client::status_cmd(&a.into()),
-        Command::Cancel(a) => serve::client::cancel_cmd(&a.into()),
-        Command::Inspect(a) => lib::dataset::inspect::inspect_cmd(&a.into()),
-        Command::Export(a) => lib::dataset::export::export_cmd(&a.into()),
-        Command::Train(a) => train::train_cmd(&a.into()),
-        Command::Eval(a) => train::eval::eval_cmd(&a.into()),
-        Command::Reproduce(a) => studies::reproduce_cmd(&a.into()),
-        Command::Stress(a) => lib::faults::stress_cmd(&a.into()),
-        Command::StressPolicy(a) => studies::stress_policy::stress_policy_cmd(&a.into()),
+        Command::Submit(a) => serve::client::submit_cmd(&a.into(), rep),
+        Command::Status(a) => serve::client::status_cmd(&a.into(), rep),
+        Command::Cancel(a) => serve::client::cancel_cmd(&a.into(), rep),
+        Command::Inspect(a) => lib::dataset::inspect::inspect_cmd(&a.into(), rep),
+        Command::Export(a) => lib::dataset::export::export_cmd(&a.into(), rep),
+        Command::Train(a) => train::train_cmd(&a.into(), rep),
+        Command::Eval(a) => train::eval::eval_cmd(&a.into(), rep),
+        Command::Reproduce(a) => studies::reproduce_cmd(&a.into(), rep),
+        Command::Stress(a) => lib::faults::stress_cmd(&a.into(), rep),
+        Command::StressPolicy(a) => studies::stress_policy::stress_policy_cmd(&a.into(), rep),
         Command::Plot { what } => match what {
-            PlotCommand::Trajectories(a) => lib::dataset::figure::trajectories_cmd(&a.into()),
+            PlotCommand::Trajectories(a) => lib::dataset::figure::trajectories_cmd(&a.into(), rep),
         },
         Command::Bench { what } => match what {
-            BenchCommand::Sim(a) => lib::bench::sim(&a.into()),
-            BenchCommand::Plan(a) => lib::bench::plan(&a.into()),
-            BenchCommand::Field(a) => lib::bench::field(&a.into()),
-            BenchCommand::Pool(a) => lib::bench::pool(&a.into()),
-            BenchCommand::Render(a) => lib::bench::render::render(&a.into()),
-            BenchCommand::Train(a) => lib::bench::train::train(&a.into()),
+            BenchCommand::Sim(a) => lib::bench::sim(&a.into(), rep),
+            BenchCommand::Plan(a) => lib::bench::plan(&a.into(), rep),
+            BenchCommand::Field(a) => lib::bench::field(&a.into(), rep),
+            BenchCommand::Pool(a) => lib::bench::pool(&a.into(), rep),
+            BenchCommand::Render(a) => lib::bench::render::render(&a.into(), rep),
+            BenchCommand::Train(a) => lib::bench::train::train(&a.into(), rep),
         },
         Command::DefaultConfig => {
             print!("{}", Config::default().to_toml_string());
@@ -46,10 +47,40 @@ fn run(command: Command) -> lib::Result<()> {
     }
 }
 
+/// The command's results on stdout: lines as they come, the JSON summary as the last line when
+/// `--json` asked for it.
+struct Stdout {
+    json: bool,
+    summary: Option<serde_json::Value>,
+}
+
+impl Report for Stdout {
+    fn line(&mut self, s: String) {
+        println!("{s}");
+    }
+
+    fn json(&mut self, v: &serde_json::Value) {
+        self.summary = Some(v.clone());
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = run(cli.command) {
+    let mut out = Stdout {
+        json: cli.command.json(),
+        summary: None,
+    };
+    if let Err(e) = run(cli.command, &mut out) {
         eprintln!("error: {}", e.chain());
         std::process::exit(e.exit_code());
+    }
+    if let (true, Some(v)) = (out.json, &out.summary) {
+        match serde_json::to_string(v) {
+            Ok(line) => println!("{line}"),
+            Err(e) => {
+                eprintln!("error: encoding the JSON summary: {e}");
+                std::process::exit(1);
+            }
+        }
     }
 }

@@ -39,8 +39,6 @@ pub struct ExportOptions {
     pub out: std::path::PathBuf,
     /// Replace the output directory if it exists.
     pub force: bool,
-    /// Print a JSON summary as the last line of stdout.
-    pub json: bool,
 }
 
 /// What an export wrote.
@@ -75,7 +73,10 @@ fn dir_size(p: &Path) -> crate::Result<(usize, u64)> {
 }
 
 /// The `vfaug export` command.
-pub fn export_cmd(args: &ExportOptions) -> crate::Result<()> {
+pub fn export_cmd(
+    args: &ExportOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let out = OutDir::create(&args.out, args.force)?;
     let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
     let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
@@ -95,25 +96,23 @@ pub fn export_cmd(args: &ExportOptions) -> crate::Result<()> {
         Format::Zarr => "zarr",
         Format::Lerobot => "lerobot",
     };
-    println!(
+    rep.line(format!(
         "export {fmt}: {} episodes, {} frames -> {} ({} files, {} bytes)",
         s.episodes,
         s.frames,
         args.out.display(),
         s.files,
         s.bytes
-    );
-    if args.json {
-        crate::util::print_json(&serde_json::json!({
-            "format": fmt,
-            "dataset": args.dataset.display().to_string(),
-            "out": args.out.display().to_string(),
-            "episodes": s.episodes,
-            "frames": s.frames,
-            "files": s.files,
-            "bytes": s.bytes,
-        }))?;
-    }
+    ));
+    rep.json(&serde_json::json!({
+        "format": fmt,
+        "dataset": args.dataset.display().to_string(),
+        "out": args.out.display().to_string(),
+        "episodes": s.episodes,
+        "frames": s.frames,
+        "files": s.files,
+        "bytes": s.bytes,
+    }));
     Ok(())
 }
 

@@ -21,7 +21,7 @@ mod plan;
 mod report;
 
 use crate::Context;
-use crate::dataset::mcap::{DatasetWriter, Provenance};
+use crate::dataset::mcap::DatasetWriter;
 use crate::exec::{Executor, Target};
 use crate::generate::demos::build_demo_set;
 use crate::generate::sampling::{field_recoveries, on_policy_recoveries};
@@ -69,14 +69,7 @@ fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> crat
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
-    let mut w = DatasetWriter::create(
-        path,
-        Provenance {
-            seed,
-            config_toml: cfg.to_toml_string(),
-        },
-        cfg,
-    )?;
+    let mut w = DatasetWriter::for_run(path, cfg, seed)?;
     for e in eps {
         w.write(e)?;
     }
@@ -118,7 +111,7 @@ fn train_jobs(
     for (j, r) in jobs.iter().zip(results) {
         let tj =
             r.with_context(|| format!("training {} on {} + {}", j.class.name(), j.arm, j.size))?;
-        log.push(json!({"strategy": j.arm, "dataset_size": j.size, "train": tj}));
+        log.push(json!({"strategy": j.arm, "dataset_size": j.size, "train": tj.json()}));
     }
     eprintln!(
         "trained {} models in {:.1} min",
@@ -129,7 +122,10 @@ fn train_jobs(
 }
 
 /// The `vfaug reproduce --study sampling` command.
-pub fn sampling_cmd(args: &ReproduceOptions) -> crate::Result<()> {
+pub fn sampling_cmd(
+    args: &ReproduceOptions,
+    rep: &mut dyn crate::util::report::Report,
+) -> crate::Result<()> {
     let mut base = crate::util::load_config(args.common.config.as_deref())?;
     let plan = Plan::new(args);
     crate::ensure!(
@@ -232,13 +228,13 @@ pub fn sampling_cmd(args: &ReproduceOptions) -> crate::Result<()> {
         let path = out.join("datasets").join(arm.name()).join("dataset.mcap");
         let sha = write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
         let transitions: usize = eps.iter().map(|e| e.actions.len()).sum();
-        println!(
+        rep.line(format!(
             "dataset {:<10} {} trajectories ({} demos + {} recoveries), {transitions} transitions",
             arm.name(),
             eps.len(),
             demos.len(),
             n.min(r.len())
-        );
+        ));
         datasets.push(json!({
             "strategy": arm.name(), "trajectories": eps.len(), "transitions": transitions,
             "sha256": sha, "path": path.display().to_string(),
@@ -354,10 +350,10 @@ pub fn sampling_cmd(args: &ReproduceOptions) -> crate::Result<()> {
                 .then(j.cmp(i))
         })
         .map_or(Strategy::Around, |(_, s)| *s);
-    println!(
+    rep.line(format!(
         "best strategy by MLP success at t = 70 (really perturbed): {}",
         best.name()
-    );
+    ));
 
     // 4. Data-efficiency curve (MLP, t = 70): best, around, rnd.
     let mut curve_arms = vec![Arm::Strategy(best)];
@@ -500,8 +496,8 @@ pub fn sampling_cmd(args: &ReproduceOptions) -> crate::Result<()> {
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
 
-    print_tables(&plan, &table, &curve_rows, &abl);
-    println!("wall time {:.1} min", secs / 60.0);
+    print_tables(&plan, &table, &curve_rows, &abl, rep);
+    rep.line(format!("wall time {:.1} min", secs / 60.0));
     let res = json!({
         "study": "sampling",
         "quick": args.quick,
@@ -528,9 +524,9 @@ pub fn sampling_cmd(args: &ReproduceOptions) -> crate::Result<()> {
     vfaug_protocol::episodes::write_atomic(&out.join("results.json"), text.as_bytes())?;
     plot_equal_budget(&out.join("sampling_equal_budget.png"), &plan, &table)?;
     plot_curve(&out.join("sampling_curve.png"), &curve_rows)?;
-    println!(
+    rep.line(format!(
         "wrote {}, sampling_equal_budget.png and sampling_curve.png",
         out.join("results.json").display()
-    );
+    ));
     Ok(())
 }

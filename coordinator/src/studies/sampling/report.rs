@@ -23,23 +23,24 @@ pub(crate) fn print_tables(
     table: &[(String, String, Vec<Cell>)],
     curve: &[(String, Vec<(u64, Cell)>)],
     abl: &[serde_json::Value],
+    rep: &mut dyn crate::util::report::Report,
 ) {
-    println!(
+    rep.line(format!(
         "\nEqual budget ({} demos + {} recoveries): success over really-perturbed episodes \
          [95 % Wilson] successes/perturbed",
         plan.demos, plan.recoveries
-    );
+    ));
     let mut head = format!("{:<4} {:<18}", "", "strategy");
     for tr in &plan.triggers {
         head += &format!(" {:>26}", tr.name());
     }
-    println!("{head}");
+    rep.line(head.to_string());
     for (policy, arm, cells) in table {
         let mut line = format!("{policy:<4} {arm:<18}");
         for c in cells {
             line += &format!(" {:>26}", fmt_cell(c));
         }
-        println!("{line}");
+        rep.line(line.to_string());
         let mut all = format!("{:<4} {:<18}", "", "  all episodes");
         for c in cells {
             all += &format!(
@@ -52,20 +53,20 @@ pub(crate) fn print_tables(
                 )
             );
         }
-        println!("{all}");
+        rep.line(all.to_string());
     }
-    println!("\nData efficiency (MLP, t = 70, really perturbed):");
+    rep.line("\nData efficiency (MLP, t = 70, really perturbed):".to_string());
     for (arm, row) in curve {
         let mut line = format!("  {arm:<10}");
         for (n, c) in row {
             line += &format!("  {n}: {}", fmt_cell(c));
         }
-        println!("{line}");
+        rep.line(line.to_string());
     }
     if !abl.is_empty() {
-        println!("\nField ablations (around, MLP, really perturbed):");
+        rep.line("\nField ablations (around, MLP, really perturbed):".to_string());
         for e in abl {
-            println!(
+            rep.line(format!(
                 "  {:<12} {:<18} {:<10} {:.2} [{:.2},{:.2}] {}/{}",
                 e["parameter"].as_str().unwrap_or(""),
                 e["value"].as_str().unwrap_or(""),
@@ -75,7 +76,7 @@ pub(crate) fn print_tables(
                 e["ci_high"].as_f64().unwrap_or(f64::NAN),
                 e["perturbed_successes"],
                 e["perturbed_episodes"],
-            );
+            ));
         }
     }
 }

@@ -56,7 +56,6 @@ impl From<Common> for lib::util::Common {
     fn from(a: Common) -> Self {
         Self {
             config: a.config,
-            json: a.json,
             quiet: a.quiet,
         }
     }
@@ -123,7 +122,6 @@ impl From<MergeArgs> for lib::shard::merge::MergeOptions {
             out: a.out,
             force: a.force,
             pool: a.pool.into(),
-            json: a.json,
             quiet: a.quiet,
         }
     }
@@ -131,10 +129,7 @@ impl From<MergeArgs> for lib::shard::merge::MergeOptions {
 
 impl From<VerifyArgs> for lib::shard::verify::VerifyOptions {
     fn from(a: VerifyArgs) -> Self {
-        Self {
-            path: a.path,
-            json: a.json,
-        }
+        Self { path: a.path }
     }
 }
 
@@ -155,7 +150,6 @@ impl From<SubmitArgs> for lib::serve::client::SubmitOptions {
             variant: a.variant.into(),
             seed: a.seed,
             state_dir: a.state_dir,
-            json: a.json,
         }
     }
 }
@@ -165,7 +159,6 @@ impl From<StatusArgs> for lib::serve::client::StatusOptions {
         Self {
             job: a.job,
             state_dir: a.state_dir,
-            json: a.json,
         }
     }
 }
@@ -175,17 +168,13 @@ impl From<CancelArgs> for lib::serve::client::CancelOptions {
         Self {
             job: a.job,
             state_dir: a.state_dir,
-            json: a.json,
         }
     }
 }
 
 impl From<InspectArgs> for lib::dataset::inspect::InspectOptions {
     fn from(a: InspectArgs) -> Self {
-        Self {
-            file: a.file,
-            json: a.json,
-        }
+        Self { file: a.file }
     }
 }
 
@@ -196,7 +185,6 @@ impl From<ExportArgs> for lib::dataset::export::ExportOptions {
             format: a.format.into(),
             out: a.out,
             force: a.force,
-            json: a.json,
         }
     }
 }
@@ -260,7 +248,6 @@ impl From<StressArgs> for lib::faults::StressOptions {
             hang_timeout_ms: a.hang_timeout_ms,
             seed: a.seed,
             config: a.config,
-            json: a.json,
             quiet: a.quiet,
         }
     }

@@ -124,3 +124,36 @@ pub(crate) fn parse_duration(s: &str) -> Result<std::time::Duration, String> {
     }
     Ok(std::time::Duration::from_secs_f64(secs))
 }
+
+impl Command {
+    /// Whether the command was asked for a JSON summary (`--json`).
+    pub fn json(&self) -> bool {
+        match self {
+            Command::Sim(a) => a.common.json,
+            Command::Demos(a) => a.common.json,
+            Command::Augment(a) => a.common.json,
+            Command::Generate(a) => a.common.json,
+            Command::Merge(a) => a.json,
+            Command::Verify(a) => a.json,
+            Command::Serve(_) | Command::DefaultConfig | Command::Plot { .. } => false,
+            Command::Submit(a) => a.json,
+            Command::Status(a) => a.json,
+            Command::Cancel(a) => a.json,
+            Command::Inspect(a) => a.json,
+            Command::Export(a) => a.json,
+            Command::Train(a) => a.common.json,
+            Command::Eval(a) => a.common.json,
+            Command::Reproduce(a) => a.common.json,
+            Command::Stress(a) => a.json,
+            Command::StressPolicy(a) => a.common.json,
+            Command::Bench { what } => match what {
+                BenchCommand::Sim(a) => a.common.json,
+                BenchCommand::Plan(a) => a.common.json,
+                BenchCommand::Field(a) => a.common.json,
+                BenchCommand::Pool(a) => a.common.json,
+                BenchCommand::Render(a) => a.common.json,
+                BenchCommand::Train(a) => a.common.json,
+            },
+        }
+    }
+}

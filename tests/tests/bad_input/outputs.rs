@@ -1,0 +1,346 @@
+//! Outputs: existing outputs are not clobbered; unwritable and full output directories.
+
+use crate::common::*;
+use std::path::Path;
+use std::process::{Command, Output};
+use vfaug_tests::{TempDir, bin};
+
+// ---------------------------------------------------------------------------------------------
+// Outputs that exist: refused unless --force
+
+/// Asserts the run is refused because `existing` exists, and nothing under `dir` changed.
+fn refused(dir: &TempDir, args: &[&str], existing: &Path) {
+    let before = tree(&dir.0);
+    fails(
+        &run(args),
+        1,
+        &[s(existing), "already exists", "pass --force to replace it"],
+    );
+    unchanged(&dir.0, &before);
+}
+
+#[test]
+fn output_exists_generate() {
+    let dir = TempDir::new("bi-out-generate");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(out.join("dataset.mcap"), b"an earlier dataset").expect("w");
+    let args = [
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--in-process",
+        "-q",
+    ];
+    refused(&dir, &args, &out.join("dataset.mcap"));
+}
+
+#[test]
+fn output_exists_generate_summary_only() {
+    let dir = TempDir::new("bi-out-summary");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(out.join("summary.json"), b"{\"earlier\": true}").expect("w");
+    let args = [
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--in-process",
+        "-q",
+    ];
+    refused(&dir, &args, &out.join("summary.json"));
+}
+
+#[test]
+fn output_exists_train() {
+    let dir = TempDir::new("bi-out-train");
+    let m = dir.join("model");
+    copy_dir(&fixtures().model, &m);
+    let args = [
+        "train",
+        "--dataset",
+        s(&fixtures().dataset),
+        "--epochs",
+        "1",
+        "--out",
+        s(&m),
+        "-q",
+    ];
+    refused(&dir, &args, &m.join("policy.json"));
+}
+
+#[test]
+fn output_exists_demos() {
+    let dir = TempDir::new("bi-out-demos");
+    let f = dir.join("demos.vfe");
+    std::fs::write(&f, b"an earlier demo file").expect("w");
+    let args = [
+        "demos",
+        "--count",
+        "1",
+        "--out",
+        s(&f),
+        "--in-process",
+        "-q",
+    ];
+    refused(&dir, &args, &f);
+}
+
+#[test]
+fn output_exists_augment() {
+    let dir = TempDir::new("bi-out-augment");
+    let f = dir.join("aug.mcap");
+    std::fs::write(&f, b"an earlier augment output").expect("w");
+    let args = [
+        "augment",
+        "--demos",
+        s(&fixtures().demos),
+        "--total",
+        "2",
+        "--out",
+        s(&f),
+        "--in-process",
+        "-q",
+    ];
+    refused(&dir, &args, &f);
+}
+
+#[test]
+fn output_exists_export() {
+    let dir = TempDir::new("bi-out-export");
+    let out = dir.join("zarr");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(out.join(".zgroup"), b"{\"zarr_format\": 2}").expect("w");
+    let args = [
+        "export",
+        "--dataset",
+        s(&fixtures().dataset),
+        "--format",
+        "zarr",
+        "--out",
+        s(&out),
+    ];
+    refused(&dir, &args, &out);
+}
+
+/// `vfaug plot trajectories --out FILE` refuses an existing figure unless `--force`.
+#[test]
+fn output_exists_plot() {
+    let dir = TempDir::new("bi-out-plot");
+    let f = dir.join("fig1.png");
+    std::fs::write(&f, b"an earlier figure").expect("w");
+    let args = [
+        "plot",
+        "trajectories",
+        "--dataset",
+        s(&fixtures().dataset),
+        "--out",
+        s(&f),
+    ];
+    refused(&dir, &args, &f);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Unwritable and full output directories
+
+/// An unwritable output directory. Root ignores permissions, so the directory is a read-only
+/// tmpfs (mounted read-write to put a file in it, then remounted read-only); where mounting is
+/// not permitted (not root) it is `chmod 0555` instead. Every writer fails before doing any
+/// work, naming the directory, and the file in it is untouched.
+#[test]
+fn unwritable_output_directory() {
+    let dir = TempDir::new("bi-readonly");
+    let ro = dir.join("ro");
+    let mount = Mount::tmpfs(&ro, "size=1m");
+    std::fs::write(ro.join("keep.txt"), b"written before").expect("w");
+    let _chmod;
+    let reason = match &mount {
+        Some(m) => {
+            m.remount("remount,ro");
+            "Read-only file system"
+        }
+        None => {
+            if whoami_root() {
+                eprintln!("skipped: root without permission to mount; chmod would not stop root");
+                return;
+            }
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).expect("chmod");
+            _chmod = Chmod(ro.clone());
+            "Permission denied"
+        }
+    };
+    let cfg = config(&dir, "c.toml", TINY);
+    let before = tree(&dir.0);
+    let sub = ro.join("out");
+    let (demos, model, zarr) = (ro.join("demos.vfe"), ro.join("model"), ro.join("zarr"));
+    let cases: Vec<(Vec<&str>, Vec<String>)> = vec![
+        // The directory exists but cannot take a file.
+        (
+            vec![
+                "generate",
+                "--config",
+                s(&cfg),
+                "--out",
+                s(&ro),
+                "--in-process",
+                "-q",
+            ],
+            vec![format!("cannot write to the output directory {}", s(&ro))],
+        ),
+        // The directory would have to be created inside it.
+        (
+            vec![
+                "generate",
+                "--config",
+                s(&cfg),
+                "--out",
+                s(&sub),
+                "--in-process",
+                "-q",
+            ],
+            vec![format!("cannot create directory {}", s(&sub))],
+        ),
+        (
+            vec![
+                "demos",
+                "--count",
+                "1",
+                "--out",
+                s(&demos),
+                "--in-process",
+                "-q",
+            ],
+            vec![format!("cannot write to the output directory {}", s(&ro))],
+        ),
+        (
+            vec![
+                "train",
+                "--dataset",
+                s(&fixtures().dataset),
+                "--epochs",
+                "1",
+                "--out",
+                s(&model),
+                "-q",
+            ],
+            vec![format!("cannot create directory {}", s(&model))],
+        ),
+        (
+            vec![
+                "export",
+                "--dataset",
+                s(&fixtures().dataset),
+                "--format",
+                "zarr",
+                "--out",
+                s(&zarr),
+            ],
+            vec![s(&ro).to_string()],
+        ),
+    ];
+    for (args, words) in &cases {
+        let mut w: Vec<&str> = words.iter().map(String::as_str).collect();
+        w.push(reason);
+        fails(&run(args), 1, &w);
+        unchanged(&dir.0, &before);
+    }
+    drop(mount);
+}
+
+/// A full disk: `generate --force` into a 256 KiB tmpfs that already holds a `dataset.mcap`,
+/// with a configuration whose dataset is larger than that. The error says there is no space;
+/// the partial temporary is removed and the earlier dataset is intact. Where mounting is not
+/// permitted (not root), the same limit comes from `RLIMIT_FSIZE` instead (`sh -c 'trap ""
+/// XFSZ; ulimit -f 64; exec ...'`), and the error is the EFBIG "File too large".
+#[test]
+fn full_disk_during_generate() {
+    let dir = TempDir::new("bi-full");
+    // 2 demonstrations and up to 60 rollouts with the scene: well over 256 KiB; the write fails
+    // while the rollouts stream in.
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "[dataset]\ndemos = 2\nrollouts = 60\nrnd_demos = 2\n",
+    );
+    let full = dir.join("full");
+    let mount = Mount::tmpfs(&full, "size=256k");
+    let out = full.join("out");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(
+        out.join("dataset.mcap"),
+        b"an earlier dataset, to survive a failed --force run\n".repeat(32),
+    )
+    .expect("w");
+    let before = tree(&dir.0);
+    let args = [
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--force",
+        "--in-process",
+        "-q",
+    ];
+    let (o, reason) = run_on_full_disk(mount.is_some(), &args);
+    fails(
+        &o,
+        1,
+        &["writing the dataset", s(&out.join("dataset.mcap")), reason],
+    );
+    unchanged(&dir.0, &before);
+    drop(mount);
+}
+
+/// Runs `vfaug args` where the disk is full: on the small tmpfs if `mounted`, else under a
+/// 64-block `RLIMIT_FSIZE`. Returns the output and the error text expected from the OS.
+fn run_on_full_disk(mounted: bool, args: &[&str]) -> (Output, &'static str) {
+    if mounted {
+        return (run(args), "No space left on device");
+    }
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("trap '' XFSZ; ulimit -f 64; exec \"$0\" \"$@\"")
+        .arg(bin("vfaug"))
+        .args(args)
+        .output()
+        .expect("sh runs");
+    (o, "File too large")
+}
+
+/// A full disk when a checkpoint is saved: `train --force` into a 256 KiB tmpfs (the MLP's
+/// weights are about 540 KB) that holds an earlier checkpoint's `policy.json`. The error names
+/// the weights file and says there is no space; no temporary remains and the earlier sidecar is
+/// intact. Without permission to mount, `RLIMIT_FSIZE` as in [`full_disk_during_generate`].
+#[test]
+fn full_disk_during_train() {
+    let dir = TempDir::new("bi-full-train");
+    let full = dir.join("full");
+    let mount = Mount::tmpfs(&full, "size=256k");
+    let model = full.join("model");
+    std::fs::create_dir_all(&model).expect("mkdir");
+    std::fs::write(model.join("policy.json"), b"{\"earlier\": true}").expect("w");
+    let before = tree(&dir.0);
+    let args = [
+        "train",
+        "--dataset",
+        s(&fixtures().dataset),
+        "--epochs",
+        "1",
+        "--out",
+        s(&model),
+        "--force",
+        "-q",
+    ];
+    let (o, reason) = run_on_full_disk(mount.is_some(), &args);
+    fails(&o, 1, &[s(&model.join("model.safetensors")), reason]);
+    unchanged(&dir.0, &before);
+    drop(mount);
+}

@@ -1,0 +1,242 @@
+//! The worker binary (missing, another wire version) and command-line values out of range.
+
+use crate::common::*;
+use std::time::{Duration, Instant};
+use vfaug_tests::TempDir;
+
+// ---------------------------------------------------------------------------------------------
+// Worker binaries
+
+#[test]
+fn worker_binary_missing() {
+    let dir = TempDir::new("bi-noworker");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    let (o, _) = run_env(
+        &[
+            "generate",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--workers",
+            "1",
+            "-q",
+        ],
+        &[("VFAUG_WORKER", "/nonexistent")],
+    );
+    fails(&o, 1, &["/nonexistent", "VFAUG_WORKER", "missing"]);
+    assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+}
+
+/// The worker of another build: `VFAUG_TEST_WIRE_VERSION=99` makes `vfaug-worker` announce wire
+/// version 99 in its READY message; the coordinator refuses it at the handshake and its worker
+/// does not outlive it.
+#[test]
+fn worker_binary_of_another_wire_version() {
+    let dir = TempDir::new("bi-wire");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    let t0 = Instant::now();
+    let (o, pid) = run_env(
+        &[
+            "generate",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--workers",
+            "1",
+            "-q",
+        ],
+        &[("VFAUG_TEST_WIRE_VERSION", "99")],
+    );
+    fails(
+        &o,
+        1,
+        &["the worker binary speaks wire version 99", "rebuild both"],
+    );
+    assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+    assert!(t0.elapsed() < Duration::from_secs(60), "refused promptly");
+    // Its worker (`--parent <pid>`) exits too.
+    let parent = pid.to_string();
+    let t1 = Instant::now();
+    let workers_of = || -> Vec<u32> {
+        let Ok(rd) = std::fs::read_dir("/proc") else {
+            return Vec::new();
+        };
+        rd.flatten()
+            .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+            .filter(|p| {
+                let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+                let args: Vec<&[u8]> = cmd.split(|b| *b == 0).collect();
+                args.first().is_some_and(|a| a.ends_with(b"vfaug-worker"))
+                    && args
+                        .windows(2)
+                        .any(|w| w[0] == b"--parent" && w[1] == parent.as_bytes())
+                    && vfaug_tests::alive(*p)
+            })
+            .collect()
+    };
+    while !workers_of().is_empty() && t1.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(workers_of().is_empty(), "workers left: {:?}", workers_of());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Command-line values
+
+#[test]
+fn flag_workers_zero() {
+    let dir = TempDir::new("bi-flag-workers");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    let o = run(&[
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--workers",
+        "0",
+        "-q",
+    ]);
+    fails(&o, 1, &["--workers must be at least 1"]);
+    assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+}
+
+#[test]
+fn flag_eval_episodes_zero() {
+    let o = run(&[
+        "eval",
+        "--model",
+        "scripted",
+        "--episodes",
+        "0",
+        "--in-process",
+        "-q",
+    ]);
+    fails(&o, 1, &["--episodes must be at least 1"]);
+}
+
+#[test]
+fn flag_eval_perturb_step_past_horizon() {
+    let o = run(&[
+        "eval",
+        "--model",
+        "scripted",
+        "--episodes",
+        "1",
+        "--perturb-steps",
+        "0,500",
+        "--in-process",
+        "-q",
+    ]);
+    fails(
+        &o,
+        1,
+        &["--perturb-steps 500", "must be below the horizon (200)"],
+    );
+}
+
+#[test]
+fn flag_shard_index_not_below_shard_count() {
+    let dir = TempDir::new("bi-flag-shard");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    let o = run(&[
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--shard-index",
+        "2",
+        "--shard-count",
+        "2",
+        "--in-process",
+        "-q",
+    ]);
+    fails(
+        &o,
+        1,
+        &[
+            "shard index 2 is out of range for 2 shards",
+            "--shard-index/--shard-count",
+            "indices are 0..1",
+        ],
+    );
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn flag_shard_count_zero() {
+    let dir = TempDir::new("bi-flag-shard0");
+    let out = dir.join("out");
+    let o = run(&[
+        "generate",
+        "--out",
+        s(&out),
+        "--shard-index",
+        "0",
+        "--shard-count",
+        "0",
+        "--in-process",
+        "-q",
+    ]);
+    fails(&o, 1, &["the shard count must be at least 1"]);
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn flag_train_epochs_zero() {
+    let dir = TempDir::new("bi-flag-epochs");
+    let out = dir.join("model");
+    let o = run(&[
+        "train",
+        "--dataset",
+        s(&fixtures().dataset),
+        "--epochs",
+        "0",
+        "--out",
+        s(&out),
+        "-q",
+    ]);
+    fails(&o, 1, &["--epochs must be at least 1"]);
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn flag_demos_count_zero() {
+    let dir = TempDir::new("bi-flag-count");
+    let out = dir.join("demos.vfe");
+    let o = run(&[
+        "demos",
+        "--count",
+        "0",
+        "--out",
+        s(&out),
+        "--in-process",
+        "-q",
+    ]);
+    fails(&o, 1, &["--count must be at least 1"]);
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn flag_augment_needs_one_target() {
+    let dir = TempDir::new("bi-flag-target");
+    let out = dir.join("aug.mcap");
+    let o = run(&[
+        "augment",
+        "--demos",
+        s(&fixtures().demos),
+        "--out",
+        s(&out),
+        "--in-process",
+        "-q",
+    ]);
+    fails(&o, 1, &["give exactly one of --per-demo K or --total M"]);
+    assert!(!out.exists(), "nothing written");
+}
