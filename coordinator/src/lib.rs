@@ -1,5 +1,5 @@
 //! vfaug's coordinator library: everything the `vfaug` binary does, in layers that only use the
-//! layers below them (`tests/layers.rs` checks it):
+//! layers below them (`tests/tests/coordinator_layers.rs` checks it):
 //!
 //! | layer | modules | for |
 //! |---|---|---|

@@ -22,7 +22,7 @@ const LAYERS: &[&[&str]] = &[
 ];
 
 fn src() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("src")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../coordinator/src")
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
