@@ -365,10 +365,17 @@ pub fn alphas_cumprod(steps: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The DDIM timesteps, descending: `inference` evenly spaced steps of `steps`.
+/// The DDIM timesteps, descending: `inference` evenly spaced steps of `steps`, "trailing" (Lin
+/// et al. 2024): the first is the last training step, so sampling starts from pure noise as the
+/// model was trained to denoise it. (Leading spacing, `i · steps / inference`, started at step 90
+/// of 100 for 16 steps: a sample began at a noise level the model never saw at its start.)
 fn ddim_timesteps(steps: usize, inference: usize) -> Vec<usize> {
-    let ratio = steps / inference;
-    (0..inference).rev().map(|i| i * ratio).collect()
+    (0..inference)
+        .map(|i| {
+            let t = (steps as f64 * (inference - i) as f64 / inference as f64).round() as usize;
+            t.clamp(1, steps) - 1
+        })
+        .collect()
 }
 
 /// The JSON sidecar of a Diffusion Policy checkpoint.
@@ -516,8 +523,7 @@ pub fn train_dp(
         .init();
     let n = w.rows.len();
     let batch = train.batch.clamp(1, n);
-    let steps_per_epoch = n.div_ceil(batch);
-    let total = (steps_per_epoch * train.epochs).max(1);
+    let (total, epochs) = train.schedule(n);
     let warmup = (total / 20).min(500);
     let (ad, tp) = (spec.act_dim, spec.pred_horizon);
     let cond_len = spec.obs_horizon * spec.obs_dim;
@@ -527,11 +533,13 @@ pub fn train_dp(
     };
     let mut idx: Vec<usize> = (0..n).collect();
     let mut step = 0usize;
-    for epoch in 0..train.epochs {
+    for epoch in 0..epochs {
         let t0 = std::time::Instant::now();
         shuffle(&mut idx, train.seed, epoch as u64);
         let mut sum = 0.0f64;
-        for b in idx.chunks(batch) {
+        let mut seen = 0usize;
+        for b in idx.chunks(batch).take(total - step) {
+            seen += b.len();
             let (obs, x0) = w.batch(b);
             // Noise and diffusion steps of this batch: a stream per optimizer step.
             let mut rng = SplitMix::new(train.seed ^ 0xD1FF_0510, step as u64);
@@ -577,9 +585,10 @@ pub fn train_dp(
             step += 1;
             on_step(epoch, step, lval);
         }
-        stats.epoch_loss.push(sum / n as f64);
+        stats.epoch_loss.push(sum / seen.max(1) as f64);
         stats.epoch_seconds.push(t0.elapsed().as_secs_f64());
     }
+    stats.steps = step;
     let inference = Device::flex();
     Ok(DpPolicy {
         model: ema.to_device(&inference),
@@ -623,8 +632,7 @@ impl DpPolicy {
         let mut rng = SplitMix::new(noise_seed, 0xD1FF);
         let mut x: Vec<f32> = (0..ad * tp).map(|_| rng.normal()).collect();
         let ts = ddim_timesteps(s.diffusion_steps, s.inference_steps);
-        let ratio = s.diffusion_steps / s.inference_steps;
-        for &t in &ts {
+        for (j, &t) in ts.iter().enumerate() {
             let emb = Tensor::<2>::from_data(
                 TensorData::new(step_embedding(&[t], s.step_embed), [1, s.step_embed]),
                 &self.device,
@@ -632,12 +640,8 @@ impl DpPolicy {
             let xt = Tensor::<3>::from_data(TensorData::new(x.clone(), [1, ad, tp]), &self.device);
             let eps = to_vec(self.model.forward(xt, emb, cond.clone()));
             let at = self.alphas[t];
-            // Past the last step the schedule's ᾱ is 1: the clean sample itself.
-            let prev = if t >= ratio {
-                self.alphas[t - ratio]
-            } else {
-                1.0
-            };
+            // The next timestep's ᾱ; past the last one ᾱ is 1: the clean sample itself.
+            let prev = ts.get(j + 1).map_or(1.0, |&p| self.alphas[p]);
             let (sa, sb) = (at.sqrt(), (1.0 - at).sqrt());
             for (xi, ei) in x.iter_mut().zip(&eps) {
                 let x0 = ((*xi as f64 - sb * *ei as f64) / sa).clamp(-1.0, 1.0);
@@ -715,10 +719,17 @@ mod tests {
     }
 
     #[test]
-    fn ddim_steps_are_evenly_spaced_and_end_at_zero() {
+    fn ddim_steps_start_at_the_last_training_step_and_descend() {
         assert_eq!(
             ddim_timesteps(100, 10),
-            vec![90, 80, 70, 60, 50, 40, 30, 20, 10, 0]
+            vec![99, 89, 79, 69, 59, 49, 39, 29, 19, 9]
         );
+        for (steps, inference) in [(100, 16), (100, 100), (50, 7), (2, 1)] {
+            let ts = ddim_timesteps(steps, inference);
+            assert_eq!(ts.len(), inference);
+            assert_eq!(ts[0], steps - 1, "{steps} {inference}");
+            assert!(ts.windows(2).all(|w| w[0] > w[1]), "{ts:?}");
+        }
+        assert_eq!(ddim_timesteps(100, 100).last(), Some(&0));
     }
 }

@@ -170,8 +170,12 @@ impl Samples {
 /// Training settings (both policy classes).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainSpec {
-    /// Passes over the data.
+    /// Passes over the data (ignored when `steps` is set).
     pub epochs: usize,
+    /// Optimizer steps in all, if set: the budget arms of one comparison share, whatever their
+    /// data size (the last pass over the data is cut short).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<usize>,
     /// Samples per step.
     pub batch: usize,
     /// Peak learning rate (cosine-annealed to 1 % over the run).
@@ -182,10 +186,23 @@ pub struct TrainSpec {
     pub seed: u64,
 }
 
+impl TrainSpec {
+    /// Optimizer steps and passes over `n` samples this spec runs: `steps` if set (the last
+    /// pass cut short), else `epochs` full passes.
+    pub fn schedule(&self, n: usize) -> (usize, usize) {
+        let per_epoch = n.div_ceil(self.batch.clamp(1, n.max(1))).max(1);
+        match self.steps {
+            Some(s) => (s.max(1), s.max(1).div_ceil(per_epoch)),
+            None => ((per_epoch * self.epochs).max(1), self.epochs),
+        }
+    }
+}
+
 impl Default for TrainSpec {
     fn default() -> Self {
         Self {
             epochs: 40,
+            steps: None,
             batch: 256,
             lr: 1e-3,
             weight_decay: 1e-4,
@@ -203,6 +220,9 @@ pub struct TrainStats {
     pub epoch_seconds: Vec<f64>,
     /// Samples trained on.
     pub samples: usize,
+    /// Optimizer steps run.
+    #[serde(default)]
+    pub steps: usize,
 }
 
 /// burn's seed is one global generator: concurrent trainings must seed and initialise under this

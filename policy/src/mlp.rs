@@ -153,8 +153,7 @@ pub fn train_mlp(
         .init();
     let n = data.len();
     let batch = train.batch.clamp(1, n);
-    let steps_per_epoch = n.div_ceil(batch);
-    let total = (steps_per_epoch * train.epochs).max(1);
+    let (total, epochs) = train.schedule(n);
     let mut stats = TrainStats {
         samples: n,
         ..Default::default()
@@ -163,11 +162,13 @@ pub fn train_mlp(
     let hist = history_rows(data, h);
     let mut idx: Vec<usize> = (0..n).collect();
     let mut step = 0usize;
-    for epoch in 0..train.epochs {
+    for epoch in 0..epochs {
         let t0 = std::time::Instant::now();
         shuffle(&mut idx, train.seed, epoch as u64);
         let mut sum = 0.0f64;
-        for b in idx.chunks(batch) {
+        let mut seen = 0usize;
+        for b in idx.chunks(batch).take(total - step) {
+            seen += b.len();
             let rows: Vec<usize> = b
                 .iter()
                 .flat_map(|&i| hist[i * h..(i + 1) * h].iter().copied())
@@ -193,9 +194,10 @@ pub fn train_mlp(
             step += 1;
             on_step(epoch, step, lval);
         }
-        stats.epoch_loss.push(sum / n as f64);
+        stats.epoch_loss.push(sum / seen.max(1) as f64);
         stats.epoch_seconds.push(t0.elapsed().as_secs_f64());
     }
+    stats.steps = step;
     let inference = Device::flex();
     let model = model.valid().to_device(&inference);
     Ok(MlpPolicy {

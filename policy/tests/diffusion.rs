@@ -42,6 +42,7 @@ fn train(epochs: usize) -> DpPolicy {
         spec(),
         TrainSpec {
             epochs,
+            steps: None,
             batch: 64,
             lr: 2e-3,
             weight_decay: 1e-6,

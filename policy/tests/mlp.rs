@@ -109,3 +109,46 @@ fn minmax_round_trip_and_constant_dimensions() {
         assert!((a - b).abs() < 1e-6);
     }
 }
+
+#[test]
+fn a_step_budget_runs_exactly_that_many_steps_whatever_the_data_size() {
+    // 200 samples in batches of 64 are 4 steps a pass: 10 steps are 2 full passes and 2 steps of
+    // a third, and a dataset 3× larger gets the same 10 steps (not 3× as many, as epochs would).
+    for (n, passes) in [(200, 3), (600, 1)] {
+        let mut steps_seen = 0;
+        let p = train_mlp(
+            &data(n),
+            spec(),
+            TrainSpec {
+                epochs: 99,
+                steps: Some(10),
+                batch: 64,
+                ..Default::default()
+            },
+            "budget",
+            1,
+            |_, s, _| steps_seen = s,
+        )
+        .expect("trains");
+        let st = &p.sidecar.stats;
+        assert_eq!((st.steps, steps_seen), (10, 10), "{n} samples");
+        assert_eq!(st.epoch_loss.len(), passes, "{n} samples");
+        assert!(st.epoch_loss.iter().all(|l| l.is_finite()));
+    }
+    let spec = TrainSpec {
+        steps: Some(10),
+        batch: 64,
+        ..Default::default()
+    };
+    assert_eq!(spec.schedule(200), (10, 3));
+    assert_eq!(
+        TrainSpec {
+            steps: None,
+            epochs: 2,
+            batch: 64,
+            ..spec
+        }
+        .schedule(200),
+        (8, 2)
+    );
+}

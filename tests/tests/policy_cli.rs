@@ -100,6 +100,10 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
         "2",
         "--dp-epochs",
         "1",
+        "--seeds",
+        "2",
+        "--policies",
+        "mlp",
         "--out",
         out.to_str().expect("utf-8"),
         "-q",
@@ -111,15 +115,46 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
         serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results"))
             .expect("JSON");
     let cells = r["cells"].as_array().expect("cells");
-    // 3 datasets × (MLP, DP) + scripted + field, at 3 steps each.
-    assert_eq!(cells.len(), 24);
-    for policy in ["mlp", "dp"] {
-        for dataset in ["w/o aug", "w/ aug", "rnd"] {
-            let n = cells
+    let pooled = r["pooled"].as_array().expect("pooled");
+    // 3 datasets × MLP × 2 training seeds + scripted + field, at 3 steps and 3 event triggers
+    // each; pooled over the seeds: 3 + 2 rows. (The DP's training and evaluation on the pool
+    // are `train_then_eval_is_identical_for_any_worker_count`'s.)
+    let triggers = ["t=0", "t=30", "t=70", "pre-grasp", "grasp", "closing"];
+    assert_eq!(cells.len(), (3 * 2 + 2) * triggers.len());
+    assert_eq!(pooled.len(), (3 + 2) * triggers.len());
+    let policy = "mlp";
+    for dataset in ["w/o aug", "w/ aug", "rnd"] {
+        let of = |c: &&serde_json::Value| c["policy"] == policy && c["dataset"] == dataset;
+        let per_seed: Vec<_> = cells.iter().filter(of).collect();
+        assert_eq!(per_seed.len(), 2 * triggers.len(), "{policy} on {dataset}");
+        let mut seeds: Vec<u64> = per_seed
+            .iter()
+            .map(|c| c["seed"].as_u64().expect("seed"))
+            .collect();
+        seeds.dedup();
+        assert_eq!(seeds.len(), 2, "two training seeds: {seeds:?}");
+        assert!(
+            per_seed
                 .iter()
-                .filter(|c| c["policy"] == policy && c["dataset"] == dataset)
-                .count();
-            assert_eq!(n, 3, "{policy} on {dataset}");
+                .all(|c| c["transitions"].as_u64().expect("transitions") > 0)
+        );
+        let pool: Vec<_> = pooled.iter().filter(of).collect();
+        assert_eq!(pool.len(), triggers.len());
+        for p in pool {
+            // The pooled cell sums its seeds' cells.
+            let same: Vec<_> = per_seed
+                .iter()
+                .filter(|c| c["trigger"] == p["trigger"])
+                .collect();
+            assert_eq!(same.len(), 2);
+            let sum = |k: &str| {
+                same.iter()
+                    .map(|c| c[k].as_u64().expect("count"))
+                    .sum::<u64>()
+            };
+            assert_eq!(p["episodes"].as_u64(), Some(sum("episodes")));
+            assert_eq!(p["successes"].as_u64(), Some(sum("successes")));
+            assert_eq!(p["seeds"].as_array().map(Vec::len), Some(2));
         }
     }
     for c in cells {
@@ -137,6 +172,7 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
             assert!(c.get(k).is_some(), "{k} missing in {c}");
         }
         assert_eq!(c["episodes"], 6);
+        assert!(triggers.iter().any(|t| c["trigger"] == *t), "{c}");
     }
     let png = std::fs::read(out.join("table1.png")).expect("plot");
     assert_eq!(&png[..4], b"\x89PNG");

@@ -27,6 +27,8 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
             "4",
             "--policies",
             "mlp",
+            "--seeds",
+            "2",
             "-q",
         ])
         .arg("--out")
@@ -83,6 +85,8 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
             "perturbed_success_rate",
             "ci_low",
             "ci_high",
+            "seed",
+            "transitions",
         ] {
             assert!(e.get(k).is_some(), "entry without {k}: {e}");
         }
@@ -92,6 +96,29 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
         );
         assert!(p <= n, "{e}");
         assert_eq!(e["policy"], "mlp", "{e}");
+    }
+    // Two training seeds per arm; the pooled cells sum them.
+    let pooled = j["equal_budget_pooled"]
+        .as_array()
+        .expect("equal_budget_pooled");
+    assert_eq!(equal.len(), 2 * pooled.len());
+    for p in pooled {
+        let same: Vec<_> = equal
+            .iter()
+            .filter(|e| e["strategy"] == p["strategy"] && e["trigger"] == p["trigger"])
+            .collect();
+        assert_eq!(same.len(), 2, "{p}");
+        let sum = |k: &str| {
+            same.iter()
+                .map(|e| e[k].as_u64().expect("count"))
+                .sum::<u64>()
+        };
+        assert_eq!(
+            p["perturbed_episodes"].as_u64(),
+            Some(sum("perturbed_episodes")),
+            "{p}"
+        );
+        assert_eq!(p["seeds"].as_array().map(Vec::len), Some(2), "{p}");
     }
     // t = 0 perturbs every episode: the cube moves before anything happened.
     for e in equal.iter().filter(|e| e["trigger"] == "t=0") {

@@ -77,6 +77,7 @@ pub fn train(
                 crate::train::TrainRequest {
                     class,
                     epochs: args.epochs,
+                    steps: None,
                     seed: cfg.run.seed,
                     obs_horizon: None,
                 },

@@ -142,6 +142,7 @@ pub fn on_policy_round(
     let req = TrainRequest {
         class: PolicyClass::Mlp,
         epochs: op.epochs as usize,
+        steps: None,
         seed,
         obs_horizon: None,
     };

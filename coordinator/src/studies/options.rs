@@ -22,6 +22,12 @@ pub struct ReproduceOptions {
     pub epochs: Option<usize>,
     /// Diffusion Policy training epochs (default 15; 2 with --quick).
     pub dp_epochs: Option<usize>,
+    /// MLP optimizer steps, the same for every dataset or arm.
+    pub steps: Option<usize>,
+    /// Diffusion Policy optimizer steps, the same for every dataset or arm.
+    pub dp_steps: Option<usize>,
+    /// Training seeds per policy and dataset or arm.
+    pub seeds: Option<u64>,
     /// Policy classes to train and evaluate (comma-separated).
     pub policies: Vec<crate::train::PolicyClass>,
     /// Seed (default: the config's `run.seed`).
@@ -40,4 +46,48 @@ pub enum Study {
     /// Perturbation-sampling strategies at an equal budget, the data-efficiency curve and the
     /// field ablations, on really-perturbed episodes and event triggers.
     Sampling,
+}
+
+/// A training budget: optimizer steps (the same for every dataset), or passes over the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Budget {
+    Steps(usize),
+    Epochs(usize),
+}
+
+impl Budget {
+    /// `--epochs` if given, else `--steps`, else `default` steps.
+    pub(crate) fn of(epochs: Option<usize>, steps: Option<usize>, default: usize) -> Self {
+        match (epochs, steps) {
+            (Some(e), _) => Budget::Epochs(e),
+            (None, s) => Budget::Steps(s.unwrap_or(default)),
+        }
+    }
+
+    pub(crate) fn count(self) -> usize {
+        match self {
+            Budget::Steps(n) | Budget::Epochs(n) => n,
+        }
+    }
+
+    pub(crate) fn steps(self) -> Option<usize> {
+        match self {
+            Budget::Steps(n) => Some(n),
+            Budget::Epochs(_) => None,
+        }
+    }
+
+    pub(crate) fn epochs(self) -> usize {
+        match self {
+            Budget::Epochs(n) => n,
+            Budget::Steps(_) => 1,
+        }
+    }
+
+    pub(crate) fn json(self) -> serde_json::Value {
+        match self {
+            Budget::Steps(n) => serde_json::json!({"steps": n}),
+            Budget::Epochs(n) => serde_json::json!({"epochs": n}),
+        }
+    }
 }

@@ -3,7 +3,7 @@
 
 use crate::Context;
 use crate::generate::plan::Variant;
-use crate::studies::options::ReproduceOptions;
+use crate::studies::options::{Budget, ReproduceOptions};
 use crate::train::eval::{Cell, evaluate, record};
 use crate::train::{PolicyClass, TrainRequest, run_parallel, train_file, train_threads};
 use crate::util::stats::wilson;
@@ -29,32 +29,36 @@ pub fn table1_cmd(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
-    let (episodes, epochs, dp_epochs) = if args.quick {
+    let q = args.quick;
+    if q {
         cfg.dataset.demos = 20;
         cfg.dataset.rollouts = 50;
         cfg.dataset.rnd_demos = 70;
-        (
-            args.episodes.unwrap_or(20),
-            args.epochs.unwrap_or(5),
-            args.dp_epochs.unwrap_or(2),
-        )
-    } else {
-        (
-            args.episodes.unwrap_or(100),
-            args.epochs.unwrap_or(40),
-            args.dp_epochs.unwrap_or(PolicyClass::Dp.default_epochs()),
-        )
-    };
+    }
+    let episodes = args.episodes.unwrap_or(if q { 20 } else { 100 });
+    // Every dataset gets the same optimizer steps (its passes over the data differ); epochs
+    // only when asked for explicitly.
+    let mlp_budget = Budget::of(args.epochs, args.steps, if q { 150 } else { 15_000 });
+    let dp_budget = Budget::of(args.dp_epochs, args.dp_steps, if q { 40 } else { 5_000 });
     crate::ensure!(
-        epochs > 0 && dp_epochs > 0,
-        "--epochs and --dp-epochs must be at least 1"
+        mlp_budget.count() > 0 && dp_budget.count() > 0,
+        "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
     );
+    let n_seeds = args.seeds.unwrap_or(if q { 1 } else { 3 });
+    crate::ensure!(n_seeds > 0, "--seeds must be at least 1");
     crate::ensure!(
         !args.policies.is_empty(),
         "--policies needs at least one class"
     );
     cfg.validate()?;
     let steps = [0u32, 30, 70];
+    // The paper's fixed steps, then the event triggers: a re-placement at the same phase of
+    // every episode, whatever the policy's speed.
+    let triggers: Vec<Trigger> = steps
+        .iter()
+        .map(|&t| Trigger::Step(t))
+        .chain(Trigger::EVENTS)
+        .collect();
     let seed = args.seed.unwrap_or(cfg.run.seed);
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -90,31 +94,32 @@ pub fn table1_cmd(
             g.built.counts.episodes(),
             g.built.counts.transitions
         ));
-        datasets.push((variant, tag, path));
+        datasets.push((variant, tag, path, g.built.counts.transitions));
     }
-    // 2. Every model, one training per core at once (each is single-threaded and seeded, so
-    //    the models do not depend on the schedule); the longest first.
+    // 2. Every model (policy × dataset × training seed), one training per core at once (each is
+    //    single-threaded and seeded, so the models do not depend on the schedule); the longest
+    //    first. Training seed i is `seed + i`: seed 0 of a run is the run seed, as before.
     let mut jobs = Vec::new();
     for &class in args.policies.iter().rev() {
-        for (variant, tag, path) in &datasets {
-            let model = args
-                .out
-                .join("models")
-                .join(format!("{tag}-{}", class.name()));
-            let ep = match class {
-                PolicyClass::Mlp => epochs,
-                PolicyClass::Dp => dp_epochs,
-            };
-            jobs.push((*variant, class, path.clone(), model, ep));
+        for (variant, tag, path, _) in &datasets {
+            for i in 0..n_seeds {
+                let model = model_dir(&args.out, tag, class, i);
+                let b = match class {
+                    PolicyClass::Mlp => mlp_budget,
+                    PolicyClass::Dp => dp_budget,
+                };
+                jobs.push((*variant, class, path.clone(), model, b, seed + i));
+            }
         }
     }
     let threads = train_threads(jobs.len());
     let t_train = Instant::now();
-    let trained = run_parallel(&jobs, |(_, class, path, model, ep), multi| {
+    let trained = run_parallel(&jobs, |(_, class, path, model, b, s), multi| {
         let req = TrainRequest {
             class: *class,
-            epochs: *ep,
-            seed,
+            epochs: b.epochs(),
+            steps: b.steps(),
+            seed: *s,
             obs_horizon: None,
         };
         train_file(path, model, req, Some(multi), args.common.quiet)
@@ -124,36 +129,36 @@ pub fn table1_cmd(
         jobs.len(),
         t_train.elapsed().as_secs_f64() / 60.0
     ));
-    for ((variant, class, _, _, ep), r) in jobs.iter().zip(trained) {
+    for ((variant, class, _, _, _, s), r) in jobs.iter().zip(trained) {
         let tj = r?;
         rep.line(format!(
-            "  {} {}: loss {:.5} → {:.5} in {:.1} s ({ep} epochs, {:.1} s an epoch)",
+            "  {} {} seed {s}: {}",
             class.name(),
             variant.name(),
-            tj.first_epoch_loss.unwrap_or(f64::NAN),
-            tj.final_loss.unwrap_or(f64::NAN),
-            tj.seconds,
-            tj.seconds_per_epoch_median,
+            tj.line()
         ));
-        train_log.push(json!({"dataset": variant.name(), "train": tj.json()}));
+        train_log.push(json!({"dataset": variant.name(), "seed": s, "train": tj.json()}));
     }
-    // 3. Evaluation on the pool, in Table I's order, then the reference controllers.
+    // 3. Evaluation on the pool, in Table I's order, then the reference controllers. Every
+    //    seed's model meets the same episodes (the evaluation seed is the run's).
     let mut evals = Vec::new();
     for &class in &args.policies {
-        for (variant, tag, _) in &datasets {
+        for (variant, tag, _, trans) in &datasets {
             let name = class.name();
-            let model = args.out.join("models").join(format!("{tag}-{name}"));
-            let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
-            let row = format!("{} {}", name.to_uppercase(), variant.name());
-            evals.push((variant.name(), name, row, spec));
+            for i in 0..n_seeds {
+                let model = model_dir(&args.out, tag, class, i);
+                let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
+                let row = format!("{} {}", name.to_uppercase(), variant.name());
+                evals.push((variant.name(), name, row, spec, Some(seed + i), *trans));
+            }
         }
     }
     for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
-        evals.push(("reference", name, format!("{name} (ref)"), spec));
+        evals.push(("reference", name, format!("{name} (ref)"), spec, None, 0));
     }
-    for (dataset, policy, row, spec) in evals {
+    let mut pooled: Vec<Pooled> = Vec::new();
+    for (dataset, policy, row, spec, train_seed, trans) in evals {
         let t_eval = Instant::now();
-        let triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
         let cells = evaluate(
             &cfg,
             exec.as_mut(),
@@ -164,28 +169,61 @@ pub fn table1_cmd(
             args.common.quiet,
         )?;
         rep.line(format!(
-            "  {row}: evaluated in {:.1} s",
+            "  {row}{}: evaluated in {:.1} s",
+            train_seed.map_or(String::new(), |s| format!(" seed {s}")),
             t_eval.elapsed().as_secs_f64()
         ));
+        let first = results.len();
         record(&mut results, dataset, policy, &cells);
-        rows.push((row, cells));
+        for j in &mut results[first..] {
+            j["seed"] = json!(train_seed);
+            j["transitions"] = json!(trans);
+        }
+        match pooled.iter_mut().find(|p| p.row == row) {
+            Some(p) => {
+                for (a, b) in p.cells.iter_mut().zip(&cells) {
+                    a.merge(b);
+                }
+                p.seeds.extend(train_seed);
+            }
+            None => pooled.push(Pooled {
+                row,
+                dataset,
+                policy,
+                cells,
+                seeds: train_seed.into_iter().collect(),
+            }),
+        }
+    }
+    let mut pooled_json = Vec::new();
+    for p in pooled {
+        let first = pooled_json.len();
+        record(&mut pooled_json, p.dataset, p.policy, &p.cells);
+        for j in &mut pooled_json[first..] {
+            j["seeds"] = json!(p.seeds);
+        }
+        rows.push((p.row, p.cells));
     }
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
     rep.line(format!(
-        "\nTable I — success under cube re-placement at step t ({episodes} episodes a cell, 95 % Wilson intervals; paper in parentheses)"
+        "\nTable I — success under cube re-placement at step t ({episodes} episodes a cell and seed, {n_seeds} training seed(s) pooled, 95 % Wilson intervals; paper in parentheses)"
     ));
-    rep.line(format!(
-        "{:<18} {:>28} {:>28} {:>28}",
-        "", "t = 0", "t = 30", "t = 70"
-    ));
+    let mut head = format!("{:<18}", "");
+    for t in &triggers {
+        head += &format!(" {:>28}", t.name());
+    }
+    rep.line(head);
     for (name, cells) in &rows {
         let paper = PAPER.iter().find(|(n, _)| n == name).map(|p| p.1);
         let mut line = format!("{name:<18}");
         for (i, c) in cells.iter().enumerate() {
             let (lo, hi) = wilson(c.successes, c.episodes);
             let r = c.successes as f64 / c.episodes.max(1) as f64;
-            let pp = paper.map_or("    ".to_string(), |p| format!("({:.2})", p[i]));
+            let pp = match (paper, i < steps.len()) {
+                (Some(p), true) => format!("({:.2})", p[i]),
+                _ => "    ".to_string(),
+            };
             line += &format!(" {:>28}", format!("{r:.2} [{lo:.2},{hi:.2}] {pp}"));
         }
         rep.line(line.to_string());
@@ -208,10 +246,12 @@ pub fn table1_cmd(
         "seed": seed,
         "quick": args.quick,
         "episodes": episodes,
-        "epochs": {"mlp": epochs, "dp": dp_epochs},
+        "budget": {"mlp": mlp_budget.json(), "dp": dp_budget.json()},
+        "seeds": n_seeds,
         "seconds": secs,
         "training": train_log,
         "cells": results,
+        "pooled": pooled_json,
     });
     let text = serde_json::to_string_pretty(&res)?;
     vfaug_protocol::episodes::write_atomic(&args.out.join("results.json"), text.as_bytes())?;
@@ -247,6 +287,11 @@ fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> 
             .draw()?;
         for (i, (name, cells)) in rows.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
+            // The fixed-step cells (the event triggers have no step to plot at).
+            let cells: Vec<&Cell> = cells
+                .iter()
+                .filter(|c| matches!(c.trigger, Some(Trigger::Step(_))))
+                .collect();
             let pts: Vec<(f64, f64)> = cells
                 .iter()
                 .map(|c| (c.step as f64, c.successes as f64 / c.episodes.max(1) as f64))
@@ -257,7 +302,7 @@ fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> 
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
                 });
-            for c in cells {
+            for c in &cells {
                 let (lo, hi) = wilson(c.successes, c.episodes);
                 let x = c.step as f64;
                 chart.draw_series(std::iter::once(PathElement::new(
@@ -277,4 +322,19 @@ fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> 
     }
     std::fs::rename(&tmp, path)?;
     Ok(())
+}
+
+/// Where seed `i`'s model of `class` on dataset `tag` is saved.
+fn model_dir(out: &std::path::Path, tag: &str, class: PolicyClass, i: u64) -> PathBuf {
+    out.join("models")
+        .join(format!("{tag}-{}-s{i}", class.name()))
+}
+
+/// A Table I row: one policy on one dataset, its cells pooled over the training seeds.
+struct Pooled {
+    row: String,
+    dataset: &'static str,
+    policy: &'static str,
+    cells: Vec<Cell>,
+    seeds: Vec<u64>,
 }

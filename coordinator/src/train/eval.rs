@@ -101,6 +101,18 @@ impl Cell {
         }
     }
 
+    /// Adds the counts of another cell of the same trigger (another training seed's).
+    pub fn merge(&mut self, o: &Cell) {
+        self.episodes += o.episodes;
+        self.successes += o.successes;
+        self.perturbed += o.perturbed;
+        self.perturbed_successes += o.perturbed_successes;
+        for (a, b) in self.phases.iter_mut().zip(o.phases) {
+            *a += b;
+        }
+        self.fired_at.extend_from_slice(&o.fired_at);
+    }
+
     /// JSON of the cell.
     pub fn json(&self) -> serde_json::Value {
         let rate = |k: u64, n: u64| {

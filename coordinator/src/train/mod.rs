@@ -49,6 +49,8 @@ pub struct TrainOptions {
     pub out: std::path::PathBuf,
     /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
     pub epochs: Option<usize>,
+    /// Optimizer steps in all (instead of epochs).
+    pub steps: Option<usize>,
     /// Seed of initialisation and shuffling.
     pub seed: u64,
     /// Observations the policy conditions on (default: 1 for the MLP, 2 for the Diffusion Policy).
@@ -84,9 +86,10 @@ pub fn samples_of(episodes: &[Episode]) -> Samples {
 pub const MLP_OBS_HORIZON: usize = 1;
 
 /// The Diffusion Policy's training settings here (see `docs/policies.md` for why).
-pub fn dp_train_spec(epochs: usize, seed: u64) -> TrainSpec {
+pub fn dp_train_spec(epochs: usize, steps: Option<usize>, seed: u64) -> TrainSpec {
     TrainSpec {
         epochs,
+        steps,
         batch: 256,
         lr: 1e-3,
         weight_decay: 1e-6,
@@ -99,8 +102,10 @@ pub fn dp_train_spec(epochs: usize, seed: u64) -> TrainSpec {
 pub struct TrainRequest {
     /// Policy class.
     pub class: PolicyClass,
-    /// Passes over the data.
+    /// Passes over the data (when `steps` is not set).
     pub epochs: usize,
+    /// Optimizer steps in all: the budget that arms of one comparison share.
+    pub steps: Option<usize>,
     /// Seed of initialisation, batch order and noise.
     pub seed: u64,
     /// Observation history (default per class when `None`).
@@ -145,6 +150,7 @@ pub fn train_episodes(
     let TrainRequest {
         class,
         epochs,
+        steps,
         seed,
         obs_horizon,
     } = req;
@@ -153,14 +159,15 @@ pub fn train_episodes(
     let train = match class {
         PolicyClass::Mlp => TrainSpec {
             epochs,
+            steps,
             seed,
             ..Default::default()
         },
-        PolicyClass::Dp => dp_train_spec(epochs, seed),
+        PolicyClass::Dp => dp_train_spec(epochs, steps, seed),
     };
-    let steps = (data.len().div_ceil(train.batch) * epochs) as u64;
+    let (total_steps, epochs) = train.schedule(data.len());
     let what = format!("{} {what}", class.name());
-    let mut pb = progress::bar(steps, &what, quiet);
+    let mut pb = progress::bar(total_steps as u64, &what, quiet);
     if let Some(m) = multi {
         pb = m.add(pb);
     }
@@ -208,6 +215,7 @@ pub fn train_episodes(
         policy: class.name(),
         samples: stats.samples,
         epochs,
+        steps: stats.steps,
         first_epoch_loss: stats.epoch_loss.first().copied(),
         final_loss: stats.epoch_loss.last().copied(),
         seconds: t0.elapsed().as_secs_f64(),
@@ -242,8 +250,10 @@ pub struct TrainReport {
     pub policy: &'static str,
     /// Training samples.
     pub samples: usize,
-    /// Passes over the samples.
+    /// Passes over the samples (the last one cut short under a step budget).
     pub epochs: usize,
+    /// Optimizer steps run.
+    pub steps: usize,
     /// Mean loss of the first epoch.
     pub first_epoch_loss: Option<f64>,
     /// Mean loss of the last epoch.
@@ -268,10 +278,11 @@ impl TrainReport {
     /// The one-line summary: `loss a → b in s s (e epochs, t s an epoch)`.
     pub fn line(&self) -> String {
         format!(
-            "loss {:.5} → {:.5} in {:.1} s ({} epochs, {:.2} s an epoch)",
+            "loss {:.5} → {:.5} in {:.1} s ({} steps, {} epochs, {:.2} s an epoch)",
             self.first_epoch_loss.unwrap_or(f64::NAN),
             self.final_loss.unwrap_or(f64::NAN),
             self.seconds,
+            self.steps,
             self.epochs,
             self.seconds_per_epoch_median
         )
@@ -285,6 +296,7 @@ pub fn train_cmd(
 ) -> crate::Result<()> {
     let epochs = args.epochs.unwrap_or(args.policy.default_epochs());
     crate::ensure!(epochs > 0, "--epochs must be at least 1");
+    crate::ensure!(args.steps != Some(0), "--steps must be at least 1");
     crate::ensure!(
         args.obs_horizon.is_none_or(|h| (1..=16).contains(&h)),
         "--obs-horizon must be in 1..=16"
@@ -296,6 +308,7 @@ pub fn train_cmd(
         TrainRequest {
             class: args.policy,
             epochs,
+            steps: args.steps,
             seed: args.seed,
             obs_horizon: args.obs_horizon,
         },
@@ -303,10 +316,11 @@ pub fn train_cmd(
         args.common.quiet,
     )?;
     rep.line(format!(
-        "trained {} on {} samples for {} epochs: loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
+        "trained {} on {} samples for {} steps ({} epochs): loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
         args.policy.name(),
         j.samples,
-        epochs,
+        j.steps,
+        j.epochs,
         j.first_epoch_loss.unwrap_or(f64::NAN),
         j.final_loss.unwrap_or(f64::NAN),
         j.seconds,

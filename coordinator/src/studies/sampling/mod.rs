@@ -80,6 +80,7 @@ fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> crat
 /// A model to train: (arm, recoveries, class) → directory.
 struct Job {
     arm: String,
+    seed: u64,
     size: u64,
     class: PolicyClass,
     dir: PathBuf,
@@ -90,19 +91,20 @@ struct Job {
 fn train_jobs(
     jobs: &[Job],
     plan: &Plan,
-    seed: u64,
     quiet: bool,
     log: &mut Vec<serde_json::Value>,
 ) -> crate::Result<()> {
     let t0 = Instant::now();
     let results = run_parallel(jobs, |j, multi| {
+        let b = match j.class {
+            PolicyClass::Mlp => plan.mlp_train,
+            PolicyClass::Dp => plan.dp_train,
+        };
         let req = TrainRequest {
             class: j.class,
-            epochs: match j.class {
-                PolicyClass::Mlp => plan.mlp_epochs,
-                PolicyClass::Dp => plan.dp_epochs,
-            },
-            seed,
+            epochs: b.epochs(),
+            steps: b.steps(),
+            seed: j.seed,
             obs_horizon: None,
         };
         let what = format!("{} {}", j.arm, j.size);
@@ -111,7 +113,9 @@ fn train_jobs(
     for (j, r) in jobs.iter().zip(results) {
         let tj =
             r.with_context(|| format!("training {} on {} + {}", j.class.name(), j.arm, j.size))?;
-        log.push(json!({"strategy": j.arm, "dataset_size": j.size, "train": tj.json()}));
+        log.push(
+            json!({"strategy": j.arm, "dataset_size": j.size, "seed": j.seed, "train": tj.json()}),
+        );
     }
     eprintln!(
         "trained {} models in {:.1} min",
@@ -129,9 +133,10 @@ pub fn sampling_cmd(
     let mut base = crate::util::load_config(args.common.config.as_deref())?;
     let plan = Plan::new(args);
     crate::ensure!(
-        plan.mlp_epochs > 0 && plan.dp_epochs > 0,
-        "--epochs and --dp-epochs must be at least 1"
+        plan.mlp_train.count() > 0 && plan.dp_train.count() > 0,
+        "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
     );
+    crate::ensure!(plan.seeds > 0, "--seeds must be at least 1");
     crate::ensure!(
         plan.mlp_budget.min_perturbed > 0 && plan.mlp_budget.max_episodes > 0,
         "--min-perturbed and --max-episodes must be at least 1"
@@ -221,25 +226,27 @@ pub fn sampling_cmd(
         .collect();
     let mut datasets = Vec::new();
     let mut shas = BTreeMap::new();
+    let mut transitions = BTreeMap::new();
     for &arm in &arms {
         let r = &recs[arm.name()];
         let n = plan.recoveries as usize;
         let eps: Vec<&Episode> = demos.iter().chain(r.iter().take(n)).collect();
         let path = out.join("datasets").join(arm.name()).join("dataset.mcap");
         let sha = write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
-        let transitions: usize = eps.iter().map(|e| e.actions.len()).sum();
+        let transitions_of: usize = eps.iter().map(|e| e.actions.len()).sum();
         rep.line(format!(
-            "dataset {:<10} {} trajectories ({} demos + {} recoveries), {transitions} transitions",
+            "dataset {:<10} {} trajectories ({} demos + {} recoveries), {transitions_of} transitions",
             arm.name(),
             eps.len(),
             demos.len(),
             n.min(r.len())
         ));
         datasets.push(json!({
-            "strategy": arm.name(), "trajectories": eps.len(), "transitions": transitions,
+            "strategy": arm.name(), "trajectories": eps.len(), "transitions": transitions_of,
             "sha256": sha, "path": path.display().to_string(),
         }));
         shas.insert(arm.name(), sha);
+        transitions.insert(arm.name(), transitions_of);
     }
     lap("data_seconds", &mut t);
 
@@ -256,28 +263,27 @@ pub fn sampling_cmd(
     let mut jobs = Vec::new();
     for class in args.policies.iter().rev() {
         for &arm in &arms {
-            jobs.push(Job {
-                arm: arm.name().to_string(),
-                size: plan.recoveries,
-                class: *class,
-                dir: models.join(format!(
-                    "{}-{}-{}",
-                    arm.name(),
-                    plan.recoveries,
-                    class.name()
-                )),
-                data: data_of(&recs, arm.name(), plan.recoveries),
-                sha: shas[arm.name()].clone(),
-            });
+            for i in 0..plan.seeds {
+                jobs.push(Job {
+                    arm: arm.name().to_string(),
+                    seed: seed + i,
+                    size: plan.recoveries,
+                    class: *class,
+                    dir: model_dir(&models, arm.name(), plan.recoveries, *class, i),
+                    data: data_of(&recs, arm.name(), plan.recoveries),
+                    sha: shas[arm.name()].clone(),
+                });
+            }
         }
     }
-    train_jobs(&jobs, &plan, seed, quiet, &mut train_log)?;
+    train_jobs(&jobs, &plan, quiet, &mut train_log)?;
     drop(jobs);
     lap("train_equal_budget_seconds", &mut t);
 
     // 3. Evaluate them, and the field (privileged: it plans for the initial cube) for reference.
     let mut exec = args.pool.executor(&base)?;
     let mut equal = Vec::new();
+    let mut equal_pooled = Vec::new();
     let mut table: Vec<(String, String, Vec<Cell>)> = Vec::new();
     let n_cells = (arms.len() * args.policies.len() + 1) * plan.triggers.len();
     let pb = progress::bar(
@@ -297,20 +303,33 @@ pub fn sampling_cmd(
     };
     for class in &args.policies {
         for &arm in &arms {
-            let dir = models.join(format!(
-                "{}-{}-{}",
-                arm.name(),
-                plan.recoveries,
-                class.name()
-            ));
-            let spec = controller_of(&dir.display().to_string())?;
             let budget = match class {
                 PolicyClass::Mlp => plan.mlp_budget,
                 PolicyClass::Dp => plan.dp_budget,
             };
-            let cells = evaluate(exec.as_mut(), &spec, &plan.triggers, budget)?;
+            // Every training seed's model, on the same episodes; the table pools them.
+            let mut pooled: Option<Vec<Cell>> = None;
+            for i in 0..plan.seeds {
+                let dir = model_dir(&models, arm.name(), plan.recoveries, *class, i);
+                let spec = controller_of(&dir.display().to_string())?;
+                let cells = evaluate(exec.as_mut(), &spec, &plan.triggers, budget)?;
+                for c in &cells {
+                    let mut e = entry(arm.name(), plan.recoveries, class.name(), c);
+                    e["seed"] = json!(seed + i);
+                    e["transitions"] = json!(transitions[arm.name()]);
+                    equal.push(e);
+                }
+                match pooled.as_mut() {
+                    Some(p) => p.iter_mut().zip(&cells).for_each(|(a, b)| a.merge(b)),
+                    None => pooled = Some(cells),
+                }
+            }
+            let cells = pooled.unwrap_or_default();
             for c in &cells {
-                equal.push(entry(arm.name(), plan.recoveries, class.name(), c));
+                let mut e = entry(arm.name(), plan.recoveries, class.name(), c);
+                e["seeds"] = json!((0..plan.seeds).map(|i| seed + i).collect::<Vec<_>>());
+                e["transitions"] = json!(transitions[arm.name()]);
+                equal_pooled.push(e);
             }
             table.push((class.name().to_uppercase(), arm.name().to_string(), cells));
         }
@@ -400,6 +419,7 @@ pub fn sampling_cmd(
             let name = if n == 0 { "demos-only" } else { arm.name() };
             jobs.push(Job {
                 arm: name.to_string(),
+                seed,
                 size: n,
                 class: PolicyClass::Mlp,
                 dir: models.join(format!("{name}-{n}-mlp")),
@@ -408,7 +428,7 @@ pub fn sampling_cmd(
             });
         }
     }
-    train_jobs(&jobs, &plan, seed, quiet, &mut train_log)?;
+    train_jobs(&jobs, &plan, quiet, &mut train_log)?;
     drop(jobs);
     let mut curve = Vec::new();
     let mut curve_rows: Vec<(String, Vec<(u64, Cell)>)> = Vec::new();
@@ -463,6 +483,7 @@ pub fn sampling_cmd(
             let data: Vec<Episode> = demos.iter().chain(r.iter()).cloned().collect();
             jobs.push(Job {
                 arm: format!("around {}={}", a.parameter, a.value),
+                seed,
                 size: plan.recoveries,
                 class: PolicyClass::Mlp,
                 dir: models.join(format!("ablation-{i}-mlp")),
@@ -470,7 +491,7 @@ pub fn sampling_cmd(
                 sha: format!("ablation {} = {} of seed {seed}", a.parameter, a.value),
             });
         }
-        train_jobs(&jobs, &plan, seed, quiet, &mut train_log)?;
+        train_jobs(&jobs, &plan, quiet, &mut train_log)?;
         let pb = progress::bar(0, "ablation episodes", quiet);
         for (a, j) in list.iter().zip(&jobs) {
             let spec = controller_of(&j.dir.display().to_string())?;
@@ -507,7 +528,8 @@ pub fn sampling_cmd(
         "plan": {
             "demos": plan.demos, "recoveries": plan.recoveries,
             "on_policy_round_size": plan.round_size, "curve": plan.curve,
-            "epochs": {"mlp": plan.mlp_epochs, "dp": plan.dp_epochs, "on_policy_learner": plan.on_policy_epochs},
+            "budget": {"mlp": plan.mlp_train.json(), "dp": plan.dp_train.json(), "on_policy_learner_epochs": plan.on_policy_epochs},
+            "seeds": plan.seeds,
             "min_perturbed": plan.mlp_budget.min_perturbed,
             "max_episodes": {"mlp": plan.mlp_budget.max_episodes, "dp": plan.dp_budget.max_episodes},
         },
@@ -516,6 +538,7 @@ pub fn sampling_cmd(
         "on_policy_rounds": on_policy_log,
         "training": train_log,
         "equal_budget": equal,
+        "equal_budget_pooled": equal_pooled,
         "references": references,
         "curve": curve,
         "ablations": abl,
@@ -529,4 +552,13 @@ pub fn sampling_cmd(
         out.join("results.json").display()
     ));
     Ok(())
+}
+
+/// Where training seed `i`'s model of `class` on `arm` + `n` recoveries is saved (seed 0 keeps
+/// the name the curve and the ablations use).
+fn model_dir(models: &Path, arm: &str, n: u64, class: PolicyClass, i: u64) -> PathBuf {
+    match i {
+        0 => models.join(format!("{arm}-{n}-{}", class.name())),
+        _ => models.join(format!("{arm}-{n}-{}-s{i}", class.name())),
+    }
 }

@@ -1,6 +1,6 @@
 //! The sizes and arms of the sampling study, and its field ablations.
 
-use crate::studies::options::ReproduceOptions;
+use crate::studies::options::{Budget, ReproduceOptions};
 use crate::train::eval::CellBudget;
 use vfaug_protocol::{Config, Strategy};
 use vfaug_worker::eval::Trigger;
@@ -28,8 +28,9 @@ pub(crate) struct Plan {
     pub(crate) recoveries: u64,
     pub(crate) round_size: u64,
     pub(crate) curve: Vec<u64>,
-    pub(crate) mlp_epochs: usize,
-    pub(crate) dp_epochs: usize,
+    pub(crate) mlp_train: Budget,
+    pub(crate) dp_train: Budget,
+    pub(crate) seeds: u64,
     pub(crate) on_policy_epochs: u32,
     pub(crate) mlp_budget: CellBudget,
     pub(crate) dp_budget: CellBudget,
@@ -53,8 +54,10 @@ impl Plan {
             } else {
                 vec![0, 100, 250, 500, 1000]
             },
-            mlp_epochs: args.epochs.unwrap_or(if q { 3 } else { 40 }),
-            dp_epochs: args.dp_epochs.unwrap_or(if q { 1 } else { 8 }),
+            // Every arm trains the same optimizer steps; epochs only when asked for.
+            mlp_train: Budget::of(args.epochs, args.steps, if q { 40 } else { 15_000 }),
+            dp_train: Budget::of(args.dp_epochs, args.dp_steps, if q { 15 } else { 5_000 }),
+            seeds: args.seeds.unwrap_or(if q { 1 } else { 3 }),
             on_policy_epochs: if q { 3 } else { 40 },
             mlp_budget: CellBudget {
                 min_perturbed: min,

@@ -26,9 +26,9 @@ pub(crate) fn print_tables(
     rep: &mut dyn crate::util::report::Report,
 ) {
     rep.line(format!(
-        "\nEqual budget ({} demos + {} recoveries): success over really-perturbed episodes \
-         [95 % Wilson] successes/perturbed",
-        plan.demos, plan.recoveries
+        "\nEqual budget ({} demos + {} recoveries, {} training seed(s) pooled): success over \
+         really-perturbed episodes [95 % Wilson] successes/perturbed",
+        plan.demos, plan.recoveries, plan.seeds
     ));
     let mut head = format!("{:<4} {:<18}", "", "strategy");
     for tr in &plan.triggers {

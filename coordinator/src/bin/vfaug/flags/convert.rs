@@ -192,6 +192,7 @@ impl From<ExportArgs> for lib::dataset::export::ExportOptions {
 impl From<TrainArgs> for lib::train::TrainOptions {
     fn from(a: TrainArgs) -> Self {
         Self {
+            steps: a.steps,
             dataset: a.dataset,
             policy: a.policy.into(),
             out: a.out,
@@ -230,6 +231,9 @@ impl From<ReproduceArgs> for lib::studies::ReproduceOptions {
             episodes: a.episodes,
             epochs: a.epochs,
             dp_epochs: a.dp_epochs,
+            steps: a.steps,
+            dp_steps: a.dp_steps,
+            seeds: a.seeds,
             policies: a.policies.into_iter().map(Into::into).collect(),
             seed: a.seed,
             pool: a.pool.into(),

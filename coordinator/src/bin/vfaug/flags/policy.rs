@@ -19,6 +19,10 @@ pub struct TrainArgs {
     /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
     #[arg(long)]
     pub epochs: Option<usize>,
+    /// Optimizer steps in all, instead of epochs: the budget arms of one comparison share
+    /// whatever their data size (the last pass over the data is cut short).
+    #[arg(long, conflicts_with = "epochs")]
+    pub steps: Option<usize>,
     /// Seed of initialisation and shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -94,12 +98,24 @@ pub struct ReproduceArgs {
     /// Episodes per cell (default 100; 20 with --quick).
     #[arg(long)]
     pub episodes: Option<u64>,
-    /// MLP training epochs (default 40; 5 with --quick).
+    /// MLP training epochs instead of a step budget (each dataset then gets its own steps).
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Diffusion Policy training epochs (default 15; 2 with --quick).
+    /// Diffusion Policy training epochs instead of a step budget.
     #[arg(long)]
     pub dp_epochs: Option<usize>,
+    /// MLP optimizer steps, the same for every dataset or arm (default 15000; 150 with
+    /// --quick, 40 for the quick sampling study). Takes the place of --epochs.
+    #[arg(long, conflicts_with = "epochs")]
+    pub steps: Option<usize>,
+    /// Diffusion Policy optimizer steps, the same for every dataset or arm (default 5000; 40
+    /// with --quick, 15 for the quick sampling study). Takes the place of --dp-epochs.
+    #[arg(long, conflicts_with = "dp_epochs")]
+    pub dp_steps: Option<usize>,
+    /// Training seeds per policy and dataset (Table I) or equal-budget arm (sampling study);
+    /// default 3, 1 with --quick. Each seed's cells and the pooled cells are reported.
+    #[arg(long, value_name = "N")]
+    pub seeds: Option<u64>,
     /// Policy classes to train and evaluate (comma-separated).
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = [PolicyClass::Mlp, PolicyClass::Dp])]
     pub policies: Vec<PolicyClass>,
