@@ -29,7 +29,7 @@ use crate::studies::options::ReproduceOptions;
 use crate::train::eval::{Cell, CellBudget, controller_of, evaluate_until};
 use crate::train::{PolicyClass, TrainRequest, run_parallel, train_episodes};
 use crate::util::progress;
-use plan::{Arm, Plan, ablations};
+use plan::{Arm, Plan, ablations, model_dir, recoveries_for};
 use report::{plot_curve, plot_equal_budget, print_tables};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -215,7 +215,10 @@ pub fn sampling_cmd(
             )?;
             have
         } else {
-            field_recoveries(&cfg, exec.as_mut(), seed, &demos, plan.recoveries, quiet)?
+            // Half as many again: if this strategy's recoveries are shorter than `around`'s,
+            // an arm equal in transitions needs more of them.
+            let n = plan.recoveries + plan.recoveries / 2;
+            field_recoveries(&cfg, exec.as_mut(), seed, &demos, n, quiet)?
         };
         recs.insert(s.name(), eps);
     }
@@ -227,9 +230,16 @@ pub fn sampling_cmd(
     let mut datasets = Vec::new();
     let mut shas = BTreeMap::new();
     let mut transitions = BTreeMap::new();
+    // Equal budget in transitions, not only in trajectories: every arm takes the recoveries (in
+    // their order) whose transitions come closest to those of `around`'s first
+    // `plan.recoveries` (the reference arm keeps exactly that many).
+    let len = |eps: &[Episode]| eps.iter().map(|e| e.actions.len()).sum::<usize>();
+    let want = len(&recs["around"][..(plan.recoveries as usize).min(recs["around"].len())]);
+    let mut sizes: BTreeMap<&'static str, u64> = BTreeMap::new();
     for &arm in &arms {
         let r = &recs[arm.name()];
-        let n = plan.recoveries as usize;
+        let n = recoveries_for(r, want);
+        sizes.insert(arm.name(), n as u64);
         let eps: Vec<&Episode> = demos.iter().chain(r.iter().take(n)).collect();
         let path = out.join("datasets").join(arm.name()).join("dataset.mcap");
         let sha = write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
@@ -239,10 +249,12 @@ pub fn sampling_cmd(
             arm.name(),
             eps.len(),
             demos.len(),
-            n.min(r.len())
+            n
         ));
         datasets.push(json!({
-            "strategy": arm.name(), "trajectories": eps.len(), "transitions": transitions_of,
+            "strategy": arm.name(), "trajectories": eps.len(), "recoveries": n,
+            "transitions": transitions_of,
+            "transitions_vs_around": transitions_of as f64 / (len(&demos) + want).max(1) as f64,
             "sha256": sha, "path": path.display().to_string(),
         }));
         shas.insert(arm.name(), sha);
@@ -267,10 +279,10 @@ pub fn sampling_cmd(
                 jobs.push(Job {
                     arm: arm.name().to_string(),
                     seed: seed + i,
-                    size: plan.recoveries,
+                    size: sizes[arm.name()],
                     class: *class,
-                    dir: model_dir(&models, arm.name(), plan.recoveries, *class, i),
-                    data: data_of(&recs, arm.name(), plan.recoveries),
+                    dir: model_dir(&models, arm.name(), *class, i),
+                    data: data_of(&recs, arm.name(), sizes[arm.name()]),
                     sha: shas[arm.name()].clone(),
                 });
             }
@@ -310,11 +322,11 @@ pub fn sampling_cmd(
             // Every training seed's model, on the same episodes; the table pools them.
             let mut pooled: Option<Vec<Cell>> = None;
             for i in 0..plan.seeds {
-                let dir = model_dir(&models, arm.name(), plan.recoveries, *class, i);
+                let dir = model_dir(&models, arm.name(), *class, i);
                 let spec = controller_of(&dir.display().to_string())?;
                 let cells = evaluate(exec.as_mut(), &spec, &plan.triggers, budget)?;
                 for c in &cells {
-                    let mut e = entry(arm.name(), plan.recoveries, class.name(), c);
+                    let mut e = entry(arm.name(), sizes[arm.name()], class.name(), c);
                     e["seed"] = json!(seed + i);
                     e["transitions"] = json!(transitions[arm.name()]);
                     equal.push(e);
@@ -326,7 +338,7 @@ pub fn sampling_cmd(
             }
             let cells = pooled.unwrap_or_default();
             for c in &cells {
-                let mut e = entry(arm.name(), plan.recoveries, class.name(), c);
+                let mut e = entry(arm.name(), sizes[arm.name()], class.name(), c);
                 e["seeds"] = json!((0..plan.seeds).map(|i| seed + i).collect::<Vec<_>>());
                 e["transitions"] = json!(transitions[arm.name()]);
                 equal_pooled.push(e);
@@ -412,8 +424,9 @@ pub fn sampling_cmd(
     let mut jobs = Vec::new();
     for &arm in &curve_arms {
         for &n in &plan.curve {
-            // The equal-budget MLP is already trained; 0 recoveries is one model for all.
-            if n == plan.recoveries || (n == 0 && arm != curve_arms[0]) {
+            // 0 recoveries is one model for all. (The equal-budget models are equal in
+            // transitions, not in recoveries: the curve trains its own.)
+            if n == 0 && arm != curve_arms[0] {
                 continue;
             }
             let name = if n == 0 { "demos-only" } else { arm.name() };
@@ -552,13 +565,4 @@ pub fn sampling_cmd(
         out.join("results.json").display()
     ));
     Ok(())
-}
-
-/// Where training seed `i`'s model of `class` on `arm` + `n` recoveries is saved (seed 0 keeps
-/// the name the curve and the ablations use).
-fn model_dir(models: &Path, arm: &str, n: u64, class: PolicyClass, i: u64) -> PathBuf {
-    match i {
-        0 => models.join(format!("{arm}-{n}-{}", class.name())),
-        _ => models.join(format!("{arm}-{n}-{}-s{i}", class.name())),
-    }
 }

@@ -1,7 +1,10 @@
 //! The sizes and arms of the sampling study, and its field ablations.
 
 use crate::studies::options::{Budget, ReproduceOptions};
+use crate::train::PolicyClass;
 use crate::train::eval::CellBudget;
+use std::path::{Path, PathBuf};
+use vfaug_protocol::episodes::Episode;
 use vfaug_protocol::{Config, Strategy};
 use vfaug_worker::eval::Trigger;
 
@@ -137,4 +140,54 @@ pub(crate) fn ablations(quick: bool) -> Vec<Ablation> {
         Box::new(|c| c.field.radius = [0.05, 0.15]),
     );
     v
+}
+
+/// Where training seed `i`'s equal-budget model of `class` on `arm` is saved.
+pub(crate) fn model_dir(models: &Path, arm: &str, class: PolicyClass, i: u64) -> PathBuf {
+    models.join(format!("equal-{arm}-{}-s{i}", class.name()))
+}
+
+/// How many of `recs` (in order) have the total transitions closest to `want` (all of them if
+/// even all fall short).
+pub(crate) fn recoveries_for(recs: &[Episode], want: usize) -> usize {
+    let mut sum = 0usize;
+    for (i, e) in recs.iter().enumerate() {
+        let next = sum + e.actions.len();
+        if next >= want {
+            // The nearer of stopping before this one and taking it.
+            return if want - sum < next - want { i } else { i + 1 };
+        }
+        sum = next;
+    }
+    recs.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(len: usize) -> Episode {
+        Episode {
+            id: vfaug_protocol::episodes::EpisodeId {
+                source: vfaug_protocol::episodes::Source::Field,
+                demo_id: 0,
+                k: 0,
+            },
+            success: true,
+            init: Default::default(),
+            obs: Vec::new(),
+            actions: vec![[0.0; vfaug_protocol::layout::ACTION_DIM]; len],
+        }
+    }
+
+    #[test]
+    fn recoveries_come_closest_to_the_wanted_transitions() {
+        let recs: Vec<Episode> = [10, 10, 10, 10].iter().map(|&n| ep(n)).collect();
+        assert_eq!(recoveries_for(&recs, 20), 2);
+        assert_eq!(recoveries_for(&recs, 24), 2);
+        assert_eq!(recoveries_for(&recs, 26), 3);
+        assert_eq!(recoveries_for(&recs, 0), 0);
+        // Not enough: all of them.
+        assert_eq!(recoveries_for(&recs, 100), 4);
+    }
 }
