@@ -2,11 +2,8 @@
 //! and of velocity-field rollouts (red, a dot at each perturbed start), as a top view (x–y) and
 //! a side view (x–z).
 
-use crate::Context;
 use plotters::prelude::*;
 use vfaug_protocol::episodes::{Episode, Source};
-
-use crate::util::plot::register_font;
 
 /// Options of `vfaug plot trajectories`.
 #[derive(Debug, Clone)]
@@ -61,7 +58,6 @@ pub fn trajectories_cmd(
 ) -> crate::Result<()> {
     let episodes = crate::dataset::mcap::load_episodes(&args.dataset)?;
     crate::util::output::check_writable(&args.out, args.force)?;
-    register_font()?;
     let demo_ids: Vec<u64> = episodes
         .iter()
         .filter(|e| e.id.source != Source::Field)
@@ -81,10 +77,7 @@ pub fn trajectories_cmd(
         .iter()
         .filter(|e| e.id.source == Source::Field)
         .count();
-    let tmp = args.out.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (1600, 760)).into_drawing_area();
-        root.fill(&WHITE)?;
+    crate::util::plot::png(&args.out, (1600, 760), |root| {
         let (title, body) = root.split_vertically(50);
         title.titled(
             &format!(
@@ -131,9 +124,8 @@ pub fn trajectories_cmd(
                 )))?;
             }
         }
-        root.present().context("rendering the figure")?;
-    }
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+        Ok(())
+    })?;
     rep.line(format!(
         "wrote {} ({} demonstrations, {} rollouts)",
         args.out.display(),

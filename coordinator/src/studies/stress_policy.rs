@@ -212,11 +212,7 @@ fn heat_map(
     episodes: u64,
 ) -> crate::Result<()> {
     use plotters::prelude::*;
-    crate::util::plot::register_font()?;
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (1400, 560)).into_drawing_area();
-        root.fill(&WHITE)?;
+    crate::util::plot::png(path, (1400, 560), |root| {
         let panels = root.split_evenly((1, 2));
         for (k, panel) in panels.iter().enumerate() {
             let perturbed_only = k == 1;
@@ -279,9 +275,8 @@ fn heat_map(
                 }
             }
         }
-        root.present()?;
-    }
-    std::fs::rename(&tmp, path)?;
+        Ok(())
+    })?;
     Ok(())
 }
 

@@ -264,15 +264,15 @@ pub fn table1_cmd(
     Ok(())
 }
 
-fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> crate::Result<()> {
+fn plot_results(
+    path: &std::path::Path,
+    rows: &[(String, Vec<Cell>)],
+    steps: &[u32],
+) -> crate::Result<()> {
     use plotters::prelude::*;
-    crate::util::plot::register_font()?;
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (1000, 650)).into_drawing_area();
-        root.fill(&WHITE)?;
+    crate::util::plot::png(path, (1000, 650), |root| {
         let max_t = steps.iter().copied().max().unwrap_or(70) as f64;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption("Success vs. cube re-placement step", ("sans-serif", 24))
             .margin(20)
             .x_label_area_size(45)
@@ -292,25 +292,11 @@ fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> 
                 .iter()
                 .filter(|c| matches!(c.trigger, Some(Trigger::Step(_))))
                 .collect();
-            let pts: Vec<(f64, f64)> = cells
+            let points: Vec<(f64, u64, u64)> = cells
                 .iter()
-                .map(|c| (c.step as f64, c.successes as f64 / c.episodes.max(1) as f64))
+                .map(|c| (c.step as f64, c.successes, c.episodes))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            for c in &cells {
-                let (lo, hi) = wilson(c.successes, c.episodes);
-                let x = c.step as f64;
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x, lo), (x, hi)],
-                    color.stroke_width(1),
-                )))?;
-            }
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+            crate::util::plot::rate_series(&mut chart, name, color, &points)?;
         }
         chart
             .configure_series_labels()
@@ -318,9 +304,8 @@ fn plot_results(path: &PathBuf, rows: &[(String, Vec<Cell>)], steps: &[u32]) -> 
             .border_style(BLACK)
             .label_font(("sans-serif", 16))
             .draw()?;
-        root.present()?;
-    }
-    std::fs::rename(&tmp, path)?;
+        Ok(())
+    })?;
     Ok(())
 }
 

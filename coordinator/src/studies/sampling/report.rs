@@ -87,18 +87,13 @@ pub(crate) fn plot_equal_budget(
     table: &[(String, String, Vec<Cell>)],
 ) -> crate::Result<()> {
     use plotters::prelude::*;
-    crate::util::plot::register_font()?;
-    let tmp = path.with_extension("tmp.png");
     let classes: Vec<String> = {
         let mut v: Vec<String> = table.iter().map(|(p, _, _)| p.clone()).collect();
         v.dedup();
         v.retain(|p| p != "field");
         v
     };
-    {
-        let root =
-            BitMapBackend::new(&tmp, (1300, 420 * classes.len().max(1) as u32)).into_drawing_area();
-        root.fill(&WHITE)?;
+    crate::util::plot::png(path, (1300, 420 * classes.len().max(1) as u32), |root| {
         let panels = root.split_evenly((classes.len().max(1), 1));
         let nt = plan.triggers.len();
         for (panel, class) in panels.iter().zip(&classes) {
@@ -172,25 +167,20 @@ pub(crate) fn plot_equal_budget(
                 .label_font(("sans-serif", 14))
                 .draw()?;
         }
-        root.present()?;
-    }
-    std::fs::rename(&tmp, path)?;
+        Ok(())
+    })?;
     Ok(())
 }
 
 pub(crate) fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> crate::Result<()> {
     use plotters::prelude::*;
-    crate::util::plot::register_font()?;
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
-        root.fill(&WHITE)?;
+    crate::util::plot::png(path, (900, 600), |root| {
         let max_n = rows
             .iter()
             .flat_map(|(_, r)| r.iter().map(|(n, _)| *n))
             .max()
             .unwrap_or(1) as f64;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 "MLP success at t = 70 (really perturbed) vs. recovery trajectories",
                 ("sans-serif", 22),
@@ -208,34 +198,12 @@ pub(crate) fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> cr
             .draw()?;
         for (k, (name, row)) in rows.iter().enumerate() {
             let color = Palette99::pick(k).to_rgba();
-            let pts: Vec<(f64, f64)> = row
+            let points: Vec<(f64, u64, u64)> = row
                 .iter()
                 .filter(|(_, c)| c.perturbed > 0)
-                .map(|(n, c)| {
-                    (
-                        *n as f64,
-                        crate::util::stats::rate(c.perturbed_successes, c.perturbed),
-                    )
-                })
+                .map(|(n, c)| (*n as f64, c.perturbed_successes, c.perturbed))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            for (n, c) in row {
-                if c.perturbed == 0 {
-                    continue;
-                }
-                let (lo, hi) = crate::util::stats::wilson(c.perturbed_successes, c.perturbed);
-                let x = *n as f64;
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x, lo), (x, hi)],
-                    color.stroke_width(1),
-                )))?;
-            }
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+            crate::util::plot::rate_series(&mut chart, name, color, &points)?;
         }
         chart
             .configure_series_labels()
@@ -244,8 +212,7 @@ pub(crate) fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> cr
             .border_style(BLACK)
             .label_font(("sans-serif", 16))
             .draw()?;
-        root.present()?;
-    }
-    std::fs::rename(&tmp, path)?;
+        Ok(())
+    })?;
     Ok(())
 }
