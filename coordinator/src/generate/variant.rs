@@ -95,11 +95,7 @@ pub fn build_variant(
             }
         })?;
         pb.finish_and_clear();
-        es.add(&ExecStats {
-            attempted: 0,
-            kept: 0,
-            ..res
-        });
+        es.add(&res);
         let kept = stats.totals().1;
         crate::ensure!(
             kept == spec.want,

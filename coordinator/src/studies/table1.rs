@@ -298,12 +298,7 @@ fn plot_results(
                 .collect();
             crate::util::plot::rate_series(&mut chart, name, color, &points)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 16))
-            .draw()?;
+        crate::util::plot::legend(&mut chart, SeriesLabelPosition::MiddleRight, 16)?;
         Ok(())
     })?;
     Ok(())

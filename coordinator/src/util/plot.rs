@@ -98,3 +98,19 @@ pub fn rate_series(
     chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
     Ok(())
 }
+
+/// The figures' legend: at `position`, on a translucent white box with a black border.
+pub fn legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut plotters::chart::ChartContext<'a, BitMapBackend<'a>, CT>,
+    position: SeriesLabelPosition,
+    font_size: u32,
+) -> crate::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font_size))
+        .draw()?;
+    Ok(())
+}

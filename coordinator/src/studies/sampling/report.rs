@@ -159,13 +159,7 @@ pub(crate) fn plot_equal_budget(
                         Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled())
                     });
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()?;
+            crate::util::plot::legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
         }
         Ok(())
     })?;
@@ -205,13 +199,7 @@ pub(crate) fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> cr
                 .collect();
             crate::util::plot::rate_series(&mut chart, name, color, &points)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 16))
-            .draw()?;
+        crate::util::plot::legend(&mut chart, SeriesLabelPosition::LowerRight, 16)?;
         Ok(())
     })?;
     Ok(())
