@@ -17,7 +17,9 @@ use std::path::Path;
 pub mod diffusion;
 pub mod mlp;
 
-pub use diffusion::{DpPolicy, DpSidecar, DpSpec, train_dp};
+pub use diffusion::{
+    Denoiser, DenoiserKind, DpPolicy, DpSidecar, DpSpec, Snapshots, train_dp, train_dp_snapshots,
+};
 pub use mlp::{Mlp, MlpPolicy, MlpSpec, Sidecar, train_mlp};
 
 /// Version of the checkpoint format (sidecar + tensor names).
@@ -184,6 +186,44 @@ pub struct TrainSpec {
     pub weight_decay: f32,
     /// Seed of initialisation and shuffling.
     pub seed: u64,
+    /// Diffusion Policy: windows whose history holds an object re-placement.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_jump: Option<HistoryJump>,
+}
+
+/// Training windows whose observation history holds a jump of the object, as an evaluation's
+/// re-placement produces: with probability `prob` a window's older observations (all but the
+/// current one) see the object where a random other row of the data has it. The action labels
+/// stay those of the current state, which already shows the object at its new place; so the
+/// policy learns to act on where the object is, not on where it was.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HistoryJump {
+    /// Fraction of windows that get a jump.
+    pub prob: f64,
+    /// Observation dimensions taken from the other row (the object's pose).
+    pub take: Vec<usize>,
+    /// `[dst, a, b]`: dimension `dst` recomputed as `other[a] − own[b]` (the object relative to
+    /// the end effector, with the jumped object and the window's own end effector).
+    pub relative: Vec<[usize; 3]>,
+}
+
+impl HistoryJump {
+    /// Checks the probability and that every dimension is below `obs_dim`.
+    pub fn validate(&self, obs_dim: usize) -> Result<(), PolicyError> {
+        if !(0.0..=1.0).contains(&self.prob) {
+            return Err(PolicyError::Data(format!(
+                "history_jump.prob {} must be in [0, 1]",
+                self.prob
+            )));
+        }
+        let dims = self.take.iter().chain(self.relative.iter().flatten());
+        if let Some(d) = dims.into_iter().find(|d| **d >= obs_dim) {
+            return Err(PolicyError::Data(format!(
+                "history_jump dimension {d} is outside the {obs_dim}-float observation"
+            )));
+        }
+        Ok(())
+    }
 }
 
 impl TrainSpec {
@@ -207,6 +247,7 @@ impl Default for TrainSpec {
             lr: 1e-3,
             weight_decay: 1e-4,
             seed: 0,
+            history_jump: None,
         }
     }
 }

@@ -1,7 +1,10 @@
 //! The Diffusion Policy learns action chunks, samples within the normalized range, and a
 //! checkpoint reproduces its plans exactly.
 
-use vfaug_policy::{DpPolicy, DpSpec, Policy, Samples, TrainSpec, train_dp};
+use vfaug_policy::{
+    DenoiserKind, DpPolicy, DpSpec, HistoryJump, Policy, Samples, Snapshots, TrainSpec, train_dp,
+    train_dp_snapshots,
+};
 
 /// Episodes of a 1-D point moving towards a goal: obs (pos, goal, vel), action = bounded step.
 fn data(episodes: usize) -> Samples {
@@ -36,28 +39,43 @@ fn spec() -> DpSpec {
     }
 }
 
+fn resmlp() -> DpSpec {
+    DpSpec {
+        denoiser: DenoiserKind::Resmlp,
+        width: 64,
+        blocks: 2,
+        ..spec()
+    }
+}
+
+fn train_spec(epochs: usize) -> TrainSpec {
+    TrainSpec {
+        epochs,
+        steps: None,
+        batch: 64,
+        lr: 2e-3,
+        weight_decay: 1e-6,
+        seed: 3,
+        history_jump: None,
+    }
+}
+
+fn train_with(spec: DpSpec, epochs: usize) -> DpPolicy {
+    train_dp(&data(24), spec, train_spec(epochs), "sha", 1, |_, _, _| {}).expect("trains")
+}
+
 fn train(epochs: usize) -> DpPolicy {
-    train_dp(
-        &data(24),
-        spec(),
-        TrainSpec {
-            epochs,
-            steps: None,
-            batch: 64,
-            lr: 2e-3,
-            weight_decay: 1e-6,
-            seed: 3,
-        },
-        "sha",
-        1,
-        |_, _, _| {},
-    )
-    .expect("trains")
+    train_with(spec(), epochs)
 }
 
 #[test]
 fn dp_loss_falls_on_a_small_fixed_dataset() {
-    let p = train(12);
+    for s in [spec(), resmlp()] {
+        loss_falls(train_with(s, 12));
+    }
+}
+
+fn loss_falls(p: DpPolicy) {
     let l = &p.sidecar.stats.epoch_loss;
     assert!(l.iter().all(|v| v.is_finite()), "{l:?}");
     // ε-prediction starts near 1 (unit noise) and must fall well below it.
@@ -93,6 +111,105 @@ fn dp_sampling_respects_shapes_normalization_and_seeds() {
 }
 
 #[test]
+fn resmlp_checkpoint_save_then_load_gives_identical_plans() {
+    let p = train_with(resmlp(), 1);
+    let dir = std::env::temp_dir().join(format!("vfaug-dp-resmlp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    p.save(&dir).expect("saves");
+    let q = DpPolicy::load(&dir, 1).expect("loads");
+    assert_eq!(q.spec().denoiser, DenoiserKind::Resmlp);
+    let obs = [0.0f32, -0.2, 0.01, 0.0, -0.2, 0.0];
+    assert_eq!(p.plan(&obs, 1), q.plan(&obs, 1), "bit-identical plans");
+    // A U-Net's weights are not read as a residual MLP's.
+    let side = dir.join("policy.json");
+    let text = std::fs::read_to_string(&side).expect("sidecar");
+    std::fs::write(&side, text.replace("\"resmlp\"", "\"unet\"")).expect("write");
+    let e = DpPolicy::load(&dir, 1).expect_err("denoiser mismatch");
+    assert!(e.to_string().contains("does not match"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn snapshots_are_the_policy_as_it_stood_at_their_step() {
+    let data = data(24);
+    let mut got: Vec<DpPolicy> = Vec::new();
+    let mut keep = |p: DpPolicy| {
+        got.push(p);
+        Ok(())
+    };
+    let train = TrainSpec {
+        steps: Some(9),
+        ..train_spec(1)
+    };
+    let last = train_dp_snapshots(
+        &data,
+        resmlp(),
+        train.clone(),
+        "sha",
+        1,
+        |_, _, _| {},
+        Snapshots {
+            at: &[3, 9, 50],
+            each: &mut keep,
+        },
+    )
+    .expect("trains");
+    let steps: Vec<usize> = got.iter().map(|p| p.sidecar.stats.steps).collect();
+    assert_eq!(
+        steps,
+        vec![3, 9],
+        "a snapshot past the run's end is never taken"
+    );
+    let obs = [0.1f32, 0.3, 0.0, 0.12, 0.3, 0.02];
+    assert_eq!(
+        got[1].plan(&obs, 2),
+        last.plan(&obs, 2),
+        "the last one is the result"
+    );
+    assert_ne!(got[0].plan(&obs, 2), last.plan(&obs, 2));
+    // A snapshot does not disturb the run: the same training without them ends the same.
+    let plain = train_dp(&data, resmlp(), train, "sha", 1, |_, _, _| {}).expect("trains");
+    assert_eq!(plain.plan(&obs, 2), last.plan(&obs, 2));
+}
+
+#[test]
+fn history_jumps_change_the_windows_and_are_checked() {
+    // Dimension 1 (the goal) jumps; the velocity (2) is recomputed relative to the position (0).
+    let jump = HistoryJump {
+        prob: 1.0,
+        take: vec![1],
+        relative: vec![[2, 1, 0]],
+    };
+    let with = |j: Option<HistoryJump>| {
+        let t = TrainSpec {
+            steps: Some(6),
+            history_jump: j,
+            ..train_spec(1)
+        };
+        train_dp(&data(24), resmlp(), t, "sha", 1, |_, _, _| {})
+    };
+    let a = with(None).expect("trains");
+    let b = with(Some(jump.clone())).expect("trains");
+    let c = with(Some(jump.clone())).expect("trains");
+    let obs = [0.1f32, 0.3, 0.0, 0.12, 0.3, 0.02];
+    assert_ne!(
+        a.plan(&obs, 1),
+        b.plan(&obs, 1),
+        "the jumps reach the batches"
+    );
+    assert_eq!(b.plan(&obs, 1), c.plan(&obs, 1), "jumps come from the seed");
+    assert_eq!(b.sidecar.train.history_jump, Some(jump.clone()));
+    let bad = HistoryJump {
+        take: vec![3],
+        ..jump.clone()
+    };
+    let e = with(Some(bad)).expect_err("dimension 3 of 3");
+    assert!(e.to_string().contains("dimension 3"), "{e}");
+    let e = with(Some(HistoryJump { prob: 1.5, ..jump })).expect_err("prob");
+    assert!(e.to_string().contains("prob"), "{e}");
+}
+
+#[test]
 fn dp_checkpoint_save_then_load_gives_identical_plans() {
     let p = train(1);
     let dir = std::env::temp_dir().join(format!("vfaug-dp-ckpt-{}", std::process::id()));
@@ -105,6 +222,18 @@ fn dp_checkpoint_save_then_load_gives_identical_plans() {
     let obs = [0.0f32, -0.2, 0.01, 0.0, -0.2, 0.0];
     assert_eq!(p.plan(&obs, 1), q.plan(&obs, 1), "bit-identical plans");
     assert_eq!(q.sidecar.dataset_sha256, "sha");
+    // A sidecar written before the denoiser choice existed still loads, as a U-Net.
+    let side = dir.join("policy.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&side).expect("sidecar")).expect("json");
+    for k in ["denoiser", "width", "blocks"] {
+        v["dp"].as_object_mut().expect("dp").remove(k);
+    }
+    std::fs::write(&side, v.to_string()).expect("write");
+    let old = DpPolicy::load(&dir, 1).expect("loads an older sidecar");
+    assert_eq!(old.spec().denoiser, DenoiserKind::Unet);
+    assert_eq!(p.plan(&obs, 1), old.plan(&obs, 1));
+    p.save(&dir).expect("saves again");
     // A sidecar whose architecture disagrees with the weights is refused.
     let side = dir.join("policy.json");
     let text = std::fs::read_to_string(&side).expect("sidecar");

@@ -2,11 +2,7 @@
 //!
 //! The policy denoises a chunk of `pred_horizon` future actions conditioned on the last
 //! `obs_horizon` observations; the controller executes the first `action_horizon` of them and
-//! plans again. The denoiser is the paper's 1-D temporal convolution U-Net: residual blocks of two
-//! conv–GroupNorm–Mish layers, each modulated by FiLM (per-channel scale and bias) from the
-//! diffusion-step embedding concatenated with the flattened observations; a stride-2 conv halves
-//! the time axis between levels, a transposed conv doubles it on the way up, with skip
-//! connections. Training is DDPM with ε-prediction over `diffusion_steps` steps of the
+//! plans again. Training is DDPM with ε-prediction over `diffusion_steps` steps of the
 //! squared-cosine schedule; inference is deterministic DDIM (η = 0) over `inference_steps` evenly
 //! spaced steps, with the predicted clean sample clipped to [−1, 1]. Evaluation uses an
 //! exponential moving average of the weights (the warm-up schedule of Chi et al.: decay
@@ -17,21 +13,86 @@
 //! step (the paper's chunk starts `obs_horizon − 1` steps earlier and skips those actions when
 //! executing; the executed actions are the same).
 //!
+//! Two denoisers share that machinery ([`Denoiser`]): the paper's 1-D temporal U-Net
+//! ([`unet`]) and a residual MLP with FiLM conditioning ([`resmlp`]); `docs/policies.md` has the
+//! learning curves that chose between them.
+//!
 //! Every random draw (initialisation, batch order, noise, diffusion steps, the inference's
 //! starting noise) comes from seeds, so training and sampling are reproducible.
 
 use crate::{
-    CHECKPOINT_VERSION, MinMax, PolicyError, SplitMix, TrainSpec, TrainStats, bad_checkpoint,
-    gather, load_weights, read_sidecar, save_checkpoint, scalar, shuffle, to_vec,
+    CHECKPOINT_VERSION, HistoryJump, MinMax, PolicyError, SplitMix, TrainSpec, TrainStats,
+    bad_checkpoint, gather, load_weights, read_sidecar, save_checkpoint, scalar, shuffle, to_vec,
 };
 use crate::{Samples, cosine_lr};
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
-use burn::nn::conv::{Conv1d, Conv1dConfig, ConvTranspose1d, ConvTranspose1dConfig};
-use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig, PaddingConfig1d};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub mod resmlp;
+pub mod unet;
+
+pub use resmlp::ResMlp;
+pub use unet::UNet1d;
+
+/// Which network denoises the action chunk.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DenoiserKind {
+    /// The paper's 1-D temporal convolution U-Net ([`DpSpec::channels`], `kernel`, `groups`).
+    #[default]
+    Unet,
+    /// A residual MLP over the flattened chunk ([`DpSpec::width`], `blocks`).
+    Resmlp,
+}
+
+impl DenoiserKind {
+    /// Its name in specs and results ("unet", "resmlp").
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Unet => "unet",
+            Self::Resmlp => "resmlp",
+        }
+    }
+}
+
+/// The denoiser network of a Diffusion Policy.
+#[derive(Module, Debug)]
+pub enum Denoiser {
+    /// [`UNet1d`].
+    Unet(UNet1d),
+    /// [`ResMlp`].
+    Resmlp(ResMlp),
+}
+
+impl Denoiser {
+    /// A freshly initialised network of `spec.denoiser` on `device`.
+    pub fn new(spec: &DpSpec, device: &Device) -> Self {
+        match spec.denoiser {
+            DenoiserKind::Unet => Self::Unet(UNet1d::new(spec, device)),
+            DenoiserKind::Resmlp => Self::Resmlp(ResMlp::new(spec, device)),
+        }
+    }
+
+    /// Predicted noise of `x` `[batch, act, time]` at the embedded diffusion steps, given the
+    /// flattened observations.
+    pub fn forward(&self, x: Tensor<3>, step_embedding: Tensor<2>, obs: Tensor<2>) -> Tensor<3> {
+        match self {
+            Self::Unet(m) => m.forward(x, step_embedding, obs),
+            Self::Resmlp(m) => m.forward(x, step_embedding, obs),
+        }
+    }
+}
+
+fn default_width() -> usize {
+    256
+}
+
+fn default_blocks() -> usize {
+    3
+}
 
 /// Architecture and diffusion settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,7 +107,16 @@ pub struct DpSpec {
     pub pred_horizon: usize,
     /// Actions of a chunk executed before planning again.
     pub action_horizon: usize,
-    /// Channels of the U-Net levels; the time axis halves between levels.
+    /// The denoiser network (checkpoints from before the choice existed are U-Nets).
+    #[serde(default)]
+    pub denoiser: DenoiserKind,
+    /// Residual MLP: hidden width.
+    #[serde(default = "default_width")]
+    pub width: usize,
+    /// Residual MLP: residual blocks.
+    #[serde(default = "default_blocks")]
+    pub blocks: usize,
+    /// U-Net: channels of the levels; the time axis halves between levels.
     pub channels: Vec<usize>,
     /// Convolution kernel size (odd).
     pub kernel: usize,
@@ -73,6 +143,9 @@ impl DpSpec {
             obs_horizon: 2,
             pred_horizon: 16,
             action_horizon: 8,
+            denoiser: DenoiserKind::Unet,
+            width: default_width(),
+            blocks: default_blocks(),
             channels: vec![32, 64],
             kernel: 5,
             groups: 8,
@@ -124,6 +197,12 @@ impl DpSpec {
                 self.channels, self.groups
             ));
         }
+        if self.denoiser == DenoiserKind::Resmlp && (self.width == 0 || self.blocks == 0) {
+            return bad(format!(
+                "width {} and blocks {} of the residual MLP must be positive",
+                self.width, self.blocks
+            ));
+        }
         if self.kernel.is_multiple_of(2) {
             return bad(format!("kernel {} must be odd", self.kernel));
         }
@@ -166,170 +245,6 @@ fn mish(x: Tensor<3>) -> Tensor<3> {
 fn mish2(x: Tensor<2>) -> Tensor<2> {
     let [b, d] = x.dims();
     mish(x.reshape([b, 1, d])).reshape([b, d])
-}
-
-/// conv → GroupNorm → Mish.
-#[derive(Module, Debug)]
-struct ConvBlock {
-    conv: Conv1d,
-    norm: GroupNorm,
-}
-
-impl ConvBlock {
-    fn new(cin: usize, cout: usize, spec: &DpSpec, device: &Device) -> Self {
-        let p = spec.kernel / 2;
-        Self {
-            conv: Conv1dConfig::new(cin, cout, spec.kernel)
-                .with_padding(PaddingConfig1d::Explicit(p, p))
-                .init(device),
-            norm: GroupNormConfig::new(spec.groups, cout).init(device),
-        }
-    }
-
-    fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        mish(self.norm.forward(self.conv.forward(x)))
-    }
-}
-
-/// Two conv blocks with FiLM from the condition between them, plus a residual path.
-#[derive(Module, Debug)]
-struct ResBlock {
-    b0: ConvBlock,
-    b1: ConvBlock,
-    film: Linear,
-    skip: Option<Conv1d>,
-}
-
-impl ResBlock {
-    fn new(cin: usize, cout: usize, spec: &DpSpec, device: &Device) -> Self {
-        Self {
-            b0: ConvBlock::new(cin, cout, spec, device),
-            b1: ConvBlock::new(cout, cout, spec, device),
-            film: LinearConfig::new(spec.cond_dim(), 2 * cout).init(device),
-            skip: (cin != cout).then(|| Conv1dConfig::new(cin, cout, 1).init(device)),
-        }
-    }
-
-    fn forward(&self, x: Tensor<3>, cond: Tensor<2>) -> Tensor<3> {
-        let h = self.b0.forward(x.clone());
-        let [b, c, _] = h.dims();
-        let f = self.film.forward(mish2(cond)).reshape([b, 2, c]);
-        let scale = f.clone().narrow(1, 0, 1).reshape([b, c, 1]);
-        let bias = f.narrow(1, 1, 1).reshape([b, c, 1]);
-        let h = self.b1.forward(h * scale + bias);
-        let r = match &self.skip {
-            Some(s) => s.forward(x),
-            None => x,
-        };
-        h + r
-    }
-}
-
-#[derive(Module, Debug)]
-struct DownLevel {
-    r0: ResBlock,
-    r1: ResBlock,
-    down: Option<Conv1d>,
-}
-
-#[derive(Module, Debug)]
-struct UpLevel {
-    r0: ResBlock,
-    r1: ResBlock,
-    up: ConvTranspose1d,
-}
-
-/// The conditional 1-D U-Net denoiser: noisy action chunk `[batch, act, time]`, diffusion-step
-/// embedding and flattened observations → predicted noise, same shape.
-#[derive(Module, Debug)]
-pub struct UNet1d {
-    step0: Linear,
-    step1: Linear,
-    down: Vec<DownLevel>,
-    mid: Vec<ResBlock>,
-    up: Vec<UpLevel>,
-    out_block: ConvBlock,
-    out_conv: Conv1d,
-}
-
-impl UNet1d {
-    /// A freshly initialised network on `device`.
-    pub fn new(spec: &DpSpec, device: &Device) -> Self {
-        let e = spec.step_embed;
-        let ch = &spec.channels;
-        let mut down = Vec::new();
-        let mut cin = spec.act_dim;
-        for (i, &c) in ch.iter().enumerate() {
-            let last = i + 1 == ch.len();
-            down.push(DownLevel {
-                r0: ResBlock::new(cin, c, spec, device),
-                r1: ResBlock::new(c, c, spec, device),
-                down: (!last).then(|| {
-                    Conv1dConfig::new(c, c, 3)
-                        .with_stride(2)
-                        .with_padding(PaddingConfig1d::Explicit(1, 1))
-                        .init(device)
-                }),
-            });
-            cin = c;
-        }
-        let top = ch[ch.len() - 1];
-        let mid = vec![
-            ResBlock::new(top, top, spec, device),
-            ResBlock::new(top, top, spec, device),
-        ];
-        // Up levels mirror the down levels above the first; each joins the skip of its level.
-        let mut up = Vec::new();
-        for i in (1..ch.len()).rev() {
-            let (lo, hi) = (ch[i - 1], ch[i]);
-            up.push(UpLevel {
-                r0: ResBlock::new(2 * hi, lo, spec, device),
-                r1: ResBlock::new(lo, lo, spec, device),
-                up: ConvTranspose1dConfig::new([lo, lo], 4)
-                    .with_stride(2)
-                    .with_padding(1)
-                    .init(device),
-            });
-        }
-        Self {
-            step0: LinearConfig::new(e, 4 * e).init(device),
-            step1: LinearConfig::new(4 * e, e).init(device),
-            down,
-            mid,
-            up,
-            out_block: ConvBlock::new(ch[0], ch[0], spec, device),
-            out_conv: Conv1dConfig::new(ch[0], spec.act_dim, 1).init(device),
-        }
-    }
-
-    /// Predicted noise of `x` at the embedded diffusion steps, given the observations.
-    pub fn forward(&self, x: Tensor<3>, step_embedding: Tensor<2>, obs: Tensor<2>) -> Tensor<3> {
-        let s = self
-            .step1
-            .forward(mish2(self.step0.forward(step_embedding)));
-        let cond = Tensor::cat(vec![s, obs], 1);
-        let mut h = x;
-        let mut skips = Vec::new();
-        for l in &self.down {
-            h = l.r0.forward(h, cond.clone());
-            h = l.r1.forward(h, cond.clone());
-            skips.push(h.clone());
-            if let Some(d) = &l.down {
-                h = d.forward(h);
-            }
-        }
-        for m in &self.mid {
-            h = m.forward(h, cond.clone());
-        }
-        for l in &self.up {
-            let skip = skips.pop().unwrap_or_else(|| h.clone());
-            h = Tensor::cat(vec![h, skip], 1);
-            h = l.r0.forward(h, cond.clone());
-            h = l.r1.forward(h, cond.clone());
-            h = l.up.forward(h);
-        }
-        self.out_conv.forward(self.out_block.forward(h))
-    }
 }
 
 /// Sinusoidal embedding of diffusion steps (`dim` even): `[sin(k ω_i) …, cos(k ω_i) …]`.
@@ -404,9 +319,9 @@ pub struct DpSidecar {
 }
 
 /// A trained Diffusion Policy (EMA weights) on the flex CPU device.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct DpPolicy {
-    model: UNet1d,
+    model: Denoiser,
     device: Device,
     alphas: Vec<f64>,
     /// Its sidecar.
@@ -454,11 +369,14 @@ struct Windows<'a> {
     rows: Vec<(usize, usize, usize)>,
     /// The `obs_horizon` observation rows of every sample ([`crate::mlp::history_rows`]).
     history: Vec<usize>,
+    /// Re-placements in the history, with the raw observations they are built from.
+    jump: Option<(&'a HistoryJump, Vec<f32>, &'a MinMax)>,
 }
 
 impl Windows<'_> {
-    /// Observation windows `[b, obs_horizon · obs_dim]` and action chunks `[b, act, time]`.
-    fn batch(&self, idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
+    /// Observation windows `[b, obs_horizon · obs_dim]` and action chunks `[b, act, time]` of
+    /// optimizer step `step`.
+    fn batch(&self, idx: &[usize], seed: u64, step: usize) -> (Vec<f32>, Vec<f32>) {
         let s = self.spec;
         let (to, tp, od, ad) = (s.obs_horizon, s.pred_horizon, s.obs_dim, s.act_dim);
         let mut obs_rows = Vec::with_capacity(idx.len() * to);
@@ -473,7 +391,45 @@ impl Windows<'_> {
                 }
             }
         }
-        (gather(&self.obs, od, &obs_rows), chunk)
+        let mut obs = gather(&self.obs, od, &obs_rows);
+        if let Some((jump, raw, norm)) = &self.jump {
+            let rows = raw.len() / od;
+            let mut rng = SplitMix::new(seed ^ 0x4A55_4D50, step as u64);
+            for b in 0..idx.len() {
+                if rng.unit() > jump.prob {
+                    continue;
+                }
+                let o = (rng.next_u64() % rows as u64) as usize;
+                let other = &raw[o * od..(o + 1) * od];
+                for k in b * to..(b + 1) * to - 1 {
+                    let r = obs_rows[k];
+                    let mut row = raw[r * od..(r + 1) * od].to_vec();
+                    for &d in &jump.take {
+                        row[d] = other[d];
+                    }
+                    for &[dst, x, y] in &jump.relative {
+                        row[dst] = other[x] - row[y];
+                    }
+                    norm.normalize(&mut row);
+                    obs[k * od..(k + 1) * od].copy_from_slice(&row);
+                }
+            }
+        }
+        (obs, chunk)
+    }
+}
+
+/// Checkpoints taken during one training: the EMA weights after each step of `at`.
+pub struct Snapshots<'a> {
+    /// Optimizer steps after which to take one (beyond the run's last: never).
+    pub at: &'a [usize],
+    /// Receives each snapshot, in step order.
+    pub each: &'a mut dyn FnMut(DpPolicy) -> Result<(), PolicyError>,
+}
+
+impl std::fmt::Debug for Snapshots<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Snapshots").field("at", &self.at).finish()
     }
 }
 
@@ -484,7 +440,35 @@ pub fn train_dp(
     train: TrainSpec,
     dataset_sha256: &str,
     layout_version: u32,
+    on_step: impl FnMut(usize, usize, f64),
+) -> Result<DpPolicy, PolicyError> {
+    let mut none = |_: DpPolicy| Ok(());
+    let snaps = Snapshots {
+        at: &[],
+        each: &mut none,
+    };
+    train_dp_snapshots(
+        data,
+        spec,
+        train,
+        dataset_sha256,
+        layout_version,
+        on_step,
+        snaps,
+    )
+}
+
+/// [`train_dp`], handing the EMA weights after the steps of `snaps.at` to `snaps.each`: the
+/// points of a learning curve from one run (each a policy as it stood mid-schedule, its
+/// learning rate not yet annealed).
+pub fn train_dp_snapshots(
+    data: &Samples,
+    spec: DpSpec,
+    train: TrainSpec,
+    dataset_sha256: &str,
+    layout_version: u32,
     mut on_step: impl FnMut(usize, usize, f64),
+    snaps: Snapshots<'_>,
 ) -> Result<DpPolicy, PolicyError> {
     data.check()?;
     spec.validate()?;
@@ -494,6 +478,9 @@ pub fn train_dp(
             data.obs_dim, data.act_dim, spec.obs_dim, spec.act_dim
         )));
     }
+    if let Some(j) = &train.history_jump {
+        j.validate(spec.obs_dim)?;
+    }
     let obs_norm = MinMax::fit(&data.obs, data.obs_dim);
     let act_norm = MinMax::fit(&data.act, data.act_dim);
     let mut w = Windows {
@@ -502,6 +489,11 @@ pub fn train_dp(
         act: data.act.clone(),
         rows: Vec::with_capacity(data.len()),
         history: crate::mlp::history_rows(data, spec.obs_horizon),
+        jump: train
+            .history_jump
+            .as_ref()
+            .filter(|j| j.prob > 0.0 && spec.obs_horizon > 1)
+            .map(|j| (j, data.obs.clone(), &obs_norm)),
     };
     obs_norm.normalize(&mut w.obs);
     act_norm.normalize(&mut w.act);
@@ -514,7 +506,7 @@ pub fn train_dp(
     let mut model = {
         let _init = crate::INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         device.seed(train.seed);
-        UNet1d::new(&spec, &device)
+        Denoiser::new(&spec, &device)
     };
     let mut ema = model.valid();
     let parameters = model.num_params();
@@ -531,6 +523,24 @@ pub fn train_dp(
         samples: n,
         ..Default::default()
     };
+    let inference = Device::flex();
+    let policy = |ema: &Denoiser, stats: TrainStats| DpPolicy {
+        model: ema.clone().to_device(&inference),
+        device: inference.clone(),
+        alphas: alphas.clone(),
+        sidecar: DpSidecar {
+            version: CHECKPOINT_VERSION,
+            policy: "dp".into(),
+            dp: spec.clone(),
+            obs_norm: obs_norm.clone(),
+            act_norm: act_norm.clone(),
+            train: train.clone(),
+            stats,
+            dataset_sha256: dataset_sha256.to_string(),
+            layout_version,
+            parameters,
+        },
+    };
     let mut idx: Vec<usize> = (0..n).collect();
     let mut step = 0usize;
     for epoch in 0..epochs {
@@ -540,7 +550,7 @@ pub fn train_dp(
         let mut seen = 0usize;
         for b in idx.chunks(batch).take(total - step) {
             seen += b.len();
-            let (obs, x0) = w.batch(b);
+            let (obs, x0) = w.batch(b, train.seed, step);
             // Noise and diffusion steps of this batch: a stream per optimizer step.
             let mut rng = SplitMix::new(train.seed ^ 0xD1FF_0510, step as u64);
             let ks: Vec<usize> = (0..b.len())
@@ -584,29 +594,21 @@ pub fn train_dp(
             });
             step += 1;
             on_step(epoch, step, lval);
+            if step < total && snaps.at.contains(&step) {
+                let mut s = stats.clone();
+                s.steps = step;
+                (snaps.each)(policy(&ema, s))?;
+            }
         }
         stats.epoch_loss.push(sum / seen.max(1) as f64);
         stats.epoch_seconds.push(t0.elapsed().as_secs_f64());
     }
     stats.steps = step;
-    let inference = Device::flex();
-    Ok(DpPolicy {
-        model: ema.to_device(&inference),
-        device: inference,
-        alphas,
-        sidecar: DpSidecar {
-            version: CHECKPOINT_VERSION,
-            policy: "dp".into(),
-            dp: spec,
-            obs_norm,
-            act_norm,
-            train,
-            stats,
-            dataset_sha256: dataset_sha256.to_string(),
-            layout_version,
-            parameters,
-        },
-    })
+    let last = policy(&ema, stats);
+    if snaps.at.contains(&step) {
+        (snaps.each)(last.clone())?;
+    }
+    Ok(last)
 }
 
 impl DpPolicy {
@@ -679,7 +681,7 @@ impl DpPolicy {
             ));
         }
         let device = Device::flex();
-        let mut model = UNet1d::new(s, &device);
+        let mut model = Denoiser::new(s, &device);
         load_weights(dir, &mut model)?;
         Ok(Self {
             model,
