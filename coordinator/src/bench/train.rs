@@ -14,6 +14,8 @@ pub struct BenchTrainOptions {
     pub calls: usize,
     /// Policy classes measured (comma-separated).
     pub policies: Vec<crate::train::PolicyClass>,
+    /// Diffusion Policy: network and training choices.
+    pub dp: crate::train::DpChoice,
     /// Shared options.
     pub common: crate::util::Common,
 }
@@ -80,6 +82,8 @@ pub fn train(
                     steps: None,
                     seed: cfg.run.seed,
                     obs_horizon: None,
+                    dp: args.dp,
+                    snapshots: Vec::new(),
                 },
                 None,
                 args.common.quiet,

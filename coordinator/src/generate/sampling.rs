@@ -145,6 +145,8 @@ pub fn on_policy_round(
         steps: None,
         seed,
         obs_horizon: None,
+        dp: Default::default(),
+        snapshots: Vec::new(),
     };
     let label = format!("on-policy round {}", r + 1);
     let source = format!(

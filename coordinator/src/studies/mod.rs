@@ -1,6 +1,7 @@
-//! Layer 7: studies over datasets and policies: the sampling-strategy study and the
-//! perturbation heat map.
+//! Layer 7: studies over datasets and policies: Table I, the sampling-strategy study, the
+//! Diffusion Policy's learning curves and the perturbation heat map.
 
+pub mod dp_curve;
 pub mod options;
 pub mod sampling;
 pub mod stress_policy;
@@ -16,5 +17,6 @@ pub fn reproduce_cmd(
     match opts.study {
         Study::Table1 => table1::table1_cmd(opts, rep),
         Study::Sampling => sampling::sampling_cmd(opts, rep),
+        Study::DpCurve => dp_curve::dp_curve_cmd(opts, rep),
     }
 }

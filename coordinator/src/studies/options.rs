@@ -28,6 +28,8 @@ pub struct ReproduceOptions {
     pub dp_steps: Option<usize>,
     /// Training seeds per policy and dataset or arm.
     pub seeds: Option<u64>,
+    /// Diffusion Policy: network and training choices.
+    pub dp: crate::train::DpChoice,
     /// Policy classes to train and evaluate (comma-separated).
     pub policies: Vec<crate::train::PolicyClass>,
     /// Seed (default: the config's `run.seed`).
@@ -46,6 +48,8 @@ pub enum Study {
     /// Perturbation-sampling strategies at an equal budget, the data-efficiency curve and the
     /// field ablations, on really-perturbed episodes and event triggers.
     Sampling,
+    /// Learning curves of the Diffusion Policy's denoisers, history jumps and action horizons.
+    DpCurve,
 }
 
 /// A training budget: optimizer steps (the same for every dataset), or passes over the data.

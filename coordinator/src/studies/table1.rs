@@ -121,6 +121,8 @@ pub fn table1_cmd(
             steps: b.steps(),
             seed: *s,
             obs_horizon: None,
+            dp: Default::default(),
+            snapshots: Vec::new(),
         };
         train_file(path, model, req, Some(multi), args.common.quiet)
     });

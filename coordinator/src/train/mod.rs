@@ -7,7 +7,7 @@ use crate::{util::output, util::progress};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
-use vfaug_policy::{DpSpec, MlpSpec, Samples, TrainSpec};
+use vfaug_policy::{DenoiserKind, DpSpec, HistoryJump, MlpSpec, Samples, TrainSpec};
 use vfaug_protocol::episodes::Episode;
 use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
 
@@ -55,6 +55,8 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Observations the policy conditions on (default: 1 for the MLP, 2 for the Diffusion Policy).
     pub obs_horizon: Option<usize>,
+    /// Diffusion Policy: network and training choices.
+    pub dp: DpChoice,
     /// Replace an existing checkpoint.
     pub force: bool,
     /// Shared options.
@@ -94,11 +96,92 @@ pub fn dp_train_spec(epochs: usize, steps: Option<usize>, seed: u64) -> TrainSpe
         lr: 1e-3,
         weight_decay: 1e-6,
         seed,
+        history_jump: None,
+    }
+}
+
+/// How a Diffusion Policy is built and trained: the choices its learning curves measure
+/// (`vfaug reproduce --study dp-curve`, `docs/policies.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DpChoice {
+    /// The denoiser network.
+    pub denoiser: DenoiserKind,
+    /// Actions of a 16-action chunk executed before planning again.
+    pub action_horizon: usize,
+    /// Share of training windows whose history holds a cube re-placement (0: none).
+    pub history_jump: f64,
+}
+
+impl Default for DpChoice {
+    fn default() -> Self {
+        Self {
+            denoiser: DenoiserKind::Unet,
+            action_horizon: 8,
+            history_jump: 0.0,
+        }
+    }
+}
+
+impl DpChoice {
+    /// Checks the action horizon (1..=16, the chunk's length) and the jump share ([0, 1]).
+    pub fn validate(&self) -> crate::Result<()> {
+        crate::ensure!(
+            (1..=16).contains(&self.action_horizon),
+            "--action-horizon {} must be in 1..=16 (the chunk's length)",
+            self.action_horizon
+        );
+        crate::ensure!(
+            (0.0..=1.0).contains(&self.history_jump),
+            "--history-jump {} must be in [0, 1]",
+            self.history_jump
+        );
+        Ok(())
+    }
+
+    /// The network of this choice for the task's observations and actions.
+    pub fn spec(&self, obs_horizon: usize) -> DpSpec {
+        DpSpec {
+            obs_horizon,
+            action_horizon: self.action_horizon,
+            denoiser: self.denoiser,
+            ..DpSpec::new(OBS_DIM, ACTION_DIM)
+        }
+    }
+
+    /// The history jumps of this choice: the older observations see the cube's pose of another
+    /// row, and the cube relative to their own end effector.
+    pub fn jump(&self) -> Option<HistoryJump> {
+        use vfaug_protocol::layout::Observation;
+        if self.history_jump <= 0.0 {
+            return None;
+        }
+        let field = |name: &str| {
+            Observation::FIELDS
+                .iter()
+                .find(|f| f.0 == name)
+                .map(|f| f.1..f.1 + f.2)
+                .unwrap_or(0..0)
+        };
+        let (cube, quat, rel, ee) = (
+            field("cube_pos"),
+            field("cube_quat"),
+            field("cube_rel_ee"),
+            field("ee_pos"),
+        );
+        Some(HistoryJump {
+            prob: self.history_jump,
+            take: cube.clone().chain(quat).collect(),
+            relative: rel
+                .zip(cube)
+                .zip(ee)
+                .map(|((d, c), e)| [d, c, e])
+                .collect(),
+        })
     }
 }
 
 /// What to train.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct TrainRequest {
     /// Policy class.
     pub class: PolicyClass,
@@ -110,6 +193,16 @@ pub struct TrainRequest {
     pub seed: u64,
     /// Observation history (default per class when `None`).
     pub obs_horizon: Option<usize>,
+    /// Diffusion Policy: network and training choices.
+    pub dp: DpChoice,
+    /// Diffusion Policy: optimizer steps after which the EMA weights are saved as well, to
+    /// `out/snapshots/STEP/` (a learning curve from one run).
+    pub snapshots: Vec<usize>,
+}
+
+/// Where the snapshot of step `step` of a training into `out` is saved.
+pub fn snapshot_dir(out: &Path, step: usize) -> std::path::PathBuf {
+    out.join("snapshots").join(step.to_string())
 }
 
 /// Trains a policy on a dataset file and saves it; returns its JSON summary. `multi` groups the
@@ -153,6 +246,8 @@ pub fn train_episodes(
         steps,
         seed,
         obs_horizon,
+        dp,
+        snapshots,
     } = req;
     crate::ensure!(!episodes.is_empty(), "no episodes to train {what} on");
     let data = samples_of(episodes);
@@ -163,7 +258,10 @@ pub fn train_episodes(
             seed,
             ..Default::default()
         },
-        PolicyClass::Dp => dp_train_spec(epochs, steps, seed),
+        PolicyClass::Dp => TrainSpec {
+            history_jump: dp.jump(),
+            ..dp_train_spec(epochs, steps, seed)
+        },
     };
     let (total_steps, epochs) = train.schedule(data.len());
     let what = format!("{} {what}", class.name());
@@ -195,11 +293,21 @@ pub fn train_episodes(
             )
         }
         PolicyClass::Dp => {
-            let spec = DpSpec {
-                obs_horizon: obs_horizon.unwrap_or(2),
-                ..DpSpec::new(OBS_DIM, ACTION_DIM)
+            let spec = dp.spec(obs_horizon.unwrap_or(2));
+            let mut save = |p: vfaug_policy::DpPolicy| p.save(&snapshot_dir(out, p.sidecar.stats.steps));
+            let snaps = vfaug_policy::Snapshots {
+                at: &snapshots,
+                each: &mut save,
             };
-            let p = vfaug_policy::train_dp(&data, spec, train, sha, LAYOUT_VERSION, on_step)?;
+            let p = vfaug_policy::train_dp_snapshots(
+                &data,
+                spec,
+                train,
+                sha,
+                LAYOUT_VERSION,
+                on_step,
+                snaps,
+            )?;
             p.save(out)?;
             (
                 p.sidecar.stats.clone(),
@@ -301,6 +409,7 @@ pub fn train_cmd(
         args.obs_horizon.is_none_or(|h| (1..=16).contains(&h)),
         "--obs-horizon must be in 1..=16"
     );
+    args.dp.validate()?;
     output::check_writable(&args.out.join("policy.json"), args.force)?;
     let j = train_file(
         &args.dataset,
@@ -311,6 +420,8 @@ pub fn train_cmd(
             steps: args.steps,
             seed: args.seed,
             obs_horizon: args.obs_horizon,
+            dp: args.dp,
+            snapshots: Vec::new(),
         },
         None,
         args.common.quiet,

@@ -106,6 +106,8 @@ fn train_jobs(
             steps: b.steps(),
             seed: j.seed,
             obs_horizon: None,
+            dp: Default::default(),
+            snapshots: Vec::new(),
         };
         let what = format!("{} {}", j.arm, j.size);
         train_episodes(&j.data, &j.sha, &what, &j.dir, req, Some(multi), quiet)

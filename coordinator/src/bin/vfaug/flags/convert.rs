@@ -16,6 +16,20 @@ impl From<Variant> for lib::generate::plan::Variant {
     }
 }
 
+impl From<DpArgs> for lib::train::DpChoice {
+    fn from(a: DpArgs) -> Self {
+        let d = Self::default();
+        Self {
+            denoiser: a.denoiser.map_or(d.denoiser, |v| match v {
+                Denoiser::Unet => vfaug_policy::DenoiserKind::Unet,
+                Denoiser::Resmlp => vfaug_policy::DenoiserKind::Resmlp,
+            }),
+            action_horizon: a.action_horizon.map_or(d.action_horizon, |h| h as usize),
+            history_jump: a.history_jump.unwrap_or(d.history_jump),
+        }
+    }
+}
+
 impl From<PolicyClass> for lib::train::PolicyClass {
     fn from(v: PolicyClass) -> Self {
         match v {
@@ -39,6 +53,7 @@ impl From<Study> for lib::studies::Study {
         match v {
             Study::Table1 => Self::Table1,
             Study::Sampling => Self::Sampling,
+            Study::DpCurve => Self::DpCurve,
         }
     }
 }
@@ -199,6 +214,7 @@ impl From<TrainArgs> for lib::train::TrainOptions {
             epochs: a.epochs,
             seed: a.seed,
             obs_horizon: a.obs_horizon,
+            dp: a.dp.into(),
             force: a.force,
             common: a.common.into(),
         }
@@ -235,6 +251,7 @@ impl From<ReproduceArgs> for lib::studies::ReproduceOptions {
             dp_steps: a.dp_steps,
             seeds: a.seeds,
             policies: a.policies.into_iter().map(Into::into).collect(),
+            dp: a.dp.into(),
             seed: a.seed,
             pool: a.pool.into(),
             common: a.common.into(),
@@ -302,6 +319,7 @@ impl From<BenchTrainArgs> for lib::bench::train::BenchTrainOptions {
             dataset: a.dataset,
             epochs: a.epochs,
             calls: a.calls,
+            dp: a.dp.into(),
             policies: a.policies.into_iter().map(Into::into).collect(),
             common: a.common.into(),
         }

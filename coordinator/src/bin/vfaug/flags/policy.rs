@@ -32,9 +32,38 @@ pub struct TrainArgs {
     /// Replace an existing checkpoint.
     #[arg(long)]
     pub force: bool,
+    /// Diffusion Policy choices.
+    #[command(flatten)]
+    pub dp: DpArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
+}
+
+/// Diffusion Policy choices (`docs/policies.md` has the learning curves behind the defaults).
+#[derive(Debug, Clone, Copy, Args)]
+pub struct DpArgs {
+    /// Diffusion Policy denoiser: `resmlp` (residual MLP with FiLM) or `unet` (the paper's 1-D
+    /// temporal U-Net) [default: the library's, see docs/policies.md].
+    #[arg(long, value_enum)]
+    pub denoiser: Option<Denoiser>,
+    /// Diffusion Policy: actions of each 16-action chunk executed before planning again
+    /// [default: 8].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16))]
+    pub action_horizon: Option<u64>,
+    /// Diffusion Policy: share of training windows whose observation history holds a cube
+    /// re-placement, in [0, 1] [default: the library's].
+    #[arg(long)]
+    pub history_jump: Option<f64>,
+}
+
+/// A Diffusion Policy denoiser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Denoiser {
+    /// The paper's 1-D temporal convolution U-Net.
+    Unet,
+    /// A residual MLP over the flattened chunk, FiLM-conditioned.
+    Resmlp,
 }
 
 /// A policy class.
@@ -125,6 +154,9 @@ pub struct ReproduceArgs {
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
+    /// Diffusion Policy choices.
+    #[command(flatten)]
+    pub dp: DpArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
@@ -174,6 +206,9 @@ pub enum Study {
     /// Perturbation-sampling strategies at an equal budget, the data-efficiency curve and the
     /// field ablations, on really-perturbed episodes and event triggers.
     Sampling,
+    /// The Diffusion Policy's learning curves: U-Net vs. residual-MLP denoiser, history jumps,
+    /// action horizon 8 vs. 4 (`--dp-steps` is the curve's length).
+    DpCurve,
 }
 
 /// `vfaug bench ...`.
@@ -225,6 +260,9 @@ pub struct BenchTrainArgs {
     /// Policy classes measured (comma-separated).
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = [PolicyClass::Mlp, PolicyClass::Dp])]
     pub policies: Vec<PolicyClass>,
+    /// Diffusion Policy choices.
+    #[command(flatten)]
+    pub dp: DpArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,
