@@ -94,8 +94,10 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
     let o = vfaug(&[
         "reproduce",
         "--quick",
-        "--episodes",
+        "--min-perturbed",
         "6",
+        "--max-episodes",
+        "20",
         "--epochs",
         "2",
         "--dp-epochs",
@@ -171,7 +173,14 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
         ] {
             assert!(c.get(k).is_some(), "{k} missing in {c}");
         }
-        assert_eq!(c["episodes"], 6);
+        // Each seed's cell ran until the seeds together held 6 really perturbed episodes (3 a
+        // seed, 6 for the reference controllers), or to its cap of 20 episodes.
+        let (n, k) = (c["episodes"].as_u64(), c["perturbed_episodes"].as_u64());
+        let want = if c["dataset"] == "reference" { 6 } else { 3 };
+        assert!(
+            matches!((n, k), (Some(n), Some(k)) if n <= 20 && (k >= want || n == 20)),
+            "{c}"
+        );
         assert!(triggers.iter().any(|t| c["trigger"] == *t), "{c}");
     }
     let png = std::fs::read(out.join("table1.png")).expect("plot");

@@ -111,7 +111,13 @@ pub fn dp_curve_cmd(
             dp: *choice,
             snapshots: at.clone(),
         };
-        train_file(&path, &models.join(name), req, Some(multi), args.common.quiet)
+        train_file(
+            &path,
+            &models.join(name),
+            req,
+            Some(multi),
+            args.common.quiet,
+        )
     });
     rep.line(format!(
         "trained {} arms × {total} steps in {:.1} min on {} threads",
@@ -158,10 +164,7 @@ pub fn dp_curve_cmd(
                 episodes,
                 args.common.quiet,
             )?;
-            rep.line(format!(
-                "    action horizon {h}: {}",
-                fmt_cells(&cells)
-            ));
+            rep.line(format!("    action horizon {h}: {}", fmt_cells(&cells)));
             horizons.push((h, cells));
         }
         results.push(ArmResult {
@@ -285,6 +288,8 @@ fn plot(path: &Path, arms: &[ArmResult], total: usize) -> crate::Result<()> {
                             (*s as f64, c.perturbed_successes, c.perturbed)
                         })
                     })
+                    // A cell that never got really perturbed has no rate to draw.
+                    .filter(|p| p.2 > 0)
                     .collect();
                 let label = format!("{} ({:.2} s/step)", a.name, a.seconds_per_step);
                 crate::util::plot::rate_series(&mut chart, &label, color, &points)?;

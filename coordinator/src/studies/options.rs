@@ -8,15 +8,18 @@ pub struct ReproduceOptions {
     pub study: Study,
     /// A small smoke version (small datasets, few epochs and episodes).
     pub quick: bool,
-    /// Sampling study: really-perturbed episodes wanted per cell (default 100; 5 with --quick).
+    /// Really-perturbed episodes wanted per cell: Table I pools them over the training seeds
+    /// (default 300 for MLP, 100 for DP), the sampling study wants them per seed (default 100);
+    /// 5 with --quick.
     pub min_perturbed: Option<u64>,
-    /// Sampling study: episodes per cell at most (default 600 for MLP, 300 for DP).
+    /// Episodes per cell and training seed at most (default 600 for MLP, 300 for DP).
     pub max_episodes: Option<u64>,
     /// Sampling study: skip the field ablations.
     pub no_ablations: bool,
     /// Output directory (datasets, models, results.json, table1.png).
     pub out: std::path::PathBuf,
-    /// Episodes per cell (default 100; 20 with --quick).
+    /// Episodes per cell and training seed, exactly (Table I: instead of running each cell to
+    /// its really-perturbed budget; DP curve: default 50, 4 with --quick).
     pub episodes: Option<u64>,
     /// MLP training epochs (default 40; 5 with --quick).
     pub epochs: Option<usize>,

@@ -4,13 +4,13 @@
 use crate::Context;
 use crate::generate::plan::Variant;
 use crate::studies::options::{Budget, ReproduceOptions};
-use crate::train::eval::{Cell, evaluate, record};
+use crate::train::eval::{Cell, CellBudget, evaluate_until, record};
 use crate::train::{PolicyClass, TrainRequest, run_parallel, train_file, train_threads};
 use crate::util::stats::wilson;
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
-use vfaug_worker::eval::Trigger;
+use vfaug_worker::eval::{Perturbation, Trigger};
 use vfaug_worker::job::EvalSpec;
 
 /// The paper's Table I (success rates), for the printout.
@@ -35,7 +35,22 @@ pub fn table1_cmd(
         cfg.dataset.rollouts = 50;
         cfg.dataset.rnd_demos = 70;
     }
-    let episodes = args.episodes.unwrap_or(if q { 20 } else { 100 });
+    // Each cell runs until its seeds together hold `min` really perturbed episodes (MLP 300, DP
+    // 100), each seed's model at most `max` episodes; `--episodes N` runs exactly N instead.
+    let pooled_min = |class: Option<PolicyClass>| {
+        args.min_perturbed.unwrap_or(match (q, class) {
+            (true, _) => 5,
+            (false, Some(PolicyClass::Dp)) => 100,
+            (false, _) => 300,
+        })
+    };
+    let max_per_seed = |class: Option<PolicyClass>| {
+        args.max_episodes.unwrap_or(match (q, class) {
+            (true, _) => 20,
+            (false, Some(PolicyClass::Dp)) => 300,
+            (false, _) => 600,
+        })
+    };
     // Every dataset gets the same optimizer steps (its passes over the data differ); epochs
     // only when asked for explicitly.
     let mlp_budget = Budget::of(args.epochs, args.steps, if q { 150 } else { 15_000 });
@@ -46,6 +61,24 @@ pub fn table1_cmd(
     );
     let n_seeds = args.seeds.unwrap_or(if q { 1 } else { 3 });
     crate::ensure!(n_seeds > 0, "--seeds must be at least 1");
+    args.dp.validate()?;
+    let budget_of = |class: Option<PolicyClass>| {
+        let seeds = if class.is_some() { n_seeds } else { 1 };
+        match args.episodes {
+            Some(n) => CellBudget {
+                min_perturbed: u64::MAX,
+                max_episodes: n,
+            },
+            None => CellBudget {
+                min_perturbed: pooled_min(class).div_ceil(seeds),
+                max_episodes: max_per_seed(class),
+            },
+        }
+    };
+    crate::ensure!(
+        budget_of(None).max_episodes > 0 && budget_of(None).min_perturbed > 0,
+        "--episodes, --min-perturbed and --max-episodes must be at least 1"
+    );
     crate::ensure!(
         !args.policies.is_empty(),
         "--policies needs at least one class"
@@ -121,7 +154,7 @@ pub fn table1_cmd(
             steps: b.steps(),
             seed: *s,
             obs_horizon: None,
-            dp: Default::default(),
+            dp: args.dp,
             snapshots: Vec::new(),
         };
         train_file(path, model, req, Some(multi), args.common.quiet)
@@ -151,25 +184,34 @@ pub fn table1_cmd(
                 let model = model_dir(&args.out, tag, class, i);
                 let spec = EvalSpec::Model(std::fs::canonicalize(&model)?);
                 let row = format!("{} {}", name.to_uppercase(), variant.name());
-                evals.push((variant.name(), name, row, spec, Some(seed + i), *trans));
+                let b = budget_of(Some(class));
+                evals.push((variant.name(), name, row, spec, Some(seed + i), *trans, b));
             }
         }
     }
     for (name, spec) in [("scripted", EvalSpec::Scripted), ("field", EvalSpec::Field)] {
-        evals.push(("reference", name, format!("{name} (ref)"), spec, None, 0));
+        let b = budget_of(None);
+        evals.push(("reference", name, format!("{name} (ref)"), spec, None, 0, b));
     }
     let mut pooled: Vec<Pooled> = Vec::new();
-    for (dataset, policy, row, spec, train_seed, trans) in evals {
+    let pb = crate::util::progress::bar(
+        evals
+            .iter()
+            .map(|e| e.6.max_episodes.min(e.6.min_perturbed))
+            .sum::<u64>()
+            * triggers.len() as u64,
+        "episodes",
+        args.common.quiet,
+    );
+    for (dataset, policy, row, spec, train_seed, trans, budget) in evals {
         let t_eval = Instant::now();
-        let cells = evaluate(
-            &cfg,
-            exec.as_mut(),
-            seed,
-            &spec,
-            &triggers,
-            episodes,
-            args.common.quiet,
-        )?;
+        let cells = triggers
+            .iter()
+            .map(|&tr| {
+                let pert = Perturbation::on(tr);
+                evaluate_until(&cfg, exec.as_mut(), seed, &spec, pert, budget, &pb)
+            })
+            .collect::<crate::Result<Vec<Cell>>>()?;
         rep.line(format!(
             "  {row}{}: evaluated in {:.1} s",
             train_seed.map_or(String::new(), |s| format!(" seed {s}")),
@@ -206,10 +248,21 @@ pub fn table1_cmd(
         }
         rows.push((p.row, p.cells));
     }
+    pb.finish_and_clear();
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
+    let per_cell = match args.episodes {
+        Some(n) => format!("{n} episodes a cell and seed"),
+        None => format!(
+            "cells run until their seeds hold ≥ {} (MLP) / ≥ {} (DP) really perturbed episodes, ≤ {} / ≤ {} episodes a seed",
+            pooled_min(Some(PolicyClass::Mlp)),
+            pooled_min(Some(PolicyClass::Dp)),
+            max_per_seed(Some(PolicyClass::Mlp)),
+            max_per_seed(Some(PolicyClass::Dp))
+        ),
+    };
     rep.line(format!(
-        "\nTable I — success under cube re-placement at step t ({episodes} episodes a cell and seed, {n_seeds} training seed(s) pooled, 95 % Wilson intervals; paper in parentheses)"
+        "\nTable I — success under cube re-placement ({per_cell}; {n_seeds} training seed(s) pooled, 95 % Wilson intervals; paper in parentheses)"
     ));
     let mut head = format!("{:<18}", "");
     for t in &triggers {
@@ -247,8 +300,14 @@ pub fn table1_cmd(
     let res = json!({
         "seed": seed,
         "quick": args.quick,
-        "episodes": episodes,
+        "episodes": args.episodes,
+        "cell_budget": {
+            "mlp": {"pooled_min_perturbed": pooled_min(Some(PolicyClass::Mlp)), "max_episodes_per_seed": max_per_seed(Some(PolicyClass::Mlp))},
+            "dp": {"pooled_min_perturbed": pooled_min(Some(PolicyClass::Dp)), "max_episodes_per_seed": max_per_seed(Some(PolicyClass::Dp))},
+            "reference": {"min_perturbed": pooled_min(None), "max_episodes": max_per_seed(None)},
+        },
         "budget": {"mlp": mlp_budget.json(), "dp": dp_budget.json()},
+        "dp": {"denoiser": args.dp.denoiser.name(), "action_horizon": args.dp.action_horizon, "history_jump": args.dp.history_jump},
         "seeds": n_seeds,
         "seconds": secs,
         "training": train_log,

@@ -171,11 +171,7 @@ impl DpChoice {
         Some(HistoryJump {
             prob: self.history_jump,
             take: cube.clone().chain(quat).collect(),
-            relative: rel
-                .zip(cube)
-                .zip(ee)
-                .map(|((d, c), e)| [d, c, e])
-                .collect(),
+            relative: rel.zip(cube).zip(ee).map(|((d, c), e)| [d, c, e]).collect(),
         })
     }
 }
@@ -294,7 +290,8 @@ pub fn train_episodes(
         }
         PolicyClass::Dp => {
             let spec = dp.spec(obs_horizon.unwrap_or(2));
-            let mut save = |p: vfaug_policy::DpPolicy| p.save(&snapshot_dir(out, p.sidecar.stats.steps));
+            let mut save =
+                |p: vfaug_policy::DpPolicy| p.save(&snapshot_dir(out, p.sidecar.stats.steps));
             let snaps = vfaug_policy::Snapshots {
                 at: &snapshots,
                 each: &mut save,

@@ -112,10 +112,12 @@ pub struct ReproduceArgs {
     /// A small smoke version (small datasets, few epochs and episodes).
     #[arg(long)]
     pub quick: bool,
-    /// Sampling study: really-perturbed episodes wanted per cell (default 100; 5 with --quick).
+    /// Really-perturbed episodes wanted per cell: Table I pools them over the training seeds
+    /// (default 300 for MLP, 100 for DP), the sampling study wants them per seed (default 100);
+    /// 5 with --quick.
     #[arg(long)]
     pub min_perturbed: Option<u64>,
-    /// Sampling study: episodes per cell at most (default 600 for MLP, 300 for DP).
+    /// Episodes per cell and training seed at most (default 600 for MLP, 300 for DP).
     #[arg(long)]
     pub max_episodes: Option<u64>,
     /// Sampling study: skip the field ablations.
@@ -124,7 +126,8 @@ pub struct ReproduceArgs {
     /// Output directory (datasets, models, results.json, table1.png).
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
-    /// Episodes per cell (default 100; 20 with --quick).
+    /// Episodes per cell and training seed, exactly (Table I: instead of running each cell to
+    /// its really-perturbed budget; DP curve: default 50, 4 with --quick).
     #[arg(long)]
     pub episodes: Option<u64>,
     /// MLP training epochs instead of a step budget (each dataset then gets its own steps).
