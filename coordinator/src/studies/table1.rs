@@ -53,7 +53,7 @@ pub fn table1_cmd(
     };
     // Every dataset gets the same optimizer steps (its passes over the data differ); epochs
     // only when asked for explicitly.
-    let mlp_budget = Budget::of(args.epochs, args.steps, if q { 150 } else { 15_000 });
+    let mlp_budget = Budget::of(args.epochs, args.steps, if q { 150 } else { 10_000 });
     let dp_budget = Budget::of(args.dp_epochs, args.dp_steps, if q { 40 } else { 5_000 });
     crate::ensure!(
         mlp_budget.count() > 0 && dp_budget.count() > 0,

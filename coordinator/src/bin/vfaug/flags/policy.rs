@@ -136,12 +136,14 @@ pub struct ReproduceArgs {
     /// Diffusion Policy training epochs instead of a step budget.
     #[arg(long)]
     pub dp_epochs: Option<usize>,
-    /// MLP optimizer steps, the same for every dataset or arm (default 15000; 150 with
-    /// --quick, 40 for the quick sampling study). Takes the place of --epochs.
+    /// MLP optimizer steps, the same for every dataset or arm (default: Table I 10000, the
+    /// sampling study 15000; 150 with --quick, 40 for the quick sampling study). Takes the place
+    /// of --epochs.
     #[arg(long, conflicts_with = "epochs")]
     pub steps: Option<usize>,
     /// Diffusion Policy optimizer steps, the same for every dataset or arm (default 5000; 40
-    /// with --quick, 15 for the quick sampling study). Takes the place of --dp-epochs.
+    /// with --quick, 15 for the quick sampling study; the DP curve's length, default 5000, 16
+    /// with --quick). Takes the place of --dp-epochs.
     #[arg(long, conflicts_with = "dp_epochs")]
     pub dp_steps: Option<usize>,
     /// Training seeds per policy and dataset (Table I) or equal-budget arm (sampling study);
