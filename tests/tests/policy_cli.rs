@@ -40,9 +40,14 @@ fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
 fn train_then_eval_is_identical_for_any_worker_count() {
     let dir = TempDir::new("policy");
     let dataset = generate_small(&dir, "[dataset]\ndemos = 6\nrollouts = 10\n");
-    for (class, epochs) in [("mlp", "3"), ("dp", "2")] {
-        let model = dir.join(class);
-        let t = vfaug(&[
+    // The DP's default (residual MLP, history jumps) and the paper's U-Net.
+    for (name, class, epochs, extra) in [
+        ("mlp", "mlp", "3", &[][..]),
+        ("dp", "dp", "2", &[][..]),
+        ("dp-unet", "dp", "1", &["--denoiser", "unet"][..]),
+    ] {
+        let model = dir.join(name);
+        let mut args = vec![
             "train",
             "--dataset",
             dataset.to_str().expect("utf-8"),
@@ -54,10 +59,16 @@ fn train_then_eval_is_identical_for_any_worker_count() {
             epochs,
             "--json",
             "-q",
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        let t = vfaug(&args);
         assert!(t.status.success(), "{}", stderr(&t));
         let tj = last_json(&t);
         assert_eq!(tj["policy"], class);
+        if class == "dp" {
+            let want = if name == "dp" { "resmlp" } else { "unet" };
+            assert_eq!(tj["model"]["dp"]["denoiser"], want, "{tj}");
+        }
         assert!(
             tj["final_loss"].as_f64().expect("loss")
                 < tj["first_epoch_loss"].as_f64().expect("loss"),
@@ -76,6 +87,98 @@ fn scripted_reference_succeeds_without_perturbation_and_eval_is_deterministic() 
     let a = eval("scripted", &["--workers", "2"]);
     assert_eq!(a[0]["success_rate"], 1.0, "{a}");
     assert_eq!(a, eval("scripted", &["--in-process"]));
+}
+
+#[test]
+fn train_rejects_bad_dp_choices_by_flag() {
+    let dir = TempDir::new("dp-flags");
+    // The flags are checked before the dataset is read.
+    let dataset = dir.join("never-read.mcap");
+    let d = dataset.to_str().expect("utf-8");
+    let out = dir.join("m");
+    let o = out.to_str().expect("utf-8");
+    for (flag, value, says) in [
+        (
+            "--history-jump",
+            "1.5",
+            "--history-jump 1.5 must be in [0, 1]",
+        ),
+        ("--action-horizon", "17", "17 is not in 1..=16"),
+        ("--denoiser", "transformer", "transformer"),
+    ] {
+        let r = vfaug(&[
+            "train",
+            "--dataset",
+            d,
+            "--policy",
+            "dp",
+            "--out",
+            o,
+            flag,
+            value,
+        ]);
+        assert!(!r.status.success(), "{flag} {value}");
+        assert!(stderr(&r).contains(says), "{flag}: {}", stderr(&r));
+        assert!(
+            !out.join("policy.json").exists(),
+            "nothing written for {flag}"
+        );
+    }
+}
+
+/// The DP learning-curve study, quick: every arm's snapshots evaluated at t = 0 and the grasp
+/// trigger, action horizons 8 and 4 on the last, results.json and the plot.
+#[test]
+fn dp_curve_quick_evaluates_every_snapshot_and_both_action_horizons() {
+    let dir = TempDir::new("dp-curve");
+    let out = dir.join("c");
+    let o = vfaug(&[
+        "reproduce",
+        "--study",
+        "dp-curve",
+        "--quick",
+        "--dp-steps",
+        "8",
+        "--episodes",
+        "2",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results"))
+            .expect("JSON");
+    assert_eq!(r["snapshots"], serde_json::json!([1, 2, 4, 8]));
+    let arms = r["arms"].as_array().expect("arms");
+    let names: Vec<&str> = arms.iter().filter_map(|a| a["arm"].as_str()).collect();
+    assert_eq!(names, ["unet", "resmlp", "resmlp+jump"]);
+    for a in arms {
+        let points = a["points"].as_array().expect("points");
+        assert_eq!(points.len(), 4, "{a}");
+        for p in points {
+            let cells = p["cells"].as_array().expect("cells");
+            let triggers: Vec<&str> = cells.iter().filter_map(|c| c["trigger"].as_str()).collect();
+            assert_eq!(triggers, ["t=0", "grasp"]);
+            assert!(cells.iter().all(|c| c["episodes"] == 2), "{p}");
+            let snap = out
+                .join("models")
+                .join(a["arm"].as_str().expect("arm"))
+                .join("snapshots")
+                .join(p["step"].to_string());
+            assert!(snap.join("policy.json").exists(), "{}", snap.display());
+        }
+        let hs: Vec<u64> = a["action_horizons"]
+            .as_array()
+            .expect("horizons")
+            .iter()
+            .filter_map(|h| h["action_horizon"].as_u64())
+            .collect();
+        assert_eq!(hs, [8, 4]);
+        assert!(a["seconds_per_step"].as_f64().expect("s/step") > 0.0);
+    }
+    let png = std::fs::read(out.join("dp_curve.png")).expect("plot");
+    assert_eq!(&png[..4], b"\x89PNG");
 }
 
 #[test]

@@ -481,3 +481,28 @@ pub fn run_parallel<T: Sync, R: Send>(
     done.sort_by_key(|(i, _)| *i);
     done.into_iter().map(|(_, r)| r).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn history_jumps_move_the_cube_and_recompute_it_relative_to_the_end_effector() {
+        let j = DpChoice {
+            history_jump: 0.25,
+            ..Default::default()
+        }
+        .jump()
+        .expect("a jump");
+        // Layout v2: ee_pos 0..3, cube_pos 6..9, cube_quat 9..13, cube_rel_ee 13..16.
+        assert_eq!(j.take, (6..13).collect::<Vec<_>>());
+        assert_eq!(j.relative, vec![[13, 6, 0], [14, 7, 1], [15, 8, 2]]);
+        assert_eq!(j.prob, 0.25);
+        j.validate(OBS_DIM).expect("inside the observation");
+        let none = DpChoice {
+            history_jump: 0.0,
+            ..Default::default()
+        };
+        assert!(none.jump().is_none());
+    }
+}
