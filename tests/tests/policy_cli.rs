@@ -67,7 +67,7 @@ fn train_then_eval_is_identical_for_any_worker_count() {
         assert_eq!(tj["policy"], class);
         if class == "dp" {
             let want = if name == "dp" { "resmlp" } else { "unet" };
-            assert_eq!(tj["model"]["dp"]["denoiser"], want, "{tj}");
+            assert_eq!(tj["dp"]["denoiser"], want, "{tj}");
         }
         assert!(
             tj["final_loss"].as_f64().expect("loss")
