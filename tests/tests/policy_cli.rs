@@ -44,7 +44,7 @@ fn train_then_eval_is_identical_for_any_worker_count() {
     for (name, class, epochs, extra) in [
         ("mlp", "mlp", "3", &[][..]),
         ("dp", "dp", "2", &[][..]),
-        ("dp-unet", "dp", "1", &["--denoiser", "unet"][..]),
+        ("dp-unet", "dp", "2", &["--denoiser", "unet"][..]),
     ] {
         let model = dir.join(name);
         let mut args = vec![
