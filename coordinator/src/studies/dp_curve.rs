@@ -3,7 +3,8 @@
 //! once on the "w/ aug" dataset for the DP step budget, saving its EMA weights at fractions of
 //! it; every snapshot is evaluated at t = 0 and under the grasp trigger (really perturbed). The
 //! last snapshot of each arm is evaluated under every event trigger with the chunk's action
-//! horizon 8 and 4: the same weights, re-planning twice as often.
+//! horizon 8 and 4: the same weights, re-planning twice as often. The arms train with
+//! `--action-horizon`'s value, which only the evaluation reads.
 
 use crate::Context;
 use crate::generate::plan::Variant;
@@ -148,7 +149,7 @@ pub fn dp_curve_cmd(
         }
         let mut horizons = Vec::new();
         let last = snapshot_dir(&models.join(name), total);
-        for h in [choice.action_horizon, 4] {
+        for h in [8, 4] {
             let dir = if h == choice.action_horizon {
                 last.clone()
             } else {

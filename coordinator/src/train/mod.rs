@@ -113,14 +113,15 @@ pub struct DpChoice {
 }
 
 impl Default for DpChoice {
-    /// The residual MLP with history jumps on a tenth of the windows: on this CPU it trains
-    /// ~12× faster a step than the U-Net, and without jumps the Diffusion Policy never recovers
-    /// from a re-placement at the grasp (0/24 really perturbed, against 19/27 with them; the
-    /// curves are in `docs/policies.md`).
+    /// The residual MLP with history jumps on a tenth of the windows, re-planning every 4
+    /// actions: on this CPU it trains ~12× faster a step than the U-Net; without jumps the
+    /// Diffusion Policy never recovers from a re-placement at the grasp (0/24 really perturbed,
+    /// against 19/27 with them); horizon 4 recovers more than 8 on the same weights under every
+    /// trigger (`docs/policies.md`).
     fn default() -> Self {
         Self {
             denoiser: DenoiserKind::Resmlp,
-            action_horizon: 8,
+            action_horizon: 4,
             history_jump: 0.1,
         }
     }

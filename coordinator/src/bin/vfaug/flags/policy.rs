@@ -48,7 +48,7 @@ pub struct DpArgs {
     #[arg(long, value_enum)]
     pub denoiser: Option<Denoiser>,
     /// Diffusion Policy: actions of each 16-action chunk executed before planning again
-    /// [default: 8].
+    /// [default: 4].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16))]
     pub action_horizon: Option<u64>,
     /// Diffusion Policy: share of training windows whose observation history holds a cube
