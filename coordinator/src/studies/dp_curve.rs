@@ -61,12 +61,8 @@ pub fn dp_curve_cmd(
     args: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = args.config()?;
     let q = args.quick;
-    if q {
-        cfg.dataset.demos = 20;
-        cfg.dataset.rollouts = 50;
-    }
     cfg.validate()?;
     args.dp.validate()?;
     let episodes = args.episodes.unwrap_or(if q { 4 } else { 50 });
@@ -127,23 +123,26 @@ pub fn dp_curve_cmd(
         train_threads(arms.len())
     ));
     let curve = [Trigger::Step(0), Trigger::Grasp];
+    // Every checkpoint meets the same episodes of the run seed.
+    let mut cells_of = |dir: &Path, triggers: &[Trigger]| -> crate::Result<Vec<Cell>> {
+        let spec = EvalSpec::Model(std::fs::canonicalize(dir)?);
+        evaluate(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            &spec,
+            triggers,
+            episodes,
+            args.common.quiet,
+        )
+    };
     let mut results = Vec::new();
     for ((name, choice), r) in arms.iter().zip(trained) {
         let tj = r.with_context(|| format!("training the {name} arm"))?;
         rep.line(format!("  {name}: {}", tj.line()));
         let mut points = Vec::new();
         for &s in &at {
-            let dir = snapshot_dir(&models.join(name), s);
-            let spec = EvalSpec::Model(std::fs::canonicalize(&dir)?);
-            let cells = evaluate(
-                &cfg,
-                exec.as_mut(),
-                seed,
-                &spec,
-                &curve,
-                episodes,
-                args.common.quiet,
-            )?;
+            let cells = cells_of(&snapshot_dir(&models.join(name), s), &curve)?;
             rep.line(format!("    step {s:>6}: {}", fmt_cells(&cells)));
             points.push((s, cells));
         }
@@ -155,16 +154,7 @@ pub fn dp_curve_cmd(
             } else {
                 with_action_horizon(&last, h)?
             };
-            let spec = EvalSpec::Model(std::fs::canonicalize(&dir)?);
-            let cells = evaluate(
-                &cfg,
-                exec.as_mut(),
-                seed,
-                &spec,
-                &Trigger::EVENTS,
-                episodes,
-                args.common.quiet,
-            )?;
+            let cells = cells_of(&dir, &Trigger::EVENTS)?;
             rep.line(format!("    action horizon {h}: {}", fmt_cells(&cells)));
             horizons.push((h, cells));
         }

@@ -43,6 +43,20 @@ pub struct ReproduceOptions {
     pub common: crate::util::Common,
 }
 
+impl ReproduceOptions {
+    /// The configuration of `--config`, with the small datasets of `--quick` (20 demos, 50
+    /// recoveries, 70 random-start demos).
+    pub(crate) fn config(&self) -> crate::Result<vfaug_protocol::Config> {
+        let mut cfg = crate::util::load_config(self.common.config.as_deref())?;
+        if self.quick {
+            cfg.dataset.demos = 20;
+            cfg.dataset.rollouts = 50;
+            cfg.dataset.rnd_demos = 70;
+        }
+        Ok(cfg)
+    }
+}
+
 /// The studies `vfaug reproduce` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Study {

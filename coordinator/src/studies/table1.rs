@@ -28,13 +28,8 @@ pub fn table1_cmd(
     args: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = args.config()?;
     let q = args.quick;
-    if q {
-        cfg.dataset.demos = 20;
-        cfg.dataset.rollouts = 50;
-        cfg.dataset.rnd_demos = 70;
-    }
     // Each cell runs until its seeds together hold `min` really perturbed episodes (MLP 300, DP
     // 100), each seed's model at most `max` episodes; `--episodes N` runs exactly N instead.
     let pooled_min = |class: Option<PolicyClass>| {

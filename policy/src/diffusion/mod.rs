@@ -370,7 +370,7 @@ struct Windows<'a> {
     /// The `obs_horizon` observation rows of every sample ([`crate::mlp::history_rows`]).
     history: Vec<usize>,
     /// Re-placements in the history, with the raw observations they are built from.
-    jump: Option<(&'a HistoryJump, Vec<f32>, &'a MinMax)>,
+    jump: Option<(&'a HistoryJump, &'a [f32], &'a MinMax)>,
 }
 
 impl Windows<'_> {
@@ -493,7 +493,7 @@ pub fn train_dp_snapshots(
             .history_jump
             .as_ref()
             .filter(|j| j.prob > 0.0 && spec.obs_horizon > 1)
-            .map(|j| (j, data.obs.clone(), &obs_norm)),
+            .map(|j| (j, data.obs.as_slice(), &obs_norm)),
     };
     obs_norm.normalize(&mut w.obs);
     act_norm.normalize(&mut w.act);
