@@ -259,10 +259,77 @@ pub fn files_in_run_dirs(mut keep: impl FnMut(&str) -> bool) -> Vec<std::path::P
     out
 }
 
+/// Removes the run's shared-memory segments that were never initialised: empty, and older than
+/// `age`. A process killed or stopped between creating a segment and sizing it leaves one behind,
+/// and iceoryx2 0.10's dead-node clean-up then waits for it to be sized for ever (its open loop
+/// has no timeout when the mapping size is zero; `vfaug stress` hung on one for minutes). Removing
+/// a segment that never got initialised is what iceoryx2 itself does with one it can open; a live
+/// creator that was only paused loses its connection and is restarted like any failed worker.
+/// Returns how many were removed.
+pub fn remove_unsized_segments(prefix: &str, age: std::time::Duration) -> usize {
+    let mut removed = 0;
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    for e in rd.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(prefix) {
+            continue;
+        }
+        let Ok(m) = e.metadata() else { continue };
+        let old = m
+            .modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|d| d >= age);
+        if m.is_file() && m.len() == 0 && old && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Removes every file of a run prefix: the `global_mgmt` segment in /dev/shm stays behind
 /// otherwise, and so do prefixed files under iceoryx2's root.
 pub fn remove_run_files(prefix: &str) {
     for f in files_in_run_dirs(|n| n.starts_with(prefix)) {
         let _ = std::fs::remove_file(f);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, SystemTime};
+
+    /// The hang of `vfaug stress`: an empty segment left by a worker killed or stopped while
+    /// creating it. Only the old empty one goes; a fresh empty one may be mid-creation, and a
+    /// sized one is in use.
+    #[test]
+    fn unsized_segments_of_dead_creators_are_removed_and_nothing_else() {
+        let prefix = format!("vfaug_test_{}_unsized_", std::process::id());
+        let path = |n: &str| std::path::PathBuf::from(format!("/dev/shm/{prefix}{n}"));
+        let old = SystemTime::now() - Duration::from_secs(10);
+        let stale = std::fs::File::create(path("stale.connection")).expect("create");
+        stale.set_modified(old).expect("set mtime");
+        std::fs::File::create(path("fresh.connection")).expect("create");
+        std::fs::write(path("sized.connection"), [0u8; 64]).expect("write");
+        std::fs::File::options()
+            .write(true)
+            .open(path("sized.connection"))
+            .and_then(|f| f.set_modified(old))
+            .expect("set mtime");
+        let other =
+            std::path::PathBuf::from(format!("/dev/shm/vfaug_test_{}_other", std::process::id()));
+        std::fs::File::create(&other)
+            .and_then(|f| f.set_modified(old))
+            .expect("create");
+
+        assert_eq!(remove_unsized_segments(&prefix, Duration::from_secs(1)), 1);
+        assert!(!path("stale.connection").exists());
+        assert!(path("fresh.connection").exists());
+        assert!(path("sized.connection").exists());
+        assert!(other.exists(), "another prefix's file was touched");
+        remove_run_files(&prefix);
+        let _ = std::fs::remove_file(other);
     }
 }

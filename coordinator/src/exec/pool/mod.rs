@@ -34,6 +34,10 @@ use vfaug_protocol::Config;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, WireError, order_kind, result_kind};
 use vfaug_worker::ipc::{self, Ipc, PoolSizes};
 
+/// An empty segment older than this is one whose creator died or stopped: creating and sizing
+/// one takes microseconds.
+const UNSIZED_SEGMENT_AGE: Duration = Duration::from_secs(1);
+
 /// Pool tunables.
 #[derive(Debug, Clone)]
 pub struct PoolOptions {
@@ -455,7 +459,9 @@ impl Pool {
             let _ = s.child.kill();
             let _ = s.child.wait();
         }
-        // Reclaim the dead incarnation's resources (its node is now dead).
+        // Reclaim the dead incarnation's resources (its node is now dead), after the segments it
+        // (or a stopped worker) left unsized, on which the clean-up would wait for ever.
+        ipc::remove_unsized_segments(&self.prefix, UNSIZED_SEGMENT_AGE);
         let _ = self.node.try_cleanup_dead_nodes();
         let fresh = self.spawn(i, generation)?;
         let old = std::mem::replace(&mut self.slots[i], fresh);
@@ -583,6 +589,7 @@ impl Drop for Pool {
     fn drop(&mut self) {
         self.shutdown();
         self.slots.clear();
+        ipc::remove_unsized_segments(&self.prefix, std::time::Duration::ZERO);
         let _ = self.node.try_cleanup_dead_nodes();
         // The remaining fields drop next; `_files` removes what iceoryx2 leaves behind.
     }
