@@ -8,14 +8,16 @@ pub struct ReproduceOptions {
     pub study: Study,
     /// A small smoke version (small datasets, few epochs and episodes).
     pub quick: bool,
-    /// Really-perturbed episodes wanted per cell: Table I pools them over the training seeds
-    /// (default 300 for MLP, 100 for DP), the sampling study wants them per seed (default 100);
-    /// 5 with --quick.
+    /// Really-perturbed episodes wanted per cell: the training seeds of an arm hold them
+    /// together (default 300 for MLP, 100 for DP; a single model's cell, as in the sampling
+    /// study's curve, 300); 5 with --quick.
     pub min_perturbed: Option<u64>,
     /// Episodes per cell and training seed at most (default 600 for MLP, 300 for DP).
     pub max_episodes: Option<u64>,
     /// Sampling study: skip the field ablations.
     pub no_ablations: bool,
+    /// Sampling study: the arms a Diffusion Policy is trained on (default: all of them).
+    pub dp_arms: Option<Vec<String>>,
     /// Output directory (datasets, models, results.json, table1.png).
     pub out: std::path::PathBuf,
     /// Episodes per cell and training seed, exactly (Table I: instead of running each cell to

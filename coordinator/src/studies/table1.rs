@@ -302,7 +302,7 @@ pub fn table1_cmd(
             "reference": {"min_perturbed": pooled_min(None), "max_episodes": max_per_seed(None)},
         },
         "budget": {"mlp": mlp_budget.json(), "dp": dp_budget.json()},
-        "dp": {"denoiser": args.dp.denoiser.name(), "action_horizon": args.dp.action_horizon, "history_jump": args.dp.history_jump},
+        "dp": args.dp.json(),
         "seeds": n_seeds,
         "seconds": secs,
         "training": train_log,

@@ -143,6 +143,15 @@ impl DpChoice {
         Ok(())
     }
 
+    /// As recorded in results files.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "denoiser": self.denoiser.name(),
+            "action_horizon": self.action_horizon,
+            "history_jump": self.history_jump,
+        })
+    }
+
     /// The network of this choice for the task's observations and actions.
     pub fn spec(&self, obs_horizon: usize) -> DpSpec {
         DpSpec {

@@ -106,7 +106,7 @@ fn train_jobs(
             steps: b.steps(),
             seed: j.seed,
             obs_horizon: None,
-            dp: Default::default(),
+            dp: plan.dp,
             snapshots: Vec::new(),
         };
         let what = format!("{} {}", j.arm, j.size);
@@ -133,7 +133,8 @@ pub fn sampling_cmd(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     let mut base = crate::util::load_config(args.common.config.as_deref())?;
-    let plan = Plan::new(args);
+    let plan = Plan::new(args)?;
+    plan.dp.validate()?;
     crate::ensure!(
         plan.mlp_train.count() > 0 && plan.dp_train.count() > 0,
         "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
@@ -224,11 +225,7 @@ pub fn sampling_cmd(
         };
         recs.insert(s.name(), eps);
     }
-    let arms: Vec<Arm> = Strategy::ALL
-        .iter()
-        .map(|&s| Arm::Strategy(s))
-        .chain([Arm::Rnd])
-        .collect();
+    let arms = Arm::all();
     let mut datasets = Vec::new();
     let mut shas = BTreeMap::new();
     let mut transitions = BTreeMap::new();
@@ -276,7 +273,7 @@ pub fn sampling_cmd(
     };
     let mut jobs = Vec::new();
     for class in args.policies.iter().rev() {
-        for &arm in &arms {
+        for &arm in arms.iter().filter(|a| plan.trains(*class, **a)) {
             for i in 0..plan.seeds {
                 jobs.push(Job {
                     arm: arm.name().to_string(),
@@ -299,7 +296,12 @@ pub fn sampling_cmd(
     let mut equal = Vec::new();
     let mut equal_pooled = Vec::new();
     let mut table: Vec<(String, String, Vec<Cell>)> = Vec::new();
-    let n_cells = (arms.len() * args.policies.len() + 1) * plan.triggers.len();
+    let models_evaluated = args
+        .policies
+        .iter()
+        .map(|&c| arms.iter().filter(|&&a| plan.trains(c, a)).count())
+        .sum::<usize>();
+    let n_cells = (models_evaluated + 1) * plan.triggers.len();
     let pb = progress::bar(
         n_cells as u64 * plan.mlp_budget.min_perturbed,
         "episodes",
@@ -316,7 +318,7 @@ pub fn sampling_cmd(
             .collect()
     };
     for class in &args.policies {
-        for &arm in &arms {
+        for &arm in arms.iter().filter(|a| plan.trains(*class, **a)) {
             let budget = match class {
                 PolicyClass::Mlp => plan.mlp_budget,
                 PolicyClass::Dp => plan.dp_budget,
@@ -352,7 +354,7 @@ pub fn sampling_cmd(
         exec.as_mut(),
         &EvalSpec::Field,
         &plan.triggers,
-        plan.mlp_budget,
+        plan.single_budget,
     )?;
     let references: Vec<_> = field_cells
         .iter()
@@ -468,7 +470,7 @@ pub fn sampling_cmd(
                     seed,
                     &spec,
                     Perturbation::on(at70[0]),
-                    plan.mlp_budget,
+                    plan.single_budget,
                     &pb,
                 )?;
                 if n == 0 {
@@ -517,7 +519,7 @@ pub fn sampling_cmd(
                     seed,
                     &spec,
                     Perturbation::on(tr),
-                    plan.mlp_budget,
+                    plan.single_budget,
                     &pb,
                 )?;
                 let mut e = entry("around", plan.recoveries, "mlp", &c);
@@ -545,8 +547,10 @@ pub fn sampling_cmd(
             "on_policy_round_size": plan.round_size, "curve": plan.curve,
             "budget": {"mlp": plan.mlp_train.json(), "dp": plan.dp_train.json(), "on_policy_learner_epochs": plan.on_policy_epochs},
             "seeds": plan.seeds,
-            "min_perturbed": plan.mlp_budget.min_perturbed,
+            "min_perturbed_per_seed": {"mlp": plan.mlp_budget.min_perturbed, "dp": plan.dp_budget.min_perturbed, "single_mlp": plan.single_budget.min_perturbed},
             "max_episodes": {"mlp": plan.mlp_budget.max_episodes, "dp": plan.dp_budget.max_episodes},
+            "dp": plan.dp.json(),
+            "dp_arms": plan.dp_arms.iter().map(|a| a.name()).collect::<Vec<_>>(),
         },
         "best_strategy": best.name(),
         "datasets": datasets,

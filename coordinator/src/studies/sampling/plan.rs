@@ -16,6 +16,19 @@ pub(crate) enum Arm {
 }
 
 impl Arm {
+    /// Every field strategy, then `rnd`.
+    pub(crate) fn all() -> Vec<Arm> {
+        Strategy::ALL
+            .iter()
+            .map(|&s| Arm::Strategy(s))
+            .chain([Arm::Rnd])
+            .collect()
+    }
+
+    pub(crate) fn from_name(name: &str) -> Option<Arm> {
+        Self::all().into_iter().find(|a| a.name() == name)
+    }
+
     pub(crate) fn name(self) -> &'static str {
         match self {
             Arm::Strategy(s) => s.name(),
@@ -35,20 +48,50 @@ pub(crate) struct Plan {
     pub(crate) dp_train: Budget,
     pub(crate) seeds: u64,
     pub(crate) on_policy_epochs: u32,
+    /// A cell of one training seed's MLP of an equal-budget arm.
     pub(crate) mlp_budget: CellBudget,
+    /// A cell of one training seed's DP of an equal-budget arm.
     pub(crate) dp_budget: CellBudget,
+    /// A cell of the curve's and the ablations' single MLPs.
+    pub(crate) single_budget: CellBudget,
     pub(crate) triggers: Vec<Trigger>,
+    /// The Diffusion Policy's network and training choices.
+    pub(crate) dp: crate::train::DpChoice,
+    /// The arms a Diffusion Policy is trained on (`--dp-arms`; default all).
+    pub(crate) dp_arms: Vec<Arm>,
 }
 
 impl Plan {
-    pub(crate) fn new(args: &ReproduceOptions) -> Self {
+    pub(crate) fn new(args: &ReproduceOptions) -> crate::Result<Self> {
         let q = args.quick;
-        let min = args.min_perturbed.unwrap_or(if q { 5 } else { 100 });
+        let seeds = args.seeds.unwrap_or(if q { 1 } else { 3 });
+        // The protocol's cells (docs/protocol.md): the seeds of an arm together hold >= 300
+        // (MLP) / >= 100 (DP) really-perturbed episodes; a single-model cell (curve,
+        // ablations) holds the MLP's 300 on its own.
+        let pooled = |full: u64| args.min_perturbed.unwrap_or(if q { 5 } else { full });
         let max = |full: u64| args.max_episodes.unwrap_or(if q { 12 } else { full });
         let steps: &[u32] = &[0, 30, 50, 70, 90];
         let mut triggers: Vec<Trigger> = steps.iter().map(|&t| Trigger::Step(t)).collect();
         triggers.extend(Trigger::EVENTS);
-        Self {
+        let dp_arms = match &args.dp_arms {
+            None => Arm::all(),
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    Arm::from_name(n).ok_or_else(|| {
+                        crate::Error::msg(format!(
+                            "--dp-arms: unknown arm `{n}` (expected some of {})",
+                            Arm::all()
+                                .iter()
+                                .map(|a| a.name())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ))
+                    })
+                })
+                .collect::<crate::Result<Vec<_>>>()?,
+        };
+        Ok(Self {
             demos: if q { 10 } else { 200 },
             recoveries: if q { 20 } else { 500 },
             round_size: if q { 10 } else { 100 },
@@ -58,20 +101,31 @@ impl Plan {
                 vec![0, 100, 250, 500, 1000]
             },
             // Every arm trains the same optimizer steps; epochs only when asked for.
-            mlp_train: Budget::of(args.epochs, args.steps, if q { 40 } else { 15_000 }),
+            mlp_train: Budget::of(args.epochs, args.steps, if q { 40 } else { 10_000 }),
             dp_train: Budget::of(args.dp_epochs, args.dp_steps, if q { 15 } else { 5_000 }),
-            seeds: args.seeds.unwrap_or(if q { 1 } else { 3 }),
+            seeds,
             on_policy_epochs: if q { 3 } else { 40 },
             mlp_budget: CellBudget {
-                min_perturbed: min,
+                min_perturbed: pooled(300).div_ceil(seeds.max(1)),
                 max_episodes: max(600),
             },
             dp_budget: CellBudget {
-                min_perturbed: min,
+                min_perturbed: pooled(100).div_ceil(seeds.max(1)),
                 max_episodes: max(300),
             },
+            single_budget: CellBudget {
+                min_perturbed: pooled(300),
+                max_episodes: max(600),
+            },
             triggers,
-        }
+            dp: args.dp,
+            dp_arms,
+        })
+    }
+
+    /// Whether an equal-budget model of `class` is trained on `arm`.
+    pub(crate) fn trains(&self, class: PolicyClass, arm: Arm) -> bool {
+        class != PolicyClass::Dp || self.dp_arms.contains(&arm)
     }
 
     pub(crate) fn curve_max(&self) -> u64 {

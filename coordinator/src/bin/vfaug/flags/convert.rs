@@ -243,6 +243,7 @@ impl From<ReproduceArgs> for lib::studies::ReproduceOptions {
             min_perturbed: a.min_perturbed,
             max_episodes: a.max_episodes,
             no_ablations: a.no_ablations,
+            dp_arms: a.dp_arms,
             out: a.out,
             episodes: a.episodes,
             epochs: a.epochs,

@@ -112,9 +112,9 @@ pub struct ReproduceArgs {
     /// A small smoke version (small datasets, few epochs and episodes).
     #[arg(long)]
     pub quick: bool,
-    /// Really-perturbed episodes wanted per cell: Table I pools them over the training seeds
-    /// (default 300 for MLP, 100 for DP), the sampling study wants them per seed (default 100);
-    /// 5 with --quick.
+    /// Really-perturbed episodes wanted per cell: the training seeds of an arm hold them
+    /// together (default 300 for MLP, 100 for DP; a single model's cell, as in the sampling
+    /// study's curve, 300); 5 with --quick.
     #[arg(long)]
     pub min_perturbed: Option<u64>,
     /// Episodes per cell and training seed at most (default 600 for MLP, 300 for DP).
@@ -123,6 +123,10 @@ pub struct ReproduceArgs {
     /// Sampling study: skip the field ablations.
     #[arg(long)]
     pub no_ablations: bool,
+    /// Sampling study: the equal-budget arms a Diffusion Policy is trained on (comma-separated;
+    /// default all). The MLP is trained on every arm.
+    #[arg(long, value_delimiter = ',', value_parser = ["around", "uniform", "object", "on-policy", "rnd"])]
+    pub dp_arms: Option<Vec<String>>,
     /// Output directory (datasets, models, results.json, table1.png).
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
@@ -136,8 +140,8 @@ pub struct ReproduceArgs {
     /// Diffusion Policy training epochs instead of a step budget.
     #[arg(long)]
     pub dp_epochs: Option<usize>,
-    /// MLP optimizer steps, the same for every dataset or arm (default: Table I 10000, the
-    /// sampling study 15000; 150 with --quick, 40 for the quick sampling study). Takes the place
+    /// MLP optimizer steps, the same for every dataset or arm (default 10000; 150 with
+    /// --quick, 40 for the quick sampling study). Takes the place
     /// of --epochs.
     #[arg(long, conflicts_with = "epochs")]
     pub steps: Option<usize>,
