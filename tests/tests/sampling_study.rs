@@ -150,3 +150,29 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
         "inspect shows the sampling strategy"
     );
 }
+
+/// `--dp-arms` names arms of the study; anything else is a usage error naming the flag and the
+/// arms there are, before any work starts.
+#[test]
+fn unknown_dp_arm_is_a_usage_error_naming_the_arms() {
+    let dir = TempDir::new("study-arms");
+    let o = Command::new(bin("vfaug"))
+        .args([
+            "reproduce",
+            "--study",
+            "sampling",
+            "--dp-arms",
+            "object,random",
+        ])
+        .arg("--out")
+        .arg(dir.join("s"))
+        .output()
+        .expect("run");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("--dp-arms") && err.contains("on-policy"),
+        "{err}"
+    );
+    assert!(!dir.join("s").exists(), "nothing written");
+}
