@@ -22,6 +22,9 @@ pub enum Error {
     /// The run was stopped by SIGINT/SIGTERM.
     #[error("interrupted by a termination signal")]
     Interrupted,
+    /// A flag's value is out of what can be run (exit 2, as clap's own usage errors).
+    #[error("{0}")]
+    Usage(String),
     /// An error of another library, as it is.
     #[error(transparent)]
     Source(Source),
@@ -74,7 +77,7 @@ impl Error {
                 return EXIT_CONFIG;
             }
             match x.downcast_ref::<Error>() {
-                Some(Error::Config(_)) => return EXIT_CONFIG,
+                Some(Error::Config(_) | Error::Usage(_)) => return EXIT_CONFIG,
                 Some(Error::Interrupted) => return EXIT_INTERRUPTED,
                 _ => {}
             }
@@ -179,6 +182,23 @@ macro_rules! bail {
 }
 
 /// Returns early (as [`bail!`] does) unless the condition holds.
+/// Returns [`Error::Usage`] (exit 2) with a formatted message unless the condition holds: a
+/// flag's value that cannot be run, as clap's own usage errors.
+#[macro_export]
+macro_rules! ensure_usage {
+    ($cond:expr, $($arg:tt)*) => {
+        if !$cond {
+            return Err($crate::Error::Usage(format!($($arg)*)));
+        }
+    };
+}
+
+/// Returns [`Error::Usage`] (exit 2) with a formatted message.
+#[macro_export]
+macro_rules! bail_usage {
+    ($($arg:tt)*) => { return Err($crate::Error::Usage(format!($($arg)*))) };
+}
+
 #[macro_export]
 macro_rules! ensure {
     ($cond:expr, $($t:tt)*) => { if !$cond { $crate::bail!($($t)*); } };

@@ -34,15 +34,46 @@ spec:
   parallelism: 8
   backoffLimitPerIndex: 2
   maxFailedIndexes: 0
+  # A run that has not finished in 6 h is stuck, not slow (the default dataset takes minutes);
+  # the finished Job and its pods go after a day.
+  activeDeadlineSeconds: 21600
+  ttlSecondsAfterFinished: 86400
+  podFailurePolicy:
+    rules:
+      # Exit 2 is a configuration or usage error: the same on every retry and every index.
+      - action: FailJob
+        onExitCodes:
+          containerName: shard
+          operator: In
+          values: [2]
+      # A preempted or evicted pod (SIGTERM: vfaug exits 130 and leaves no partial file) is
+      # rescheduled without using up a retry; the shard is recomputed, the same bytes.
+      - action: Ignore
+        onPodConditions:
+          - type: DisruptionTarget
+            status: "True"
   template:
     metadata:
       labels:
         app: vfaug-shard
     spec:
       restartPolicy: Never
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+        seccompProfile:
+          type: RuntimeDefault
       containers:
         - name: shard
-          image: ghcr.io/example/vfaug:latest
+          # A released tag, never :latest (pin the digest, @sha256:…, for a reproducible run).
+          image: ghcr.io/example/vfaug:0.1.0
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities:
+              drop: [ALL]
           command: [vfaug]
           args:
             - generate
@@ -68,11 +99,17 @@ spec:
             - name: job
               mountPath: /etc/vfaug
               readOnly: true
-            # iceoryx2 keeps the pool's channels in /dev/shm; a container's default 64 MB
-            # shows up as SIGBUS, not as an error. 4 workers used 2.5 MB (measured); 256 MiB is headroom.
+            # iceoryx2 keeps the pool's channels in /dev/shm (about 0.5 MiB a worker plus the
+            # coordinator's; 4 workers used 2.5 MB, measured); 256 MiB is headroom.
             - name: dshm
               mountPath: /dev/shm
+            # The root filesystem is read-only: iceoryx2's service and node files go here.
+            - name: tmp
+              mountPath: /tmp
       volumes:
+        - name: tmp
+          emptyDir:
+            sizeLimit: 64Mi
         - name: data
           persistentVolumeClaim:
             claimName: vfaug-data

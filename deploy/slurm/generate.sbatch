@@ -6,6 +6,15 @@
 # (the array must be a contiguous range) and logs that it did.
 #SBATCH --job-name=vfaug-shard
 #SBATCH --cpus-per-task=2
+# A shard of the default dataset takes minutes; memory is the coordinator plus ~17 MiB a worker.
+#SBATCH --time=02:00:00
+#SBATCH --mem=2G
+# SIGTERM to vfaug (exec'd below, so it is the batch shell) 120 s before the time limit: it stops
+# with exit 130 and no partial file. A preempted or failed node's task is requeued; the re-run
+# removes what a killed run left (temporaries of dead processes, their iceoryx2 files) and
+# recomputes the shard, the same bytes.
+#SBATCH --signal=B:TERM@120
+#SBATCH --requeue
 #SBATCH --output=vfaug-shard-%A_%a.out
 set -euo pipefail
 : "${VFAUG_RUN_DIR:?set VFAUG_RUN_DIR to a directory every node can write}"

@@ -319,6 +319,48 @@ impl EpisodeSet {
     }
 }
 
+/// The temporary name a file (or directory) `path` is written under before the rename into
+/// place: hidden, beside it, tagged with this process's id. Temporaries of the same target left
+/// by processes that are gone (a SIGKILLed run) are removed first, so a re-run leaves none behind.
+pub fn temp_path(path: &Path) -> std::path::PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    remove_dead_temps(path, &name);
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// Removes `.<name>.<pid>.tmp` beside `path` for every `pid` that is no longer running.
+fn remove_dead_temps(path: &Path, name: &str) {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let head = format!(".{name}.");
+    for e in rd.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file
+            .strip_prefix(&head)
+            .and_then(|r| r.strip_suffix(".tmp"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let p = e.path();
+            let _ = if p.is_dir() {
+                std::fs::remove_dir_all(&p)
+            } else {
+                std::fs::remove_file(&p)
+            };
+        }
+    }
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
 /// reader never sees a partial file and a failed write leaves any old file intact.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EpisodeFileError> {
@@ -326,11 +368,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EpisodeFileError> {
         path: path.display().to_string(),
         error,
     };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;

@@ -117,7 +117,7 @@ fn train_rejects_bad_dp_choices_by_flag() {
             flag,
             value,
         ]);
-        assert!(!r.status.success(), "{flag} {value}");
+        assert_eq!(r.status.code(), Some(2), "{flag} {value} is a usage error");
         assert!(stderr(&r).contains(says), "{flag}: {}", stderr(&r));
         assert!(
             !out.join("policy.json").exists(),

@@ -220,6 +220,22 @@ fn sigterm_mid_job_drains_and_cancel_stops_a_job() {
     std::fs::write(&a, JOB_A).expect("job a");
     let mut d = start_daemon(&state);
     wait_up(&state);
+    // A second daemon on the same state dir is refused by the first one's lock, and the first
+    // keeps its socket.
+    let second = start_daemon(&state)
+        .wait_with_output()
+        .expect("second daemon");
+    assert!(!second.status.success(), "two daemons on one state dir");
+    let err = stderr(&second);
+    assert!(
+        err.contains("already running") && err.contains("serve.lock"),
+        "{err}"
+    );
+    assert!(
+        vfaug(&["status", "--state-dir", s(&state)])
+            .status
+            .success()
+    );
     let ja = submit(&state, &a, &[]);
     let jc = submit(&state, &a, &["--seed", "99"]);
     // Cancel the queued second job before it starts.

@@ -98,6 +98,14 @@ impl PoolSizes {
     pub fn result_bytes(&self) -> usize {
         self.max_steps * STEP_BYTES + 4 * ACTION_DIM
     }
+    /// Shared memory one worker's services take, an upper estimate: its order queue plus the
+    /// ones in flight, and its result buffer plus the ones borrowed, at the largest payloads.
+    /// (0.5 MiB at the default sizes; /dev/shm held 1.36 MB for a 2-worker pool, the
+    /// coordinator's own segments included.)
+    pub fn shm_bytes_per_worker(&self) -> u64 {
+        ((self.order_buffer + 2) * self.order_bytes()
+            + (self.result_buffer + 2) * self.result_bytes()) as u64
+    }
 }
 
 /// The iceoryx2 configuration of a run: its own prefix.

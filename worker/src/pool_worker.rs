@@ -30,6 +30,7 @@ pub struct WorkerArgs {
     /// Incarnation of the slot.
     pub generation: u32,
     /// Configuration file.
+    /// The configuration file, or `-`: read it from stdin.
     pub config: std::path::PathBuf,
     /// Coordinator process id: the worker exits when its parent is no longer this process.
     pub parent: u32,
@@ -337,7 +338,20 @@ fn decode_order(w: &Worker, h: &OrderHeader, payload: &[u8]) -> Order {
 
 /// Runs the worker until shutdown.
 pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
-    let cfg = Config::load(&args.config)?;
+    let cfg = if args.config.as_os_str() == "-" {
+        // The coordinator writes the configuration into our stdin and closes it: no file to
+        // leave behind when a run is killed.
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut std::io::stdin(), &mut text).map_err(|error| {
+            vfaug_protocol::ConfigError::Read {
+                path: "<stdin>".into(),
+                error,
+            }
+        })?;
+        Config::from_toml_str(&text, "<stdin>")?
+    } else {
+        Config::load(&args.config)?
+    };
     let config_hash = wire::config_hash(&cfg.to_toml_string());
     let sizes = PoolSizes::new(&cfg, args.slots, args.shard_size, args.result_buffer);
     let ice_cfg = ipc::run_config(&args.prefix)?;

@@ -176,7 +176,7 @@ pub fn plan(
 ) -> crate::Result<()> {
     use vfaug_worker::demos::{demo_initial_state, plan_grasp};
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
-    crate::ensure!(args.count > 0, "--count must be at least 1");
+    crate::ensure_usage!(args.count > 0, "--count must be at least 1");
     let pb = progress::bar(2 * args.count, "plans", args.common.quiet);
     let mut report = serde_json::Map::new();
     for random_start in [false, true] {

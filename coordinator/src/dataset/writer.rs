@@ -62,6 +62,8 @@ pub struct DatasetWriter {
     cameras: CameraConfig,
     /// Per camera: its id, RGB channel, depth channel.
     camera_ch: Vec<(CameraId, u16, Option<u16>)>,
+    /// A signal stops the write at the next episode, the temporary removed (exit 130).
+    _signals: crate::util::signal::Region,
 }
 
 impl std::fmt::Debug for DatasetWriter {
@@ -90,11 +92,7 @@ impl DatasetWriter {
     /// Starts a dataset at `path` (written as a hidden temporary file beside it), recording
     /// what `cfg.dataset` asks for (scene, cameras) with the geometry of `cfg.task`.
     pub fn create(path: &Path, prov: Provenance, cfg: &Config) -> crate::Result<Self> {
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "dataset.mcap".into());
-        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let tmp = vfaug_protocol::episodes::temp_path(path);
         // Read access too: the summary is reordered in place at the end.
         let file = std::fs::OpenOptions::new()
             .read(true)
@@ -154,6 +152,7 @@ impl DatasetWriter {
             }
         }
         Ok(Self {
+            _signals: crate::util::signal::Region::enter(),
             w: Some(w),
             tmp,
             path: path.to_path_buf(),
@@ -190,6 +189,7 @@ impl DatasetWriter {
 
     /// Appends one episode (call in canonical order).
     pub fn write(&mut self, ep: &Episode) -> crate::Result<()> {
+        crate::util::signal::check()?;
         let index = self.counts.episodes() as u32;
         let t0 = self.clock_ns;
         let mut c = Cdr::new();
@@ -240,6 +240,7 @@ impl DatasetWriter {
 
     /// Writes the metadata record and the summary, then renames the file into place.
     pub fn finish(mut self) -> crate::Result<DatasetCounts> {
+        crate::util::signal::check()?;
         let mut m = BTreeMap::new();
         let c = &self.counts;
         let fields = |f: &[(&str, usize, usize)]| {

@@ -120,6 +120,8 @@ impl Executor for InProcess {
         target: Target,
         sink: &mut dyn FnMut(ItemResult) -> crate::Result<()>,
     ) -> crate::Result<ExecStats> {
+        // Items are polled for a signal one by one: it stops the run cleanly (exit 130).
+        let _signals = crate::util::signal::Region::enter();
         let mut env = CubeLiftEnv::new(&cfg.task);
         let mut cache = Cache::default();
         let mut stats = ExecStats::default();
@@ -129,6 +131,7 @@ impl Executor for InProcess {
             return Ok(stats);
         }
         while !target.met(stats.attempted, stats.kept) {
+            crate::util::signal::check()?;
             let index = target.start() + stats.attempted;
             let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)?;
             stats.attempted += 1;

@@ -6,6 +6,7 @@ pub mod executor;
 pub mod pool;
 
 pub use executor::{ExecStats, Executor, InProcess, Target};
+pub use pool::limits::{WORKER_RSS_BYTES, WORKERS_PER_CORE, check_workers, worker_bound};
 
 use vfaug_protocol::Config;
 
@@ -19,6 +20,15 @@ pub struct Placement {
 }
 
 impl Placement {
+    /// Refuses a worker count the machine cannot hold before anything is written (the pool
+    /// checks again when it starts).
+    pub fn check(&self, cfg: &Config) -> crate::Result<()> {
+        match (self.in_process, self.workers) {
+            (false, Some(n)) => check_pool_workers(cfg, n),
+            _ => Ok(()),
+        }
+    }
+
     /// The executor these options ask for: the pool (default: one worker per core), or
     /// in-process.
     pub fn executor(&self, cfg: &Config) -> crate::Result<Box<dyn Executor>> {
@@ -28,8 +38,16 @@ impl Placement {
         let n = self
             .workers
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        crate::ensure!(n >= 1, "--workers must be at least 1");
+        if n < 1 {
+            return Err(crate::Error::Usage("--workers must be at least 1".into()));
+        }
         let pool = crate::exec::pool::Pool::start(cfg, crate::exec::pool::PoolOptions::new(n))?;
         Ok(Box::new(pool))
     }
+}
+
+/// [`check_workers`] for a pool of `n` workers with the default options.
+pub fn check_pool_workers(cfg: &Config, n: usize) -> crate::Result<()> {
+    let o = crate::exec::pool::PoolOptions::new(n);
+    check_workers(cfg, n, o.shard_size, o.result_buffer)
 }

@@ -372,12 +372,12 @@ pub fn stress_cmd(
         Some(p) => Config::load(p)?,
         None => Config::from_toml_str(STRESS_CONFIG, "<vfaug stress default>")?,
     };
-    crate::ensure!(args.workers >= 1, "--workers must be at least 1");
-    crate::ensure!(
+    crate::exec::check_pool_workers(&cfg, args.workers)?;
+    crate::ensure_usage!(
         args.fault_interval_ms >= 1,
         "--fault-interval-ms must be at least 1"
     );
-    crate::ensure!(
+    crate::ensure_usage!(
         args.faults_per_round >= 1,
         "--faults-per-round must be at least 1"
     );

@@ -57,7 +57,7 @@ pub fn augment_cmd(
             n: m,
             limit: crate::generate::plan::rollout_limit(m),
         },
-        _ => crate::bail!("give exactly one of --per-demo K or --total M"),
+        _ => crate::bail_usage!("give exactly one of --per-demo K or --total M"),
     };
     let mut exec = args.pool.executor(&cfg)?;
     let len = match target {

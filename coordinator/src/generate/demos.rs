@@ -62,7 +62,7 @@ pub fn build_demo_set(
 /// The `vfaug demos` command.
 pub fn cmd(args: &DemosOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
-    crate::ensure!(args.count > 0, "--count must be at least 1");
+    crate::ensure_usage!(args.count > 0, "--count must be at least 1");
     output::check_writable(&args.out, args.force)?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let mut exec = args.pool.executor(&cfg)?;

@@ -78,7 +78,7 @@ pub fn run_episodes(
 /// The `vfaug sim` command.
 pub fn cmd(args: &SimOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
-    crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let pb = progress::bar(args.episodes, "episodes", args.common.quiet);
     let t0 = Instant::now();

@@ -1,6 +1,8 @@
 //! `summary.json`: what a run produced, one type written by every path that builds a dataset
 //! (`generate`, `merge`, `serve`). The dataset facts are the same on every path for the same
-//! configuration and seed; the run facts (time, workers, shards, job) are those of the path.
+//! configuration and seed and go into `summary.json`, byte for byte the same; the run facts
+//! (time, workers, restarts, memory, shards, job) are those of the path and go into `run.json`
+//! beside it. `--json` prints both together.
 
 use crate::dataset::mcap::DatasetCounts;
 use crate::generate::part::PhaseWalk;
@@ -10,6 +12,9 @@ use crate::{Context, Result};
 use serde::Serialize;
 use std::path::Path;
 use vfaug_protocol::Config;
+
+/// The file beside `summary.json` with the run's facts.
+pub const RUN_FILE: &str = "run.json";
 
 /// Trajectories by source.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -176,11 +181,38 @@ impl Summary {
         serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
     }
 
-    /// Writes `summary.json` atomically.
+    /// The dataset's facts alone, as `summary.json` holds them: the same bytes for the same
+    /// configuration and seed whatever the path (`generate`, `merge`, `serve`), the worker count,
+    /// the faults or the output directory (the dataset is named relative to the summary).
+    pub fn dataset_json(&self) -> serde_json::Value {
+        let mut s = self.clone();
+        s.run = RunFacts::default();
+        s.dataset = Path::new(&self.dataset).file_name().map_or_else(
+            || self.dataset.clone(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        serde_json::to_value(&s).unwrap_or(serde_json::Value::Null)
+    }
+
+    /// The run's facts (time, workers, restarts, memory, shared-memory prefix, the dataset's
+    /// full path), as `run.json` holds them.
+    pub fn run_json(&self) -> serde_json::Value {
+        let mut j = serde_json::to_value(&self.run).unwrap_or(serde_json::Value::Null);
+        j["dataset"] = serde_json::json!(self.dataset);
+        j
+    }
+
+    /// Writes `summary.json` ([`Self::dataset_json`]) at `path` and `run.json`
+    /// ([`Self::run_json`]) beside it, each atomically.
     pub fn write(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(&self.json()).context("encoding the summary")?;
-        vfaug_protocol::episodes::write_atomic(path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
+        for (p, j) in [
+            (path.to_path_buf(), self.dataset_json()),
+            (path.with_file_name(RUN_FILE), self.run_json()),
+        ] {
+            let text = serde_json::to_string_pretty(&j).context("encoding the summary")?;
+            vfaug_protocol::episodes::write_atomic(&p, text.as_bytes())
+                .with_context(|| format!("writing {}", p.display()))?;
+        }
         Ok(())
     }
 }
@@ -235,13 +267,43 @@ mod tests {
     }
 
     #[test]
-    fn written_summary_reads_back_as_the_same_json() {
-        let s = summary(RunFacts::default());
-        let p = std::env::temp_dir().join(format!("vfaug-summary-{}.json", std::process::id()));
-        s.write(&p).expect("write");
-        let back: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(&p).expect("read")).expect("json");
-        assert_eq!(back, s.json());
-        let _ = std::fs::remove_file(&p);
+    fn summary_file_is_the_same_bytes_whatever_the_run_and_run_facts_go_beside_it() {
+        let dir = std::env::temp_dir().join(format!("vfaug-summary-{}", std::process::id()));
+        let write = |name: &str, run: RunFacts| {
+            let d = dir.join(name);
+            std::fs::create_dir_all(&d).expect("dir");
+            let mut s = summary(run);
+            s.dataset = d.join("dataset.mcap").display().to_string();
+            s.write(&d.join("summary.json")).expect("write");
+            let read = |f: &str| std::fs::read(d.join(f)).expect("read");
+            (s, read("summary.json"), read(RUN_FILE))
+        };
+        let (a, sa, ra) = write(
+            "a",
+            RunFacts {
+                seconds: Some(1.5),
+                workers: Some(2),
+                run_prefix: Some("vfaug_1_2_".into()),
+                ..RunFacts::default()
+            },
+        );
+        let (_, sb, _) = write(
+            "b",
+            RunFacts {
+                seconds: Some(9.0),
+                workers: Some(0),
+                ..RunFacts::default()
+            },
+        );
+        assert_eq!(sa, sb, "summary.json depends on the run");
+        let back: serde_json::Value = serde_json::from_slice(&sa).expect("json");
+        assert_eq!(back, a.dataset_json());
+        assert_eq!(back["dataset"], "dataset.mcap");
+        assert!(back.get("seconds").is_none() && back.get("run_prefix").is_none());
+        let run: serde_json::Value = serde_json::from_slice(&ra).expect("json");
+        assert_eq!(run["seconds"], 1.5);
+        assert_eq!(run["workers"], 2);
+        assert_eq!(run["dataset"], a.dataset.as_str());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

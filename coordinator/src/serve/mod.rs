@@ -57,10 +57,15 @@ pub struct ServeOptions {
     pub workers: Option<usize>,
     /// Items per committed unit: what a crash can lose, and how often the daemon commits.
     pub unit_items: u64,
+    /// The owner's group may use the daemon too: state dir 0750 and socket 0660 (else 0700 and
+    /// 0600, the owner only).
+    pub group_access: bool,
 }
 
 /// The socket's file name in the state directory.
 pub const SOCKET: &str = "serve.sock";
+/// The lock file the running daemon holds (flock) for its lifetime.
+pub const LOCK: &str = "serve.lock";
 
 /// The state directory: `--state-dir`, else `$XDG_STATE_HOME/vfaug`, else
 /// `~/.local/state/vfaug`.
@@ -124,9 +129,8 @@ impl Daemon {
     }
 
     fn poll_stop(&self) -> bool {
-        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+        if crate::util::signal::requested() && !self.stop.swap(true, Ordering::SeqCst) {
             eprintln!("vfaug serve: termination requested, draining");
-            self.stop.store(true, Ordering::SeqCst);
         }
         self.stop.load(Ordering::SeqCst)
     }
@@ -493,33 +497,53 @@ impl Daemon {
 
 /// The `vfaug serve` command.
 pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
-    let dir = state_dir(args.state_dir.as_deref())?;
-    std::fs::create_dir_all(dir.join("jobs"))
-        .with_context(|| format!("creating {}", dir.display()))?;
-    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700))
-        .with_context(|| format!("restricting {} to its owner", dir.display()))?;
-    let sock = dir.join(SOCKET);
-    if UnixStream::connect(&sock).is_ok() {
-        crate::bail!(
-            "a vfaug serve is already running on {} ({})",
-            dir.display(),
-            sock.display()
-        );
-    }
-    // A socket file nobody listens on is left from a daemon that was killed.
-    let _ = std::fs::remove_file(&sock);
-    let listener =
-        UnixListener::bind(&sock).with_context(|| format!("listening on {}", sock.display()))?;
-    std::fs::set_permissions(&sock, std::fs::Permissions::from_mode(0o600))?;
-    listener.set_nonblocking(true)?;
-    // Installs iceoryx2's SIGINT/SIGTERM capture now, so a signal before the pool starts drains
-    // too (the pool itself is started with signal handling off and leaves the flag to us).
-    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    crate::ensure!(workers >= 1, "--workers must be at least 1");
-    crate::ensure!(args.unit_items >= 1, "--unit-items must be at least 1");
+    crate::exec::check_pool_workers(&vfaug_protocol::Config::default(), workers)?;
+    crate::ensure_usage!(args.unit_items >= 1, "--unit-items must be at least 1");
+    let dir = state_dir(args.state_dir.as_deref())?;
+    std::fs::create_dir_all(dir.join("jobs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    let (dir_mode, sock_mode) = if args.group_access {
+        (0o750, 0o660)
+    } else {
+        (0o700, 0o600)
+    };
+    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(dir_mode))
+        .with_context(|| format!("restricting {} to mode {dir_mode:o}", dir.display()))?;
+    // One daemon a state dir, for its whole life: an exclusive lock (released by the kernel
+    // when the process ends, however it ends), taken before the socket is touched, so two
+    // daemons starting at once cannot both pass a check and unlink each other's socket.
+    let lock_path = dir.join(LOCK);
+    let _lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .with_context(|| format!("opening {}", lock_path.display()))?;
+    match _lock.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => crate::bail!(
+            "a vfaug serve is already running on {} (it holds {})",
+            dir.display(),
+            lock_path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(e).with_context(|| format!("locking {}", lock_path.display()));
+        }
+    }
+    let sock = dir.join(SOCKET);
+    // We hold the lock: a socket file here is left from a daemon that was killed.
+    let _ = std::fs::remove_file(&sock);
+    let listener =
+        UnixListener::bind(&sock).with_context(|| format!("listening on {}", sock.display()))?;
+    std::fs::set_permissions(&sock, std::fs::Permissions::from_mode(sock_mode))?;
+    listener.set_nonblocking(true)?;
+    // SIGINT/SIGTERM from here on drain (the pool itself is started with signal handling off
+    // and leaves the flag to us): the daemon polls it for its whole life.
+    let _signals = crate::util::signal::Region::enter();
+
     let d = Arc::new(Daemon {
         jobs: dir.join("jobs"),
         dir: dir.clone(),
@@ -534,6 +558,8 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
         std::process::id(),
         args.unit_items
     );
+    // The socket answers from here on: tell systemd (Type=notify), if it is watching.
+    sd_notify("READY=1");
     let mut pool: Option<WarmPool> = None;
     let result = (|| -> crate::Result<()> {
         while !d.poll_stop() {
@@ -593,4 +619,26 @@ impl Daemon {
         eprintln!("vfaug serve: job {id} cancelled");
         Ok(())
     }
+}
+
+/// Sends `state` to systemd's notification socket (`$NOTIFY_SOCKET`, a path or an abstract
+/// `@name`), if there is one; without it (not under systemd) nothing happens. A failure to
+/// notify is not the daemon's failure: systemd times the start out on its own.
+fn sd_notify(state: &str) {
+    use std::os::unix::net::UnixDatagram;
+    let Some(addr) = std::env::var_os("NOTIFY_SOCKET") else {
+        return;
+    };
+    let Ok(sock) = UnixDatagram::unbound() else {
+        return;
+    };
+    let addr = addr.to_string_lossy().into_owned();
+    let _ = match addr.strip_prefix('@') {
+        Some(name) => {
+            use std::os::linux::net::SocketAddrExt;
+            std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes())
+                .and_then(|a| sock.send_to_addr(state.as_bytes(), &a))
+        }
+        None => sock.send_to(state.as_bytes(), &addr),
+    };
 }

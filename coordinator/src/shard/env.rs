@@ -128,8 +128,8 @@ pub fn resolve(
         (None, Some(e)) => e,
         (None, None) => return Ok(None),
     };
-    crate::ensure!(r.spec.count >= 1, "the shard count must be at least 1");
-    crate::ensure!(
+    crate::ensure_usage!(r.spec.count >= 1, "the shard count must be at least 1");
+    crate::ensure_usage!(
         r.spec.index < r.spec.count,
         "shard index {} is out of range for {} shards (from {}): indices are 0..{}",
         r.spec.index,

@@ -167,6 +167,7 @@ pub fn generate_cmd(
 ) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
+    args.pool.check(&cfg)?;
     let env = |k: &str| std::env::var(k).ok();
     if let Some(shard) = env::resolve(args.shard_index, args.shard_count, &env)? {
         return generate_shard_cmd(args, &cfg, seed, &shard, rep);

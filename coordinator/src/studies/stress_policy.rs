@@ -67,7 +67,7 @@ pub fn parse_radii(s: &str) -> crate::Result<Vec<f32>> {
         a.is_finite() && b.is_finite() && (0.0..=1.0).contains(&a) && (a..=1.0).contains(&b),
         "--radius {s}: distances must be finite, in [0, 1] m, START <= END"
     );
-    crate::ensure!(n >= 1, "--radius {s}: COUNT must be at least 1");
+    crate::ensure_usage!(n >= 1, "--radius {s}: COUNT must be at least 1");
     Ok((0..n)
         .map(|i| {
             if n == 1 {
@@ -87,7 +87,7 @@ pub fn stress_policy_cmd(
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     let steps = parse_steps(&args.steps)?;
     let radii = parse_radii(&args.radius)?;
-    crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
     crate::ensure!(
         args.push.is_finite() && (0.0..=1.0).contains(&args.push),
         "--push {}: expected a distance in [0, 1] m",

@@ -50,12 +50,12 @@ pub fn table1_cmd(
     // only when asked for explicitly.
     let mlp_budget = Budget::of(args.epochs, args.steps, if q { 150 } else { 10_000 });
     let dp_budget = Budget::of(args.dp_epochs, args.dp_steps, if q { 40 } else { 5_000 });
-    crate::ensure!(
+    crate::ensure_usage!(
         mlp_budget.count() > 0 && dp_budget.count() > 0,
         "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
     );
     let n_seeds = args.seeds.unwrap_or(if q { 1 } else { 3 });
-    crate::ensure!(n_seeds > 0, "--seeds must be at least 1");
+    crate::ensure_usage!(n_seeds > 0, "--seeds must be at least 1");
     args.dp.validate()?;
     let budget_of = |class: Option<PolicyClass>| {
         let seeds = if class.is_some() { n_seeds } else { 1 };
@@ -70,7 +70,7 @@ pub fn table1_cmd(
             },
         }
     };
-    crate::ensure!(
+    crate::ensure_usage!(
         budget_of(None).max_episodes > 0 && budget_of(None).min_perturbed > 0,
         "--episodes, --min-perturbed and --max-episodes must be at least 1"
     );

@@ -284,11 +284,11 @@ pub fn eval_cmd(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
-    crate::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
     let steps = &args.perturb_steps;
     crate::ensure!(!steps.is_empty(), "--perturb-steps needs at least one step");
     for &t in steps {
-        crate::ensure!(
+        crate::ensure_usage!(
             t < cfg.task.horizon,
             "--perturb-steps {t}: must be below the horizon ({})",
             cfg.task.horizon

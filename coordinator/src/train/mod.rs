@@ -130,12 +130,12 @@ impl Default for DpChoice {
 impl DpChoice {
     /// Checks the action horizon (1..=16, the chunk's length) and the jump share ([0, 1]).
     pub fn validate(&self) -> crate::Result<()> {
-        crate::ensure!(
+        crate::ensure_usage!(
             (1..=16).contains(&self.action_horizon),
             "--action-horizon {} must be in 1..=16 (the chunk's length)",
             self.action_horizon
         );
-        crate::ensure!(
+        crate::ensure_usage!(
             (0.0..=1.0).contains(&self.history_jump),
             "--history-jump {} must be in [0, 1]",
             self.history_jump
@@ -414,8 +414,8 @@ pub fn train_cmd(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     let epochs = args.epochs.unwrap_or(args.policy.default_epochs());
-    crate::ensure!(epochs > 0, "--epochs must be at least 1");
-    crate::ensure!(args.steps != Some(0), "--steps must be at least 1");
+    crate::ensure_usage!(epochs > 0, "--epochs must be at least 1");
+    crate::ensure_usage!(args.steps != Some(0), "--steps must be at least 1");
     crate::ensure!(
         args.obs_horizon.is_none_or(|h| (1..=16).contains(&h)),
         "--obs-horizon must be in 1..=16"

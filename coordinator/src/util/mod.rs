@@ -6,6 +6,7 @@ pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod report;
+pub mod signal;
 pub mod stats;
 
 /// Options every command shares.

@@ -16,6 +16,13 @@ pub fn check_writable(path: &Path, force: bool) -> crate::Result<()> {
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
+    if let Some(file) = dir.ancestors().find(|a| a.exists() && !a.is_dir()) {
+        crate::bail!(
+            "{} is a file, not a directory: the output {} needs a directory there",
+            file.display(),
+            path.display()
+        );
+    }
     std::fs::create_dir_all(dir)
         .map_err(|e| crate::err!("cannot create directory {}: {e}", dir.display()))?;
     check_dir_writable(dir)

@@ -102,7 +102,7 @@ fn flag_workers_zero() {
         "0",
         "-q",
     ]);
-    fails(&o, 1, &["--workers must be at least 1"]);
+    fails(&o, 2, &["--workers must be at least 1"]);
     assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
 }
 
@@ -117,7 +117,7 @@ fn flag_eval_episodes_zero() {
         "--in-process",
         "-q",
     ]);
-    fails(&o, 1, &["--episodes must be at least 1"]);
+    fails(&o, 2, &["--episodes must be at least 1"]);
 }
 
 #[test]
@@ -135,7 +135,7 @@ fn flag_eval_perturb_step_past_horizon() {
     ]);
     fails(
         &o,
-        1,
+        2,
         &["--perturb-steps 500", "must be below the horizon (200)"],
     );
 }
@@ -160,7 +160,7 @@ fn flag_shard_index_not_below_shard_count() {
     ]);
     fails(
         &o,
-        1,
+        2,
         &[
             "shard index 2 is out of range for 2 shards",
             "--shard-index/--shard-count",
@@ -185,7 +185,7 @@ fn flag_shard_count_zero() {
         "--in-process",
         "-q",
     ]);
-    fails(&o, 1, &["the shard count must be at least 1"]);
+    fails(&o, 2, &["the shard count must be at least 1"]);
     assert!(!out.exists(), "nothing written");
 }
 
@@ -203,7 +203,7 @@ fn flag_train_epochs_zero() {
         s(&out),
         "-q",
     ]);
-    fails(&o, 1, &["--epochs must be at least 1"]);
+    fails(&o, 2, &["--epochs must be at least 1"]);
     assert!(!out.exists(), "nothing written");
 }
 
@@ -220,7 +220,7 @@ fn flag_demos_count_zero() {
         "--in-process",
         "-q",
     ]);
-    fails(&o, 1, &["--count must be at least 1"]);
+    fails(&o, 2, &["--count must be at least 1"]);
     assert!(!out.exists(), "nothing written");
 }
 
@@ -237,6 +237,6 @@ fn flag_augment_needs_one_target() {
         "--in-process",
         "-q",
     ]);
-    fails(&o, 1, &["give exactly one of --per-demo K or --total M"]);
+    fails(&o, 2, &["give exactly one of --per-demo K or --total M"]);
     assert!(!out.exists(), "nothing written");
 }

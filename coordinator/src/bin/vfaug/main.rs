@@ -44,6 +44,19 @@ fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
             print!("{}", Config::default().to_toml_string());
             Ok(())
         }
+        Command::Completions { shell } => {
+            use clap::CommandFactory;
+            use std::io::Write;
+            // Into a buffer first: clap_complete panics on a closed pipe (`| head`).
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "vfaug", &mut script);
+            match std::io::stdout().write_all(&script) {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(lib::Error::msg(
+                    format!("writing the completion script: {e}"),
+                )),
+                _ => Ok(()),
+            }
+        }
     }
 }
 
@@ -65,6 +78,10 @@ impl Report for Stdout {
 }
 
 fn main() {
+    // In front of iceoryx2's handler, for every command: outside the parts of a run that poll
+    // for a signal (the pool, dataset writing, in-process items), SIGINT/SIGTERM end the
+    // process as they would without a handler, instead of being swallowed.
+    lib::util::signal::install();
     let cli = Cli::parse();
     let mut out = Stdout {
         json: cli.command.json(),

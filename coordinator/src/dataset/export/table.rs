@@ -184,9 +184,8 @@ impl OutDir {
                 target.display()
             );
         }
-        let name = target
+        target
             .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
             .context("the output directory needs a name")?;
         let parent = target
             .parent()
@@ -195,7 +194,7 @@ impl OutDir {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("creating {}", parent.display()))?;
         crate::util::output::check_dir_writable(parent)?;
-        let tmp = parent.join(format!(".{name}.{}.tmp", std::process::id()));
+        let tmp = vfaug_protocol::episodes::temp_path(target);
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         Ok(Self {

@@ -116,7 +116,8 @@ pub struct Pool {
     opts: PoolOptions,
     run_id: u64,
     prefix: String,
-    config_path: PathBuf,
+    /// The configuration every worker gets on its stdin.
+    config_toml: String,
     config_hash: u64,
     sizes: PoolSizes,
     worker_bin: PathBuf,
@@ -130,18 +131,18 @@ pub struct Pool {
     stats: ExecStats,
     /// Last: removes the run's files once everything above has been dropped.
     _files: RunFiles,
+    /// SIGINT/SIGTERM only set the flag while the pool lives: it polls it ([`crate::util::signal`]).
+    _signals: crate::util::signal::Region,
 }
 
-/// Removes a run's leftover files (the config copy, /dev/shm and iceoryx2 files) when dropped.
+/// Removes a run's leftover files (/dev/shm and iceoryx2 files) when dropped.
 #[derive(Debug)]
 struct RunFiles {
     prefix: String,
-    config_path: PathBuf,
 }
 
 impl Drop for RunFiles {
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.config_path);
         ipc::remove_run_files(&self.prefix);
     }
 }
@@ -194,6 +195,23 @@ pub fn clean_stale_runs() -> usize {
     for p in &prefixes {
         ipc::remove_run_files(p);
     }
+    // Configuration copies of dead runs of versions that passed the configuration in a file
+    // (`<prefix>config.toml` in the temp directory; it now goes through the worker's stdin).
+    if let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let pid = name
+                .strip_prefix("vfaug_")
+                .filter(|_| name.ends_with("_config.toml"))
+                .and_then(|r| r.split('_').next())
+                .and_then(|p| p.parse::<u32>().ok());
+            if let Some(pid) = pid
+                && !std::path::Path::new(&format!("/proc/{pid}")).exists()
+            {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
     prefixes.len()
 }
 
@@ -211,14 +229,14 @@ fn random_tag() -> u64 {
 impl Pool {
     /// Starts `opts.workers` workers for configuration `cfg`.
     pub fn start(cfg: &Config, opts: PoolOptions) -> crate::Result<Self> {
+        limits::check_workers(cfg, opts.workers, opts.shard_size, opts.result_buffer)?;
+        let signals = crate::util::signal::Region::enter();
         let worker_bin = worker_binary()?;
         clean_stale_runs();
         let tag = random_tag();
         let prefix = format!("vfaug_{}_{:08x}_", std::process::id(), tag as u32);
         let run_id = tag | 1;
         let toml = cfg.to_toml_string();
-        let config_path = std::env::temp_dir().join(format!("{prefix}config.toml"));
-        std::fs::write(&config_path, &toml)?;
         let sizes = PoolSizes::new(cfg, opts.workers, opts.shard_size, opts.result_buffer);
         let ice_cfg = ipc::run_config(&prefix)?;
         let node = ipc::node(&ice_cfg, "coordinator")?;
@@ -229,14 +247,13 @@ impl Pool {
             .map_err(ipc::ice("coordinator listener"))?;
         let files = RunFiles {
             prefix: prefix.clone(),
-            config_path: config_path.clone(),
         };
         let mut pool = Self {
             opts,
             run_id,
             prefix,
-            config_path,
             config_hash: wire::config_hash(&toml),
+            config_toml: toml,
             sizes,
             worker_bin,
             slots: Vec::new(),
@@ -246,8 +263,11 @@ impl Pool {
             next_shard_base: 0,
             stats: ExecStats::default(),
             _files: files,
+            _signals: signals,
         };
         for i in 0..pool.opts.workers {
+            // A signal during start-up stops it here (the pool's drop takes the started ones).
+            pool.check_signal()?;
             let s = pool.spawn(i, 0)?;
             pool.slots.push(s);
         }
@@ -274,7 +294,7 @@ impl Pool {
             .notifier_builder()
             .create()
             .map_err(ipc::ice("wake notifier"))?;
-        let child = Command::new(&self.worker_bin)
+        let mut child = Command::new(&self.worker_bin)
             .args([
                 "--run",
                 &format!("{:x}", self.run_id),
@@ -285,7 +305,7 @@ impl Pool {
                 "--generation",
                 &generation.to_string(),
                 "--config",
-                &self.config_path.display().to_string(),
+                "-",
                 "--parent",
                 &std::process::id().to_string(),
                 "--slots",
@@ -295,10 +315,15 @@ impl Pool {
                 "--result-buffer",
                 &self.sizes.result_buffer.to_string(),
             ])
-            .stdin(Stdio::null())
+            .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .spawn()
             .map_err(|e| crate::err!("starting {}: {e}", self.worker_bin.display()))?;
+        // The configuration goes through the pipe (a few kB: well under the pipe's buffer, so
+        // this does not wait for the worker); closing it ends the worker's read.
+        if let Some(mut stdin) = child.stdin.take() {
+            let _ = std::io::Write::write_all(&mut stdin, self.config_toml.as_bytes());
+        }
         self.stats.workers_started += 1;
         let now = Instant::now();
         Ok(Slot {
@@ -386,10 +411,22 @@ impl Pool {
             }
         }
         match r {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+                if self.opts.handle_signals =>
+            {
                 Err(crate::Error::Interrupted)
             }
-            _ => Ok(()),
+            _ => self.check_signal(),
+        }
+    }
+
+    /// [`crate::Error::Interrupted`] if a signal arrived and this pool handles them (the
+    /// service's pool leaves them to the service, which drains).
+    fn check_signal(&self) -> crate::Result<()> {
+        if self.opts.handle_signals {
+            crate::util::signal::check()
+        } else {
+            Ok(())
         }
     }
 
@@ -596,3 +633,4 @@ impl Drop for Pool {
 }
 
 mod dispatch;
+pub mod limits;

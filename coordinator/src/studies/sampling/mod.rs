@@ -135,12 +135,12 @@ pub fn sampling_cmd(
     let mut base = crate::util::load_config(args.common.config.as_deref())?;
     let plan = Plan::new(args)?;
     plan.dp.validate()?;
-    crate::ensure!(
+    crate::ensure_usage!(
         plan.mlp_train.count() > 0 && plan.dp_train.count() > 0,
         "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
     );
-    crate::ensure!(plan.seeds > 0, "--seeds must be at least 1");
-    crate::ensure!(
+    crate::ensure_usage!(plan.seeds > 0, "--seeds must be at least 1");
+    crate::ensure_usage!(
         plan.mlp_budget.min_perturbed > 0 && plan.mlp_budget.max_episodes > 0,
         "--min-perturbed and --max-episodes must be at least 1"
     );

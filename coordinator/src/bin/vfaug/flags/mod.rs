@@ -13,9 +13,17 @@ pub use generate::*;
 pub use policy::*;
 pub use service::*;
 
+/// `vfaug --version`: the release and the commit it was built from (`build.rs`).
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("VFAUG_COMMIT"),
+    ")"
+);
+
 /// vfaug: velocity-field data augmentation for robot imitation learning.
 #[derive(Debug, Parser)]
-#[command(name = "vfaug", version, about)]
+#[command(name = "vfaug", version = VERSION, about)]
 pub struct Cli {
     /// The command to run.
     #[command(subcommand)]
@@ -100,6 +108,12 @@ pub enum Command {
     },
     /// Print the built-in default configuration as TOML.
     DefaultConfig,
+    /// Print a shell completion script (e.g. `vfaug completions bash > /etc/bash_completion.d/vfaug`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
 }
 
 /// Parses `60s`, `5m`, `1h`, `90` (seconds) or `250ms`.
@@ -135,7 +149,10 @@ impl Command {
             Command::Generate(a) => a.common.json,
             Command::Merge(a) => a.json,
             Command::Verify(a) => a.json,
-            Command::Serve(_) | Command::DefaultConfig | Command::Plot { .. } => false,
+            Command::Serve(_)
+            | Command::DefaultConfig
+            | Command::Completions { .. }
+            | Command::Plot { .. } => false,
             Command::Submit(a) => a.json,
             Command::Status(a) => a.json,
             Command::Cancel(a) => a.json,

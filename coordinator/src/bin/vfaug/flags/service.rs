@@ -16,6 +16,10 @@ pub struct ServeArgs {
     /// Items per committed unit: what a crash can lose, and how often the daemon commits.
     #[arg(long, value_name = "K", default_value_t = 32)]
     pub unit_items: u64,
+    /// Let the owner's group use the daemon: state dir 0750 and socket 0660 (default: the owner
+    /// only, 0700 and 0600).
+    #[arg(long)]
+    pub group_access: bool,
 }
 
 /// `vfaug submit`.
