@@ -181,7 +181,6 @@ macro_rules! bail {
     ($err:expr $(,)?) => { return Err($crate::Error::from($err)) };
 }
 
-/// Returns early (as [`bail!`] does) unless the condition holds.
 /// Returns [`Error::Usage`] (exit 2) with a formatted message unless the condition holds: a
 /// flag's value that cannot be run, as clap's own usage errors.
 #[macro_export]
@@ -199,6 +198,7 @@ macro_rules! bail_usage {
     ($($arg:tt)*) => { return Err($crate::Error::Usage(format!($($arg)*))) };
 }
 
+/// Returns early (as [`bail!`] does) unless the condition holds.
 #[macro_export]
 macro_rules! ensure {
     ($cond:expr, $($t:tt)*) => { if !$cond { $crate::bail!($($t)*); } };

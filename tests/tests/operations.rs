@@ -150,16 +150,9 @@ fn sigint_or_sigterm_at_any_moment_of_a_run_exits_130_and_leaves_nothing() {
     ];
     for (i, &(ms, sig, placement)) in cases.iter().enumerate() {
         let out = dir.join(&format!("o{i}"));
+        let args = vfaug_tests::generate_args(&cfg, &out, "0", placement);
         let mut child = std::process::Command::new(vfaug_tests::bin("vfaug"))
-            .args([
-                "generate",
-                "--config",
-                path_str(&cfg),
-                "--out",
-                path_str(&out),
-                "-q",
-            ])
-            .args(placement)
+            .args(&args)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::piped())
             .spawn()

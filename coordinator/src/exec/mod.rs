@@ -38,9 +38,7 @@ impl Placement {
         let n = self
             .workers
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        if n < 1 {
-            return Err(crate::Error::Usage("--workers must be at least 1".into()));
-        }
+        check_pool_workers(cfg, n)?;
         let pool = crate::exec::pool::Pool::start(cfg, crate::exec::pool::PoolOptions::new(n))?;
         Ok(Box::new(pool))
     }

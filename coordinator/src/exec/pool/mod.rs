@@ -178,18 +178,19 @@ pub fn worker_binary() -> crate::Result<PathBuf> {
     Ok(p)
 }
 
+/// The run prefix `vfaug_<coordinator pid>_<tag>_` a file name starts with, if that coordinator
+/// is no longer running.
+fn dead_run_prefix(name: &str) -> Option<String> {
+    let mut parts = name.strip_prefix("vfaug_")?.splitn(3, '_');
+    let (pid, tag) = (parts.next()?.parse::<u32>().ok()?, parts.next()?);
+    (!std::path::Path::new(&format!("/proc/{pid}")).exists()).then(|| format!("vfaug_{pid}_{tag}_"))
+}
+
 /// Removes the /dev/shm and iceoryx2 files of earlier runs whose coordinator is dead.
 pub fn clean_stale_runs() -> usize {
     let mut prefixes = BTreeSet::new();
     ipc::files_in_run_dirs(|name| {
-        // Prefixes are `vfaug_<coordinator pid>_<tag>_`.
-        let mut parts = name.strip_prefix("vfaug_").unwrap_or("").splitn(3, '_');
-        if let (Some(pid), Some(tag)) = (parts.next(), parts.next())
-            && let Ok(pid) = pid.parse::<u32>()
-            && !std::path::Path::new(&format!("/proc/{pid}")).exists()
-        {
-            prefixes.insert(format!("vfaug_{pid}_{tag}_"));
-        }
+        prefixes.extend(dead_run_prefix(name));
         false
     });
     for p in &prefixes {
@@ -200,14 +201,7 @@ pub fn clean_stale_runs() -> usize {
     if let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) {
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            let pid = name
-                .strip_prefix("vfaug_")
-                .filter(|_| name.ends_with("_config.toml"))
-                .and_then(|r| r.split('_').next())
-                .and_then(|p| p.parse::<u32>().ok());
-            if let Some(pid) = pid
-                && !std::path::Path::new(&format!("/proc/{pid}")).exists()
-            {
+            if dead_run_prefix(&name).is_some_and(|p| name == format!("{p}config.toml")) {
                 let _ = std::fs::remove_file(e.path());
             }
         }

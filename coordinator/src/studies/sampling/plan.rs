@@ -79,7 +79,7 @@ impl Plan {
                 .iter()
                 .map(|n| {
                     Arm::from_name(n).ok_or_else(|| {
-                        crate::Error::msg(format!(
+                        crate::Error::Usage(format!(
                             "--dp-arms: unknown arm `{n}` (expected some of {})",
                             Arm::all()
                                 .iter()
