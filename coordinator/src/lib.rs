@@ -16,6 +16,7 @@
 //! they return; no library function takes a command-line type.
 
 pub mod bench;
+pub mod clean;
 pub mod dataset;
 pub mod error;
 pub mod exec;

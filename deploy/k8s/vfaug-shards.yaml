@@ -99,8 +99,8 @@ spec:
             - name: job
               mountPath: /etc/vfaug
               readOnly: true
-            # iceoryx2 keeps the pool's channels in /dev/shm (about 0.5 MiB a worker plus the
-            # coordinator's; 4 workers used 2.5 MB, measured); 256 MiB is headroom.
+            # iceoryx2 keeps the pool's channels in /dev/shm: up to 0.71 MiB a worker plus
+            # 64 KiB, checked before the pool starts; 256 MiB is headroom.
             - name: dshm
               mountPath: /dev/shm
             # The root filesystem is read-only: iceoryx2's service and node files go here.

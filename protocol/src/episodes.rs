@@ -343,22 +343,58 @@ fn remove_dead_temps(path: &Path, name: &str) {
     let head = format!(".{name}.");
     for e in rd.flatten() {
         let file = e.file_name().to_string_lossy().into_owned();
-        let Some(pid) = file
-            .strip_prefix(&head)
-            .and_then(|r| r.strip_suffix(".tmp"))
-            .and_then(|p| p.parse::<u32>().ok())
-        else {
-            continue;
-        };
-        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
-            let p = e.path();
-            let _ = if p.is_dir() {
-                std::fs::remove_dir_all(&p)
-            } else {
-                std::fs::remove_file(&p)
-            };
+        if file.starts_with(&head) && is_dead_temp(&file) {
+            remove_path(&e.path());
         }
     }
+}
+
+/// Whether `file` is a temporary `.<name>.<pid>.tmp` of a process that is no longer running.
+fn is_dead_temp(file: &str) -> bool {
+    let Some(pid) = file
+        .strip_prefix('.')
+        .and_then(|r| r.strip_suffix(".tmp"))
+        .and_then(|r| r.rsplit_once('.'))
+        .and_then(|(_, p)| p.parse::<u32>().ok())
+    else {
+        return false;
+    };
+    pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists()
+}
+
+fn remove_path(p: &Path) {
+    let _ = if p.is_dir() {
+        std::fs::remove_dir_all(p)
+    } else {
+        std::fs::remove_file(p)
+    };
+}
+
+/// Every temporary of a dead process ([`temp_path`]'s `.<name>.<pid>.tmp`) in `dir` and the
+/// folders below it (not inside the temporaries themselves), for `vfaug clean`.
+pub fn dead_temps_in(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return out;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if is_dead_temp(&e.file_name().to_string_lossy()) {
+            out.push(p);
+        } else if e.file_type().is_ok_and(|t| t.is_dir()) {
+            out.extend(dead_temps_in(&p));
+        }
+    }
+    out
+}
+
+/// Removes what [`dead_temps_in`] lists.
+pub fn remove_dead_temps_in(dir: &Path) -> Vec<std::path::PathBuf> {
+    let found = dead_temps_in(dir);
+    for p in &found {
+        remove_path(p);
+    }
+    found
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a

@@ -87,13 +87,16 @@ pub fn signal(pid: u32, sig: &str) {
         .status();
 }
 
-/// Files in /dev/shm and iceoryx2's directories whose name starts with `prefix`.
-pub fn run_files(prefix: &str) -> Vec<String> {
-    vfaug_worker::ipc::files_in_run_dirs(|n| n.starts_with(prefix))
+/// Everything whose name holds `needle` (a run prefix `vfaug_<pid>_`): the independent
+/// listing of [`vfaug_worker::leaks`], as strings.
+pub fn run_files(needle: &str) -> Vec<String> {
+    vfaug_worker::leaks::files_holding(needle)
         .into_iter()
         .map(|p| p.display().to_string())
         .collect()
 }
+
+pub use vfaug_worker::leaks::processes_holding;
 
 /// Waits (up to 20 s) until `parent` has `n` live worker children; returns their pids.
 pub fn wait_for_workers(parent: u32, n: usize) -> Vec<u32> {

@@ -18,7 +18,7 @@ const LAYERS: &[&[&str]] = &[
     &["generate"],
     &["shard"],
     &["serve"],
-    &["studies", "faults", "bench"],
+    &["studies", "faults", "bench", "clean"],
 ];
 
 fn src() -> PathBuf {

@@ -1,6 +1,6 @@
 //! What an operator relies on: a version that names the build, completions, a worker count the
-//! machine can hold, a `summary.json` that is the same bytes for one seed, and no temporary left
-//! by a killed run after the next one.
+//! machine can hold, a /dev/shm too small refused up front, a `summary.json` that is the
+//! same bytes for one seed, and nothing left by a killed run after the next one or `vfaug clean`.
 
 use vfaug_tests::{TempDir, generate_json, path_str, stderr, vfaug, write_config};
 
@@ -94,46 +94,6 @@ fn temporaries_of_a_killed_run_are_gone_after_the_next_run() {
     assert!(out.join("dataset.mcap").exists());
 }
 
-/// Every file under /dev/shm, iceoryx2's root (all of it, nested node directories included) and
-/// the temp directory whose name holds `needle` — listed here, not by the code that cleans up.
-fn files_holding(needle: &str) -> Vec<std::path::PathBuf> {
-    fn walk(dir: &std::path::Path, needle: &str, depth: usize, out: &mut Vec<std::path::PathBuf>) {
-        let Ok(rd) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in rd.flatten() {
-            let p = e.path();
-            if e.file_name().to_string_lossy().contains(needle) {
-                out.push(p.clone());
-            }
-            if depth > 0 && p.is_dir() {
-                walk(&p, needle, depth - 1, out);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(std::path::Path::new("/dev/shm"), needle, 0, &mut out);
-    walk(std::path::Path::new("/tmp/iceoryx2"), needle, 4, &mut out);
-    walk(&std::env::temp_dir(), needle, 0, &mut out);
-    out
-}
-
-/// Processes whose command line holds `needle` (the run's prefix is on every worker's).
-fn processes_holding(needle: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
-            && String::from_utf8_lossy(&cmd).contains(needle)
-        {
-            out.push(pid);
-        }
-    }
-    out
-}
-
 #[test]
 fn sigint_or_sigterm_at_any_moment_of_a_run_exits_130_and_leaves_nothing() {
     use std::os::unix::process::ExitStatusExt;
@@ -167,10 +127,17 @@ fn sigint_or_sigterm_at_any_moment_of_a_run_exits_130_and_leaves_nothing() {
             st.code() == Some(130) || finished || st.signal().is_some(),
             "{what}: {st:?}"
         );
-        if !finished {
+        // A signal after the dataset's rename (a fast machine at 2 s) lets the run finish: the
+        // outputs are all there or none is, never a dataset without its summary.
+        if finished {
             assert!(
-                !out.join("dataset.mcap").exists(),
-                "{what}: a dataset after an abort"
+                out.join("summary.json").exists(),
+                "{what}: a dataset without its summary"
+            );
+        } else {
+            assert!(
+                !out.join("dataset.mcap").exists() && !out.join("summary.json").exists(),
+                "{what}: an output after an abort"
             );
         }
         let temps: Vec<_> = std::fs::read_dir(&out)
@@ -182,17 +149,137 @@ fn sigint_or_sigterm_at_any_moment_of_a_run_exits_130_and_leaves_nothing() {
         assert!(temps.is_empty(), "{what}: temporaries left: {temps:?}");
         let needle = format!("vfaug_{pid}_");
         let t0 = std::time::Instant::now();
-        while !processes_holding(&needle).is_empty() && t0.elapsed().as_secs() < 10 {
+        while !vfaug_tests::processes_holding(&needle).is_empty() && t0.elapsed().as_secs() < 10 {
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
         assert!(
-            processes_holding(&needle).is_empty(),
+            vfaug_tests::processes_holding(&needle).is_empty(),
             "{what}: workers outlived the run"
         );
         assert!(
-            files_holding(&needle).is_empty(),
+            vfaug_tests::run_files(&needle).is_empty(),
             "{what}: left {:?}",
-            files_holding(&needle)
+            vfaug_tests::run_files(&needle)
         );
     }
+}
+
+/// Runs `vfaug args` in a mount namespace of its own with a 256 KiB tmpfs on `mount_on`; `None`
+/// where this machine does not allow one (no `unshare`, or not privileged).
+fn vfaug_with_small_tmpfs(
+    mount_on: &std::path::Path,
+    args: &[String],
+) -> Option<std::process::Output> {
+    let probe = std::process::Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "true"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        eprintln!("skipped: this machine gives no private mount namespace (unshare --mount)");
+        return None;
+    }
+    let script = format!(
+        "mount -t tmpfs -o size=256k tmpfs {} && exec \"$0\" \"$@\"",
+        mount_on.display()
+    );
+    let o = std::process::Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+        .arg(vfaug_tests::bin("vfaug"))
+        .args(args)
+        .output()
+        .expect("unshare");
+    Some(o)
+}
+
+/// The SIGBUS (exit 135) of a pool in a container's small /dev/shm: refused before anything
+/// starts, naming /dev/shm and the size needed; the in-process executor needs none.
+#[test]
+fn a_small_dev_shm_is_refused_up_front_not_a_sigbus() {
+    let dir = TempDir::new("ops-shm");
+    let cfg = write_config(&dir, "small.toml", SMALL);
+    let out = dir.join("o");
+    let args = vfaug_tests::generate_args(&cfg, &out, "0", &["--workers", "2"]);
+    let Some(o) = vfaug_with_small_tmpfs(std::path::Path::new("/dev/shm"), &args) else {
+        return;
+    };
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("shared memory: /dev/shm has") && err.contains("needs up to"),
+        "{err}"
+    );
+    assert!(!out.exists(), "an output before the check");
+    let args = vfaug_tests::generate_args(&cfg, &out, "0", &["--in-process"]);
+    let o = vfaug_with_small_tmpfs(std::path::Path::new("/dev/shm"), &args).expect("probed");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("dataset.mcap").exists());
+}
+
+/// What a SIGKILLed coordinator leaves (its shared memory, iceoryx2's service, node and
+/// per-node files, a partial dataset) is found by the independent listing and removed by
+/// `vfaug clean`, which touches nothing of a live process.
+#[test]
+fn vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else() {
+    let dir = TempDir::new("ops-clean");
+    let cfg = write_config(&dir, "c.toml", "[dataset]\ndemos = 12\nrollouts = 200\n");
+    let out = dir.join("o");
+    let args = vfaug_tests::generate_args(&cfg, &out, "0", &["--workers", "2"]);
+    let mut child = std::process::Command::new(vfaug_tests::bin("vfaug"))
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let pid = child.id();
+    let needle = format!("vfaug_{pid}_");
+    // Until the writer has started (the pool's files exist long before).
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_dir(&out).is_ok_and(|mut d| d.next().is_some())
+        && t0.elapsed().as_secs() < 60
+    {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    vfaug_tests::signal(pid, "KILL");
+    let _ = child.wait();
+    // Its workers notice the dead coordinator and exit.
+    let t0 = std::time::Instant::now();
+    while !vfaug_tests::processes_holding(&needle).is_empty() && t0.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let left = vfaug_tests::run_files(&needle);
+    assert!(!left.is_empty(), "a SIGKILLed pool left nothing to clean");
+    let temps: Vec<_> = std::fs::read_dir(&out)
+        .expect("out")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(temps.iter().any(|t| t.ends_with(".tmp")), "{temps:?}");
+    // A live process's temporary stays.
+    let live = out.join(format!(".dataset.mcap.{}.tmp", std::process::id()));
+    std::fs::write(&live, b"in use").expect("write");
+
+    let dry = vfaug(&["clean", "--dry-run", "--json", path_str(&out)]);
+    assert!(dry.status.success(), "{}", stderr(&dry));
+    assert_eq!(
+        vfaug_tests::run_files(&needle),
+        left,
+        "--dry-run removed something"
+    );
+    let o = vfaug(&["clean", "--json", path_str(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = vfaug_tests::last_json(&o);
+    assert!(
+        j["dead_runs"]
+            .as_array()
+            .expect("dead_runs")
+            .iter()
+            .any(|p| p.as_str().is_some_and(|p| p.starts_with(&needle))),
+        "{j}"
+    );
+    assert_eq!(vfaug_tests::run_files(&needle), Vec::<String>::new());
+    let rest: Vec<_> = std::fs::read_dir(&out)
+        .expect("out")
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(rest, vec![live]);
 }

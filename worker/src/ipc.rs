@@ -98,14 +98,44 @@ impl PoolSizes {
     pub fn result_bytes(&self) -> usize {
         self.max_steps * STEP_BYTES + 4 * ACTION_DIM
     }
-    /// Shared memory one worker's services take, an upper estimate: its order queue plus the
-    /// ones in flight, and its result buffer plus the ones borrowed, at the largest payloads.
-    /// (0.5 MiB at the default sizes; /dev/shm held 1.36 MB for a 2-worker pool, the
-    /// coordinator's own segments included.)
+    /// Shared memory one worker's services take, an upper estimate: iceoryx2 gives a
+    /// publisher's data segment `buffer + borrowed (2) + loaned (2)` samples of the largest
+    /// payload (`required_amount_of_samples_per_data_segment`), plus a header per sample and the
+    /// segment's management; the events and connections add a few small files, each a page of
+    /// tmpfs. Measured at the default sizes: data segments of 316,982 (orders) and 356,390
+    /// (results) bytes and ~8 small files a worker, against 0.71 MiB estimated here.
     pub fn shm_bytes_per_worker(&self) -> u64 {
-        ((self.order_buffer + 2) * self.order_bytes()
-            + (self.result_buffer + 2) * self.result_bytes()) as u64
+        let segment = |buffer: usize, payload: usize| {
+            page_up((buffer + 2 + 2) * (payload + SAMPLE_OVERHEAD) + SEGMENT_OVERHEAD)
+        };
+        segment(self.order_buffer, self.order_bytes())
+            + segment(self.result_buffer, self.result_bytes())
+            + SMALL_FILES_PER_WORKER * PAGE
     }
+    /// Shared memory of the coordinator's own services (its event, iceoryx2's management).
+    pub fn shm_bytes_fixed(&self) -> u64 {
+        COORDINATOR_PAGES * PAGE
+    }
+    /// Shared memory a pool of `slots` workers takes at most, with room for one restart in
+    /// flight (a new incarnation's segments exist before the old ones are removed).
+    pub fn shm_bytes(&self) -> u64 {
+        self.shm_bytes_fixed() + (self.slots as u64 + 1) * self.shm_bytes_per_worker()
+    }
+}
+
+/// tmpfs allocates whole pages.
+const PAGE: u64 = 4096;
+/// Per sample: iceoryx2's chunk header and alignment (measured ~200 bytes).
+const SAMPLE_OVERHEAD: usize = 256;
+/// Per data segment: the allocator's management (measured 1.3–4 KiB).
+const SEGMENT_OVERHEAD: usize = 8192;
+/// Connections, dynamic configurations and event management of one worker's services.
+const SMALL_FILES_PER_WORKER: u64 = 12;
+/// The coordinator's event and iceoryx2's global management.
+const COORDINATOR_PAGES: u64 = 16;
+
+fn page_up(bytes: usize) -> u64 {
+    (bytes as u64).div_ceil(PAGE) * PAGE
 }
 
 /// The iceoryx2 configuration of a run: its own prefix.
@@ -252,19 +282,59 @@ pub const RUN_DIRS: [&str; 4] = [
     "/tmp/iceoryx2/nodes",
 ];
 
-/// Every file in [`RUN_DIRS`] whose name satisfies `keep`.
+/// iceoryx2's per-node folders (`nodes/<node id>/`): the node id is not prefixed, the files in
+/// it are.
+const NODE_DIRS: &str = "/tmp/iceoryx2/nodes";
+
+/// Every file in [`RUN_DIRS`], and in the node folders under [`NODE_DIRS`], whose name satisfies
+/// `keep`.
 pub fn files_in_run_dirs(mut keep: impl FnMut(&str) -> bool) -> Vec<std::path::PathBuf> {
     let mut out = Vec::new();
-    for dir in RUN_DIRS {
+    let mut scan = |dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>| {
         if let Ok(rd) = std::fs::read_dir(dir) {
             for e in rd.flatten() {
-                if keep(&e.file_name().to_string_lossy()) {
+                if e.file_type().is_ok_and(|t| !t.is_dir())
+                    && keep(&e.file_name().to_string_lossy())
+                {
                     out.push(e.path());
                 }
             }
         }
+    };
+    for dir in RUN_DIRS {
+        scan(std::path::Path::new(dir), &mut out);
+    }
+    for d in node_dirs() {
+        scan(&d, &mut out);
     }
     out
+}
+
+/// iceoryx2 per-node folders that are empty and were last changed `age` ago or more: left when a
+/// node's files were removed without its folder (1,358 folders had piled up here, 52 of them
+/// empty). A young empty folder may be a node being created, so it stays.
+pub fn empty_node_dirs(age: std::time::Duration) -> Vec<std::path::PathBuf> {
+    node_dirs()
+        .into_iter()
+        .filter(|d| {
+            let old = std::fs::metadata(d)
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|e| e >= age);
+            old && std::fs::read_dir(d).is_ok_and(|mut rd| rd.next().is_none())
+        })
+        .collect()
+}
+
+fn node_dirs() -> Vec<std::path::PathBuf> {
+    std::fs::read_dir(NODE_DIRS)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+        .map(|e| e.path())
+        .collect()
 }
 
 /// Removes the run's shared-memory segments that were never initialised: empty, and older than
@@ -297,11 +367,25 @@ pub fn remove_unsized_segments(prefix: &str, age: std::time::Duration) -> usize 
 }
 
 /// Removes every file of a run prefix: the `global_mgmt` segment in /dev/shm stays behind
-/// otherwise, and so do prefixed files under iceoryx2's root.
-pub fn remove_run_files(prefix: &str) {
+/// otherwise, and so do prefixed files under iceoryx2's root and the node folders of the run's
+/// nodes (a SIGKILLed worker's stay behind: 1,358 of them had piled up here), which go too once
+/// empty. Returns how many files were removed.
+pub fn remove_run_files(prefix: &str) -> usize {
+    let mut removed = 0;
+    let mut parents = std::collections::BTreeSet::new();
     for f in files_in_run_dirs(|n| n.starts_with(prefix)) {
-        let _ = std::fs::remove_file(f);
+        if std::fs::remove_file(&f).is_ok() {
+            removed += 1;
+            parents.extend(f.parent().map(|p| p.to_path_buf()));
+        }
     }
+    for d in parents {
+        if d.parent() == Some(std::path::Path::new(NODE_DIRS)) {
+            // Fails, as it should, while another file is in it.
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+    removed
 }
 
 #[cfg(test)]

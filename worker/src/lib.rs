@@ -6,6 +6,7 @@ pub mod eval;
 pub mod field;
 pub mod ipc;
 pub mod job;
+pub mod leaks;
 pub mod math;
 pub mod onpolicy;
 pub mod planner;

@@ -20,13 +20,14 @@ pub struct Placement {
 }
 
 impl Placement {
-    /// Refuses a worker count the machine cannot hold before anything is written (the pool
-    /// checks again when it starts).
+    /// Refuses a worker count the machine cannot hold, or whose shared memory /dev/shm cannot,
+    /// before anything is written (the pool checks again when it starts).
     pub fn check(&self, cfg: &Config) -> crate::Result<()> {
-        match (self.in_process, self.workers) {
-            (false, Some(n)) => check_pool_workers(cfg, n),
-            _ => Ok(()),
+        if self.in_process {
+            return Ok(());
         }
+        let n = self.workers.unwrap_or_else(default_workers);
+        check_pool_workers(cfg, n)
     }
 
     /// The executor these options ask for: the pool (default: one worker per core), or
@@ -35,17 +36,27 @@ impl Placement {
         if self.in_process {
             return Ok(Box::new(InProcess));
         }
-        let n = self
-            .workers
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let n = self.workers.unwrap_or_else(default_workers);
         check_pool_workers(cfg, n)?;
         let pool = crate::exec::pool::Pool::start(cfg, crate::exec::pool::PoolOptions::new(n))?;
         Ok(Box::new(pool))
     }
 }
 
-/// [`check_workers`] for a pool of `n` workers with the default options.
+/// One worker per core.
+fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// [`check_workers`] and [`pool::limits::check_shm`] for a pool of `n` workers with the default
+/// options.
 pub fn check_pool_workers(cfg: &Config, n: usize) -> crate::Result<()> {
     let o = crate::exec::pool::PoolOptions::new(n);
-    check_workers(cfg, n, o.shard_size, o.result_buffer)
+    check_workers(cfg, n, o.shard_size, o.result_buffer)?;
+    pool::limits::check_shm(&vfaug_worker::ipc::PoolSizes::new(
+        cfg,
+        n,
+        o.shard_size,
+        o.result_buffer,
+    ))
 }

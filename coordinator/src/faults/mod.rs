@@ -89,10 +89,7 @@ fn leftovers(pids: &[u32], workers: &[u32]) -> (Vec<u32>, Vec<String>) {
         .collect();
     let files = pids
         .iter()
-        .flat_map(|pid| {
-            let prefix = format!("vfaug_{pid}_");
-            vfaug_worker::ipc::files_in_run_dirs(|n| n.starts_with(&prefix))
-        })
+        .flat_map(|pid| vfaug_worker::leaks::files_holding(&format!("vfaug_{pid}_")))
         .map(|p| p.display().to_string())
         .collect();
     (procs_left, files)
@@ -162,11 +159,13 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> crate::Result<Round> {
     let mut workers = seen.lock().map(|s| s.clone()).unwrap_or_default();
     workers.extend(procs::children_named(me, "vfaug-worker"));
     let (leaked_processes, mut leaked_files) = leftovers(&[], &workers);
-    leaked_files.extend(
-        vfaug_worker::ipc::files_in_run_dirs(|n| !prefix.is_empty() && n.starts_with(&prefix))
-            .into_iter()
-            .map(|p| p.display().to_string()),
-    );
+    if !prefix.is_empty() {
+        leaked_files.extend(
+            vfaug_worker::leaks::files_holding(&prefix)
+                .into_iter()
+                .map(|p| p.display().to_string()),
+        );
+    }
     Ok(Round {
         kind: if slow {
             "faults+slow-consumer"

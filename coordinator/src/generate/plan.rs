@@ -176,6 +176,25 @@ pub fn phases(cfg: &Config, variant: Variant) -> Vec<PhaseSpec> {
     }
 }
 
+/// An upper estimate of the dataset `variant` writes, in bytes: every kept trajectory at the
+/// longest episode, at a step's size with the scene (314 bytes a transition measured, with the
+/// scene, on a 49,553-transition dataset), plus the cameras' raw images. The default dataset
+/// comes to 53 MiB against ~20 MB written; good enough to refuse a disk that cannot hold it.
+pub fn dataset_bytes_upper(cfg: &Config, variant: Variant) -> u64 {
+    let d = &cfg.dataset;
+    let steps = cfg.task.horizon.max(cfg.field.max_steps) as u64;
+    let mut per_step: u64 = if d.scene { 400 } else { 200 };
+    if d.cameras.enabled {
+        let px = d.cameras.width as u64 * d.cameras.height as u64;
+        // Two cameras, RGB and (if asked) 32-bit depth.
+        per_step += 2 * px * (3 + if d.cameras.depth { 4 } else { 0 });
+    }
+    phases(cfg, variant)
+        .iter()
+        .map(|p| p.want * steps * per_step)
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

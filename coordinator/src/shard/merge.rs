@@ -144,6 +144,8 @@ pub fn merge_cmd(
     args: &MergeOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
+    // As `generate`: a signal aborts up to the dataset's rename and is ignored after it.
+    let _signals = crate::util::signal::Region::enter();
     let t0 = std::time::Instant::now();
     let data_path = args.out.join("dataset.mcap");
     crate::util::output::check_writable(&data_path, args.force)?;

@@ -165,6 +165,11 @@ pub fn generate_cmd(
     args: &GenerateOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
+    // A signal aborts the run (exit 130, nothing written) up to the dataset's rename, which
+    // checks it last; once the dataset is there the summary is written too and the run ends 0.
+    // Without a region over the whole command a signal between the rename and the summary
+    // killed the process and left a dataset without its summary.
+    let _signals = crate::util::signal::Region::enter();
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
     args.pool.check(&cfg)?;
@@ -177,6 +182,11 @@ pub fn generate_cmd(
     // Both files are outputs: a summary.json left on its own is not replaced without --force
     // either.
     crate::util::output::check_writable(&args.out.join("summary.json"), args.force)?;
+    crate::util::output::check_space(
+        &args.out,
+        crate::generate::plan::dataset_bytes_upper(&cfg, args.variant),
+        "the dataset",
+    )?;
     let mut exec = args.pool.executor(&cfg)?;
     let workers = exec.workers();
     let run_prefix = exec.run_prefix();

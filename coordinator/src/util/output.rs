@@ -28,6 +28,48 @@ pub fn check_writable(path: &Path, force: bool) -> crate::Result<()> {
     check_dir_writable(dir)
 }
 
+/// Bytes an unprivileged process may still write on the filesystem holding `path`.
+pub fn free_bytes(path: &std::path::Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes()).ok()?;
+    // SAFETY: `c` is a valid NUL-terminated path and `st` a zeroed out-parameter.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+        return None;
+    }
+    Some(st.f_bavail.saturating_mul(st.f_frsize))
+}
+
+/// Bytes as KiB, MiB or GiB.
+pub fn human(b: u64) -> String {
+    let f = b as f64;
+    if b < 1 << 20 {
+        format!("{:.0} KiB", f / 1024.0)
+    } else if b < 1 << 30 {
+        format!("{:.1} MiB", f / (1u64 << 20) as f64)
+    } else {
+        format!("{:.1} GiB", f / (1u64 << 30) as f64)
+    }
+}
+
+/// Refuses to start writing `what` (about `need` bytes at most) into `dir` when its filesystem
+/// has less free: a clear error up front rather than ENOSPC part-way through.
+pub fn check_space(dir: &Path, need: u64, what: &str) -> crate::Result<()> {
+    let Some(free) = free_bytes(dir) else {
+        return Ok(());
+    };
+    if need > free {
+        crate::bail!(
+            "disk space: {} has {} free, {what} needs up to {}; free space there or choose \
+             another --out",
+            dir.display(),
+            human(free),
+            human(need)
+        );
+    }
+    Ok(())
+}
+
 /// Fails unless a file can be created in the existing directory `dir` (probed with a hidden
 /// file that is removed again).
 pub fn check_dir_writable(dir: &Path) -> crate::Result<()> {

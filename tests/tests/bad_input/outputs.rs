@@ -254,23 +254,70 @@ fn unwritable_output_directory() {
     drop(mount);
 }
 
-/// A full disk: `generate --force` into a 256 KiB tmpfs that already holds a `dataset.mcap`,
-/// with a configuration whose dataset is larger than that. The error says there is no space;
-/// the partial temporary is removed and the earlier dataset is intact. Where mounting is not
-/// permitted (not root), the same limit comes from `RLIMIT_FSIZE` instead (`sh -c 'trap ""
-/// XFSZ; ulimit -f 64; exec ...'`), and the error is the EFBIG "File too large".
+/// A disk that cannot hold the dataset: `generate --force` into a 256 KiB tmpfs (the dataset's
+/// upper estimate is 4.7 MiB) is refused before any work, naming the free space and the estimate;
+/// the earlier dataset is intact. Skipped where mounting is not permitted.
 #[test]
-fn full_disk_during_generate() {
-    let dir = TempDir::new("bi-full");
-    // 2 demonstrations and up to 60 rollouts with the scene: well over 256 KiB; the write fails
-    // while the rollouts stream in.
+fn full_disk_before_generate() {
+    let dir = TempDir::new("bi-full-before");
     let cfg = config(
         &dir,
         "c.toml",
         "[dataset]\ndemos = 2\nrollouts = 60\nrnd_demos = 2\n",
     );
     let full = dir.join("full");
-    let mount = Mount::tmpfs(&full, "size=256k");
+    let Some(mount) = Mount::tmpfs(&full, "size=256k") else {
+        eprintln!("skipped: mounting a tmpfs is not permitted here");
+        return;
+    };
+    let out = full.join("out");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(out.join("dataset.mcap"), b"an earlier dataset\n").expect("w");
+    let before = tree(&dir.0);
+    let t0 = std::time::Instant::now();
+    let o = run(&[
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--force",
+        "--in-process",
+        "-q",
+    ]);
+    fails(
+        &o,
+        1,
+        &[
+            "disk space: ",
+            s(&out),
+            "KiB free, the dataset needs up to 4.7 MiB",
+        ],
+    );
+    // Refused up front: no demonstration was planned (they take seconds).
+    assert!(t0.elapsed().as_secs() < 5, "{:?}", t0.elapsed());
+    unchanged(&dir.0, &before);
+    drop(mount);
+}
+
+/// A disk that fills while the dataset is written: `generate --force` into an 8 MiB tmpfs (room
+/// for the dataset's upper estimate, so the run starts) that another writer fills once the
+/// dataset's temporary exists. The error names the dataset and says there is no space; the
+/// partial temporary is removed and the earlier dataset is intact. Where mounting is not
+/// permitted (not root), the limit comes from `RLIMIT_FSIZE` instead (`sh -c 'trap "" XFSZ;
+/// ulimit -f 64; exec ...'`), and the error is the EFBIG "File too large".
+#[test]
+fn full_disk_during_generate() {
+    let dir = TempDir::new("bi-full");
+    // 2 demonstrations and up to 60 rollouts with the scene: seconds of rollouts streaming in
+    // after the writer has started.
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "[dataset]\ndemos = 2\nrollouts = 60\nrnd_demos = 2\n",
+    );
+    let full = dir.join("full");
+    let mount = Mount::tmpfs(&full, "size=8m");
     let out = full.join("out");
     std::fs::create_dir_all(&out).expect("mkdir");
     std::fs::write(
@@ -289,7 +336,30 @@ fn full_disk_during_generate() {
         "--in-process",
         "-q",
     ];
-    let (o, reason) = run_on_full_disk(mount.is_some(), &args);
+    let (o, reason) = if mount.is_some() {
+        let child = Command::new(bin("vfaug"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        let temp = out.join(format!(".dataset.mcap.{}.tmp", child.id()));
+        let t0 = std::time::Instant::now();
+        while !temp.exists() && t0.elapsed().as_secs() < 60 {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        // Another writer takes what is left (ENOSPC ends it: the disk is full).
+        let filler = full.join("filler");
+        let mut f = std::fs::File::create(&filler).expect("filler");
+        let block = vec![0u8; 64 << 10];
+        while std::io::Write::write_all(&mut f, &block).is_ok() {}
+        let o = child.wait_with_output().expect("wait");
+        drop(f);
+        std::fs::remove_file(&filler).expect("rm filler");
+        (o, "No space left on device")
+    } else {
+        run_on_full_disk(false, &args)
+    };
     fails(
         &o,
         1,

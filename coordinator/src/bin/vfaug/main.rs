@@ -18,6 +18,7 @@ fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
         Command::Generate(a) => shard::generate_cmd(&a.into(), rep),
         Command::Merge(a) => shard::merge::merge_cmd(&a.into(), rep),
         Command::Verify(a) => shard::verify::verify_cmd(&a.into(), rep),
+        Command::Clean(a) => lib::clean::clean_cmd(&a.into(), rep),
         Command::Serve(a) => serve::serve_cmd(&a.into()),
         Command::Submit(a) => serve::client::submit_cmd(&a.into(), rep),
         Command::Status(a) => serve::client::status_cmd(&a.into(), rep),

@@ -1,6 +1,10 @@
 //! How many workers a machine can hold: a bound on `--workers` from the cores and the available
-//! memory against a worker's measured footprint, checked before anything starts.
+//! memory against a worker's measured footprint, and the shared memory the pool's segments take
+//! against what /dev/shm has free, checked before anything starts. (A /dev/shm too small for the
+//! segments did not fail: the coordinator died of SIGBUS when iceoryx2 first touched a page that
+//! tmpfs could not back.)
 
+use crate::util::output::{free_bytes, human};
 use vfaug_protocol::Config;
 
 /// Resident memory of one worker process, with margin: measured VmHWM 11.3–11.9 MB for pool
@@ -57,6 +61,32 @@ pub fn check_workers(
         return Err(crate::Error::Usage(format!(
             "--workers {n} is more than this machine can hold: at most {max} ({why})"
         )));
+    }
+    Ok(())
+}
+
+/// Where POSIX shared memory, and so every iceoryx2 segment, lives.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// Refuses a pool whose shared memory ([`vfaug_worker::ipc::PoolSizes::shm_bytes`]) does not fit
+/// in what [`SHM_DIR`] has free, naming both sizes and the ways out.
+pub fn check_shm(sizes: &vfaug_worker::ipc::PoolSizes) -> crate::Result<()> {
+    let need = sizes.shm_bytes();
+    let Some(free) = free_bytes(std::path::Path::new(SHM_DIR)) else {
+        return Ok(());
+    };
+    if need > free {
+        crate::bail!(
+            "shared memory: {SHM_DIR} has {} free, a pool of {} workers needs up to {} ({} a \
+             worker, {} for the coordinator, and one worker's more for a restart in flight); \
+             free space in {SHM_DIR}, give the container a larger one (docker run --shm-size, a \
+             Kubernetes emptyDir with medium: Memory), use fewer --workers, or run --in-process",
+            human(free),
+            sizes.slots,
+            human(need),
+            human(sizes.shm_bytes_per_worker()),
+            human(sizes.shm_bytes_fixed())
+        );
     }
     Ok(())
 }

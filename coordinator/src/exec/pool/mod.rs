@@ -186,27 +186,57 @@ fn dead_run_prefix(name: &str) -> Option<String> {
     (!std::path::Path::new(&format!("/proc/{pid}")).exists()).then(|| format!("vfaug_{pid}_{tag}_"))
 }
 
-/// Removes the /dev/shm and iceoryx2 files of earlier runs whose coordinator is dead.
-pub fn clean_stale_runs() -> usize {
-    let mut prefixes = BTreeSet::new();
-    ipc::files_in_run_dirs(|name| {
-        prefixes.extend(dead_run_prefix(name));
-        false
+/// What earlier runs whose coordinator is dead left behind.
+#[derive(Debug, Default)]
+pub struct Stale {
+    /// The dead runs' prefixes (`vfaug_<pid>_<tag>_`).
+    pub prefixes: BTreeSet<String>,
+    /// Their files in /dev/shm and under iceoryx2's root, per-node folders included.
+    pub files: Vec<PathBuf>,
+    /// Configuration copies (`<prefix>config.toml` in the temp directory) of versions that
+    /// passed the configuration in a file; it now goes through the worker's stdin.
+    pub configs: Vec<PathBuf>,
+    /// iceoryx2 node folders left empty for a minute or more.
+    pub empty_node_dirs: Vec<PathBuf>,
+}
+
+/// Lists what [`clean_stale_runs`] would remove.
+pub fn stale_runs() -> Stale {
+    let mut s = Stale::default();
+    s.files = ipc::files_in_run_dirs(|name| match dead_run_prefix(name) {
+        Some(p) => {
+            s.prefixes.insert(p);
+            true
+        }
+        None => false,
     });
-    for p in &prefixes {
-        ipc::remove_run_files(p);
-    }
-    // Configuration copies of dead runs of versions that passed the configuration in a file
-    // (`<prefix>config.toml` in the temp directory; it now goes through the worker's stdin).
     if let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) {
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
             if dead_run_prefix(&name).is_some_and(|p| name == format!("{p}config.toml")) {
-                let _ = std::fs::remove_file(e.path());
+                s.configs.push(e.path());
             }
         }
     }
-    prefixes.len()
+    s.empty_node_dirs = ipc::empty_node_dirs(Duration::from_secs(60));
+    s
+}
+
+/// Removes the /dev/shm and iceoryx2 files (and emptied node folders) of earlier runs whose
+/// coordinator is dead, and their configuration copies; returns what it found.
+pub fn clean_stale_runs() -> Stale {
+    let s = stale_runs();
+    for p in &s.prefixes {
+        ipc::remove_run_files(p);
+    }
+    for c in &s.configs {
+        let _ = std::fs::remove_file(c);
+    }
+    for d in &s.empty_node_dirs {
+        // Fails, as it should, if a node has put a file there since.
+        let _ = std::fs::remove_dir(d);
+    }
+    s
 }
 
 fn random_tag() -> u64 {
@@ -232,6 +262,7 @@ impl Pool {
         let run_id = tag | 1;
         let toml = cfg.to_toml_string();
         let sizes = PoolSizes::new(cfg, opts.workers, opts.shard_size, opts.result_buffer);
+        limits::check_shm(&sizes)?;
         let ice_cfg = ipc::run_config(&prefix)?;
         let node = ipc::node(&ice_cfg, "coordinator")?;
         let coord_svc = ipc::coordinator_service(&node, &sizes, true)?;

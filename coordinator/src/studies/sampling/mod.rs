@@ -363,6 +363,24 @@ pub fn sampling_cmd(
     table.push(("field".into(), "(reference)".into(), field_cells));
     pb.finish_and_clear();
     lap("eval_equal_budget_seconds", &mut t);
+    // The equal-budget table is the study's main result: written now, so a run stopped in the
+    // curve or the ablations keeps it (the final write replaces it with everything).
+    let partial = json!({
+        "study": "sampling",
+        "complete": false,
+        "seed": seed,
+        "seconds": t0.elapsed().as_secs_f64(),
+        "datasets": datasets,
+        "training": train_log,
+        "equal_budget": equal,
+        "equal_budget_pooled": equal_pooled,
+        "references": references,
+    });
+    vfaug_protocol::episodes::write_atomic(
+        &out.join("results.json"),
+        serde_json::to_string_pretty(&partial)?.as_bytes(),
+    )?;
+    plot_equal_budget(&out.join("sampling_equal_budget.png"), &plan, &table)?;
 
     // The best strategy: the MLP's really-perturbed success at t = 70.
     let t70 = |policy: &str, arm: &str| {
@@ -538,6 +556,7 @@ pub fn sampling_cmd(
     rep.line(format!("wall time {:.1} min", secs / 60.0));
     let res = json!({
         "study": "sampling",
+        "complete": true,
         "quick": args.quick,
         "seed": seed,
         "seconds": secs,

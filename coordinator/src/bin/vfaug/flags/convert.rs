@@ -148,6 +148,15 @@ impl From<VerifyArgs> for lib::shard::verify::VerifyOptions {
     }
 }
 
+impl From<CleanArgs> for lib::clean::CleanOptions {
+    fn from(a: CleanArgs) -> Self {
+        Self {
+            dirs: a.dirs,
+            dry_run: a.dry_run,
+        }
+    }
+}
+
 impl From<ServeArgs> for lib::serve::ServeOptions {
     fn from(a: ServeArgs) -> Self {
         Self {

@@ -150,6 +150,19 @@ pub struct VerifyArgs {
     pub json: bool,
 }
 
+/// `vfaug clean`.
+#[derive(Debug, Args)]
+pub struct CleanArgs {
+    /// Output folders to sweep, with the folders below them, for temporaries of dead writers.
+    pub dirs: Vec<PathBuf>,
+    /// List what would be removed; remove nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Print a JSON summary as the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// `vfaug inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {

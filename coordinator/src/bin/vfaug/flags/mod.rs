@@ -108,6 +108,9 @@ pub enum Command {
     },
     /// Print the built-in default configuration as TOML.
     DefaultConfig,
+    /// Remove what killed runs left behind: shared-memory and iceoryx2 files of runs whose
+    /// coordinator is dead, and (in the given folders) temporaries of dead writers.
+    Clean(CleanArgs),
     /// Print a shell completion script (e.g. `vfaug completions bash > /etc/bash_completion.d/vfaug`).
     Completions {
         /// The shell.
@@ -149,6 +152,7 @@ impl Command {
             Command::Generate(a) => a.common.json,
             Command::Merge(a) => a.json,
             Command::Verify(a) => a.json,
+            Command::Clean(a) => a.json,
             Command::Serve(_)
             | Command::DefaultConfig
             | Command::Completions { .. }
