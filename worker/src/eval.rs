@@ -357,8 +357,50 @@ enum Live {
         queue: std::collections::VecDeque<Action>,
         history: std::collections::VecDeque<Vec<f32>>,
     },
+    Expert(Expert),
+}
+
+/// A privileged controller of one episode: the scripted grasp, or the velocity field around a
+/// demonstration planned for the episode's initial state (the expert that labels vfaug's data,
+/// and what `vfaug eval --model scripted|field` runs).
+pub enum Expert {
+    /// The scripted grasp (reads the cube pose every step).
     Scripted(ScriptedGrasp),
+    /// The field around the planned demonstration.
     Field(Box<VelocityField>),
+}
+
+impl std::fmt::Debug for Expert {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Expert::Scripted(_) => "Expert::Scripted",
+            Expert::Field(_) => "Expert::Field",
+        })
+    }
+}
+
+impl Expert {
+    /// The scripted grasp.
+    pub fn scripted() -> Self {
+        Expert::Scripted(ScriptedGrasp::new(ScriptedParams::default()))
+    }
+
+    /// The field around a demonstration planned for `init` (planning uses `env`: reset it
+    /// afterwards); the scripted grasp where no demonstration succeeds, as in `vfaug eval`.
+    pub fn field(cfg: &Config, env: &mut CubeLiftEnv, init: &InitialState) -> Self {
+        match generate_demo_from(cfg, env, init) {
+            Some(demo) => Expert::Field(Box::new(VelocityField::new(&demo, cfg))),
+            None => Self::scripted(),
+        }
+    }
+
+    /// The action at the current state.
+    pub fn act(&mut self, env: &CubeLiftEnv, obs: &vfaug_protocol::Observation) -> Action {
+        match self {
+            Expert::Scripted(s) => s.act(env),
+            Expert::Field(f) => f.act(obs).action,
+        }
+    }
 }
 
 impl<'a> Runner<'a> {
@@ -376,11 +418,8 @@ impl<'a> Runner<'a> {
                 queue: Default::default(),
                 history: Default::default(),
             },
-            Controller::Scripted => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
-            Controller::Field => match generate_demo_from(cfg, env, init) {
-                Some(demo) => Live::Field(Box::new(VelocityField::new(&demo, cfg))),
-                None => Live::Scripted(ScriptedGrasp::new(ScriptedParams::default())),
-            },
+            Controller::Scripted => Live::Expert(Expert::scripted()),
+            Controller::Field => Live::Expert(Expert::field(cfg, env, init)),
         };
         Self { ctrl, live }
     }
@@ -414,10 +453,125 @@ impl<'a> Runner<'a> {
                 }
                 queue.pop_front().unwrap_or_default()
             }
-            (Live::Scripted(s), _) => s.act(env),
-            (Live::Field(f), _) => f.act(obs).action,
+            (Live::Expert(e), _) => e.act(env, obs),
             _ => Action::default(),
         }
+    }
+}
+
+/// One evaluation episode, stepped from outside: what [`eval_episode`] runs, a control step at a
+/// time, for controllers that live elsewhere (a Python policy through `vfaug.CubeLiftEnv`).
+/// Everything is drawn from `Rng(seed, Eval, [trigger code, index])` in the same order, so the
+/// same controller gives the same episode, bit for bit.
+#[derive(Debug)]
+pub struct EvalEpisode {
+    seed: u64,
+    code: u32,
+    index: u64,
+    pert: Perturbation,
+    rng: Rng,
+    init: InitialState,
+    fresh: ([f32; 2], f32),
+    fired: bool,
+    step: u32,
+    horizon: u32,
+    out: EvalOutcome,
+}
+
+impl EvalEpisode {
+    /// Draws episode `index` under `pert`: the initial state and the fresh cube pose (the
+    /// environment is not touched; [`Self::reset`] does that).
+    pub fn new(cfg: &Config, seed: u64, pert: Perturbation, index: u64) -> Self {
+        let code = pert.trigger.code();
+        let mut rng = Rng::for_item(seed, Domain::Eval, &[code as u64, index]);
+        let init = InitialState::sample_home(&cfg.task, &mut rng);
+        // Drawn up front (the paper's protocol draws the fresh pose with the episode).
+        let fresh = sample_cube_pose(&cfg.task, &mut rng);
+        Self {
+            seed,
+            code,
+            index,
+            pert,
+            rng,
+            init,
+            fresh,
+            fired: false,
+            step: 0,
+            horizon: cfg.task.horizon,
+            out: EvalOutcome {
+                success: false,
+                perturbed: false,
+                phase: Phase::Finished,
+                steps: 0,
+                fired_at: None,
+            },
+        }
+    }
+
+    /// The episode's initial state (a controller that plans, the field, plans from it).
+    pub fn init(&self) -> &InitialState {
+        &self.init
+    }
+
+    /// Puts `env` in the initial state.
+    pub fn reset(&self, env: &mut CubeLiftEnv) {
+        env.reset(&self.init);
+    }
+
+    /// The observation the controller acts on at the current step, after the re-placement if
+    /// the trigger fires now.
+    pub fn observe(&mut self, cfg: &Config, env: &mut CubeLiftEnv) -> vfaug_protocol::Observation {
+        if !self.fired && fires(cfg, env, self.pert.trigger, self.step) {
+            self.fired = true;
+            self.out.fired_at = Some(self.step);
+            self.out.phase = phase_of(cfg, env);
+            self.out.perturbed = not_grasped(cfg, env, self.out.phase);
+            let first = self.pert.cube_distance.is_none().then_some(self.fresh);
+            let (xy, yaw) =
+                replacement_pose(cfg, env, &mut self.rng, self.pert.cube_distance, first);
+            env.teleport_cube(xy, yaw);
+            if self.pert.push > 0.0 {
+                push_ee(cfg, env, &mut self.rng, self.pert.push);
+            }
+        }
+        env.observe()
+    }
+
+    /// The random stream of a Diffusion Policy plan made at the current step: seeded by the
+    /// episode and the step.
+    pub fn noise(&self) -> Rng {
+        Rng::for_item(
+            self.seed,
+            Domain::Eval,
+            &[self.code as u64, self.index, self.step as u64],
+        )
+    }
+
+    /// Applies `action` for one control step; the next observation comes from
+    /// [`Self::observe`]. Returns whether the episode is over (lifted, or the horizon).
+    pub fn step(&mut self, env: &mut CubeLiftEnv, action: &Action) -> bool {
+        env.step(action);
+        self.step += 1;
+        self.out.steps = self.step;
+        if env.success() {
+            self.out.success = true;
+        }
+        self.done()
+    }
+
+    /// The cube was lifted or the horizon reached.
+    pub fn done(&self) -> bool {
+        self.out.success || self.step >= self.horizon
+    }
+
+    /// Control steps run so far.
+    pub fn steps(&self) -> u32 {
+        self.step
+    }
+
+    /// What happened so far (final once [`Self::done`]).
+    pub fn outcome(&self) -> EvalOutcome {
+        self.out
     }
 }
 
@@ -430,44 +584,13 @@ pub fn eval_episode(
     pert: &Perturbation,
     index: u64,
 ) -> EvalOutcome {
-    let code = pert.trigger.code();
-    let mut rng = Rng::for_item(seed, Domain::Eval, &[code as u64, index]);
-    let init = InitialState::sample_home(&cfg.task, &mut rng);
-    // Drawn up front (the paper's protocol draws the fresh pose with the episode).
-    let fresh = sample_cube_pose(&cfg.task, &mut rng);
-    let mut fired = false;
-    let mut runner = Runner::new(cfg, env, ctrl, &init);
-    let mut obs = env.reset(&init);
-    let mut out = EvalOutcome {
-        success: false,
-        perturbed: false,
-        phase: Phase::Finished,
-        steps: 0,
-        fired_at: None,
-    };
-    for step in 0..cfg.task.horizon {
-        if !fired && fires(cfg, env, pert.trigger, step) {
-            fired = true;
-            out.fired_at = Some(step);
-            out.phase = phase_of(cfg, env);
-            out.perturbed = not_grasped(cfg, env, out.phase);
-            let first = pert.cube_distance.is_none().then_some(fresh);
-            let (xy, yaw) = replacement_pose(cfg, env, &mut rng, pert.cube_distance, first);
-            env.teleport_cube(xy, yaw);
-            if pert.push > 0.0 {
-                push_ee(cfg, env, &mut rng, pert.push);
-            }
-            obs = env.observe();
-        }
-        // Each Diffusion Policy plan's starting noise is seeded by the episode and the step.
-        let noise = || Rng::for_item(seed, Domain::Eval, &[code as u64, index, step as u64]);
-        let a = runner.act(env, &obs, noise);
-        obs = env.step(&a);
-        out.steps = step + 1;
-        if env.success() {
-            out.success = true;
-            break;
-        }
+    let mut ep = EvalEpisode::new(cfg, seed, *pert, index);
+    let mut runner = Runner::new(cfg, env, ctrl, ep.init());
+    ep.reset(env);
+    while !ep.done() {
+        let obs = ep.observe(cfg, env);
+        let a = runner.act(env, &obs, || ep.noise());
+        ep.step(env, &a);
     }
-    out
+    ep.outcome()
 }

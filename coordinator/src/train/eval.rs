@@ -26,6 +26,8 @@ pub struct EvalOptions {
     pub episodes: u64,
     /// Seed (default: the config's `run.seed`).
     pub seed: Option<u64>,
+    /// List every episode's outcome in the JSON summary.
+    pub per_episode: bool,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
     /// Shared options.
@@ -53,6 +55,8 @@ pub struct Cell {
     pub fired_at: Vec<u32>,
     /// The task's horizon (control steps), for the steps left after a re-placement.
     pub horizon: u32,
+    /// Every episode's outcome, in episode order.
+    pub outcomes: Vec<EvalOutcome>,
 }
 
 impl Cell {
@@ -99,6 +103,7 @@ impl Cell {
         if let (true, Some(t)) = (o.perturbed, o.fired_at) {
             self.fired_at.push(t);
         }
+        self.outcomes.push(*o);
     }
 
     /// Adds the counts of another cell of the same trigger (another training seed's).
@@ -111,6 +116,21 @@ impl Cell {
             *a += b;
         }
         self.fired_at.extend_from_slice(&o.fired_at);
+        self.outcomes.extend_from_slice(&o.outcomes);
+    }
+
+    /// Every episode's outcome, in episode order (`vfaug eval --per-episode`).
+    pub fn outcomes_json(&self) -> serde_json::Value {
+        self.outcomes
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                json!({
+                    "index": i, "success": o.success, "perturbed": o.perturbed,
+                    "phase": o.phase.name(), "fired_at": o.fired_at, "steps": o.steps,
+                })
+            })
+            .collect()
     }
 
     /// JSON of the cell.
@@ -286,7 +306,10 @@ pub fn eval_cmd(
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
     crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
     let steps = &args.perturb_steps;
-    crate::ensure!(!steps.is_empty(), "--perturb-steps needs at least one step");
+    crate::ensure_usage!(
+        !steps.is_empty() || !args.triggers.is_empty(),
+        "nothing to evaluate: --perturb-steps is empty and no --triggers are given"
+    );
     for &t in steps {
         crate::ensure_usage!(
             t < cfg.task.horizon,
@@ -330,7 +353,13 @@ pub fn eval_cmd(
         "seed": seed,
         "workers": workers,
         "seconds": t0.elapsed().as_secs_f64(),
-        "steps": cells.iter().map(Cell::json).collect::<Vec<_>>(),
+        "steps": cells.iter().map(|c| {
+            let mut j = c.json();
+            if args.per_episode {
+                j["per_episode"] = c.outcomes_json();
+            }
+            j
+        }).collect::<Vec<_>>(),
     }));
     Ok(())
 }

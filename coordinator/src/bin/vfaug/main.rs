@@ -70,11 +70,29 @@ struct Stdout {
 
 impl Report for Stdout {
     fn line(&mut self, s: String) {
-        println!("{s}");
+        print_line(&s);
     }
 
     fn json(&mut self, v: &serde_json::Value) {
         self.summary = Some(v.clone());
+    }
+}
+
+/// Prints a line to stdout. A reader that went away (`vfaug … | head`) is not an error of the
+/// run: the output is dropped and the run goes on to its end, so nothing it writes is left half
+/// done (println! would panic there).
+fn print_line(s: &str) {
+    use std::io::Write;
+    static GONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    if GONE.load(std::sync::atomic::Ordering::Relaxed) {
+        return;
+    }
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{s}").and_then(|()| out.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: writing to stdout: {e}");
+        }
+        GONE.store(true, std::sync::atomic::Ordering::Relaxed);
     }
 }
 
@@ -94,7 +112,7 @@ fn main() {
     }
     if let (true, Some(v)) = (out.json, &out.summary) {
         match serde_json::to_string(v) {
-            Ok(line) => println!("{line}"),
+            Ok(line) => print_line(&line),
             Err(e) => {
                 eprintln!("error: encoding the JSON summary: {e}");
                 std::process::exit(1);

@@ -239,6 +239,7 @@ impl From<EvalArgs> for lib::train::eval::EvalOptions {
             triggers: a.triggers,
             episodes: a.episodes,
             seed: a.seed,
+            per_episode: a.per_episode,
             pool: a.pool.into(),
             common: a.common.into(),
         }

@@ -81,8 +81,9 @@ pub struct EvalArgs {
     /// Checkpoint directory, or `scripted` / `field` for the reference controllers.
     #[arg(long)]
     pub model: String,
-    /// Control steps at which the cube is re-placed.
-    #[arg(long, value_delimiter = ',', default_value = "0,30,70")]
+    /// Control steps at which the cube is re-placed (`--perturb-steps` with no value: none,
+    /// only the `--triggers`).
+    #[arg(long, value_delimiter = ',', default_value = "0,30,70", num_args = 0..)]
     pub perturb_steps: Vec<u32>,
     /// Event triggers evaluated as well: `pre-grasp` (the end effector first within 2 cm of the
     /// pre-grasp pose), `grasp` (of the grasp pose), `closing` (the fingers start closing).
@@ -94,6 +95,10 @@ pub struct EvalArgs {
     /// Seed (default: the config's `run.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Also list every episode's outcome in the JSON summary (`per_episode` of each cell:
+    /// index, success, perturbed, phase, fired_at), in episode order.
+    #[arg(long)]
+    pub per_episode: bool,
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
