@@ -108,3 +108,74 @@ fn export_refuses_an_existing_output_and_a_bad_dataset() {
         .collect();
     assert!(left.is_empty(), "temporaries left: {left:?}");
 }
+
+#[test]
+fn robomimic_export_is_read_back_by_h5py_value_for_value() {
+    let dir = TempDir::new("export-robomimic");
+    let f = generate(&dir);
+    let out = dir.join("robomimic/dataset.hdf5");
+    let o = export(&f, "robomimic", &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = last_json(&o);
+    assert_eq!(
+        (j["episodes"].as_u64(), j["files"].as_u64()),
+        (Some(7), Some(1))
+    );
+    assert_eq!(
+        j["bytes"].as_u64(),
+        std::fs::metadata(&out).ok().map(|m| m.len())
+    );
+    // Deterministic: a second export is the same file, byte for byte.
+    let again = dir.join("again.hdf5");
+    let o = export(&f, "robomimic", &again, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&out).ok() == std::fs::read(&again).ok(),
+        "the robomimic export differs between runs"
+    );
+    let Some(py) = python_with_mcap() else {
+        eprintln!("skipped h5py: no VFAUG_PYTHON (.ci/run sets it)");
+        return;
+    };
+    let p = python_check(
+        &py,
+        "check_robomimic.py",
+        &[&f, &out],
+        "h5py disagrees with vfaug",
+    );
+    assert_eq!(p["episodes"], 7);
+    assert_eq!(
+        p["masks"]["valid"], 0,
+        "7 episodes hold none out (every tenth)"
+    );
+    assert!(p["values"].as_u64().expect("values") > 1000);
+}
+
+#[test]
+fn robomimic_export_refuses_a_directory_an_existing_file_and_a_bad_dataset() {
+    let dir = TempDir::new("export-robomimic-errors");
+    let f = generate(&dir);
+    let o = export(&f, "robomimic", &dir.0, &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is a directory"), "{}", stderr(&o));
+    let out = dir.join("d.hdf5");
+    std::fs::write(&out, b"keep me").expect("write");
+    let o = export(&f, "robomimic", &out, &[]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).expect("read"), b"keep me");
+    // A truncated dataset: the error names it, the old file stays, no temporary is left.
+    let bytes = std::fs::read(&f).expect("read");
+    let bad = dir.join("bad.mcap");
+    std::fs::write(&bad, &bytes[..bytes.len() / 2]).expect("write");
+    let o = export(&bad, "robomimic", &out, &["--force"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("bad.mcap"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).expect("read"), b"keep me");
+    let left: Vec<_> = std::fs::read_dir(&dir.0)
+        .expect("ls")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporaries left: {left:?}");
+}

@@ -9,4 +9,5 @@ pub mod inspect;
 pub mod mcap;
 pub mod reader;
 pub mod schema;
+pub mod stream;
 pub mod writer;

@@ -76,29 +76,7 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
         }
     }
     crate::ensure!(!metadata.is_empty(), "no `vfaug` metadata record");
-    let version: u32 = metadata
-        .get("dataset_version")
-        .context("no dataset_version")?
-        .parse()?;
-    crate::ensure!(
-        version <= DATASET_VERSION,
-        "dataset version {version} is newer than this build of vfaug reads \
-         ({OLDEST_DATASET_VERSION} to {DATASET_VERSION}); use a newer vfaug"
-    );
-    crate::ensure!(
-        version >= OLDEST_DATASET_VERSION,
-        "dataset version {version} is older than this build of vfaug reads \
-         ({OLDEST_DATASET_VERSION} to {DATASET_VERSION})"
-    );
-    // The step records are decoded by this build's layout: a file of another layout has other
-    // floats at the same offsets, so it is refused by name rather than misread.
-    let layout = metadata.get("layout_version").map_or("?", String::as_str);
-    crate::ensure!(
-        layout == LAYOUT_VERSION.to_string(),
-        "observation/action layout v{layout}, this build of vfaug reads layout \
-         v{LAYOUT_VERSION} ({OBS_DIM} observation floats; v2 added `gripper_target`); \
-         regenerate the dataset with this build"
-    );
+    check_versions(&metadata)?;
     let seed = metadata.get("seed").context("no seed")?.parse()?;
     let config_toml = metadata.get("config_toml").cloned().unwrap_or_default();
     let mut episodes: Vec<Episode> = Vec::new();
@@ -110,45 +88,16 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
         let mut r = CdrReader::new(&msg.data)?;
         match msg.channel.topic.as_str() {
             EPISODE_TOPIC => {
-                let index = r.u32()? as usize;
-                crate::ensure!(index == episodes.len(), "episode {index} out of order");
-                let source = match r.string()?.as_str() {
-                    "demo" => Source::Demo,
-                    "field" => Source::Field,
-                    "rnd" => Source::Rnd,
-                    other => crate::bail!("episode {index}: unknown source {other:?}"),
-                };
-                let demo_id = r.u64()?;
-                let k = r.u32()?;
-                let _seed = r.u64()?;
-                let success = r.bool()?;
-                let len = r.u32()? as usize;
-                let mut init = [0.0; 8];
-                r.f32s(&mut init)?;
-                episodes.push(Episode {
-                    id: EpisodeId { source, demo_id, k },
-                    success,
-                    init,
-                    obs: Vec::with_capacity(len),
-                    actions: Vec::with_capacity(len),
-                });
+                let (ep, len) = episode_header(&mut r, episodes.len())?;
+                episodes.push(ep);
                 expected_len.push(len);
             }
             STEP_TOPIC => {
-                let e = r.u32()? as usize;
-                let t = r.u32()? as usize;
+                let (e, t, o, a) = step_record(&mut r)?;
                 let ep = episodes
                     .get_mut(e)
                     .with_context(|| format!("step of unknown episode {e}"))?;
                 crate::ensure!(t == ep.obs.len(), "episode {e}: step {t} out of order");
-                let mut o = [0.0; OBS_DIM];
-                let mut a = [0.0; ACTION_DIM];
-                r.f32s(&mut o)?;
-                r.f32s(&mut a)?;
-                crate::ensure!(
-                    o.iter().chain(&a).all(|v| v.is_finite()),
-                    "episode {e} step {t}: non-finite value"
-                );
                 ep.obs.push(o);
                 ep.actions.push(a);
             }
@@ -240,6 +189,80 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
         episodes,
         images,
     })
+}
+
+/// Refuses a dataset of a version or layout this build does not read, by name.
+pub(crate) fn check_versions(metadata: &BTreeMap<String, String>) -> crate::Result<()> {
+    let version: u32 = metadata
+        .get("dataset_version")
+        .context("no dataset_version")?
+        .parse()?;
+    crate::ensure!(
+        version <= DATASET_VERSION,
+        "dataset version {version} is newer than this build of vfaug reads \
+         ({OLDEST_DATASET_VERSION} to {DATASET_VERSION}); use a newer vfaug"
+    );
+    crate::ensure!(
+        version >= OLDEST_DATASET_VERSION,
+        "dataset version {version} is older than this build of vfaug reads \
+         ({OLDEST_DATASET_VERSION} to {DATASET_VERSION})"
+    );
+    // The step records are decoded by this build's layout: a file of another layout has other
+    // floats at the same offsets, so it is refused by name rather than misread.
+    let layout = metadata.get("layout_version").map_or("?", String::as_str);
+    crate::ensure!(
+        layout == LAYOUT_VERSION.to_string(),
+        "observation/action layout v{layout}, this build of vfaug reads layout \
+         v{LAYOUT_VERSION} ({OBS_DIM} observation floats; v2 added `gripper_target`); \
+         regenerate the dataset with this build"
+    );
+    Ok(())
+}
+
+/// Decodes an episode header message, expected to be episode `index`; returns the empty
+/// episode and the step count its header announces.
+pub(crate) fn episode_header(r: &mut CdrReader, index: usize) -> crate::Result<(Episode, usize)> {
+    let got = r.u32()? as usize;
+    crate::ensure!(got == index, "episode {got} out of order");
+    let source = match r.string()?.as_str() {
+        "demo" => Source::Demo,
+        "field" => Source::Field,
+        "rnd" => Source::Rnd,
+        other => crate::bail!("episode {index}: unknown source {other:?}"),
+    };
+    let demo_id = r.u64()?;
+    let k = r.u32()?;
+    let _seed = r.u64()?;
+    let success = r.bool()?;
+    let len = r.u32()? as usize;
+    let mut init = [0.0; 8];
+    r.f32s(&mut init)?;
+    let ep = Episode {
+        id: EpisodeId { source, demo_id, k },
+        success,
+        init,
+        obs: Vec::with_capacity(len),
+        actions: Vec::with_capacity(len),
+    };
+    Ok((ep, len))
+}
+
+/// A step message: episode, step, and its finite observation and action.
+pub(crate) type StepRecord = (usize, usize, [f32; OBS_DIM], [f32; ACTION_DIM]);
+
+/// Decodes a step message.
+pub(crate) fn step_record(r: &mut CdrReader) -> crate::Result<StepRecord> {
+    let e = r.u32()? as usize;
+    let t = r.u32()? as usize;
+    let mut o = [0.0; OBS_DIM];
+    let mut a = [0.0; ACTION_DIM];
+    r.f32s(&mut o)?;
+    r.f32s(&mut a)?;
+    crate::ensure!(
+        o.iter().chain(&a).all(|v| v.is_finite()),
+        "episode {e} step {t}: non-finite value"
+    );
+    Ok((e, t, o, a))
 }
 
 /// Verifies the CRCs of the data section (in its DataEnd record) and of the summary section (in

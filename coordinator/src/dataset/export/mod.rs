@@ -5,12 +5,16 @@
 //! * [`lerobot`]: a LeRobot v3.0 dataset (parquet through the `parquet`/`arrow` crates, JSON
 //!   metadata).
 //!
-//! Both read the dataset with [`crate::dataset::mcap::read_dataset`] (the same validation as `vfaug
+//! * [`robomimic`]: robomimic's (and MimicGen's) HDF5 file, written episode by episode while the
+//!   MCAP file is streamed, memory flat in the dataset's size.
+//!
+//! LeRobot and zarr read the dataset with [`crate::dataset::mcap::read_dataset`] (the same validation as `vfaug
 //! inspect`), flatten it into [`Table`] and write into a hidden temporary directory beside `--out`
 //! that is renamed into place when complete, so a failed export leaves nothing behind. The same
 //! dataset gives the same bytes.
 
 pub mod lerobot;
+pub mod robomimic;
 pub mod table;
 pub mod zarr;
 
@@ -26,6 +30,19 @@ pub enum Format {
     Lerobot,
     /// Diffusion Policy's zarr v2 replay buffer: data/<key>, meta/episode_ends.
     Zarr,
+    /// robomimic's HDF5 file: data/demo_<i>/{obs,next_obs,actions,rewards,dones}, mask/*.
+    Robomimic,
+}
+
+impl Format {
+    /// The format's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Lerobot => "lerobot",
+            Format::Zarr => "zarr",
+            Format::Robomimic => "robomimic",
+        }
+    }
 }
 
 /// Options of `vfaug export`.
@@ -35,7 +52,8 @@ pub struct ExportOptions {
     pub dataset: std::path::PathBuf,
     /// Output format.
     pub format: crate::dataset::export::Format,
-    /// Output directory (written under a temporary name, renamed when complete).
+    /// Output directory (a file for robomimic), written under a temporary name and renamed
+    /// when complete.
     pub out: std::path::PathBuf,
     /// Replace the output directory if it exists.
     pub force: bool,
@@ -77,25 +95,27 @@ pub fn export_cmd(
     args: &ExportOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let out = OutDir::create(&args.out, args.force)?;
-    let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
-    let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
-    match args.format {
-        Format::Zarr => zarr::write(&table, &out)?,
-        Format::Lerobot => lerobot::write(&table, &out)?,
-    }
-    let (files, bytes) = dir_size(out.path())?;
-    out.finish()?;
-    let s = ExportSummary {
-        episodes: table.episodes.len(),
-        frames: table.frames(),
-        files,
-        bytes,
+    let s = if args.format == Format::Robomimic {
+        export_file(args)?
+    } else {
+        let out = OutDir::create(&args.out, args.force)?;
+        let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
+        let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
+        match args.format {
+            Format::Zarr => zarr::write(&table, &out)?,
+            Format::Lerobot => lerobot::write(&table, &out)?,
+            Format::Robomimic => unreachable!("written above"),
+        }
+        let (files, bytes) = dir_size(out.path())?;
+        out.finish()?;
+        ExportSummary {
+            episodes: table.episodes.len(),
+            frames: table.frames(),
+            files,
+            bytes,
+        }
     };
-    let fmt = match args.format {
-        Format::Zarr => "zarr",
-        Format::Lerobot => "lerobot",
-    };
+    let fmt = args.format.name();
     rep.line(format!(
         "export {fmt}: {} episodes, {} frames -> {} ({} files, {} bytes)",
         s.episodes,
@@ -112,8 +132,45 @@ pub fn export_cmd(
         "frames": s.frames,
         "files": s.files,
         "bytes": s.bytes,
+        // Memory of the whole export (the reader's peak), for the streaming check.
+        "peak_rss_kb": crate::util::output::peak_rss_kb(),
     }));
     Ok(())
+}
+
+/// An export to one file (robomimic): written under a temporary name beside `--out`, renamed
+/// into place when complete, removed on any error.
+fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
+    crate::ensure_usage!(
+        !args.out.is_dir(),
+        "--out {} is a directory; the robomimic export is one file: name it (for example {})",
+        args.out.display(),
+        args.out.join("dataset.hdf5").display()
+    );
+    crate::util::output::check_writable(&args.out, args.force)?;
+    let tmp = vfaug_protocol::episodes::temp_path(&args.out);
+    struct Remove<'a>(&'a Path, bool);
+    impl Drop for Remove<'_> {
+        fn drop(&mut self) {
+            if !self.1 {
+                let _ = std::fs::remove_file(self.0);
+            }
+        }
+    }
+    let mut guard = Remove(&tmp, false);
+    let w = robomimic::write(&args.dataset, &tmp)?;
+    let bytes = std::fs::metadata(&tmp)
+        .with_context(|| format!("reading {}", tmp.display()))?
+        .len();
+    std::fs::rename(&tmp, &args.out)
+        .with_context(|| format!("renaming into {}", args.out.display()))?;
+    guard.1 = true;
+    Ok(ExportSummary {
+        episodes: w.episodes,
+        frames: w.frames,
+        files: 1,
+        bytes,
+    })
 }
 
 #[cfg(test)]

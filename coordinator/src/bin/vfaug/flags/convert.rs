@@ -44,6 +44,7 @@ impl From<ExportFormat> for lib::dataset::export::Format {
         match v {
             ExportFormat::Lerobot => Self::Lerobot,
             ExportFormat::Zarr => Self::Zarr,
+            ExportFormat::Robomimic => Self::Robomimic,
         }
     }
 }

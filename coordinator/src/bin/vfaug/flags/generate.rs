@@ -180,6 +180,9 @@ pub enum ExportFormat {
     Lerobot,
     /// Diffusion Policy's zarr v2 replay buffer: data/<key>, meta/episode_ends.
     Zarr,
+    /// robomimic's HDF5 file (--out names the file): data/demo_<i>/{obs,next_obs,actions,
+    /// rewards,dones}, mask/{train,valid,demo,field,rnd}; streamed, memory flat.
+    Robomimic,
 }
 
 /// `vfaug export`.
@@ -191,10 +194,11 @@ pub struct ExportArgs {
     /// Output format.
     #[arg(long, value_enum)]
     pub format: ExportFormat,
-    /// Output directory (written under a temporary name, renamed when complete).
-    #[arg(long, value_name = "DIR")]
+    /// Output directory (the file for robomimic), written under a temporary name and renamed
+    /// when complete.
+    #[arg(long, value_name = "DIR|FILE")]
     pub out: PathBuf,
-    /// Replace the output directory if it exists.
+    /// Replace the output if it exists.
     #[arg(long)]
     pub force: bool,
     /// Print a JSON summary as the last line of stdout.
