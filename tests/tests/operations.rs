@@ -13,6 +13,24 @@ fn version_names_the_commit_and_completions_are_printed() {
     let text = String::from_utf8_lossy(&v.stdout);
     assert!(text.starts_with("vfaug 0."), "{text}");
     assert!(text.contains("(commit "), "{text}");
+    for what in [
+        "wire protocol 3",
+        "dataset format 2",
+        "observation/action layout 2",
+    ] {
+        assert!(text.contains(what), "--version lacks {what:?}: {text}");
+    }
+    let m = vfaug(&["man"]);
+    assert!(m.status.success(), "{}", stderr(&m));
+    let page = String::from_utf8_lossy(&m.stdout);
+    assert!(
+        page.starts_with(".ie") || page.contains(".TH vfaug"),
+        "{page}"
+    );
+    assert!(
+        page.contains("reproduce") && page.contains("generate"),
+        "{page}"
+    );
     let c = vfaug(&["completions", "bash"]);
     assert!(c.status.success(), "{}", stderr(&c));
     let script = String::from_utf8_lossy(&c.stdout);

@@ -45,6 +45,20 @@ fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
             print!("{}", Config::default().to_toml_string());
             Ok(())
         }
+        Command::Man => {
+            use clap::CommandFactory;
+            use std::io::Write;
+            let mut page = Vec::new();
+            clap_mangen::Man::new(Cli::command())
+                .render(&mut page)
+                .map_err(|e| lib::Error::msg(format!("rendering the manual page: {e}")))?;
+            match std::io::stdout().write_all(&page) {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                    Err(lib::Error::msg(format!("writing the manual page: {e}")))
+                }
+                _ => Ok(()),
+            }
+        }
         Command::Completions { shell } => {
             use clap::CommandFactory;
             use std::io::Write;

@@ -6,7 +6,7 @@
 //!   metadata).
 //!
 //! * [`robomimic`]: robomimic's (and MimicGen's) HDF5 file, written episode by episode while the
-//!   MCAP file is streamed, memory flat in the dataset's size.
+//!   MCAP file is streamed.
 //!
 //! LeRobot and zarr read the dataset with [`crate::dataset::mcap::read_dataset`] (the same validation as `vfaug
 //! inspect`), flatten it into [`Table`] and write into a hidden temporary directory beside `--out`

@@ -1,5 +1,7 @@
 //! robomimic's HDF5 dataset (also MimicGen's), written episode by episode as the MCAP file is
-//! streamed ([`crate::dataset::stream`]), so memory stays flat in the dataset's size.
+//! streamed ([`crate::dataset::stream`]). The reading side is flat in the dataset's size; the
+//! writer (rust-hdf5) is not: it holds every object header until the file is closed
+//! (`docs/dataset.md` has the figures).
 //!
 //! Layout, as robomimic's `SequenceDataset` reads it:
 //! * `data` (attributes `total`: transitions, `env_args`: JSON with `env_name`, `type` 2 —
@@ -119,6 +121,8 @@ pub fn write(dataset: &Path, tmp: &Path) -> crate::Result<Written> {
         h5(g.set_attr_numeric("demo_id", &ep.id.demo_id), at)?;
         h5(g.set_attr_numeric("k", &ep.id.k), at)?;
         h5(g.set_attr_numeric("success", &u8::from(ep.success)), at)?;
+        // Hands the episode's bytes to the OS rather than rust-hdf5's write accumulator.
+        h5(file.flush(), at)?;
         names.push((name, ep.id.source.name(), is_valid(i)));
         Ok(())
     })?;

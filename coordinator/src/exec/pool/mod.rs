@@ -521,10 +521,8 @@ impl Pool {
             let _ = s.child.kill();
             let _ = s.child.wait();
         }
-        // Reclaim the dead incarnation's resources (its node is now dead), after the segments it
-        // (or a stopped worker) left unsized, on which the clean-up would wait for ever.
-        ipc::remove_unsized_segments(&self.prefix, UNSIZED_SEGMENT_AGE);
-        let _ = self.node.try_cleanup_dead_nodes();
+        // Reclaim the dead incarnation's resources (its node is now dead).
+        cleanup_dead_nodes(&self.node, &self.prefix, UNSIZED_SEGMENT_AGE);
         let fresh = self.spawn(i, generation)?;
         let old = std::mem::replace(&mut self.slots[i], fresh);
         Ok(old.outstanding)
@@ -647,12 +645,31 @@ fn send_with(
     Ok(delivered)
 }
 
+/// iceoryx2's clean-up of dead nodes, which in 0.10 waits without a timeout on a segment its
+/// creator left unsized (a worker killed, or stopped, between creating and sizing it) until the
+/// file is gone. Such segments of the run older than `age` are removed before and for as long as
+/// the clean-up runs: one younger than `age` at the start, whose creator had been stopped by
+/// `vfaug stress`, hung the stress run for good.
+fn cleanup_dead_nodes(node: &Node<Ipc>, prefix: &str, age: Duration) {
+    ipc::remove_unsized_segments(prefix, age);
+    let done = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(100));
+                ipc::remove_unsized_segments(prefix, age);
+            }
+        });
+        let _ = node.try_cleanup_dead_nodes();
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+}
+
 impl Drop for Pool {
     fn drop(&mut self) {
         self.shutdown();
         self.slots.clear();
-        ipc::remove_unsized_segments(&self.prefix, std::time::Duration::ZERO);
-        let _ = self.node.try_cleanup_dead_nodes();
+        cleanup_dead_nodes(&self.node, &self.prefix, Duration::ZERO);
         // The remaining fields drop next; `_files` removes what iceoryx2 leaves behind.
     }
 }

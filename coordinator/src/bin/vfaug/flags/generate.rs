@@ -181,7 +181,7 @@ pub enum ExportFormat {
     /// Diffusion Policy's zarr v2 replay buffer: data/<key>, meta/episode_ends.
     Zarr,
     /// robomimic's HDF5 file (--out names the file): data/demo_<i>/{obs,next_obs,actions,
-    /// rewards,dones}, mask/{train,valid,demo,field,rnd}; streamed, memory flat.
+    /// rewards,dones}, mask/{train,valid,demo,field,rnd}; the MCAP file is streamed.
     Robomimic,
 }
 

@@ -13,17 +13,33 @@ pub use generate::*;
 pub use policy::*;
 pub use service::*;
 
-/// `vfaug --version`: the release and the commit it was built from (`build.rs`).
-pub const VERSION: &str = concat!(
+/// `vfaug -V` (and the manual page's header): the release and the commit it was built from.
+pub const SHORT_VERSION: &str = concat!(
     env!("CARGO_PKG_VERSION"),
     " (commit ",
     env!("VFAUG_COMMIT"),
     ")"
 );
 
+/// `vfaug --version`: the release and the commit it was built from (`build.rs`), then the
+/// versions a deployment must match: the pool's wire protocol (coordinator and workers), the
+/// dataset format and the observation/action layout (readers of the files).
+pub fn version() -> &'static str {
+    static V: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+        use vfaug_coordinator::dataset::schema::{DATASET_VERSION, OLDEST_DATASET_VERSION};
+        format!(
+            "{SHORT_VERSION}\nwire protocol {}\ndataset format {DATASET_VERSION} (reads \
+             {OLDEST_DATASET_VERSION} to {DATASET_VERSION})\nobservation/action layout {}",
+            vfaug_protocol::wire::WIRE_VERSION,
+            vfaug_protocol::layout::LAYOUT_VERSION,
+        )
+    });
+    V.as_str()
+}
+
 /// vfaug: velocity-field data augmentation for robot imitation learning.
 #[derive(Debug, Parser)]
-#[command(name = "vfaug", version = VERSION, about)]
+#[command(name = "vfaug", version = SHORT_VERSION, long_version = version(), about)]
 pub struct Cli {
     /// The command to run.
     #[command(subcommand)]
@@ -117,6 +133,8 @@ pub enum Command {
         #[arg(value_enum)]
         shell: clap_complete::Shell,
     },
+    /// Print the manual page (roff; e.g. `vfaug man > /usr/local/share/man/man1/vfaug.1`).
+    Man,
 }
 
 /// Parses `60s`, `5m`, `1h`, `90` (seconds) or `250ms`.
@@ -156,6 +174,7 @@ impl Command {
             Command::Serve(_)
             | Command::DefaultConfig
             | Command::Completions { .. }
+            | Command::Man
             | Command::Plot { .. } => false,
             Command::Submit(a) => a.json,
             Command::Status(a) => a.json,
