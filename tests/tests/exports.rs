@@ -125,10 +125,14 @@ fn robomimic_export_is_read_back_by_h5py_value_for_value() {
         j["bytes"].as_u64(),
         std::fs::metadata(&out).ok().map(|m| m.len())
     );
-    // Deterministic: a second export is the same file, byte for byte.
-    let again = dir.join("again.hdf5");
-    let o = export(&f, "robomimic", &again, &[]);
+    // Deterministic: a second export is the same file, byte for byte; `--out DIR` holds it as
+    // DIR/dataset.hdf5, and `--quiet` prints nothing but the JSON.
+    let again_dir = dir.join("again");
+    let o = export(&f, "robomimic", &again_dir, &["--quiet"]);
     assert!(o.status.success(), "{}", stderr(&o));
+    let lines = String::from_utf8_lossy(&o.stdout).lines().count();
+    assert_eq!(lines, 1, "--quiet --json prints the JSON line only");
+    let again = again_dir.join("dataset.hdf5");
     assert!(
         std::fs::read(&out).ok() == std::fs::read(&again).ok(),
         "the robomimic export differs between runs"
@@ -155,9 +159,14 @@ fn robomimic_export_is_read_back_by_h5py_value_for_value() {
 fn robomimic_export_refuses_a_directory_an_existing_file_and_a_bad_dataset() {
     let dir = TempDir::new("export-robomimic-errors");
     let f = generate(&dir);
-    let o = export(&f, "robomimic", &dir.0, &[]);
+    let named = dir.join("x.hdf5");
+    std::fs::create_dir_all(&named).expect("mkdir");
+    let o = export(&f, "robomimic", &named, &[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("is a directory"), "{}", stderr(&o));
+    let o = export(&f, "robomimic", &dir.0, &[]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     let out = dir.join("d.hdf5");
     std::fs::write(&out, b"keep me").expect("write");
     let o = export(&f, "robomimic", &out, &[]);

@@ -52,11 +52,20 @@ pub struct ExportOptions {
     pub dataset: std::path::PathBuf,
     /// Output format.
     pub format: crate::dataset::export::Format,
-    /// Output directory (a file for robomimic), written under a temporary name and renamed
-    /// when complete.
+    /// Output directory (for robomimic also a file ending in `.hdf5`/`.h5`), written under a
+    /// temporary name and renamed when complete.
     pub out: std::path::PathBuf,
     /// Replace the output directory if it exists.
     pub force: bool,
+    /// No summary line (the JSON summary is still printed with `--json`).
+    pub quiet: bool,
+}
+
+/// Whether `--out` names the robomimic file itself (`.hdf5`, `.h5`) rather than a directory
+/// to hold it.
+pub fn is_hdf5_name(out: &Path) -> bool {
+    out.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("hdf5") || e.eq_ignore_ascii_case("h5"))
 }
 
 /// What an export wrote.
@@ -95,35 +104,48 @@ pub fn export_cmd(
     args: &ExportOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let s = if args.format == Format::Robomimic {
+    let s = if args.format == Format::Robomimic && is_hdf5_name(&args.out) {
         export_file(args)?
     } else {
         let out = OutDir::create(&args.out, args.force)?;
-        let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
-        let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
-        match args.format {
-            Format::Zarr => zarr::write(&table, &out)?,
-            Format::Lerobot => lerobot::write(&table, &out)?,
-            Format::Robomimic => unreachable!("written above"),
-        }
+        let s = if args.format == Format::Robomimic {
+            let w = robomimic::write(&args.dataset, &out.file(robomimic::FILE_NAME)?)?;
+            ExportSummary {
+                episodes: w.episodes,
+                frames: w.frames,
+                files: 0,
+                bytes: 0,
+            }
+        } else {
+            let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
+            let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
+            match args.format {
+                Format::Zarr => zarr::write(&table, &out)?,
+                Format::Lerobot => lerobot::write(&table, &out)?,
+                Format::Robomimic => unreachable!("written above"),
+            }
+            ExportSummary {
+                episodes: table.episodes.len(),
+                frames: table.frames(),
+                files: 0,
+                bytes: 0,
+            }
+        };
         let (files, bytes) = dir_size(out.path())?;
         out.finish()?;
-        ExportSummary {
-            episodes: table.episodes.len(),
-            frames: table.frames(),
-            files,
-            bytes,
-        }
+        ExportSummary { files, bytes, ..s }
     };
     let fmt = args.format.name();
-    rep.line(format!(
-        "export {fmt}: {} episodes, {} frames -> {} ({} files, {} bytes)",
-        s.episodes,
-        s.frames,
-        args.out.display(),
-        s.files,
-        s.bytes
-    ));
+    if !args.quiet {
+        rep.line(format!(
+            "export {fmt}: {} episodes, {} frames -> {} ({} files, {} bytes)",
+            s.episodes,
+            s.frames,
+            args.out.display(),
+            s.files,
+            s.bytes
+        ));
+    }
     rep.json(&serde_json::json!({
         "format": fmt,
         "dataset": args.dataset.display().to_string(),
@@ -138,14 +160,15 @@ pub fn export_cmd(
     Ok(())
 }
 
-/// An export to one file (robomimic): written under a temporary name beside `--out`, renamed
+/// An export to one file (robomimic, `--out` ending in `.hdf5` or `.h5`): written under a temporary name beside `--out`, renamed
 /// into place when complete, removed on any error.
 fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
     crate::ensure_usage!(
         !args.out.is_dir(),
-        "--out {} is a directory; the robomimic export is one file: name it (for example {})",
+        "--out {} is a directory with an HDF5 name; name a file, or a directory without the \
+         .hdf5/.h5 extension to hold {}",
         args.out.display(),
-        args.out.join("dataset.hdf5").display()
+        robomimic::FILE_NAME
     );
     crate::util::output::check_writable(&args.out, args.force)?;
     let tmp = vfaug_protocol::episodes::temp_path(&args.out);

@@ -17,7 +17,8 @@
 //!   so the split does not depend on a random draw); `mask/demo`, `mask/field`, `mask/rnd`: the
 //!   episodes of each source present, for training on a part (robomimic's `hdf5_filter_key`).
 //!
-//! The file is written under a temporary name beside the target and renamed when complete.
+//! `--out DIR` gets `DIR/dataset.hdf5`, `--out FILE.hdf5` (or `.h5`) that file; either is written
+//! under a temporary name and renamed when complete.
 
 use crate::Context;
 use crate::dataset::stream;
@@ -54,6 +55,9 @@ impl rust_hdf5::types::H5Type for DemoName {
         16
     }
 }
+
+/// The file's name in an `--out` directory.
+pub const FILE_NAME: &str = "dataset.hdf5";
 
 /// What was written.
 #[derive(Debug, Clone, PartialEq)]

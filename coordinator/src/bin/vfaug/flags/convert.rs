@@ -211,6 +211,7 @@ impl From<ExportArgs> for lib::dataset::export::ExportOptions {
             format: a.format.into(),
             out: a.out,
             force: a.force,
+            quiet: a.quiet,
         }
     }
 }

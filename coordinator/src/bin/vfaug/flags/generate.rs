@@ -180,7 +180,7 @@ pub enum ExportFormat {
     Lerobot,
     /// Diffusion Policy's zarr v2 replay buffer: data/<key>, meta/episode_ends.
     Zarr,
-    /// robomimic's HDF5 file (--out names the file): data/demo_<i>/{obs,next_obs,actions,
+    /// robomimic's HDF5 file (DIR/dataset.hdf5, or --out FILE.hdf5): data/demo_<i>/{obs,next_obs,actions,
     /// rewards,dones}, mask/{train,valid,demo,field,rnd}; the MCAP file is streamed.
     Robomimic,
 }
@@ -194,8 +194,8 @@ pub struct ExportArgs {
     /// Output format.
     #[arg(long, value_enum)]
     pub format: ExportFormat,
-    /// Output directory (the file for robomimic), written under a temporary name and renamed
-    /// when complete.
+    /// Output directory (for robomimic also a file ending in .hdf5 or .h5), written under a
+    /// temporary name and renamed when complete.
     #[arg(long, value_name = "DIR|FILE")]
     pub out: PathBuf,
     /// Replace the output if it exists.
@@ -204,6 +204,9 @@ pub struct ExportArgs {
     /// Print a JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
+    /// No summary line.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 /// `vfaug plot ...`.
