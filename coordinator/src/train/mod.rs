@@ -284,6 +284,8 @@ pub fn train_episodes(
         pb.set_message(format!("{what} ep {e} loss {loss:.4}"));
     };
     let t0 = Instant::now();
+    // Training does not poll for signals: one ends the process, even inside a study's region.
+    let _unpolled = crate::util::signal::Unpolled::enter();
     let (stats, model) = match class {
         PolicyClass::Mlp => {
             let spec = MlpSpec {

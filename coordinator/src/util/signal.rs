@@ -17,6 +17,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 static REGIONS: AtomicUsize = AtomicUsize::new(0);
+/// Sections inside a region that do not poll (training): a signal there ends the process.
+static UNPOLLED: AtomicUsize = AtomicUsize::new(0);
 /// The handlers that were installed before ours (iceoryx2's), by signal: SIGINT, SIGTERM.
 static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
 static INSTALL: Once = Once::new();
@@ -25,7 +27,7 @@ const SIGNALS: [libc::c_int; 2] = [libc::SIGINT, libc::SIGTERM];
 
 extern "C" fn on_signal(sig: libc::c_int) {
     let again = STOP.swap(true, Ordering::SeqCst);
-    if again || REGIONS.load(Ordering::SeqCst) == 0 {
+    if again || REGIONS.load(Ordering::SeqCst) == 0 || UNPOLLED.load(Ordering::SeqCst) > 0 {
         // SAFETY: signal(2) and raise(3) are async-signal-safe.
         unsafe {
             libc::signal(sig, libc::SIG_DFL);
@@ -101,5 +103,35 @@ impl Region {
 impl Drop for Region {
     fn drop(&mut self) {
         REGIONS.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// While one lives, a signal ends the process as it would without vfaug's handler, even inside
+/// a [`Region`]: for work that runs for minutes without polling, such as training a policy while
+/// a study keeps its worker pool open (a SIGTERM there waited for the model to finish). What the
+/// abrupt end leaves (the pool's shared-memory files, a temporary) is what a SIGKILL leaves, and
+/// the next run or `vfaug clean` removes it; the workers exit when they see the coordinator gone.
+#[derive(Debug)]
+pub struct Unpolled(());
+
+impl Unpolled {
+    /// Enters an unpolled section; a signal already flagged ends the process now.
+    pub fn enter() -> Self {
+        install();
+        UNPOLLED.fetch_add(1, Ordering::SeqCst);
+        if requested() {
+            // SAFETY: plain libc calls; SIGTERM's default action ends the process.
+            unsafe {
+                libc::signal(libc::SIGTERM, libc::SIG_DFL);
+                libc::raise(libc::SIGTERM);
+            }
+        }
+        Unpolled(())
+    }
+}
+
+impl Drop for Unpolled {
+    fn drop(&mut self) {
+        UNPOLLED.fetch_sub(1, Ordering::SeqCst);
     }
 }
