@@ -108,11 +108,24 @@ pub fn export_cmd(
         export_file(args)?
     } else {
         let out = OutDir::create(&args.out, args.force)?;
+        let cameras = || {
+            crate::dataset::stream::read_metadata(&args.dataset)
+                .map(|m| m.get("cameras").is_some_and(|c| !c.is_empty()))
+        };
         let s = if args.format == Format::Robomimic {
             let w = robomimic::write(&args.dataset, &out.file(robomimic::FILE_NAME)?)?;
             ExportSummary {
                 episodes: w.episodes,
                 frames: w.frames,
+                files: 0,
+                bytes: 0,
+            }
+        } else if args.format == Format::Zarr && !cameras()? {
+            // Streamed; a dataset with camera images still goes through the table below.
+            let (episodes, frames) = zarr::write_streamed(&args.dataset, &out)?;
+            ExportSummary {
+                episodes,
+                frames,
                 files: 0,
                 bytes: 0,
             }

@@ -23,6 +23,7 @@ use super::table::{OutDir, Table, action_names, observation_names};
 use crate::Context;
 use serde_json::json;
 use std::io::Write;
+use std::path::Path;
 use vfaug_protocol::Observation;
 use vfaug_protocol::layout::{ACTION_DIM, OBS_DIM};
 
@@ -69,22 +70,19 @@ pub fn i64_bytes(v: &[i64]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
-/// Writes one array `rel` (e.g. `data/state`) of `shape` from row-major little-endian `bytes`.
-pub fn write_array(
+/// Rows per chunk of an array of `rows` rows of `row_bytes` bytes (about [`CHUNK_BYTES`]).
+fn chunk_rows(rows: usize, row_bytes: usize) -> usize {
+    (CHUNK_BYTES / row_bytes.max(1)).clamp(1, rows.max(1))
+}
+
+/// Writes the `.zarray` of `rel` for `shape` chunked by `rows` along time.
+fn write_meta(
     out: &OutDir,
     rel: &str,
     shape: &[usize],
     dtype: Dtype,
-    bytes: &[u8],
+    rows: usize,
 ) -> crate::Result<()> {
-    let row_elems: usize = shape[1..].iter().product();
-    let row_bytes = row_elems * dtype.size();
-    crate::ensure!(
-        bytes.len() == shape[0] * row_bytes,
-        "{rel}: {} bytes for shape {shape:?}",
-        bytes.len()
-    );
-    let rows = (CHUNK_BYTES / row_bytes.max(1)).clamp(1, shape[0].max(1));
     let mut chunks = shape.to_vec();
     chunks[0] = rows;
     let meta = json!({
@@ -100,21 +98,116 @@ pub fn write_array(
     out.write(
         &format!("{rel}/.zarray"),
         serde_json::to_string_pretty(&meta)?.as_bytes(),
-    )?;
+    )
+}
+
+/// Compresses chunk `i` of `rel` (`part`, padded to `chunk_bytes`) and writes it.
+fn write_chunk(
+    out: &OutDir,
+    rel: &str,
+    suffix: &str,
+    i: usize,
+    part: &[u8],
+    chunk_bytes: usize,
+) -> crate::Result<()> {
+    let mut e = flate2::write::ZlibEncoder::new(
+        Vec::with_capacity(part.len() / 2),
+        flate2::Compression::new(ZLIB_LEVEL),
+    );
+    e.write_all(part)?;
+    // Edge chunks are stored at full chunk size in zarr v2, padded with the fill value.
+    e.write_all(&vec![0u8; chunk_bytes - part.len()])?;
+    let z = e.finish().with_context(|| format!("compressing {rel}"))?;
+    out.write(&format!("{rel}/{i}{suffix}"), &z)
+}
+
+/// Writes one array `rel` (e.g. `data/state`) of `shape` from row-major little-endian `bytes`.
+pub fn write_array(
+    out: &OutDir,
+    rel: &str,
+    shape: &[usize],
+    dtype: Dtype,
+    bytes: &[u8],
+) -> crate::Result<()> {
+    let row_elems: usize = shape[1..].iter().product();
+    let row_bytes = row_elems * dtype.size();
+    crate::ensure!(
+        bytes.len() == shape[0] * row_bytes,
+        "{rel}: {} bytes for shape {shape:?}",
+        bytes.len()
+    );
+    let rows = chunk_rows(shape[0], row_bytes);
+    write_meta(out, rel, shape, dtype, rows)?;
     let suffix: String = shape[1..].iter().map(|_| ".0").collect();
     let chunk_bytes = rows * row_bytes;
     for (i, part) in bytes.chunks(chunk_bytes).enumerate() {
-        let mut e = flate2::write::ZlibEncoder::new(
-            Vec::with_capacity(part.len() / 2),
-            flate2::Compression::new(ZLIB_LEVEL),
-        );
-        e.write_all(part)?;
-        // Edge chunks are stored at full chunk size in zarr v2, padded with the fill value.
-        e.write_all(&vec![0u8; chunk_bytes - part.len()])?;
-        let z = e.finish().with_context(|| format!("compressing {rel}"))?;
-        out.write(&format!("{rel}/{i}{suffix}"), &z)?;
+        write_chunk(out, rel, &suffix, i, part, chunk_bytes)?;
     }
     Ok(())
+}
+
+/// A float32 `[rows, width]` array written a chunk at a time as rows arrive (the row count is
+/// known up front from the dataset's metadata), so memory is one chunk, not the array.
+struct StreamedArray {
+    rel: String,
+    width: usize,
+    rows: usize,
+    chunk_rows: usize,
+    buf: Vec<u8>,
+    written: usize,
+    next_chunk: usize,
+}
+
+impl StreamedArray {
+    fn create(out: &OutDir, rel: &str, rows: usize, width: usize) -> crate::Result<Self> {
+        let chunk_rows = chunk_rows(rows, width * 4);
+        write_meta(out, rel, &[rows, width], Dtype::F32, chunk_rows)?;
+        Ok(Self {
+            rel: rel.to_string(),
+            width,
+            rows,
+            chunk_rows,
+            buf: Vec::with_capacity(chunk_rows * width * 4),
+            written: 0,
+            next_chunk: 0,
+        })
+    }
+
+    fn push(&mut self, out: &OutDir, row: &[f32]) -> crate::Result<()> {
+        crate::ensure!(
+            self.written < self.rows,
+            "{}: more rows than the metadata's {}",
+            self.rel,
+            self.rows
+        );
+        self.buf.extend(row.iter().flat_map(|x| x.to_le_bytes()));
+        self.written += 1;
+        if self.buf.len() == self.chunk_rows * self.width * 4 {
+            self.flush(out)?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, out: &OutDir) -> crate::Result<()> {
+        if !self.buf.is_empty() {
+            let full = self.chunk_rows * self.width * 4;
+            write_chunk(out, &self.rel, ".0", self.next_chunk, &self.buf, full)?;
+            self.next_chunk += 1;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, out: &OutDir) -> crate::Result<()> {
+        crate::ensure!(
+            self.written == self.rows,
+            "{}: {} rows, the metadata says {}",
+            self.rel,
+            self.written,
+            self.rows
+        );
+        self.flush(out)
+    }
 }
 
 fn group(out: &OutDir, rel: &str, attrs: Option<serde_json::Value>) -> crate::Result<()> {
@@ -133,25 +226,116 @@ fn group(out: &OutDir, rel: &str, attrs: Option<serde_json::Value>) -> crate::Re
     Ok(())
 }
 
+fn root_attrs(m: &std::collections::BTreeMap<String, String>, fps: u32) -> serde_json::Value {
+    json!({
+        "vfaug": {
+            "dataset_version": m.get("dataset_version"),
+            "layout_version": m.get("layout_version"),
+            "seed": m.get("seed"),
+            "config_sha256": m.get("config_sha256"),
+            "fps": fps,
+            "observation_names": observation_names(),
+            "action_names": action_names(),
+        }
+    })
+}
+
+/// The episode arrays of `meta/`.
+fn write_episode_meta(out: &OutDir, rows: &[(usize, &str, u64, u32)]) -> crate::Result<()> {
+    let e = rows.len();
+    let ends: Vec<i64> = rows.iter().map(|r| r.0 as i64).collect();
+    write_array(
+        out,
+        "meta/episode_ends",
+        &[e],
+        Dtype::I64,
+        &i64_bytes(&ends),
+    )?;
+    let src: Vec<u8> = rows
+        .iter()
+        .map(|r| match r.1 {
+            "demo" => 0,
+            "field" => 1,
+            _ => 2,
+        })
+        .collect();
+    write_array(out, "meta/episode_source", &[e], Dtype::U8, &src)?;
+    let ids: Vec<i64> = rows.iter().map(|r| r.2 as i64).collect();
+    write_array(
+        out,
+        "meta/episode_demo_id",
+        &[e],
+        Dtype::I64,
+        &i64_bytes(&ids),
+    )?;
+    let ks: Vec<i64> = rows.iter().map(|r| r.3 as i64).collect();
+    write_array(out, "meta/episode_k", &[e], Dtype::I64, &i64_bytes(&ks))
+}
+
+/// Writes the replay buffer of the dataset at `dataset` (one without cameras) into `out`,
+/// streaming it an episode at a time: memory is a chunk per array, flat in the dataset's size.
+/// The same bytes as [`write`] of the whole table.
+pub fn write_streamed(dataset: &Path, out: &OutDir) -> crate::Result<(usize, usize)> {
+    let m = crate::dataset::stream::read_metadata(dataset)?;
+    let n: usize = m
+        .get("transitions")
+        .context("no transition count in the metadata")?
+        .parse()
+        .context("transitions")?;
+    let dt_ns: u64 = m
+        .get("control_dt_ns")
+        .context("no control_dt_ns in the metadata")?
+        .parse()
+        .context("control_dt_ns")?;
+    crate::ensure!(dt_ns > 0, "control_dt_ns is 0");
+    group(
+        out,
+        "",
+        Some(root_attrs(&m, (1e9 / dt_ns as f64).round() as u32)),
+    )?;
+    group(out, "data", None)?;
+    group(out, "meta", None)?;
+    let mut state = StreamedArray::create(out, "data/state", n, OBS_DIM)?;
+    let mut action = StreamedArray::create(out, "data/action", n, ACTION_DIM)?;
+    let mut fields = Observation::FIELDS
+        .iter()
+        .map(|&(name, off, len)| {
+            Ok((
+                StreamedArray::create(out, &format!("data/{name}"), n, len)?,
+                off,
+                len,
+            ))
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    let mut rows = Vec::new();
+    let mut end = 0usize;
+    let s = crate::dataset::stream::for_each_episode(dataset, |_, ep| {
+        crate::util::signal::check()?;
+        for (o, a) in ep.obs.iter().zip(&ep.actions) {
+            state.push(out, o)?;
+            action.push(out, a)?;
+            for (arr, off, len) in &mut fields {
+                arr.push(out, &o[*off..*off + *len])?;
+            }
+        }
+        end += ep.actions.len();
+        rows.push((end, ep.id.source.name(), ep.id.demo_id, ep.id.k));
+        Ok(())
+    })?;
+    state.finish(out)?;
+    action.finish(out)?;
+    for (arr, _, _) in fields {
+        arr.finish(out)?;
+    }
+    write_episode_meta(out, &rows)?;
+    Ok((s.episodes, end))
+}
+
 /// Writes the replay buffer of `t` into `out`.
 pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
     let n = t.frames();
     let m = &t.metadata;
-    group(
-        out,
-        "",
-        Some(json!({
-            "vfaug": {
-                "dataset_version": m.get("dataset_version"),
-                "layout_version": m.get("layout_version"),
-                "seed": m.get("seed"),
-                "config_sha256": m.get("config_sha256"),
-                "fps": t.fps(),
-                "observation_names": observation_names(),
-                "action_names": action_names(),
-            }
-        })),
-    )?;
+    group(out, "", Some(root_attrs(m, t.fps())))?;
     group(out, "data", None)?;
     group(out, "meta", None)?;
     write_array(
@@ -191,34 +375,10 @@ pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
             write_array(out, &key, &[n, h, w, 3], Dtype::U8, &c.data)?;
         }
     }
-    let e = t.episodes.len();
-    let ends: Vec<i64> = t.episodes.iter().map(|r| (r.from + r.len) as i64).collect();
-    write_array(
-        out,
-        "meta/episode_ends",
-        &[e],
-        Dtype::I64,
-        &i64_bytes(&ends),
-    )?;
-    let src: Vec<u8> = t
+    let rows: Vec<(usize, &str, u64, u32)> = t
         .episodes
         .iter()
-        .map(|r| match r.source {
-            "demo" => 0,
-            "field" => 1,
-            _ => 2,
-        })
+        .map(|r| (r.from + r.len, r.source, r.demo_id, r.k))
         .collect();
-    write_array(out, "meta/episode_source", &[e], Dtype::U8, &src)?;
-    let ids: Vec<i64> = t.episodes.iter().map(|r| r.demo_id as i64).collect();
-    write_array(
-        out,
-        "meta/episode_demo_id",
-        &[e],
-        Dtype::I64,
-        &i64_bytes(&ids),
-    )?;
-    let ks: Vec<i64> = t.episodes.iter().map(|r| r.k as i64).collect();
-    write_array(out, "meta/episode_k", &[e], Dtype::I64, &i64_bytes(&ks))?;
-    Ok(())
+    write_episode_meta(out, &rows)
 }
