@@ -34,37 +34,44 @@ pub struct StreamSummary {
 /// reads.
 pub fn read_metadata(path: &Path) -> crate::Result<BTreeMap<String, String>> {
     let what = || format!("{} is not a valid vfaug dataset", path.display());
-    let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut f = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
     let len = f.metadata()?.len();
     const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
     let tail = FOOTER_LEN + MCAP_MAGIC.len() as u64;
+    let mut magic = [0u8; 8];
+    crate::ensure!(
+        f.read_exact(&mut magic).is_ok() && magic[..] == MCAP_MAGIC[..],
+        "{}: it does not start with the MCAP magic ({len} bytes): not an MCAP file, or \
+         corrupted",
+        what()
+    );
     crate::ensure!(
         len >= tail + MCAP_MAGIC.len() as u64,
-        "{}: {len} bytes, too short for an MCAP file",
-        path.display()
-    );
-    let mut magic = [0u8; 8];
-    f.read_exact(&mut magic)?;
-    crate::ensure!(
-        magic[..] == MCAP_MAGIC[..],
-        "{}: it does not start with the MCAP magic: not an MCAP file, or corrupted",
-        path.display()
+        "{}: it does not end with the MCAP footer and magic ({len} bytes): the file is \
+         truncated (an interrupted write or a partial copy) or damaged at its end",
+        what()
     );
     f.seek(SeekFrom::Start(len - tail))?;
     let mut footer = vec![0u8; tail as usize];
     f.read_exact(&mut footer)?;
     crate::ensure!(
-        footer[0] == 0x02 && footer[FOOTER_LEN as usize..] == MCAP_MAGIC[..],
-        "{}: it does not end with the MCAP footer and magic: the file is truncated (an \
-         interrupted write or a partial copy) or damaged at its end",
-        path.display()
+        footer[FOOTER_LEN as usize..] == MCAP_MAGIC[..],
+        "{}: it does not end with the MCAP footer and magic ({len} bytes): the file is \
+         truncated (an interrupted write or a partial copy) or damaged at its end",
+        what()
+    );
+    crate::ensure!(
+        footer[0] == 0x02,
+        "{}: no footer record before the end magic",
+        what()
     );
     let summary_start = u64::from_le_bytes(footer[9..17].try_into()?);
     crate::ensure!(
-        summary_start >= MCAP_MAGIC.len() as u64 && summary_start <= len - tail,
-        "{}: no summary section, or its offset is out of range",
-        path.display()
+        summary_start >= (MCAP_MAGIC.len() + DATA_END_LEN) as u64 && summary_start <= len - tail,
+        "{}: no summary section, or the footer's summary offset is out of range",
+        what()
     );
+    check_section_crcs(&mut f, summary_start, &footer).with_context(what)?;
     f.seek(SeekFrom::Start(summary_start))?;
     let mut summary = vec![0u8; (len - tail - summary_start) as usize];
     f.read_exact(&mut summary)?;
@@ -101,6 +108,60 @@ pub fn read_metadata(path: &Path) -> crate::Result<BTreeMap<String, String>> {
     };
     crate::dataset::reader::check_versions(&metadata).with_context(what)?;
     Ok(metadata)
+}
+
+const DATA_END_LEN: usize = 1 + 8 + 4;
+
+/// [`crate::dataset::reader::check_section_crcs`] over a file, a block at a time: the data
+/// section's CRC (in its DataEnd record) and the summary section's (in the footer), before any
+/// message is decoded, so a damaged file is named as the in-memory reader names it.
+fn check_section_crcs(
+    f: &mut std::fs::File,
+    summary_start: u64,
+    footer: &[u8],
+) -> crate::Result<()> {
+    let at = summary_start - DATA_END_LEN as u64;
+    f.seek(SeekFrom::Start(at))?;
+    let mut rec = [0u8; DATA_END_LEN];
+    f.read_exact(&mut rec)?;
+    crate::ensure!(
+        rec[0] == 0x0F && rec[1..9] == 4u64.to_le_bytes(),
+        "no data end record before the summary"
+    );
+    let crc_of = |f: &mut std::fs::File, from: u64, n: u64| -> crate::Result<u32> {
+        f.seek(SeekFrom::Start(from))?;
+        let mut h = crc32fast::Hasher::new();
+        let mut buf = vec![0u8; 1 << 20];
+        let mut left = n;
+        while left > 0 {
+            let k = left.min(buf.len() as u64) as usize;
+            f.read_exact(&mut buf[..k])?;
+            h.update(&buf[..k]);
+            left -= k as u64;
+        }
+        Ok(h.finalize())
+    };
+    let saved = u32::from_le_bytes(rec[9..13].try_into()?);
+    if saved != 0 {
+        let calculated = crc_of(f, 0, at)?;
+        crate::ensure!(
+            calculated == saved,
+            "data section CRC failed (expected {saved:08X}, got {calculated:08X}): the file is \
+             corrupted"
+        );
+    }
+    // The summary CRC covers the summary and its offsets up to the footer's summary_crc field.
+    let saved = u32::from_le_bytes(footer[25..29].try_into()?);
+    if saved != 0 {
+        let footer_at = f.metadata()?.len() - footer.len() as u64;
+        let calculated = crc_of(f, summary_start, footer_at + 25 - summary_start)?;
+        crate::ensure!(
+            calculated == saved,
+            "summary section CRC failed (expected {saved:08X}, got {calculated:08X}): the file \
+             is corrupted"
+        );
+    }
+    Ok(())
 }
 
 /// Calls `f(index, episode)` for every episode of the dataset at `path`, in file order, holding
