@@ -314,10 +314,18 @@ pub(crate) fn check_section_crcs(buf: &[u8]) -> crate::Result<()> {
 
 /// Episodes of a dataset (MCAP) or a demo file (`.vfe` episode file), told apart by magic bytes.
 pub fn load_episodes(path: &Path) -> crate::Result<Vec<Episode>> {
-    if &file_magic(path)? == MCAP_MAGIC {
+    let magic = file_magic(path)?;
+    if &magic == MCAP_MAGIC {
         Ok(read_dataset(path)?.episodes)
-    } else {
+    } else if &magic == b"VFAUGEPS" {
         Ok(vfaug_protocol::episodes::EpisodeSet::read(path)?.episodes)
+    } else {
+        crate::bail!(
+            "{}: neither a vfaug dataset (an MCAP file from `vfaug generate`/`augment`, which \
+             starts with the MCAP magic) nor an episode file (from `vfaug demos`, which starts \
+             with VFAUGEPS)",
+            path.display()
+        )
     }
 }
 
