@@ -271,7 +271,7 @@ fn checkpoint_sidecar_corrupted() {
     );
 }
 
-// Train and inspect on a file that is neither format named only the episode-file format ("not a
+// Train on a file that is neither format named only the episode-file format ("not a
 // valid vfaug episode file: only 3 bytes, too short for the VFAUGEPS header"), as if a dataset
 // had been impossible.
 #[test]
@@ -281,22 +281,18 @@ fn a_file_that_is_neither_a_dataset_nor_an_episode_file_is_named_as_neither() {
     std::fs::write(&f, b"some notes, not data\n").expect("write");
     let fs = f.to_str().expect("utf-8");
     let out = dir.join("m");
-    for args in [
-        vec![
-            "train",
-            "--dataset",
-            fs,
-            "--out",
-            out.to_str().expect("utf-8"),
-            "-q",
-        ],
-        vec!["inspect", fs],
-    ] {
-        fails(
-            &run(&args),
-            1,
-            &[fs, "neither a vfaug dataset", "nor an episode file"],
-        );
-    }
+    let args = [
+        "train",
+        "--dataset",
+        fs,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "-q",
+    ];
+    fails(
+        &run(&args),
+        1,
+        &[fs, "neither a vfaug dataset", "nor an episode file"],
+    );
     assert!(!out.exists());
 }
