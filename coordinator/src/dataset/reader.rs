@@ -7,6 +7,7 @@ use crate::dataset::schema::*;
 use crate::dataset::writer::*;
 use std::collections::BTreeMap;
 use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 use vfaug_protocol::episodes::{Episode, EpisodeId, Source};
 use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
@@ -66,7 +67,7 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
     );
     // Before anything is parsed: a damaged chunk can make the mcap reader allocate without
     // bound (a capacity-overflow panic in mcap 0.24) before its chunk CRC is checked.
-    check_section_crcs(buf)?;
+    check_section_crcs(&mut std::io::Cursor::new(buf))?;
     let summary = mcap::Summary::read(buf)?.context("no summary section")?;
     let mut metadata = BTreeMap::new();
     for idx in &summary.metadata_indexes {
@@ -268,31 +269,32 @@ pub(crate) fn step_record(r: &mut CdrReader) -> crate::Result<StepRecord> {
 /// Verifies the CRCs of the data section (in its DataEnd record) and of the summary section (in
 /// the footer), which the mcap reader does not: the chunk CRCs it checks cover the messages only,
 /// not the message indexes, chunk indexes and statistics that indexed readers (Foxglove) use.
-pub(crate) fn check_section_crcs(buf: &[u8]) -> crate::Result<()> {
-    const FOOTER_LEN: usize = 1 + 8 + 8 + 8 + 4;
-    const DATA_END_LEN: usize = 1 + 8 + 4;
-    let footer_at = buf
-        .len()
-        .checked_sub(MCAP_MAGIC.len() + FOOTER_LEN)
+/// Reads a block at a time, so a file is checked without being held in memory
+/// ([`super::stream`]) and a buffer through a cursor ([`decode_dataset`]).
+pub(crate) fn check_section_crcs<R: Read + Seek>(r: &mut R) -> crate::Result<()> {
+    const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
+    const DATA_END_LEN: u64 = 1 + 8 + 4;
+    let len = r.seek(SeekFrom::End(0))?;
+    let footer_at = len
+        .checked_sub(MCAP_MAGIC.len() as u64 + FOOTER_LEN)
         .context("too short for the MCAP footer")?;
-    let footer = &buf[footer_at..footer_at + FOOTER_LEN];
+    let footer = read_at(r, footer_at, FOOTER_LEN)?;
     crate::ensure!(footer[0] == 0x02, "no footer record before the end magic");
     let summary_start = u64::from_le_bytes(footer[9..17].try_into()?);
     crate::ensure!(summary_start != 0, "no summary section");
-    let at = usize::try_from(summary_start)
-        .ok()
+    let at = Some(summary_start)
         .filter(|&s| s <= footer_at)
         .and_then(|s| s.checked_sub(DATA_END_LEN))
-        .filter(|&a| a >= MCAP_MAGIC.len())
+        .filter(|&a| a >= MCAP_MAGIC.len() as u64)
         .context("the footer's summary offset is out of range")?;
-    let rec = &buf[at..at + DATA_END_LEN];
+    let rec = read_at(r, at, DATA_END_LEN)?;
     crate::ensure!(
         rec[0] == 0x0F && rec[1..9] == 4u64.to_le_bytes(),
         "no data end record before the summary"
     );
     let saved = u32::from_le_bytes(rec[9..13].try_into()?);
     if saved != 0 {
-        let calculated = crc32fast::hash(&buf[..at]);
+        let calculated = crc_of(r, 0, at)?;
         crate::ensure!(
             calculated == saved,
             "data section CRC failed (expected {saved:08X}, got {calculated:08X}): the file is \
@@ -302,7 +304,7 @@ pub(crate) fn check_section_crcs(buf: &[u8]) -> crate::Result<()> {
     // The summary CRC covers the summary and its offsets up to the footer's summary_crc field.
     let saved = u32::from_le_bytes(footer[25..29].try_into()?);
     if saved != 0 {
-        let calculated = crc32fast::hash(&buf[at + DATA_END_LEN..footer_at + 25]);
+        let calculated = crc_of(r, summary_start, footer_at + 25 - summary_start)?;
         crate::ensure!(
             calculated == saved,
             "summary section CRC failed (expected {saved:08X}, got {calculated:08X}): the file \
@@ -310,6 +312,29 @@ pub(crate) fn check_section_crcs(buf: &[u8]) -> crate::Result<()> {
         );
     }
     Ok(())
+}
+
+/// `n` bytes at `from`.
+fn read_at<R: Read + Seek>(r: &mut R, from: u64, n: u64) -> crate::Result<Vec<u8>> {
+    r.seek(SeekFrom::Start(from))?;
+    let mut b = vec![0u8; n as usize];
+    r.read_exact(&mut b)?;
+    Ok(b)
+}
+
+/// The CRC-32 of `n` bytes at `from`, read a block at a time.
+fn crc_of<R: Read + Seek>(r: &mut R, from: u64, n: u64) -> crate::Result<u32> {
+    r.seek(SeekFrom::Start(from))?;
+    let mut h = crc32fast::Hasher::new();
+    let mut buf = vec![0u8; (1 << 20).min(n as usize)];
+    let mut left = n;
+    while left > 0 {
+        let k = left.min(buf.len() as u64) as usize;
+        r.read_exact(&mut buf[..k])?;
+        h.update(&buf[..k]);
+        left -= k as u64;
+    }
+    Ok(h.finalize())
 }
 
 /// Episodes of a dataset (MCAP) or a demo file (`.vfe` episode file), told apart by magic bytes.
@@ -334,7 +359,6 @@ pub(crate) const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// The first 8 bytes of `path` (zero-filled if it is shorter): the MCAP magic, or `VFAUGEPS` of
 /// an episode file.
 pub(crate) fn file_magic(path: &Path) -> crate::Result<[u8; 8]> {
-    use std::io::Read;
     let mut magic = [0u8; 8];
     let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     f.take(8)

@@ -20,6 +20,8 @@ pub mod zarr;
 
 pub use table::{OutDir, Table, action_names, element_names, observation_names};
 
+use crate::dataset::stream::DatasetStream;
+
 use crate::Context;
 use std::path::Path;
 
@@ -108,45 +110,42 @@ pub fn export_cmd(
         export_file(args)?
     } else {
         let out = OutDir::create(&args.out, args.force)?;
-        let cameras = || {
-            crate::dataset::stream::read_metadata(&args.dataset)
-                .map(|m| m.get("cameras").is_some_and(|c| !c.is_empty()))
+        let streamed = match args.format {
+            Format::Robomimic => Some(robomimic::write(
+                &DatasetStream::open(&args.dataset)?,
+                &out.file(robomimic::FILE_NAME)?,
+            )?),
+            // Streamed without cameras; camera images go through the table below.
+            Format::Zarr => {
+                let ds = DatasetStream::open(&args.dataset)?;
+                let cameras = ds.metadata().get("cameras").is_some_and(|c| !c.is_empty());
+                (!cameras)
+                    .then(|| zarr::write_streamed(&ds, &out))
+                    .transpose()?
+            }
+            Format::Lerobot => None,
         };
-        let s = if args.format == Format::Robomimic {
-            let w = robomimic::write(&args.dataset, &out.file(robomimic::FILE_NAME)?)?;
-            ExportSummary {
-                episodes: w.episodes,
-                frames: w.frames,
-                files: 0,
-                bytes: 0,
-            }
-        } else if args.format == Format::Zarr && !cameras()? {
-            // Streamed; a dataset with camera images still goes through the table below.
-            let (episodes, frames) = zarr::write_streamed(&args.dataset, &out)?;
-            ExportSummary {
-                episodes,
-                frames,
-                files: 0,
-                bytes: 0,
-            }
-        } else {
-            let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
-            let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
-            match args.format {
-                Format::Zarr => zarr::write(&table, &out)?,
-                Format::Lerobot => lerobot::write(&table, &out)?,
-                Format::Robomimic => unreachable!("written above"),
-            }
-            ExportSummary {
-                episodes: table.episodes.len(),
-                frames: table.frames(),
-                files: 0,
-                bytes: 0,
+        let (episodes, frames) = match streamed {
+            Some(s) => (s.episodes, s.transitions as usize),
+            None => {
+                let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
+                let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
+                if args.format == Format::Zarr {
+                    zarr::write(&table, &out)?;
+                } else {
+                    lerobot::write(&table, &out)?;
+                }
+                (table.episodes.len(), table.frames())
             }
         };
         let (files, bytes) = dir_size(out.path())?;
         out.finish()?;
-        ExportSummary { files, bytes, ..s }
+        ExportSummary {
+            episodes,
+            frames,
+            files,
+            bytes,
+        }
     };
     let fmt = args.format.name();
     if !args.quiet {
@@ -173,8 +172,8 @@ pub fn export_cmd(
     Ok(())
 }
 
-/// An export to one file (robomimic, `--out` ending in `.hdf5` or `.h5`): written under a temporary name beside `--out`, renamed
-/// into place when complete, removed on any error.
+/// An export to one file (robomimic, `--out` ending in `.hdf5` or `.h5`): written under a
+/// temporary name beside `--out`, renamed into place when complete, removed on any error.
 fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
     crate::ensure_usage!(
         !args.out.is_dir(),
@@ -194,7 +193,7 @@ fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
         }
     }
     let mut guard = Remove(&tmp, false);
-    let w = robomimic::write(&args.dataset, &tmp)?;
+    let w = robomimic::write(&DatasetStream::open(&args.dataset)?, &tmp)?;
     let bytes = std::fs::metadata(&tmp)
         .with_context(|| format!("reading {}", tmp.display()))?
         .len();
@@ -203,7 +202,7 @@ fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
     guard.1 = true;
     Ok(ExportSummary {
         episodes: w.episodes,
-        frames: w.frames,
+        frames: w.transitions as usize,
         files: 1,
         bytes,
     })

@@ -21,7 +21,7 @@
 //! under a temporary name and renamed when complete.
 
 use crate::Context;
-use crate::dataset::stream;
+use crate::dataset::stream::{DatasetStream, StreamSummary};
 use rust_hdf5::H5File;
 use std::path::Path;
 use vfaug_protocol::Observation;
@@ -59,28 +59,19 @@ impl rust_hdf5::types::H5Type for DemoName {
 /// The file's name in an `--out` directory.
 pub const FILE_NAME: &str = "dataset.hdf5";
 
-/// What was written.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Written {
-    /// Episodes.
-    pub episodes: usize,
-    /// Transitions.
-    pub frames: usize,
-}
-
 /// Which share of the episodes is held out for validation: episode `i` with `i % 10 == 9`.
 pub fn is_valid(i: usize) -> bool {
     i % 10 == 9
 }
 
 /// Writes the robomimic file of `dataset` at `tmp` (the caller renames it into place).
-pub fn write(dataset: &Path, tmp: &Path) -> crate::Result<Written> {
+pub fn write(dataset: &DatasetStream, tmp: &Path) -> crate::Result<StreamSummary> {
     let file = h5(H5File::create(tmp), || {
         format!("creating {}", tmp.display())
     })?;
     let data = h5(file.create_group("data"), || "creating group data".into())?;
     let mut names: Vec<(String, &'static str, bool)> = Vec::new();
-    let summary = stream::for_each_episode(dataset, |i, ep| {
+    let summary = dataset.for_each_episode(|i, ep| {
         crate::util::signal::check()?;
         let name = format!("demo_{i}");
         let at = || format!("writing data/{name}");
@@ -130,7 +121,7 @@ pub fn write(dataset: &Path, tmp: &Path) -> crate::Result<Written> {
         names.push((name, ep.id.source.name(), is_valid(i)));
         Ok(())
     })?;
-    let m = &summary.metadata;
+    let m = dataset.metadata();
     let get = |k: &str| m.get(k).cloned().unwrap_or_default();
     let dt_ns: f64 = get("control_dt_ns").parse().unwrap_or(0.0);
     let env_args = serde_json::json!({
@@ -182,8 +173,5 @@ pub fn write(dataset: &Path, tmp: &Path) -> crate::Result<Written> {
         }
     }
     h5(file.close(), || format!("closing {}", tmp.display()))?;
-    Ok(Written {
-        episodes: summary.episodes,
-        frames: summary.transitions as usize,
-    })
+    Ok(summary)
 }

@@ -65,13 +65,7 @@ pub struct EpisodeRow {
 impl Table {
     /// Flattens a dataset read back from MCAP.
     pub fn of(d: &Dataset) -> crate::Result<Self> {
-        let dt_ns: u64 = d
-            .metadata
-            .get("control_dt_ns")
-            .context("no control_dt_ns in the metadata")?
-            .parse()
-            .context("control_dt_ns")?;
-        crate::ensure!(dt_ns > 0, "control_dt_ns is 0");
+        let dt_ns = control_dt_ns(&d.metadata)?;
         let n: usize = d.episodes.iter().map(|e| e.actions.len()).sum();
         let mut t = Self {
             state: Vec::with_capacity(n * OBS_DIM),
@@ -127,6 +121,17 @@ impl Table {
     pub fn fps(&self) -> u32 {
         (1.0 / self.dt).round() as u32
     }
+}
+
+/// The control period (ns) a dataset's metadata records.
+pub fn control_dt_ns(metadata: &std::collections::BTreeMap<String, String>) -> crate::Result<u64> {
+    let dt_ns: u64 = metadata
+        .get("control_dt_ns")
+        .context("no control_dt_ns in the metadata")?
+        .parse()
+        .context("control_dt_ns")?;
+    crate::ensure!(dt_ns > 0, "control_dt_ns is 0");
+    Ok(dt_ns)
 }
 
 /// Names of the elements of a flat vector: `ee_pos.x`, …, `gripper_opening`, `cube_quat.w`.

@@ -19,11 +19,11 @@
 //! decodes without Blosc. zarr v2 is small enough to write directly: per array a `.zarray` JSON
 //! and one file per chunk named by its chunk index (`3.0`).
 
-use super::table::{OutDir, Table, action_names, observation_names};
+use super::table::{OutDir, Table, action_names, control_dt_ns, observation_names};
 use crate::Context;
+use crate::dataset::stream::{DatasetStream, StreamSummary};
 use serde_json::json;
 use std::io::Write;
-use std::path::Path;
 use vfaug_protocol::Observation;
 use vfaug_protocol::layout::{ACTION_DIM, OBS_DIM};
 
@@ -275,23 +275,18 @@ fn write_episode_meta(out: &OutDir, rows: &[(usize, &str, u64, u32)]) -> crate::
 /// Writes the replay buffer of the dataset at `dataset` (one without cameras) into `out`,
 /// streaming it an episode at a time: memory is a chunk per array, flat in the dataset's size.
 /// The same bytes as [`write`] of the whole table.
-pub fn write_streamed(dataset: &Path, out: &OutDir) -> crate::Result<(usize, usize)> {
-    let m = crate::dataset::stream::read_metadata(dataset)?;
+pub fn write_streamed(dataset: &DatasetStream, out: &OutDir) -> crate::Result<StreamSummary> {
+    let m = dataset.metadata();
     let n: usize = m
         .get("transitions")
         .context("no transition count in the metadata")?
         .parse()
         .context("transitions")?;
-    let dt_ns: u64 = m
-        .get("control_dt_ns")
-        .context("no control_dt_ns in the metadata")?
-        .parse()
-        .context("control_dt_ns")?;
-    crate::ensure!(dt_ns > 0, "control_dt_ns is 0");
+    let dt_ns = control_dt_ns(m)?;
     group(
         out,
         "",
-        Some(root_attrs(&m, (1e9 / dt_ns as f64).round() as u32)),
+        Some(root_attrs(m, (1e9 / dt_ns as f64).round() as u32)),
     )?;
     group(out, "data", None)?;
     group(out, "meta", None)?;
@@ -309,7 +304,7 @@ pub fn write_streamed(dataset: &Path, out: &OutDir) -> crate::Result<(usize, usi
         .collect::<crate::Result<Vec<_>>>()?;
     let mut rows = Vec::new();
     let mut end = 0usize;
-    let s = crate::dataset::stream::for_each_episode(dataset, |_, ep| {
+    let s = dataset.for_each_episode(|_, ep| {
         crate::util::signal::check()?;
         for (o, a) in ep.obs.iter().zip(&ep.actions) {
             state.push(out, o)?;
@@ -328,7 +323,7 @@ pub fn write_streamed(dataset: &Path, out: &OutDir) -> crate::Result<(usize, usi
         arr.finish(out)?;
     }
     write_episode_meta(out, &rows)?;
-    Ok((s.episodes, end))
+    Ok(s)
 }
 
 /// Writes the replay buffer of `t` into `out`.
