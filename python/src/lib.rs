@@ -321,6 +321,42 @@ struct VecEnv {
 }
 
 impl VecEnv {
+    /// `f(k, env k)` for every environment, in the environments' order, on `threads` scoped
+    /// threads (contiguous chunks) with the GIL released.
+    fn each<R: Send>(
+        &mut self,
+        py: Python<'_>,
+        f: impl Fn(usize, &mut Core) -> PyResult<R> + Sync,
+    ) -> PyResult<Vec<R>> {
+        let per = self.cores.len().div_ceil(self.threads);
+        let f = &f;
+        let rows: Vec<PyResult<R>> = py.detach(|| {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = self
+                    .cores
+                    .chunks_mut(per)
+                    .enumerate()
+                    .map(|(c, cs)| {
+                        s.spawn(move || {
+                            cs.iter_mut()
+                                .enumerate()
+                                .map(|(j, core)| f(c * per + j, core))
+                                .collect::<Vec<_>>()
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| {
+                        h.join()
+                            .unwrap_or_else(|_| vec![Err(value_error("an environment panicked"))])
+                    })
+                    .collect()
+            })
+        });
+        rows.into_iter().collect()
+    }
+
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let flat: Vec<f32> = self.cores.iter().flat_map(|c| c.obs.to_array()).collect();
         PyArray1::from_vec(py, flat)
@@ -371,18 +407,10 @@ impl VecEnv {
                 self.cores.len()
             )));
         }
-        let per = self.cores.len().div_ceil(self.threads);
-        py.detach(|| {
-            std::thread::scope(|s| {
-                for (cs, is) in self.cores.chunks_mut(per).zip(indices.chunks(per)) {
-                    s.spawn(move || {
-                        for (c, &i) in cs.iter_mut().zip(is) {
-                            c.reset(i);
-                        }
-                    });
-                }
-            })
-        });
+        self.each(py, |k, c| {
+            c.reset(indices[k]);
+            Ok(())
+        })?;
         self.observations(py)
     }
 
@@ -433,36 +461,12 @@ impl VecEnv {
             )));
         }
         let a = actions.as_slice().map_err(value_error)?.to_vec();
-        let per = n.div_ceil(self.threads);
-        let errors: Vec<String> = py.detach(|| {
-            std::thread::scope(|s| {
-                let handles: Vec<_> = self
-                    .cores
-                    .chunks_mut(per)
-                    .zip(a.chunks(per * ACTION_DIM))
-                    .map(|(cs, rows)| {
-                        s.spawn(move || {
-                            let mut errs = Vec::new();
-                            for (c, row) in cs.iter_mut().zip(rows.chunks_exact(ACTION_DIM)) {
-                                if c.ep.as_ref().is_some_and(|e| !e.done())
-                                    && let Err(e) = c.step(row)
-                                {
-                                    errs.push(e.to_string());
-                                }
-                            }
-                            errs
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| h.join().unwrap_or_else(|_| vec!["a step panicked".into()]))
-                    .collect()
-            })
-        });
-        if let Some(e) = errors.first() {
-            return Err(value_error(e));
-        }
+        self.each(py, |k, c| {
+            if c.ep.as_ref().is_some_and(|e| !e.done()) {
+                c.step(&a[k * ACTION_DIM..(k + 1) * ACTION_DIM])?;
+            }
+            Ok(())
+        })?;
         let success = self
             .cores
             .iter()
@@ -483,34 +487,10 @@ impl VecEnv {
         py: Python<'py>,
         kind: &str,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let kind = kind.to_string();
-        let per = self.cores.len().div_ceil(self.threads);
-        let rows: Vec<PyResult<[f32; ACTION_DIM]>> = py.detach(|| {
-            std::thread::scope(|s| {
-                let handles: Vec<_> = self
-                    .cores
-                    .chunks_mut(per)
-                    .map(|cs| {
-                        let kind = kind.clone();
-                        s.spawn(move || {
-                            cs.iter_mut()
-                                .map(|c| c.expert_action(&kind))
-                                .collect::<Vec<_>>()
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| {
-                        h.join()
-                            .unwrap_or_else(|_| vec![Err(value_error("an expert panicked"))])
-                    })
-                    .collect()
-            })
-        });
+        let rows = self.each(py, |_, c| c.expert_action(kind))?;
         let mut flat = Vec::with_capacity(rows.len() * ACTION_DIM);
         for r in rows {
-            flat.extend_from_slice(&r?);
+            flat.extend_from_slice(&r);
         }
         PyArray1::from_vec(py, flat)
             .reshape([self.cores.len(), ACTION_DIM])

@@ -12,20 +12,9 @@ import pyarrow.parquet as pq
 import zarr
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from vfaug_fields import fields, flat
 
 f, le, zd = sys.argv[1:4]
-
-
-def fields(spec):
-    return [(n, int(l)) for n, l in (x.split(":") for x in spec.split(","))]
-
-
-def flat(msg, spec):
-    row = []
-    for name, n in spec:
-        v = getattr(msg, name)
-        row.extend(list(v) if n > 1 else [v])
-    return row
 
 
 # --- the MCAP, decoded by the reference readers

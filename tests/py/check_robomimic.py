@@ -10,21 +10,9 @@ import h5py
 import numpy as np
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from vfaug_fields import fields, flat
 
 f, h5 = sys.argv[1:3]
-
-
-def fields(spec):
-    return [(n, int(l)) for n, l in (x.split(":") for x in spec.split(","))]
-
-
-def flat(msg, spec):
-    row = []
-    for name, n in spec:
-        v = getattr(msg, name)
-        row.extend(list(v) if n > 1 else [v])
-    return row
-
 
 eps = []
 with open(f, "rb") as fh:

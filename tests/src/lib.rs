@@ -119,6 +119,18 @@ pub fn python_with_mcap() -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
+/// The temporaries (`*.tmp`, vfaug's in-progress outputs) directly in `dir`; none if `dir` is
+/// missing.
+pub fn temporaries(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .map(|e| e.path())
+        .collect()
+}
+
 /// A path as `&str` for an argument list (the test directories are UTF-8).
 pub fn path_str(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")

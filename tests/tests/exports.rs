@@ -5,7 +5,7 @@
 
 use std::path::Path;
 use vfaug_tests::{
-    TempDir, generate_small, last_json, python_check, python_with_mcap, stderr, vfaug,
+    TempDir, generate_small, last_json, python_check, python_with_mcap, stderr, temporaries, vfaug,
 };
 
 fn generate(dir: &TempDir) -> std::path::PathBuf {
@@ -101,11 +101,7 @@ fn export_refuses_an_existing_output_and_a_bad_dataset() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("bad.mcap"), "{}", stderr(&o));
     assert!(!dir.join("le").exists());
-    let left: Vec<_> = std::fs::read_dir(&dir.0)
-        .expect("ls")
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
-        .collect();
+    let left = temporaries(&dir.0);
     assert!(left.is_empty(), "temporaries left: {left:?}");
 }
 
@@ -181,10 +177,6 @@ fn robomimic_export_refuses_a_directory_an_existing_file_and_a_bad_dataset() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("bad.mcap"), "{}", stderr(&o));
     assert_eq!(std::fs::read(&out).expect("read"), b"keep me");
-    let left: Vec<_> = std::fs::read_dir(&dir.0)
-        .expect("ls")
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
-        .collect();
+    let left = temporaries(&dir.0);
     assert!(left.is_empty(), "temporaries left: {left:?}");
 }

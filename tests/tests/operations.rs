@@ -158,12 +158,7 @@ fn sigint_or_sigterm_at_any_moment_of_a_run_exits_130_and_leaves_nothing() {
                 "{what}: an output after an abort"
             );
         }
-        let temps: Vec<_> = std::fs::read_dir(&out)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
-            .collect();
+        let temps = vfaug_tests::temporaries(&out);
         assert!(temps.is_empty(), "{what}: temporaries left: {temps:?}");
         let needle = format!("vfaug_{pid}_");
         let t0 = std::time::Instant::now();
