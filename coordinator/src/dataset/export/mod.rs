@@ -182,24 +182,12 @@ fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
         args.out.display(),
         robomimic::FILE_NAME
     );
-    crate::util::output::check_writable(&args.out, args.force)?;
-    let tmp = vfaug_protocol::episodes::temp_path(&args.out);
-    struct Remove<'a>(&'a Path, bool);
-    impl Drop for Remove<'_> {
-        fn drop(&mut self) {
-            if !self.1 {
-                let _ = std::fs::remove_file(self.0);
-            }
-        }
-    }
-    let mut guard = Remove(&tmp, false);
-    let w = robomimic::write(&DatasetStream::open(&args.dataset)?, &tmp)?;
-    let bytes = std::fs::metadata(&tmp)
-        .with_context(|| format!("reading {}", tmp.display()))?
+    let out = OutDir::create_file(&args.out, args.force)?;
+    let w = robomimic::write(&DatasetStream::open(&args.dataset)?, out.path())?;
+    let bytes = std::fs::metadata(out.path())
+        .with_context(|| format!("reading {}", out.path().display()))?
         .len();
-    std::fs::rename(&tmp, &args.out)
-        .with_context(|| format!("renaming into {}", args.out.display()))?;
-    guard.1 = true;
+    out.finish()?;
     Ok(ExportSummary {
         episodes: w.episodes,
         frames: w.transitions as usize,

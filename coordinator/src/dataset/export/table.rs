@@ -170,7 +170,7 @@ pub fn action_names() -> Vec<String> {
     element_names(&Action::FIELDS)
 }
 
-/// An output directory under construction: a hidden temporary directory beside the target,
+/// An output under construction: a hidden temporary directory (or file) beside the target,
 /// renamed into place by [`OutDir::finish`] and removed if dropped before.
 #[derive(Debug)]
 pub struct OutDir {
@@ -183,25 +183,25 @@ pub struct OutDir {
 impl OutDir {
     /// Refuses an existing `target` unless `force`; creates the temporary directory.
     pub fn create(target: &Path, force: bool) -> crate::Result<Self> {
-        if target.exists() && !force {
-            crate::bail!(
-                "{} already exists; pass --force to replace it",
-                target.display()
-            );
-        }
+        let out = Self::prepare(target, force, "directory")?;
+        std::fs::create_dir_all(&out.tmp)
+            .with_context(|| format!("creating {}", out.tmp.display()))?;
+        Ok(out)
+    }
+
+    /// [`Self::create`] for a single file: [`Self::path`] is where to write it (not created).
+    pub fn create_file(target: &Path, force: bool) -> crate::Result<Self> {
+        Self::prepare(target, force, "file")
+    }
+
+    fn prepare(target: &Path, force: bool, kind: &str) -> crate::Result<Self> {
         target
             .file_name()
-            .context("the output directory needs a name")?;
-        let parent = target
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("creating {}", parent.display()))?;
-        crate::util::output::check_dir_writable(parent)?;
+            .with_context(|| format!("the output {kind} needs a name"))?;
+        // An existing target without --force, a parent that is a file, an unwritable parent.
+        crate::util::output::check_writable(target, force)?;
         let tmp = vfaug_protocol::episodes::temp_path(target);
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        remove_any(&tmp);
         Ok(Self {
             tmp,
             target: target.to_path_buf(),
@@ -210,7 +210,7 @@ impl OutDir {
         })
     }
 
-    /// The temporary directory to write into.
+    /// The temporary directory (or file) to write into.
     pub fn path(&self) -> &Path {
         &self.tmp
     }
@@ -246,11 +246,7 @@ impl OutDir {
                 let _ = std::fs::rename(&old, &self.target);
             }
             r.with_context(|| format!("renaming into {}", self.target.display()))?;
-            let _ = if old.is_dir() {
-                std::fs::remove_dir_all(&old)
-            } else {
-                std::fs::remove_file(&old)
-            };
+            remove_any(&old);
         } else {
             std::fs::rename(&self.tmp, &self.target)
                 .with_context(|| format!("renaming into {}", self.target.display()))?;
@@ -263,7 +259,16 @@ impl OutDir {
 impl Drop for OutDir {
     fn drop(&mut self) {
         if !self.done {
-            let _ = std::fs::remove_dir_all(&self.tmp);
+            remove_any(&self.tmp);
         }
     }
+}
+
+/// Removes a directory tree or a file, if there is one.
+fn remove_any(p: &Path) {
+    let _ = if p.is_dir() {
+        std::fs::remove_dir_all(p)
+    } else {
+        std::fs::remove_file(p)
+    };
 }
