@@ -476,6 +476,8 @@ pub struct EvalEpisode {
     step: u32,
     horizon: u32,
     out: EvalOutcome,
+    /// The observation after the last reset or step (the physics step returns it).
+    last: vfaug_protocol::Observation,
 }
 
 impl EvalEpisode {
@@ -505,6 +507,7 @@ impl EvalEpisode {
                 steps: 0,
                 fired_at: None,
             },
+            last: vfaug_protocol::Observation::default(),
         }
     }
 
@@ -514,8 +517,8 @@ impl EvalEpisode {
     }
 
     /// Puts `env` in the initial state.
-    pub fn reset(&self, env: &mut CubeLiftEnv) {
-        env.reset(&self.init);
+    pub fn reset(&mut self, env: &mut CubeLiftEnv) {
+        self.last = env.reset(&self.init);
     }
 
     /// The observation the controller acts on at the current step, after the re-placement if
@@ -533,8 +536,9 @@ impl EvalEpisode {
             if self.pert.push > 0.0 {
                 push_ee(cfg, env, &mut self.rng, self.pert.push);
             }
+            self.last = env.observe();
         }
-        env.observe()
+        self.last
     }
 
     /// The random stream of a Diffusion Policy plan made at the current step: seeded by the
@@ -550,7 +554,7 @@ impl EvalEpisode {
     /// Applies `action` for one control step; the next observation comes from
     /// [`Self::observe`]. Returns whether the episode is over (lifted, or the horizon).
     pub fn step(&mut self, env: &mut CubeLiftEnv, action: &Action) -> bool {
-        env.step(action);
+        self.last = env.step(action);
         self.step += 1;
         self.out.steps = self.step;
         if env.success() {
