@@ -103,6 +103,32 @@ fn same_sha256_in_process_and_with_1_2_4_workers() {
     }
 }
 
+/// Rollouts start from the demonstrations' saved states (`vfaug_worker::starts`; on the pool a
+/// worker restores snapshots another worker saved) instead of replaying the demonstration's
+/// prefix. The reference and the runs above use them; the replaying runs must give the very
+/// same bytes, in-process and on the pool.
+#[test]
+fn saved_rollout_starts_give_the_replayed_dataset_in_process_and_on_the_pool() {
+    let want = reference();
+    let dir = TempDir::new("pool-replay");
+    for (name, extra) in [
+        ("r0", &["--in-process"][..]),
+        ("r2", &["--workers", "2"][..]),
+    ] {
+        let (j, seen) = run_pool(
+            &dir,
+            name,
+            extra,
+            &[("VFAUG_REPLAY_STARTS", "1")],
+            |_, _, _| {},
+        );
+        assert_eq!(j["sha256"], want, "replayed starts, {extra:?}");
+        if name == "r2" {
+            assert_clean(&j, &seen);
+        }
+    }
+}
+
 #[test]
 fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
     let want = reference();

@@ -366,6 +366,18 @@ pub fn generate_demo(
     id: u64,
     random_start: bool,
 ) -> DemoOutcome {
+    generate_demo_watched(cfg, env, seed, id, random_start, &mut |_, _| {})
+}
+
+/// [`generate_demo`], with [`execute_watched`]'s hook.
+pub fn generate_demo_watched(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    seed: u64,
+    id: u64,
+    random_start: bool,
+    before_step: &mut dyn FnMut(usize, &CubeLiftEnv),
+) -> DemoOutcome {
     let init = demo_initial_state(cfg, seed, id, random_start);
     let start = init.start_waypoint();
     let t0 = Instant::now();
@@ -378,12 +390,13 @@ pub fn generate_demo(
             iterations: 0,
         },
         Ok((sol, _)) => {
-            let rec = execute(
+            let rec = execute_watched(
                 cfg,
                 env,
                 &init,
                 &sol.waypoints,
                 demo_episode_id(id, random_start),
+                before_step,
             );
             DemoOutcome {
                 result: Ok(rec),
@@ -422,6 +435,19 @@ pub fn execute(
     waypoints: &[Waypoint],
     id: EpisodeId,
 ) -> Episode {
+    execute_watched(cfg, env, init, waypoints, id, &mut |_, _| {})
+}
+
+/// [`execute`], calling `before_step(t, env)` before each action t is applied (the world a
+/// replay of the first t actions reaches: where [`crate::starts`] snapshots it).
+pub fn execute_watched(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    init: &InitialState,
+    waypoints: &[Waypoint],
+    id: EpisodeId,
+    before_step: &mut dyn FnMut(usize, &CubeLiftEnv),
+) -> Episode {
     let mut obs = env.reset(init);
     let approach = (cfg.planner.t_grasp as usize).min(waypoints.len().saturating_sub(1));
     let grasp = waypoints
@@ -445,6 +471,7 @@ pub fn execute(
             break;
         }
         let a = track(env, next, -1.0);
+        before_step(rec.actions.len(), env);
         rec.obs.push(obs.to_array());
         rec.actions.push(a.to_array());
         obs = env.step(&a);
@@ -460,6 +487,7 @@ pub fn execute(
             }
             law.close(pose(env), grasp)
         };
+        before_step(rec.actions.len(), env);
         rec.obs.push(obs.to_array());
         rec.actions.push(a.to_array());
         obs = env.step(&a);

@@ -7,11 +7,14 @@
 //! worker count and of the fault schedule.
 
 use crate::CubeLiftEnv;
-use crate::demos::{demo_episode_id, generate_demo};
+use crate::demos::{demo_episode_id, generate_demo_watched};
 use crate::eval::{Controller, EvalOutcome, Perturbation, eval_episode};
 use crate::onpolicy::on_policy_episode;
-use crate::rollout::{StartKind, rollout};
+use crate::rollout::{StartKind, rollout_from, start_step, start_step_of};
+use crate::sim::Snapshot;
+use crate::starts::{self, Starts};
 use vfaug_protocol::Config;
+use vfaug_protocol::Strategy;
 use vfaug_protocol::episodes::{Episode, EpisodeId, FailReason, Source};
 
 /// What a job computes.
@@ -77,13 +80,24 @@ pub enum JobError {
     },
 }
 
-/// What a worker keeps between items: the loaded policies.
+/// What a worker keeps between items: the loaded policies and the demonstrations' states at
+/// rollout starts.
 #[derive(Debug, Default)]
 pub struct Cache {
     policies: std::collections::HashMap<std::path::PathBuf, std::rc::Rc<Controller>>,
+    /// Demonstration states at rollout starts ([`crate::starts`]).
+    pub starts: Starts,
 }
 
 impl Cache {
+    /// A cache whose start store is `starts`.
+    pub fn with_starts(starts: Starts) -> Self {
+        Self {
+            policies: Default::default(),
+            starts,
+        }
+    }
+
     fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, JobError> {
         let key = match spec {
             EvalSpec::Model(p) => p.clone(),
@@ -168,6 +182,32 @@ pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
     }
 }
 
+/// Puts into `starts` the states of `demo` (saved before each listed step) at which its
+/// rollouts of rounds `0..rounds` start.
+fn save_starts(
+    cfg: &Config,
+    starts: &mut Starts,
+    demo: &Episode,
+    seed: u64,
+    rounds: u32,
+    saved: &[(usize, Snapshot)],
+) {
+    if rounds == 0 {
+        return;
+    }
+    let key = starts::key(cfg, demo);
+    let mut done = std::collections::BTreeSet::new();
+    for k in 0..rounds {
+        let j = start_step(cfg, demo, seed, k) as usize;
+        if j == 0 || !done.insert(j) {
+            continue;
+        }
+        if let Some((_, s)) = saved.iter().find(|(t, _)| *t == j) {
+            starts.put(key, j as u32, s);
+        }
+    }
+}
+
 /// Computes item `index` of a job.
 pub fn run_item(
     cfg: &Config,
@@ -202,18 +242,39 @@ pub fn run_item(
             }
         }
         JobKind::Demos { random_start } => {
-            let out = generate_demo(cfg, env, seed, index, *random_start);
+            // The rollouts around a home-pose demonstration start from its world at steps
+            // known now; snapshot it there as it runs (the object strategy's steps depend on
+            // the demonstration's lift step, so it keeps every step and picks afterwards).
+            let rounds = if *random_start || !cache.starts.keeps() {
+                0
+            } else {
+                starts::rounds(cfg)
+            };
+            let every = cfg.field.strategy == Strategy::Object;
+            let wanted: std::collections::BTreeSet<usize> = (0..rounds)
+                .map(|k| start_step_of(cfg, index, seed, k, || 0) as usize)
+                .collect();
+            let mut saved: Vec<(usize, Snapshot)> = Vec::new();
+            let mut watch = |t: usize, env: &CubeLiftEnv| {
+                if rounds > 0 && t > 0 && (every || wanted.contains(&t)) {
+                    saved.push((t, env.snapshot()));
+                }
+            };
+            let out = generate_demo_watched(cfg, env, seed, index, *random_start, &mut watch);
             plan_ms = out.plan_ms;
             match out.result {
                 Err(_) => Err(FailReason::Plan),
-                Ok(ep) if ep.success => Ok(ep),
+                Ok(ep) if ep.success => {
+                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, &saved);
+                    Ok(ep)
+                }
                 Ok(_) => Err(FailReason::Execution),
             }
         }
         JobKind::Rollouts { demos } => {
             let n = demos.len() as u64;
             let demo = &demos[(index % n) as usize];
-            let r = rollout(cfg, env, demo, seed, (index / n) as u32);
+            let r = rollout_from(cfg, env, &mut cache.starts, demo, seed, (index / n) as u32);
             let at = |t: usize| {
                 r.distance
                     .get(t)

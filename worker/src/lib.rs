@@ -18,6 +18,7 @@ pub mod rollout;
 pub mod scene;
 pub mod scripted;
 pub mod sim;
+pub mod starts;
 
 pub use scripted::{EpisodeStats, ScriptedGrasp, ScriptedParams, run_scripted};
 pub use sim::{CubeLiftEnv, InitialState, Snapshot};

@@ -382,7 +382,7 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
     };
     let mut w = Worker {
         env: CubeLiftEnv::new(&cfg.task),
-        cache: Cache::default(),
+        cache: Cache::with_starts(crate::starts::Starts::shared(&args.prefix)),
         cfg,
         config_hash,
         sizes,

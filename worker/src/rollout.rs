@@ -3,8 +3,9 @@
 //! Rollout (demo, k) draws everything from `Rng::for_item(seed, Rollout, [demo id, k])`, so the
 //! data never depends on which worker ran it, or when. Two kinds of start:
 //!
-//! * **around** τ: a phase j before the grasp; the demo's world state at j restored by
-//!   deterministic replay of its actions (bit-identical to the demo at j); the end effector then
+//! * **around** τ: a phase j before the grasp; the demo's world state at j restored from the
+//!   snapshot the demonstration saved there ([`crate::starts`]), or by deterministic replay of
+//!   its actions where there is none (the same bits either way); the end effector then
 //!   displaced by a random offset (radius and yaw ranges from the config), clear of the cube and
 //!   table;
 //! * **uniform**: the demo's initial world, the end effector uniform in the workspace (clear of
@@ -19,6 +20,7 @@ use crate::eval::replacement_pose;
 use crate::field::VelocityField;
 use crate::planner::{self, Obstacle, Problem};
 use crate::sim::{CubeLiftEnv, InitialState};
+use crate::starts::Starts;
 use vfaug_protocol::episodes::{Episode, EpisodeId, Source};
 use vfaug_protocol::{Config, Domain, Rng, Strategy};
 
@@ -140,7 +142,50 @@ pub fn unit_vector(rng: &mut Rng) -> [f32; 3] {
     }
 }
 
-/// Draws the start of rollout (demo, k), puts the environment there and returns it.
+/// The first draws of a rollout's stream: how its start is drawn and the demonstration step it
+/// starts from (`j_lift`: the demonstration's lift step, used by the object strategy only).
+fn draw_phase(cfg: &Config, j_lift: impl FnOnce() -> u32, rng: &mut Rng) -> (StartKind, u32) {
+    let f = &cfg.field;
+    if f.strategy == Strategy::Object {
+        let lift = j_lift();
+        let latest = if f.object_latest == 0 {
+            lift
+        } else {
+            f.object_latest.min(lift)
+        };
+        let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
+        return (StartKind::Object, j);
+    }
+    let draw = rng.unit();
+    if f.strategy == Strategy::Uniform || draw < f.uniform_share as f64 {
+        return (StartKind::Uniform, 0);
+    }
+    let latest = cfg.planner.t_grasp.saturating_sub(f.phase_before_grasp);
+    let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
+    (StartKind::Around, j)
+}
+
+/// The demonstration step rollout (demo, k) starts from, known before it runs (the start store
+/// saves the demonstration's world there: [`crate::starts`]).
+pub fn start_step(cfg: &Config, demo: &Episode, seed: u64, k: u32) -> u32 {
+    let j_lift = || VelocityField::new(demo, cfg).reference().j_lift() as u32;
+    start_step_of(cfg, demo.id.demo_id, seed, k, j_lift)
+}
+
+/// [`start_step`] of demonstration `demo_id` before it has run: `j_lift` is called (by the
+/// object strategy) for the lift step.
+pub fn start_step_of(
+    cfg: &Config,
+    demo_id: u64,
+    seed: u64,
+    k: u32,
+    j_lift: impl FnOnce() -> u32,
+) -> u32 {
+    let mut rng = Rng::for_item(seed, Domain::Rollout, &[demo_id, k as u64]);
+    draw_phase(cfg, j_lift, &mut rng).1
+}
+
+/// Draws the start of rollout (demo, k), puts the environment there (by replay) and returns it.
 pub fn perturbed_start(
     cfg: &Config,
     env: &mut CubeLiftEnv,
@@ -148,17 +193,23 @@ pub fn perturbed_start(
     demo: &Episode,
     rng: &mut Rng,
 ) -> PerturbedStart {
+    perturbed_start_from(cfg, env, &mut Starts::none(), field, demo, rng)
+}
+
+/// [`perturbed_start`], reaching the demonstration's state from `starts` where it holds it.
+pub fn perturbed_start_from(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    starts: &mut Starts,
+    field: &VelocityField,
+    demo: &Episode,
+    rng: &mut Rng,
+) -> PerturbedStart {
     let f = &cfg.field;
     let w = &cfg.task.workspace;
-    if f.strategy == Strategy::Object {
-        let lift = field.reference().j_lift() as u32;
-        let latest = if f.object_latest == 0 {
-            lift
-        } else {
-            f.object_latest.min(lift)
-        };
-        let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
-        replay_to(env, demo, j as usize);
+    let (kind, j) = draw_phase(cfg, || field.reference().j_lift() as u32, rng);
+    starts.restore(cfg, env, demo, j as usize);
+    if kind == StartKind::Object {
         let (xy, yaw) = replacement_pose(cfg, env, rng, None, None);
         env.teleport_cube(xy, yaw);
         return PerturbedStart {
@@ -168,11 +219,8 @@ pub fn perturbed_start(
             ee_yaw: env.ee_yaw(),
         };
     }
-    let draw = rng.unit();
-    let uniform = f.strategy == Strategy::Uniform || draw < f.uniform_share as f64;
     let ylim = w.yaw_limit_deg.to_radians();
-    if uniform {
-        replay_to(env, demo, 0);
+    if kind == StartKind::Uniform {
         let mut start = None;
         for _ in 0..1000 {
             let pos = [
@@ -195,9 +243,6 @@ pub fn perturbed_start(
             ee_yaw: yaw,
         };
     }
-    let latest = cfg.planner.t_grasp.saturating_sub(f.phase_before_grasp);
-    let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
-    replay_to(env, demo, j as usize);
     let base = env.ee_pos();
     let base_yaw = env.ee_yaw();
     let mut chosen = None;
@@ -228,9 +273,21 @@ pub fn perturbed_start(
 /// Runs rollout k around `demo`: perturbed start, then the field until the lifted cube has been
 /// held for `field.hold_steps` or `field.max_steps`.
 pub fn rollout(cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, seed: u64, k: u32) -> Rollout {
+    rollout_from(cfg, env, &mut Starts::none(), demo, seed, k)
+}
+
+/// [`rollout`], its start reached from `starts` where it holds it (the same episode).
+pub fn rollout_from(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    starts: &mut Starts,
+    demo: &Episode,
+    seed: u64,
+    k: u32,
+) -> Rollout {
     let mut rng = Rng::for_item(seed, Domain::Rollout, &[demo.id.demo_id, k as u64]);
     let field = VelocityField::new(demo, cfg);
-    let start = perturbed_start(cfg, env, &field, demo, &mut rng);
+    let start = perturbed_start_from(cfg, env, starts, &field, demo, &mut rng);
     let cube = env.cube_pose();
     let id = EpisodeId {
         source: Source::Field,

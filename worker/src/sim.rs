@@ -73,7 +73,7 @@ pub fn sample_cube_pose(cfg: &TaskConfig, rng: &mut Rng) -> ([f32; 2], f32) {
 }
 
 /// The clonable part of a rapier world: everything but the pipeline's scratch space.
-#[derive(Clone)]
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 struct Physics {
     islands: IslandManager,
     broad_phase: DefaultBroadPhase,
@@ -115,7 +115,7 @@ struct Handles {
 }
 
 /// The commanded state of the robot, advanced by [`CubeLiftEnv::step`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Command {
     ee_pos: Vector,
     ee_yaw: f32,
@@ -125,11 +125,22 @@ struct Command {
 }
 
 /// A saved environment state; restore it with [`CubeLiftEnv::restore`].
-#[derive(Clone)]
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 pub struct Snapshot {
     physics: Physics,
     command: Command,
     max_penetration: f32,
+}
+
+impl Snapshot {
+    /// The state as bytes (postcard), for another process of the same build.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_allocvec(self).unwrap_or_default()
+    }
+    /// A state from [`Self::to_bytes`]; `None` if the bytes are not one.
+    pub fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        postcard::from_bytes(bytes).ok()
+    }
 }
 
 impl std::fmt::Debug for Snapshot {

@@ -110,3 +110,36 @@ fn actions_are_clipped_to_speed_limits_and_workspace() {
     assert!((p.z - w.max[2]).abs() < 1e-6);
     assert!(env.ee_yaw().is_finite());
 }
+
+#[test]
+fn snapshot_bytes_restore_continue_matches_straight_through() {
+    let cfg = TaskConfig::default();
+    let params = ScriptedParams::default();
+    for split in [0u32, 5, 30, 45, 60] {
+        let mut env = CubeLiftEnv::new(&cfg);
+        env.reset(&init(&cfg, 4));
+        let mut ctrl = ScriptedGrasp::new(params);
+        let mut saved = None;
+        for t in 0..80 {
+            if t == split {
+                saved = Some((env.snapshot().to_bytes(), ctrl.clone(), env.state_hash()));
+            }
+            let a = ctrl.act(&env);
+            env.step(&a);
+        }
+        let straight = env.state_hash();
+        let (bytes, mut ctrl2, hash_at_split) = saved.expect("snapshot taken");
+        eprintln!("split {split}: {} bytes", bytes.len());
+        let snap = vfaug_worker::Snapshot::from_bytes(&bytes).expect("decodes");
+        let mut other = CubeLiftEnv::new(&cfg);
+        other.reset(&init(&cfg, 8));
+        run_scripted(&mut other, params);
+        other.restore(&snap);
+        assert_eq!(other.state_hash(), hash_at_split);
+        for _ in split..80 {
+            let a = ctrl2.act(&other);
+            other.step(&a);
+        }
+        assert_eq!(other.state_hash(), straight, "split at {split}");
+    }
+}

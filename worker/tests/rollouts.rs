@@ -96,3 +96,51 @@ fn low_start_beside_the_cube_does_not_knock_it_over() {
     let r = rollout(&no_filter, &mut env, &d, 1, 0);
     assert!(r.episode.success, "without the filter: {:?}", r.start);
 }
+
+/// The rollout job restores the world the demonstration job saved at each start
+/// (`vfaug_worker::starts`) instead of replaying the demonstration: the same episodes as
+/// replaying, for the around and the object strategies (the object one keeps every step of the
+/// demonstration and picks its starts afterwards), beyond the saved rounds too (replayed).
+#[test]
+fn rollouts_from_saved_starts_equal_replayed_rollouts() {
+    use vfaug_worker::job::{Cache, JobKind, run_item};
+    use vfaug_worker::rollout::rollout_from;
+    use vfaug_worker::starts::{Starts, rounds};
+    for strategy in [
+        vfaug_protocol::Strategy::Around,
+        vfaug_protocol::Strategy::Object,
+    ] {
+        let mut cfg = Config::default();
+        cfg.field.strategy = strategy;
+        cfg.dataset.demos = 3;
+        cfg.dataset.rollouts = 6;
+        let mut env = CubeLiftEnv::new(&cfg.task);
+        let mut cache = Cache::with_starts(Starts::in_memory());
+        let kind = JobKind::Demos {
+            random_start: false,
+        };
+        let demos: Vec<Episode> = (0..3)
+            .filter_map(|i| {
+                run_item(&cfg, &mut env, &mut cache, 4, &kind, i)
+                    .expect("demo")
+                    .outcome
+                    .ok()
+            })
+            .collect();
+        assert_eq!(demos.len(), 3);
+        let saved = cache.starts.stats.saved;
+        assert!(saved >= 6, "{strategy:?}: {saved} starts saved");
+        let n = demos.len() as u64;
+        // Rounds 0..rounds are saved; one more round is replayed.
+        for i in 0..n * (rounds(&cfg) as u64 + 1) {
+            let (d, k) = (&demos[(i % n) as usize], (i / n) as u32);
+            let got = rollout_from(&cfg, &mut env, &mut cache.starts, d, 4, k);
+            let want = rollout(&cfg, &mut CubeLiftEnv::new(&cfg.task), d, 4, k);
+            assert_eq!(got.episode, want.episode, "{strategy:?} item {i}");
+            assert_eq!(got.start, want.start, "{strategy:?} item {i}");
+        }
+        let st = cache.starts.stats;
+        assert!(st.restored >= 5, "{strategy:?}: {st:?}");
+        assert!(st.replayed >= n, "{strategy:?}: {st:?}");
+    }
+}

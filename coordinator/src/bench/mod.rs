@@ -5,6 +5,7 @@
 //! episodes as bare `PhysicsPipeline::step` calls with the recorded palm and finger targets.
 //! Both sides are measured alternately, so machine noise hits them alike.
 
+pub mod generate;
 pub mod render;
 pub mod train;
 
@@ -388,7 +389,7 @@ pub fn pool(
     let mut pool_rates: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     for _ in 0..args.repeats {
-        let base = timed_generate(&cfg, &mut crate::exec::InProcess)?;
+        let base = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
         in_proc.push(base);
         pb.inc(1);
         for (k, &w) in args.workers.iter().enumerate() {

@@ -49,7 +49,7 @@ pub fn train(
                 let p = scratch.join("dataset.mcap");
                 crate::generate::variant::build_variant(
                     &cfg,
-                    &mut crate::exec::InProcess,
+                    &mut crate::exec::InProcess::default(),
                     cfg.run.seed,
                     crate::generate::plan::Variant::WAug,
                     &p,

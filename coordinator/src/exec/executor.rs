@@ -107,9 +107,27 @@ pub trait Executor {
     }
 }
 
-/// Runs items in this process, one after another.
+/// Runs items in this process, one after another. It keeps the demonstrations' states at
+/// rollout starts from one job to the next (the demonstration job saves them, the rollout job
+/// restores them: `vfaug_worker::starts`).
 #[derive(Debug, Default)]
-pub struct InProcess;
+pub struct InProcess {
+    starts: vfaug_worker::starts::Starts,
+}
+
+impl InProcess {
+    /// An executor that replays every rollout start (the reference of `vfaug bench generate`).
+    pub fn replaying() -> Self {
+        Self {
+            starts: vfaug_worker::starts::Starts::none(),
+        }
+    }
+
+    /// How the rollout starts of the jobs run so far were reached.
+    pub fn start_stats(&self) -> vfaug_worker::starts::StartStats {
+        self.starts.stats
+    }
+}
 
 impl Executor for InProcess {
     fn run(
@@ -123,22 +141,27 @@ impl Executor for InProcess {
         // Items are polled for a signal one by one: it stops the run cleanly (exit 130).
         let _signals = crate::util::signal::Region::enter();
         let mut env = CubeLiftEnv::new(&cfg.task);
-        let mut cache = Cache::default();
         let mut stats = ExecStats::default();
         if let JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } = kind
             && demos.is_empty()
         {
             return Ok(stats);
         }
-        while !target.met(stats.attempted, stats.kept) {
-            crate::util::signal::check()?;
-            let index = target.start() + stats.attempted;
-            let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)?;
-            stats.attempted += 1;
-            stats.kept += r.outcome.is_ok() as u64;
-            sink(r)?;
-        }
-        Ok(stats)
+        let mut cache = Cache::with_starts(std::mem::take(&mut self.starts));
+        let mut run = || {
+            while !target.met(stats.attempted, stats.kept) {
+                crate::util::signal::check()?;
+                let index = target.start() + stats.attempted;
+                let r = run_item(cfg, &mut env, &mut cache, seed, kind, index)?;
+                stats.attempted += 1;
+                stats.kept += r.outcome.is_ok() as u64;
+                sink(r)?;
+            }
+            crate::Result::Ok(())
+        };
+        let done = run();
+        self.starts = std::mem::take(&mut cache.starts);
+        done.map(|()| stats)
     }
 
     fn workers(&self) -> usize {

@@ -34,7 +34,7 @@ impl Placement {
     /// in-process.
     pub fn executor(&self, cfg: &Config) -> crate::Result<Box<dyn Executor>> {
         if self.in_process {
-            return Ok(Box::new(InProcess));
+            return Ok(Box::new(InProcess::default()));
         }
         let n = self.workers.unwrap_or_else(default_workers);
         check_pool_workers(cfg, n)?;

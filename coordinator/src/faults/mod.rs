@@ -393,7 +393,7 @@ pub fn stress_cmd(
     };
     let t0 = Instant::now();
     let reference_path = dir.join("reference.mcap");
-    let mut inproc = crate::exec::InProcess;
+    let mut inproc = crate::exec::InProcess::default();
     let g = build_variant(
         &cfg,
         &mut inproc,

@@ -109,8 +109,17 @@ impl Executor for Pool {
                     }
                 }
             }
-            // 4. Dispatch.
-            self.dispatch(&mut st, window)?;
+            // 4. Dispatch, no further ahead than the target needs at the success rate so far:
+            // an item past it is work in-process would not do (up to a window of 16 items a
+            // phase, 40 % of a 40-demo phase; measured in docs/generation-speed.md).
+            let horizon = match target {
+                Target::Kept { n, .. } => {
+                    let rate = (kept + 1) as f64 / (attempted + 1) as f64;
+                    attempted + (n.saturating_sub(kept) as f64 / rate.max(0.05)).ceil() as u64
+                }
+                _ => u64::MAX,
+            };
+            self.dispatch(&mut st, window, horizon)?;
             // 5. Wait for news.
             self.wait(Duration::from_millis(50))?;
         }
@@ -211,13 +220,19 @@ impl Pool {
         }
     }
 
-    fn dispatch(&mut self, st: &mut JobState<'_>, window: u64) -> crate::Result<()> {
+    /// Sends shards to workers with room: redispatches first, then new shards within `window`
+    /// shards of the merge front whose first item is before `horizon` (items from the job's
+    /// start).
+    fn dispatch(&mut self, st: &mut JobState<'_>, window: u64, horizon: u64) -> crate::Result<()> {
         let s = self.opts.shard_size as u64;
         for i in 0..self.slots.len() {
             while self.slots[i].ready && self.slots[i].outstanding.len() < self.opts.inflight {
                 let local = if let Some(l) = st.pending.pop_first() {
                     l
-                } else if st.next_new < st.n_shards && st.next_new < st.merge_front + window {
+                } else if st.next_new < st.n_shards
+                    && st.next_new < st.merge_front + window
+                    && st.next_new * s < horizon
+                {
                     st.next_new += 1;
                     st.next_new - 1
                 } else {

@@ -58,6 +58,9 @@ pub struct PoolOptions {
     /// SIGINT/SIGTERM abort a run with [`crate::Error::Interrupted`] (a command); off, the pool finishes its
     /// run and leaves the signal to the caller (`vfaug serve` drains).
     pub handle_signals: bool,
+    /// Workers replay every rollout start instead of restoring saved ones (the reference
+    /// `vfaug bench generate` measures against; the same data).
+    pub replay_starts: bool,
 }
 
 impl PoolOptions {
@@ -84,6 +87,7 @@ impl PoolOptions {
             result_buffer: if consumer_delay.is_some() { 2 } else { 16 },
             consumer_delay,
             handle_signals: true,
+            replay_starts: false,
         }
     }
 }
@@ -129,6 +133,8 @@ pub struct Pool {
     /// Shard numbers are unique over the pool's life: each job starts at this base.
     next_shard_base: u64,
     stats: ExecStats,
+    /// When iceoryx2's node list was last read, and the dead nodes it held.
+    dead_scan: Option<(Instant, BTreeSet<String>)>,
     /// Last: removes the run's files once everything above has been dropped.
     _files: RunFiles,
     /// SIGINT/SIGTERM only set the flag while the pool lives: it polls it ([`crate::util::signal`]).
@@ -287,6 +293,7 @@ impl Pool {
             node,
             next_shard_base: 0,
             stats: ExecStats::default(),
+            dead_scan: None,
             _files: files,
             _signals: signals,
         };
@@ -319,7 +326,11 @@ impl Pool {
             .notifier_builder()
             .create()
             .map_err(ipc::ice("wake notifier"))?;
-        let mut child = Command::new(&self.worker_bin)
+        let mut cmd = Command::new(&self.worker_bin);
+        if self.opts.replay_starts {
+            cmd.env(vfaug_worker::starts::REPLAY_ENV, "1");
+        }
+        let mut child = cmd
             .args([
                 "--run",
                 &format!("{:x}", self.run_id),
@@ -529,17 +540,35 @@ impl Pool {
     }
 
     /// Slots whose worker died (exited, or its node is dead) or hung.
+    /// iceoryx2's dead nodes, read at most every [`DEAD_SCAN`]: listing them parses every
+    /// node's details file (TOML), and doing it at every wake-up took 18 % of the
+    /// coordinator's CPU, taken from the workers on a 2-core machine.
+    fn dead_nodes(&mut self) -> &BTreeSet<String> {
+        let fresh = self
+            .dead_scan
+            .as_ref()
+            .is_some_and(|(t, _)| t.elapsed() < DEAD_SCAN);
+        if !fresh {
+            let mut dead = BTreeSet::new();
+            let cfg = self.node.config().clone();
+            let _ = Node::<Ipc>::list(&cfg, |state| {
+                if let NodeState::Dead(view) = &state
+                    && let Some(d) = view.details()
+                {
+                    dead.insert(d.name().as_str().to_string());
+                }
+                CallbackProgression::Continue
+            });
+            self.dead_scan = Some((Instant::now(), dead));
+        }
+        &self
+            .dead_scan
+            .get_or_insert_with(|| (Instant::now(), BTreeSet::new()))
+            .1
+    }
+
     fn failed_slots(&mut self) -> Vec<usize> {
-        let mut dead_nodes = BTreeSet::new();
-        let cfg = self.node.config().clone();
-        let _ = Node::<Ipc>::list(&cfg, |state| {
-            if let NodeState::Dead(view) = &state
-                && let Some(d) = view.details()
-            {
-                dead_nodes.insert(d.name().as_str().to_string());
-            }
-            CallbackProgression::Continue
-        });
+        let dead_nodes = self.dead_nodes().clone();
         let mut out = Vec::new();
         for (i, s) in self.slots.iter_mut().enumerate() {
             let exited = matches!(s.child.try_wait(), Ok(Some(_)));
@@ -586,6 +615,10 @@ impl Pool {
         }
     }
 }
+
+/// How often the health check reads iceoryx2's node list (a dead worker is noticed sooner by
+/// its exit status; the list catches a node iceoryx2 declared dead while its process lingers).
+const DEAD_SCAN: Duration = Duration::from_millis(200);
 
 struct Received {
     h: wire::ResultHeader,

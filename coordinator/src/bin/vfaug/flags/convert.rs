@@ -353,6 +353,18 @@ impl From<BenchPoolArgs> for lib::bench::BenchPoolOptions {
     }
 }
 
+impl From<BenchGenerateArgs> for lib::bench::generate::BenchGenerateOptions {
+    fn from(a: BenchGenerateArgs) -> Self {
+        Self {
+            workers: a.workers,
+            repeats: a.repeats,
+            reference: !a.no_reference,
+            sim_episodes: a.sim_episodes,
+            common: a.common.into(),
+        }
+    }
+}
+
 impl From<BenchFieldArgs> for lib::bench::BenchFieldOptions {
     fn from(a: BenchFieldArgs) -> Self {
         Self {

@@ -191,6 +191,7 @@ impl Command {
                 BenchCommand::Plan(a) => a.common.json,
                 BenchCommand::Field(a) => a.common.json,
                 BenchCommand::Pool(a) => a.common.json,
+                BenchCommand::Generate(a) => a.common.json,
                 BenchCommand::Render(a) => a.common.json,
                 BenchCommand::Train(a) => a.common.json,
             },

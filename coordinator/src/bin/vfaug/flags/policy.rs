@@ -236,10 +236,33 @@ pub enum BenchCommand {
     Field(BenchFieldArgs),
     /// Transitions/s in-process vs. on the pool with 1, 2, 4 workers; coordinator memory.
     Pool(BenchPoolArgs),
+    /// The main job in-process and on the pool against the environment's control steps/s, and
+    /// against replaying every rollout start.
+    Generate(BenchGenerateArgs),
     /// Cost of rendering the camera observations (both cameras) against a control step.
     Render(BenchRenderArgs),
     /// Training time per epoch and inference time of the MLP and the Diffusion Policy.
     Train(BenchTrainArgs),
+}
+
+/// `vfaug bench generate`.
+#[derive(Debug, Args)]
+pub struct BenchGenerateArgs {
+    /// Worker counts measured, each against the in-process run.
+    #[arg(long, value_delimiter = ',', default_value = "2")]
+    pub workers: Vec<usize>,
+    /// Measurements of each side (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: u32,
+    /// Leave out the replaying reference (in-process and on the first worker count).
+    #[arg(long)]
+    pub no_reference: bool,
+    /// Scripted episodes of each environment-rate measurement.
+    #[arg(long, default_value_t = 30)]
+    pub sim_episodes: u64,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: Common,
 }
 
 /// `vfaug bench render`.

@@ -1,0 +1,182 @@
+//! Rollout starts without replay: the demonstration's world state at the steps its rollouts
+//! start from, saved while the demonstration itself runs.
+//!
+//! A rollout around demonstration d starts from d's world at a step j (then displaces the end
+//! effector or re-places the cube). Replaying d's first j actions gives that state bit for bit,
+//! but costs j control steps of physics, a quarter of the main job's (docs/generation-speed.md).
+//! The steps j are known before anything runs: they are the first draws of each rollout's
+//! random stream ([`crate::rollout::start_step`]). So the demonstration job snapshots the world
+//! at the steps of the rollouts it will have (`k < `[`rounds`]), and the rollout restores one.
+//!
+//! The store is a cache, never a source of truth: a state it does not hold (a demonstration read
+//! from a file, a round beyond [`rounds`], another worker's snapshot that is not there) is
+//! replayed, which gives the same bits. In one process the store is a map; a pool's workers
+//! share theirs as files in /dev/shm named by the run's prefix (written to a temporary name and
+//! renamed, removed with the run's other files), so a rollout finds the state whichever worker
+//! ran the demonstration. A snapshot is postcard bytes of rapier's serde state; restoring those
+//! continues bit-identically (tests/determinism.rs).
+
+use crate::math::Fnv;
+use crate::sim::{CubeLiftEnv, Snapshot};
+use std::collections::HashMap;
+use vfaug_protocol::Config;
+use vfaug_protocol::episodes::Episode;
+
+/// Set to 1 to replay every start (the reference the store is measured and tested against).
+pub const REPLAY_ENV: &str = "VFAUG_REPLAY_STARTS";
+
+/// Where the snapshots live.
+#[derive(Debug)]
+enum Backing {
+    /// Nothing is kept: every start is replayed.
+    None,
+    /// In this process.
+    Memory(HashMap<(u64, u32), Vec<u8>>),
+    /// Files `/dev/shm/<prefix>start_<key>_<j>.vfsnap`, shared by a pool's workers.
+    Shared(String),
+}
+
+/// Counts of how starts were reached (reported by benchmarks and the profile).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct StartStats {
+    /// Starts restored from a snapshot.
+    pub restored: u64,
+    /// Starts reached by replay.
+    pub replayed: u64,
+    /// Control steps replayed for them.
+    pub replayed_steps: u64,
+    /// Snapshots saved.
+    pub saved: u64,
+}
+
+/// The store of demonstration states at rollout starts.
+#[derive(Debug)]
+pub struct Starts {
+    backing: Backing,
+    /// What happened so far.
+    pub stats: StartStats,
+}
+
+impl Default for Starts {
+    fn default() -> Self {
+        Self::in_memory()
+    }
+}
+
+fn replay_forced() -> bool {
+    std::env::var(REPLAY_ENV).is_ok_and(|v| v == "1")
+}
+
+impl Starts {
+    /// A store that keeps nothing: every start is replayed.
+    pub fn none() -> Self {
+        Self {
+            backing: Backing::None,
+            stats: StartStats::default(),
+        }
+    }
+
+    /// A store in this process (none if [`REPLAY_ENV`] is set).
+    pub fn in_memory() -> Self {
+        if replay_forced() {
+            return Self::none();
+        }
+        Self {
+            backing: Backing::Memory(HashMap::new()),
+            stats: StartStats::default(),
+        }
+    }
+
+    /// A store shared by the processes of the run with this iceoryx2 prefix (none if
+    /// [`REPLAY_ENV`] is set).
+    pub fn shared(prefix: &str) -> Self {
+        if replay_forced() {
+            return Self::none();
+        }
+        Self {
+            backing: Backing::Shared(prefix.to_string()),
+            stats: StartStats::default(),
+        }
+    }
+
+    /// Whether anything is kept at all.
+    pub fn keeps(&self) -> bool {
+        !matches!(self.backing, Backing::None)
+    }
+
+    fn path(prefix: &str, key: u64, j: u32) -> std::path::PathBuf {
+        format!("/dev/shm/{prefix}start_{key:016x}_{j}.vfsnap").into()
+    }
+
+    /// Saves `snap`, the world of the demonstration with `key` before its action `j`. A store
+    /// that cannot write (a full /dev/shm) keeps nothing: the start will be replayed.
+    pub fn put(&mut self, key: u64, j: u32, snap: &Snapshot) {
+        let bytes = snap.to_bytes();
+        match &mut self.backing {
+            Backing::None => return,
+            Backing::Memory(m) => {
+                m.insert((key, j), bytes);
+            }
+            Backing::Shared(prefix) => {
+                let path = Self::path(prefix, key, j);
+                let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
+                if std::fs::write(&tmp, &bytes).is_err() || std::fs::rename(&tmp, &path).is_err() {
+                    let _ = std::fs::remove_file(&tmp);
+                    return;
+                }
+            }
+        }
+        self.stats.saved += 1;
+    }
+
+    fn get(&self, key: u64, j: u32) -> Option<Snapshot> {
+        match &self.backing {
+            Backing::None => None,
+            Backing::Memory(m) => m.get(&(key, j)).and_then(|b| Snapshot::from_bytes(b)),
+            Backing::Shared(prefix) => std::fs::read(Self::path(prefix, key, j))
+                .ok()
+                .and_then(|b| Snapshot::from_bytes(&b)),
+        }
+    }
+
+    /// Puts `env` in `demo`'s world before its action `j`: from a snapshot if the store holds
+    /// one, else by replaying the first `j` actions (the same bits either way).
+    pub fn restore(&mut self, cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, j: usize) {
+        if j > 0
+            && let Some(s) = self.get(key(cfg, demo), j as u32)
+        {
+            env.restore(&s);
+            self.stats.restored += 1;
+            return;
+        }
+        crate::rollout::replay_to(env, demo, j);
+        self.stats.replayed += 1;
+        self.stats.replayed_steps += j as u64;
+    }
+}
+
+/// The identity of a demonstration's world states: the task's physics, the initial state and
+/// the actions (the state before action j depends on nothing else).
+pub fn key(cfg: &Config, demo: &Episode) -> u64 {
+    let mut h = Fnv::default();
+    for b in format!("{:?}", cfg.task).bytes() {
+        h.u32(b as u32);
+    }
+    demo.init.iter().for_each(|&x| h.f32(x));
+    h.u32(demo.actions.len() as u32);
+    for a in &demo.actions {
+        a.iter().for_each(|&x| h.f32(x));
+    }
+    h.0
+}
+
+/// Rollout rounds whose starts a demonstration saves: every demonstration gets ⌈rollouts /
+/// demos⌉ rollouts when all succeed, and one round more covers the failures.
+pub fn rounds(cfg: &Config) -> u32 {
+    let (d, r) = (cfg.dataset.demos.max(1), cfg.dataset.rollouts);
+    if r == 0 {
+        0
+    } else {
+        (r.div_ceil(d) + 1) as u32
+    }
+}
