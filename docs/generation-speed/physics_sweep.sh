@@ -26,21 +26,29 @@ print(t, end='')" > "$cfg"
       sim=$("$vfaug" sim --config "$cfg" --episodes 500 --seed 11 --json --quiet | tail -n 1)
       bench=$("$vfaug" bench sim --config "$cfg" --episodes 30 --repeats 3 --json --quiet | tail -n 1)
       rm -rf "$tmp/g"
-      gen=$("$vfaug" generate --config "$cfg" --in-process --out "$tmp/g" --json --quiet | tail -n 1)
+      # A setting whose demonstrations fail too often makes generate stop: recorded as such.
+      gen=$("$vfaug" generate --config "$cfg" --in-process --out "$tmp/g" --json --quiet 2>"$tmp/err" | tail -n 1) \
+        || gen=$(python3 -c 'import json,sys; print(json.dumps({"error": sys.argv[1]}))' "$(tail -n 1 "$tmp/err")")
       python3 - "$name" "$sub" "$it" "$hz" "$sim" "$bench" "$gen" >> "$out" <<'PY'
 import json, sys
 name, sub, it, hz, sim, bench, gen = sys.argv[1:]
 sim, bench, gen = json.loads(sim), json.loads(bench), json.loads(gen)
-r = gen["rollouts"]
-print(json.dumps({
+row = {
     "setting": name, "substeps": int(sub), "solver_iterations": int(it), "contact_hz": float(hz),
     "scripted_success": sim["success_rate"], "max_slip_mm": sim["max_slip_mm"],
     "max_penetration_mm": sim["max_penetration_mm"],
-    "demo_success": gen["demos_kept"] / max(gen["demos_planned"], 1),
-    "rollout_success": r["rollouts_kept"] / max(r["rollouts_attempted"], 1),
     "env_control_steps_per_s": bench["env_control_steps_per_s"],
-    "generate_seconds": gen["seconds"], "transitions": gen["transitions"],
-}))
+}
+if "error" in gen:
+    row["generate_error"] = gen["error"]
+else:
+    r = gen["rollouts"]
+    row.update({
+        "demo_success": gen["demos_kept"] / max(gen["demos_planned"], 1),
+        "rollout_success": r["rollouts_kept"] / max(r["rollouts_attempted"], 1),
+        "generate_seconds": gen["seconds"], "transitions": gen["transitions"],
+    })
+print(json.dumps(row))
 PY
       tail -n 1 "$out"
     done

@@ -16,7 +16,7 @@ import sys
 CATEGORIES = [
     ("planning (trajectory optimizer)", re.compile(r"planner|plan_grasp")),
     ("replay to the perturbation step", re.compile(r"replay_to")),
-    ("restore from a snapshot", re.compile(r"Snapshot|starts..Starts|postcard")),
+    ("saving and restoring snapshots", re.compile(r"[Ss]napshot|starts..Starts|postcard")),
     ("MCAP writing and encoding", re.compile(r"dataset..writer|DatasetWriter|mcap|lz4|cdr|scene|render")),
     ("velocity field", re.compile(r"VelocityField|field..|GraspLaw")),
     ("start draws (clearance checks)", re.compile(r"clear_of|clearance_at|perturbed_start|replacement_pose")),

@@ -34,18 +34,24 @@ fn finish(child: Child) -> (Output, serde_json::Value) {
     (out, j)
 }
 
-/// The fault-free in-process reference, computed once.
-fn reference() -> &'static str {
-    static REF: OnceLock<String> = OnceLock::new();
+/// The fault-free in-process reference, computed once: its sha256 and wall time.
+fn reference_run() -> &'static (String, Duration) {
+    static REF: OnceLock<(String, Duration)> = OnceLock::new();
     REF.get_or_init(|| {
         let dir = TempDir::new("pool-ref");
+        let t0 = Instant::now();
         let child = generate_cmd(&dir, "ref", &["--in-process"])
             .spawn()
             .expect("spawn");
         let (_, j) = finish(child);
         assert_eq!(j["trajectories"], 120);
-        j["sha256"].as_str().expect("sha").to_string()
+        (j["sha256"].as_str().expect("sha").to_string(), t0.elapsed())
     })
+}
+
+/// The reference's sha256.
+fn reference() -> &'static str {
+    &reference_run().0
 }
 
 fn assert_clean(j: &serde_json::Value, workers_seen: &[u32]) {
@@ -158,6 +164,9 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
 #[test]
 fn worker_sigstop_hang_is_detected_and_redispatched() {
     let want = reference();
+    // On 2 workers the run takes about half the in-process time, its first 40 % the
+    // demonstrations: 30 % of the in-process time is well into the rollouts.
+    let at = reference_run().1.mul_f64(0.3);
     let dir = TempDir::new("pool-stop");
     let mut stopped = None;
     let (j, seen) = run_pool(
@@ -169,7 +178,7 @@ fn worker_sigstop_hang_is_detected_and_redispatched() {
             // Well into the rollouts: a hang in the short demos phase can outlive the phase
             // (the other worker meets its target), and the worker is then restarted at the
             // next phase's start with nothing left to redispatch.
-            if stopped.is_none() && t > Duration::from_millis(3000) && !workers.is_empty() {
+            if stopped.is_none() && t > at && !workers.is_empty() {
                 signal(workers[0], "STOP");
                 stopped = Some(workers[0]);
             }
