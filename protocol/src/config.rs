@@ -174,7 +174,9 @@ impl Default for TaskConfig {
         Self {
             horizon: 200,
             control_hz: 20.0,
-            substeps: 12,
+            // 120 Hz physics: the cheapest setting that keeps the grasp as good as 240 Hz did
+            // (docs/generation-speed.md; 240 Hz is deploy/configs/precise-physics.toml).
+            substeps: 6,
             solver_iterations: 4,
             gravity: 9.81,
             contact_hz: 240.0,

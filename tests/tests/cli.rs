@@ -133,10 +133,29 @@ fn default_config_prints_and_loads_back() {
 }
 
 /// A golden hash, committed: CI on another machine must reproduce this run bit for bit
-/// (rapier's `enhanced-determinism` plus our own transcendentals through libm).
+/// (rapier's `enhanced-determinism` plus our own transcendentals through libm). The default
+/// physics (120 Hz) and the previous one, kept as deploy/configs/precise-physics.toml, whose
+/// hash has not changed since it was the default.
 #[test]
 fn golden_state_hash_is_stable_across_machines() {
     let out = vfaug(&["sim", "--episodes", "5", "--seed", "11", "--json", "-q"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(last_json(&out)["state_hash"], "dd877604bc2dc557");
+    let precise = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/configs/precise-physics.toml"
+    );
+    let out = vfaug(&[
+        "sim",
+        "--episodes",
+        "5",
+        "--seed",
+        "11",
+        "--json",
+        "-q",
+        "--config",
+        precise,
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(last_json(&out)["state_hash"], "577c9b94ad295527");
 }

@@ -5,7 +5,7 @@
 //! episodes as bare `PhysicsPipeline::step` calls with the recorded palm and finger targets.
 //! Both sides are measured alternately, so machine noise hits them alike.
 
-pub mod generate;
+pub mod main_job;
 pub mod render;
 pub mod train;
 
@@ -381,7 +381,7 @@ pub fn pool(
         "nothing to measure"
     );
     let pb = progress::bar(
-        args.repeats as u64 * (1 + args.workers.len() as u64),
+        args.repeats as u64 * (2 + args.workers.len() as u64),
         "runs",
         args.common.quiet,
     );
@@ -389,17 +389,28 @@ pub fn pool(
     let mut pool_rates: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     for _ in 0..args.repeats {
-        let base = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
-        in_proc.push(base);
+        // The in-process rate before and after the pool runs: this machine's speed drifts by a
+        // third over minutes, and a ratio against one side of the drift is off by that much.
+        let before = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
         pb.inc(1);
-        for (k, &w) in args.workers.iter().enumerate() {
+        let mut rates = Vec::new();
+        for &w in &args.workers {
             let mut p =
                 crate::exec::pool::Pool::start(&cfg, crate::exec::pool::PoolOptions::new(w))?;
-            let r = timed_generate(&cfg, &mut p)?;
+            // Throughput, not start-up: `start` returns with the first worker ready, and a run
+            // of a few seconds lost up to a fifth of pool(2) to the second one coming up.
+            p.wait_all_ready()?;
+            rates.push(timed_generate(&cfg, &mut p)?);
             drop(p);
+            pb.inc(1);
+        }
+        let after = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
+        pb.inc(1);
+        let base = 0.5 * (before + after);
+        in_proc.push(base);
+        for (k, r) in rates.into_iter().enumerate() {
             pool_rates[k].push(r);
             ratios[k].push(r / base);
-            pb.inc(1);
         }
     }
     pb.finish_and_clear();

@@ -303,7 +303,7 @@ impl Pool {
             let s = pool.spawn(i, 0)?;
             pool.slots.push(s);
         }
-        pool.wait_ready()?;
+        pool.wait_ready(false)?;
         Ok(pool)
     }
 
@@ -378,14 +378,21 @@ impl Pool {
         })
     }
 
-    fn wait_ready(&mut self) -> crate::Result<()> {
+    /// Waits until every worker is ready: a benchmark of the pool's throughput starts its clock
+    /// here, not while the last workers are still coming up.
+    pub fn wait_all_ready(&mut self) -> crate::Result<()> {
+        self.wait_ready(true)
+    }
+
+    fn wait_ready(&mut self, all: bool) -> crate::Result<()> {
         let mut restarts = 0;
         loop {
             let mut ignored = Vec::new();
             self.drain(&mut |_, _| ignored.push(()))?;
             // One ready worker is enough to start: the others join as they come up (a fault
             // during start-up must not hold the whole pool back).
-            if self.slots.iter().any(|s| s.ready) {
+            let ready = self.slots.iter().filter(|s| s.ready).count();
+            if (all && ready == self.slots.len()) || (!all && ready > 0) {
                 return Ok(());
             }
             // The run loop's health check: exited, dead node, or silent past the start timeout.

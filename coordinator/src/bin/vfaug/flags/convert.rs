@@ -353,12 +353,13 @@ impl From<BenchPoolArgs> for lib::bench::BenchPoolOptions {
     }
 }
 
-impl From<BenchGenerateArgs> for lib::bench::generate::BenchGenerateOptions {
+impl From<BenchGenerateArgs> for lib::bench::main_job::BenchGenerateOptions {
     fn from(a: BenchGenerateArgs) -> Self {
         Self {
             workers: a.workers,
             repeats: a.repeats,
             reference: !a.no_reference,
+            reference_config: a.reference_config,
             sim_episodes: a.sim_episodes,
             common: a.common.into(),
         }

@@ -257,6 +257,10 @@ pub struct BenchGenerateArgs {
     /// Leave out the replaying reference (in-process and on the first worker count).
     #[arg(long)]
     pub no_reference: bool,
+    /// The reference's configuration (default: the measured one), e.g.
+    /// deploy/configs/precise-physics.toml for the physics before the generation-speed work.
+    #[arg(long, value_name = "FILE")]
+    pub reference_config: Option<PathBuf>,
     /// Scripted episodes of each environment-rate measurement.
     #[arg(long, default_value_t = 30)]
     pub sim_episodes: u64,
@@ -318,7 +322,7 @@ pub struct BenchPoolArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,2,4")]
     pub workers: Vec<usize>,
     /// Measurements of each (the median is reported).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 5)]
     pub repeats: u32,
     /// Also measure the coordinator's peak RSS generating 700 and 7,000 trajectories.
     #[arg(long)]

@@ -1,7 +1,8 @@
 //! `vfaug bench generate`: the main job (`vfaug generate`'s "w/ aug" dataset of the
 //! configuration), in-process and on the pool, against the environment's control-step rate at
 //! the same physics settings — and against the same job replaying every rollout start (how it
-//! ran before rollouts restored the demonstrations' saved states), all in one run.
+//! ran before rollouts restored the demonstrations' saved states; `--reference-config` gives
+//! the reference another configuration, such as the previous physics), all in one run.
 //!
 //! Each repeat runs every side once, in turn, so a slow spell of the shared machine hits all of
 //! them; ratios are taken within a repeat and the medians reported. The pool sides include the
@@ -25,6 +26,8 @@ pub struct BenchGenerateOptions {
     pub repeats: u32,
     /// Also measure the replaying reference (in-process and on the first worker count).
     pub reference: bool,
+    /// The reference's configuration (default: the measured one), e.g. the previous physics.
+    pub reference_config: Option<std::path::PathBuf>,
     /// Scripted episodes of each environment-rate measurement.
     pub sim_episodes: u64,
     /// Shared options.
@@ -71,6 +74,10 @@ pub fn generate(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let ref_cfg = match &args.reference_config {
+        Some(p) => crate::util::load_config(Some(p.as_path()))?,
+        None => cfg.clone(),
+    };
     crate::ensure!(
         args.repeats > 0 && args.sim_episodes > 0 && !args.workers.is_empty(),
         "--repeats, --sim-episodes and --workers must be ≥ 1"
@@ -111,12 +118,12 @@ pub fn generate(
             pb.inc(1);
         }
         if args.reference {
-            let (s, n) = main_job(&cfg, &mut InProcess::replaying())?;
+            let (s, n) = main_job(&ref_cfg, &mut InProcess::replaying())?;
             replay.push(n as f64 / s);
             replay_s.push(s);
             speedup.push(s / inproc_s[inproc_s.len() - 1]);
             pb.inc(1);
-            let (s, _) = on_pool(&cfg, args.workers[0], true)?;
+            let (s, _) = on_pool(&ref_cfg, args.workers[0], true)?;
             pool_replay_s.push(s);
             pool_speedup.push(s / pool_s[0][pool_s[0].len() - 1]);
             pb.inc(1);
@@ -158,14 +165,25 @@ pub fn generate(
     if args.reference {
         let w = args.workers[0];
         rep.line(format!(
-            "  replaying every start (before): in-process {:.1} s ({:.0} transitions/s), pool({w}) \
-             {:.1} s; saved starts are {:.2}× faster in-process, {:.2}× on pool({w})",
+            "  reference ({}, replaying every start): in-process {:.1} s ({:.0} transitions/s), \
+             pool({w}) {:.1} s; the main job is {:.2}× faster in-process, {:.2}× on pool({w})",
+            args.reference_config
+                .as_ref()
+                .map_or("the same configuration".into(), |p| p.display().to_string()),
             median(&replay_s),
             median(&replay),
             median(&pool_replay_s),
             median(&speedup),
             median(&pool_speedup)
         ));
+        out.insert(
+            "reference_config".into(),
+            json!(
+                args.reference_config
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+            ),
+        );
         out.insert("replay_in_process_seconds".into(), json!(median(&replay_s)));
         out.insert(
             "replay_in_process_transitions_per_s".into(),
