@@ -155,12 +155,14 @@ def test_vector_env_matches_single_envs_and_autoresets():
     single = vfaug.CubeLiftEnv("grasp", run_seed=RUN_SEED)
     want = [run_expert(single, i, "scripted", "grasp") for i in range(n)]
     finished = {}
-    for _ in range(venv.horizon + 2):
+    # Until episodes 0..n-1 have all ended: an autoreset episode (index n, …) can end before a
+    # slower first one does.
+    for _ in range(2 * venv.horizon + 2):
         obs, rew, term, trunc, infos = venv.step(venv.expert_actions("scripted"))
         for k in np.flatnonzero(term | trunc):
             i = int(infos["episode_index"][k])
             finished.setdefault(i, (bool(infos["success"][k]), int(infos["step"][k])))
-        if len(finished) >= n:
+        if all(i in finished for i in range(n)):
             break
     for i in range(n):
         assert finished[i] == (want[i]["success"], want[i]["step"])
