@@ -118,6 +118,9 @@ impl Starts {
                 m.insert((key, j), bytes);
             }
             Backing::Shared(prefix) => {
+                if !room_for(bytes.len()) {
+                    return;
+                }
                 let path = Self::path(prefix, key, j);
                 let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
                 if std::fs::write(&tmp, &bytes).is_err() || std::fs::rename(&tmp, &path).is_err() {
@@ -155,6 +158,35 @@ impl Starts {
     }
 }
 
+/// Whether /dev/shm keeps half its size free after `len` more bytes: the pool's own segments
+/// (a restarted worker's new ones) come first, the store only fills what is left of the other
+/// half (a container's default /dev/shm is 64 MiB; the default dataset saves about 4 MB).
+fn room_for(len: usize) -> bool {
+    // SAFETY: a NUL-terminated path and a zeroed out-parameter.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(c"/dev/shm".as_ptr(), &mut st) } != 0 {
+        return false;
+    }
+    let (free, total) = (
+        st.f_bavail.saturating_mul(st.f_frsize),
+        st.f_blocks.saturating_mul(st.f_frsize),
+    );
+    free.saturating_sub(len as u64) >= total / 2
+}
+
+/// Removes the snapshot files of the run with this prefix (a long-lived pool between jobs; the
+/// run's clean-up removes them with its other files anyway).
+pub fn remove_shared(prefix: &str) {
+    let head = format!("{prefix}start_");
+    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&head) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 /// The identity of a demonstration's world states: the task's physics, the initial state and
 /// the actions (the state before action j depends on nothing else).
 pub fn key(cfg: &Config, demo: &Episode) -> u64 {
@@ -178,5 +210,46 @@ pub fn rounds(cfg: &Config) -> u32 {
         0
     } else {
         (r.div_ceil(d) + 1) as u32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pool's store: one worker saves, another process's store (the same prefix) restores the
+    /// same world, and clearing the prefix removes the files (a served pool between jobs).
+    #[test]
+    fn shared_store_round_trips_between_stores_and_is_cleared() {
+        let prefix = format!("vfaug_test_{}_starts_", std::process::id());
+        let cfg = Config::default();
+        let mut env = CubeLiftEnv::new(&cfg.task);
+        let demo = Episode {
+            id: vfaug_protocol::episodes::EpisodeId {
+                source: vfaug_protocol::episodes::Source::Demo,
+                demo_id: 0,
+                k: 0,
+            },
+            success: true,
+            init: [0.0, 0.0, 0.2, 0.0, 0.08, 0.05, 0.0, 0.0],
+            obs: vec![[0.0; vfaug_protocol::layout::OBS_DIM]; 8],
+            actions: vec![[0.0, 0.0, -0.01, 0.0, -1.0]; 8],
+        };
+        crate::rollout::replay_to(&mut env, &demo, 5);
+        let want = env.state_hash();
+        let mut a = Starts::shared(&prefix);
+        if !a.keeps() {
+            return; // VFAUG_REPLAY_STARTS=1 in the environment
+        }
+        a.put(key(&cfg, &demo), 5, &env.snapshot());
+        assert_eq!(a.stats.saved, 1, "/dev/shm has room here");
+        let mut b = Starts::shared(&prefix);
+        let mut other = CubeLiftEnv::new(&cfg.task);
+        b.restore(&cfg, &mut other, &demo, 5);
+        assert_eq!((b.stats.restored, other.state_hash()), (1, want));
+        remove_shared(&prefix);
+        b.restore(&cfg, &mut other, &demo, 5);
+        assert_eq!((b.stats.replayed, b.stats.replayed_steps), (1, 5));
+        assert_eq!(other.state_hash(), want);
     }
 }

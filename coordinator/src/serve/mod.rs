@@ -573,7 +573,13 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
             }
             let t0 = Instant::now();
             eprintln!("vfaug serve: job {id} started");
-            match d.run_job(&id, &mut pool, workers, args.unit_items) {
+            let end = d.run_job(&id, &mut pool, workers, args.unit_items);
+            // The job's saved rollout starts are of no use to the next one: /dev/shm must not
+            // fill up over a long-lived service.
+            if let Some(p) = pool.as_ref() {
+                p.pool.clear_starts();
+            }
+            match end {
                 Ok(RunEnd::Done) => eprintln!(
                     "vfaug serve: job {id} done in {:.1} s",
                     t0.elapsed().as_secs_f64()

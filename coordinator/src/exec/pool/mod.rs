@@ -378,6 +378,12 @@ impl Pool {
         })
     }
 
+    /// Removes the rollout starts the workers saved so far (`vfaug_worker::starts`): between
+    /// the jobs of a long-lived pool.
+    pub fn clear_starts(&self) {
+        vfaug_worker::starts::remove_shared(&self.prefix);
+    }
+
     /// Waits until every worker is ready: a benchmark of the pool's throughput starts its clock
     /// here, not while the last workers are still coming up.
     pub fn wait_all_ready(&mut self) -> crate::Result<()> {
