@@ -104,6 +104,9 @@ fn same_sha256_in_process_and_with_1_2_4_workers() {
         assert_eq!(j["workers"], w.parse::<u64>().expect("n"));
         assert_eq!(j["redispatched"], 0);
         assert_eq!(j["rejected_messages"], 0);
+        // Every item succeeds here, so a pool that dispatches no further than its keep-n
+        // target needs computes nothing it throws away (it used to: up to 16 items a phase).
+        assert_eq!(j["stale_messages"], 0, "workers {w}: work past the target");
         assert!(j["transitions_per_s"].as_f64().expect("rate") > 0.0);
         assert_clean(&j, &seen);
     }
