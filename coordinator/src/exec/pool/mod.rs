@@ -427,6 +427,14 @@ impl Pool {
 
     /// Waits for a worker's wake-up (or the timeout), recording heartbeats.
     fn wait(&mut self, timeout: Duration) -> crate::Result<()> {
+        // News already there (results streaming in, the common case under load): take it
+        // without building a waitset, which costs more than the wake-up it waits for.
+        let mut pending = Vec::new();
+        let _ = self.coord.try_wait(|ev| pending.push(ev.id.as_value()));
+        if !pending.is_empty() {
+            self.saw_beats(pending);
+            return self.check_signal();
+        }
         let mode = if self.opts.handle_signals {
             SignalHandlingMode::HandleTerminationRequests
         } else {
@@ -453,12 +461,7 @@ impl Pool {
             )
             .map_err(ipc::ice("waitset wait"))?;
         drop(guard);
-        let now = Instant::now();
-        for b in beats {
-            if let Some(s) = b.checked_sub(1).and_then(|i| self.slots.get_mut(i)) {
-                s.last_seen = now;
-            }
-        }
+        self.saw_beats(beats);
         match r {
             WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
                 if self.opts.handle_signals =>
@@ -466,6 +469,16 @@ impl Pool {
                 Err(crate::Error::Interrupted)
             }
             _ => self.check_signal(),
+        }
+    }
+
+    /// Records that the workers of these event ids (slot + 1) were heard from now.
+    fn saw_beats(&mut self, beats: Vec<usize>) {
+        let now = Instant::now();
+        for b in beats {
+            if let Some(s) = b.checked_sub(1).and_then(|i| self.slots.get_mut(i)) {
+                s.last_seen = now;
+            }
         }
     }
 
