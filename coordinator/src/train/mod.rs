@@ -423,8 +423,9 @@ pub fn train_cmd(
         "--obs-horizon must be in 1..=16"
     );
     args.dp.validate()?;
+    let fresh = !args.out.exists();
     output::check_writable(&args.out.join("policy.json"), args.force)?;
-    let j = train_file(
+    let trained = train_file(
         &args.dataset,
         &args.out,
         TrainRequest {
@@ -438,7 +439,12 @@ pub fn train_cmd(
         },
         None,
         args.common.quiet,
-    )?;
+    );
+    if trained.is_err() && fresh {
+        // The directory check_writable made to test the output: gone again if still empty.
+        let _ = std::fs::remove_dir(&args.out);
+    }
+    let j = trained?;
     rep.line(format!(
         "trained {} on {} samples for {} steps ({} epochs): loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
         args.policy.name(),

@@ -294,7 +294,7 @@ fn a_file_that_is_neither_a_dataset_nor_an_episode_file_is_named_as_neither() {
         1,
         &[fs, "neither a vfaug dataset", "nor an episode file"],
     );
-    // No checkpoint (train creates the empty output directory before it reads the data).
-    let left = std::fs::read_dir(&out).map_or(0, |d| d.count());
-    assert_eq!(left, 0, "files written into {}", out.display());
+    // Nothing left behind: no checkpoint, and not the output directory train created to check
+    // it could write there (it stayed, empty, after the error).
+    assert!(!out.exists(), "{} left behind", out.display());
 }
