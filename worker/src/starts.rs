@@ -241,8 +241,12 @@ mod tests {
         if !a.keeps() {
             return; // VFAUG_REPLAY_STARTS=1 in the environment
         }
+        if !room_for(1 << 16) {
+            eprintln!("/dev/shm is more than half full: nothing to test here");
+            return;
+        }
         a.put(key(&cfg, &demo), 5, &env.snapshot());
-        assert_eq!(a.stats.saved, 1, "/dev/shm has room here");
+        assert_eq!(a.stats.saved, 1);
         let mut b = Starts::shared(&prefix);
         let mut other = CubeLiftEnv::new(&cfg.task);
         b.restore(&cfg, &mut other, &demo, 5);
