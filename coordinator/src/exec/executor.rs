@@ -122,11 +122,6 @@ impl InProcess {
             starts: vfaug_worker::starts::Starts::none(),
         }
     }
-
-    /// How the rollout starts of the jobs run so far were reached.
-    pub fn start_stats(&self) -> vfaug_worker::starts::StartStats {
-        self.starts.stats
-    }
 }
 
 impl Executor for InProcess {

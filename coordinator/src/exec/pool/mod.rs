@@ -565,36 +565,32 @@ impl Pool {
         Ok(old.outstanding)
     }
 
-    /// Slots whose worker died (exited, or its node is dead) or hung.
     /// iceoryx2's dead nodes, read at most every [`DEAD_SCAN`]: listing them parses every
     /// node's details file (TOML), and doing it at every wake-up took 18 % of the
     /// coordinator's CPU, taken from the workers on a 2-core machine.
-    fn dead_nodes(&mut self) -> &BTreeSet<String> {
-        let fresh = self
-            .dead_scan
-            .as_ref()
-            .is_some_and(|(t, _)| t.elapsed() < DEAD_SCAN);
-        if !fresh {
-            let mut dead = BTreeSet::new();
-            let cfg = self.node.config().clone();
-            let _ = Node::<Ipc>::list(&cfg, |state| {
-                if let NodeState::Dead(view) = &state
-                    && let Some(d) = view.details()
-                {
-                    dead.insert(d.name().as_str().to_string());
-                }
-                CallbackProgression::Continue
-            });
-            self.dead_scan = Some((Instant::now(), dead));
+    fn dead_nodes(&mut self) -> BTreeSet<String> {
+        if let Some((t, dead)) = &self.dead_scan
+            && t.elapsed() < DEAD_SCAN
+        {
+            return dead.clone();
         }
-        &self
-            .dead_scan
-            .get_or_insert_with(|| (Instant::now(), BTreeSet::new()))
-            .1
+        let mut dead = BTreeSet::new();
+        let cfg = self.node.config().clone();
+        let _ = Node::<Ipc>::list(&cfg, |state| {
+            if let NodeState::Dead(view) = &state
+                && let Some(d) = view.details()
+            {
+                dead.insert(d.name().as_str().to_string());
+            }
+            CallbackProgression::Continue
+        });
+        self.dead_scan = Some((Instant::now(), dead.clone()));
+        dead
     }
 
+    /// Slots whose worker died (exited, or its node is dead) or hung.
     fn failed_slots(&mut self) -> Vec<usize> {
-        let dead_nodes = self.dead_nodes().clone();
+        let dead_nodes = self.dead_nodes();
         let mut out = Vec::new();
         for (i, s) in self.slots.iter_mut().enumerate() {
             let exited = matches!(s.child.try_wait(), Ok(Some(_)));
