@@ -250,13 +250,16 @@ pub fn run_item(
             } else {
                 starts::rounds(cfg)
             };
-            let every = cfg.field.strategy == Strategy::Object;
-            let wanted: std::collections::BTreeSet<usize> = (0..rounds)
-                .map(|k| start_step_of(cfg, index, seed, k, || 0) as usize)
-                .collect();
+            // None: every step (the object strategy).
+            let wanted: Option<std::collections::BTreeSet<usize>> =
+                (cfg.field.strategy != Strategy::Object).then(|| {
+                    (0..rounds)
+                        .map(|k| start_step_of(cfg, index, seed, k, || 0) as usize)
+                        .collect()
+                });
             let mut saved: Vec<(usize, Snapshot)> = Vec::new();
             let mut watch = |t: usize, env: &CubeLiftEnv| {
-                if rounds > 0 && t > 0 && (every || wanted.contains(&t)) {
+                if rounds > 0 && t > 0 && wanted.as_ref().is_none_or(|w| w.contains(&t)) {
                     saved.push((t, env.snapshot()));
                 }
             };

@@ -111,6 +111,9 @@ impl Starts {
     /// Saves `snap`, the world of the demonstration with `key` before its action `j`. A store
     /// that cannot write (a full /dev/shm) keeps nothing: the start will be replayed.
     pub fn put(&mut self, key: u64, j: u32, snap: &Snapshot) {
+        if !self.keeps() {
+            return;
+        }
         let bytes = snap.to_bytes();
         match &mut self.backing {
             Backing::None => return,
@@ -122,6 +125,8 @@ impl Starts {
                     return;
                 }
                 let path = Self::path(prefix, key, j);
+                // Not episodes::temp_path's `.<name>.<pid>.tmp`: the temporary must start with
+                // the run's prefix too, so a killed writer's is removed with the run's files.
                 let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
                 if std::fs::write(&tmp, &bytes).is_err() || std::fs::rename(&tmp, &path).is_err() {
                     let _ = std::fs::remove_file(&tmp);
@@ -145,7 +150,9 @@ impl Starts {
     /// Puts `env` in `demo`'s world before its action `j`: from a snapshot if the store holds
     /// one, else by replaying the first `j` actions (the same bits either way).
     pub fn restore(&mut self, cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, j: usize) {
+        // The key hashes the whole demonstration: only worth it where something is kept.
         if j > 0
+            && self.keeps()
             && let Some(s) = self.get(key(cfg, demo), j as u32)
         {
             env.restore(&s);
@@ -178,12 +185,8 @@ fn room_for(len: usize) -> bool {
 /// run's clean-up removes them with its other files anyway).
 pub fn remove_shared(prefix: &str) {
     let head = format!("{prefix}start_");
-    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&head) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
+    for f in crate::ipc::files_in_run_dirs(|n| n.starts_with(&head)) {
+        let _ = std::fs::remove_file(f);
     }
 }
 
