@@ -36,22 +36,7 @@ pub struct BenchGenerateOptions {
 
 /// One run of the main job on `exec`: (seconds, transitions).
 fn main_job(cfg: &vfaug_protocol::Config, exec: &mut dyn Executor) -> crate::Result<(f64, u64)> {
-    let dir = std::env::temp_dir().join(format!("vfaug-bench-generate-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let path = dir.join("bench.mcap");
-    let t = Instant::now();
-    let g = crate::generate::variant::build_variant(
-        cfg,
-        exec,
-        cfg.run.seed,
-        crate::generate::plan::Variant::WAug,
-        &path,
-        true,
-        &mut crate::util::report::Discard,
-    )?;
-    let secs = t.elapsed().as_secs_f64();
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok((secs, g.built.counts.transitions))
+    super::timed_main_job(cfg, exec, cfg.run.seed)
 }
 
 fn on_pool(

@@ -312,11 +312,13 @@ pub fn field(
     Ok(())
 }
 
-/// Runs the "w/ aug" dataset of `cfg` on `exec` into a scratch file; returns transitions/s.
-fn timed_generate(
+/// Runs the "w/ aug" dataset of `cfg` for `seed` on `exec` into a scratch file; returns
+/// (seconds, transitions).
+pub(crate) fn timed_main_job(
     cfg: &vfaug_protocol::Config,
     exec: &mut dyn crate::exec::Executor,
-) -> crate::Result<f64> {
+    seed: u64,
+) -> crate::Result<(f64, u64)> {
     let dir = std::env::temp_dir().join(format!("vfaug-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
@@ -324,15 +326,24 @@ fn timed_generate(
     let g = crate::generate::variant::build_variant(
         cfg,
         exec,
-        0,
+        seed,
         crate::generate::plan::Variant::WAug,
         &path,
         true,
         &mut crate::util::report::Discard,
     )?;
-    let rate = g.built.counts.transitions as f64 / t.elapsed().as_secs_f64();
+    let secs = t.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
-    Ok(rate)
+    Ok((secs, g.built.counts.transitions))
+}
+
+/// [`timed_main_job`] for seed 0 as transitions/s.
+fn timed_generate(
+    cfg: &vfaug_protocol::Config,
+    exec: &mut dyn crate::exec::Executor,
+) -> crate::Result<f64> {
+    let (secs, n) = timed_main_job(cfg, exec, 0)?;
+    Ok(n as f64 / secs)
 }
 
 /// Peak RSS of a `vfaug generate` subprocess producing `demos` + `rollouts` trajectories.
