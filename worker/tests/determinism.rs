@@ -30,11 +30,16 @@ fn same_seed_same_hash_in_one_process() {
     );
 }
 
-#[test]
-fn snapshot_restore_continue_matches_straight_through() {
+/// Runs a scripted episode straight through, snapshotting at `split`; restores the snapshot
+/// (through `keep`: as it is, or as bytes) into an environment that has run something else,
+/// continues, and compares the final state hashes.
+fn restore_continue_matches_straight_through(
+    splits: &[u32],
+    keep: impl Fn(vfaug_worker::Snapshot) -> vfaug_worker::Snapshot,
+) {
     let cfg = TaskConfig::default();
     let params = ScriptedParams::default();
-    for split in [5u32, 30, 45] {
+    for &split in splits {
         // Straight through, remembering the state at `split`.
         let mut env = CubeLiftEnv::new(&cfg);
         env.reset(&init(&cfg, 4));
@@ -42,7 +47,7 @@ fn snapshot_restore_continue_matches_straight_through() {
         let mut saved = None;
         for t in 0..80 {
             if t == split {
-                saved = Some((env.snapshot(), ctrl.clone(), env.state_hash()));
+                saved = Some((keep(env.snapshot()), ctrl.clone(), env.state_hash()));
             }
             let a = ctrl.act(&env);
             env.step(&a);
@@ -63,6 +68,11 @@ fn snapshot_restore_continue_matches_straight_through() {
         }
         assert_eq!(other.state_hash(), straight, "split at {split}");
     }
+}
+
+#[test]
+fn snapshot_restore_continue_matches_straight_through() {
+    restore_continue_matches_straight_through(&[5, 30, 45], |s| s);
 }
 
 #[test]
@@ -111,35 +121,13 @@ fn actions_are_clipped_to_speed_limits_and_workspace() {
     assert!(env.ee_yaw().is_finite());
 }
 
+/// Rollout starts cross processes as rapier's serde state (postcard bytes): restoring those
+/// continues bit for bit too, also at the step before anything moved and in contact.
 #[test]
 fn snapshot_bytes_restore_continue_matches_straight_through() {
-    let cfg = TaskConfig::default();
-    let params = ScriptedParams::default();
-    for split in [0u32, 5, 30, 45, 60] {
-        let mut env = CubeLiftEnv::new(&cfg);
-        env.reset(&init(&cfg, 4));
-        let mut ctrl = ScriptedGrasp::new(params);
-        let mut saved = None;
-        for t in 0..80 {
-            if t == split {
-                saved = Some((env.snapshot().to_bytes(), ctrl.clone(), env.state_hash()));
-            }
-            let a = ctrl.act(&env);
-            env.step(&a);
-        }
-        let straight = env.state_hash();
-        let (bytes, mut ctrl2, hash_at_split) = saved.expect("snapshot taken");
-        eprintln!("split {split}: {} bytes", bytes.len());
-        let snap = vfaug_worker::Snapshot::from_bytes(&bytes).expect("decodes");
-        let mut other = CubeLiftEnv::new(&cfg);
-        other.reset(&init(&cfg, 8));
-        run_scripted(&mut other, params);
-        other.restore(&snap);
-        assert_eq!(other.state_hash(), hash_at_split);
-        for _ in split..80 {
-            let a = ctrl2.act(&other);
-            other.step(&a);
-        }
-        assert_eq!(other.state_hash(), straight, "split at {split}");
-    }
+    restore_continue_matches_straight_through(&[0, 5, 30, 45, 60], |s| {
+        let bytes = s.to_bytes();
+        assert!(bytes.len() > 1000, "{} bytes", bytes.len());
+        vfaug_worker::Snapshot::from_bytes(&bytes).expect("decodes")
+    });
 }
