@@ -22,7 +22,7 @@ pub enum Error {
     /// The run was stopped by SIGINT/SIGTERM.
     #[error("interrupted by a termination signal")]
     Interrupted,
-    /// A flag's value is out of what can be run (exit 2, as clap's own usage errors).
+    /// A flag's value is out of what can be run (exit 2, as the argument parser's own usage errors).
     #[error("{0}")]
     Usage(String),
     /// An error of another library, as it is.
@@ -182,7 +182,7 @@ macro_rules! bail {
 }
 
 /// Returns [`Error::Usage`] (exit 2) with a formatted message unless the condition holds: a
-/// flag's value that cannot be run, as clap's own usage errors.
+/// flag's value that cannot be run, as the argument parser's own usage errors.
 #[macro_export]
 macro_rules! ensure_usage {
     ($cond:expr, $($arg:tt)*) => {

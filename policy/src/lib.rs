@@ -271,6 +271,20 @@ pub struct TrainStats {
 /// draws from it (batch order and diffusion noise come from [`SplitMix`]).
 pub(crate) static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// Draws every parameter of `m` now. burn initialises a parameter lazily, at its first use: left
+/// to the first forward pass, the draw would happen outside [`INIT_LOCK`], from a generator that
+/// a concurrent training may have re-seeded (this made Diffusion Policies trained beside other
+/// trainings differ from run to run).
+pub(crate) fn init_now<M: Module>(m: &M) {
+    struct Touch;
+    impl burn::module::ModuleVisitor for Touch {
+        fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+            let _ = p.val();
+        }
+    }
+    m.visit(&mut Touch);
+}
+
 /// Small deterministic generator (SplitMix64): shuffling and diffusion noise from seeds alone.
 #[derive(Debug, Clone)]
 pub(crate) struct SplitMix(u64);

@@ -146,7 +146,9 @@ pub fn train_mlp(
     let mut model = {
         let _init = crate::INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         device.seed(train.seed);
-        Mlp::new(&spec, &device)
+        let m = Mlp::new(&spec, &device);
+        crate::init_now(&m);
+        m
     };
     let mut optim = AdamWConfig::new()
         .with_weight_decay(train.weight_decay)

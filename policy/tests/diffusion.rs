@@ -249,3 +249,32 @@ fn dp_checkpoint_save_then_load_gives_identical_plans() {
     assert!(e.to_string().contains("is not \"mlp\""), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Regression: burn draws a parameter at its first use, which used to come after the seed lock
+/// was released, so a Diffusion Policy trained beside other trainings got another training's
+/// random stream (Table I's "w/o aug" DPs differed between two runs of the same seeds).
+#[test]
+fn trainings_side_by_side_give_the_models_they_give_alone() {
+    let data = data(8);
+    let one = |seed: u64| {
+        let t = TrainSpec {
+            seed,
+            steps: Some(2),
+            ..train_spec(1)
+        };
+        let p = train_dp(&data, resmlp(), t, "sha", 1, |_, _, _| {}).expect("trains");
+        p.plan(&[0.0f32, -0.2, 0.01, 0.0, -0.2, 0.0], 1)
+    };
+    let seeds: Vec<u64> = (1..=12).collect();
+    let alone: Vec<Vec<f32>> = seeds.iter().map(|&s| one(s)).collect();
+    let together: Vec<Vec<f32>> = std::thread::scope(|s| {
+        let hs: Vec<_> = seeds
+            .iter()
+            .map(|&seed| s.spawn(move || one(seed)))
+            .collect();
+        hs.into_iter()
+            .map(|h| h.join().expect("no panic"))
+            .collect()
+    });
+    assert_eq!(alone, together);
+}

@@ -404,8 +404,9 @@ pub struct FieldConfig {
     pub max_steps: u32,
     /// Control steps the lifted cube must be held before a rollout ends.
     pub hold_steps: u32,
-    /// How the perturbed states the field recovers from are sampled.
-    #[serde(skip_serializing_if = "Strategy::is_around")]
+    /// How the perturbed states the field recovers from are sampled. Always written, so a
+    /// file from before `object` became the default (which left out `around`) is the only
+    /// kind that reads differently.
     pub strategy: Strategy,
     /// `object`: latest demonstration step at which the cube is re-placed (0 = the lift start
     /// of each demonstration), so closing and closed grippers are included.
@@ -427,12 +428,14 @@ fn is_zero(v: &u32) -> bool {
 pub enum Strategy {
     /// The paper's: the end effector displaced around τ before the grasp (a share
     /// `uniform_share` uniform in the workspace instead).
-    #[default]
     Around,
     /// The end effector uniform in the workspace.
     Uniform,
     /// The evaluation's own shift: at a demonstration step, the cube re-placed, the field
-    /// re-anchored to it; the gripper as it was (open, closing or closed).
+    /// re-anchored to it; the gripper as it was (open, closing or closed). The default: in the
+    /// sampling study it beats every other strategy and `rnd` for both policy classes under
+    /// every trigger (docs/sampling.md).
+    #[default]
     Object,
     /// DAgger with the field as the expert: the current policy rolled out under the
     /// evaluation's perturbations, the states it visits labelled with the field's action.
@@ -447,10 +450,6 @@ impl Strategy {
         Strategy::Object,
         Strategy::OnPolicy,
     ];
-
-    fn is_around(&self) -> bool {
-        *self == Strategy::Around
-    }
 
     /// The name used in configs and reports.
     pub fn name(self) -> &'static str {
@@ -515,7 +514,7 @@ impl Default for FieldConfig {
             phase_before_grasp: 5,
             max_steps: 200,
             hold_steps: 10,
-            strategy: Strategy::Around,
+            strategy: Strategy::Object,
             object_latest: 0,
             on_policy: OnPolicyConfig::default(),
         }

@@ -29,7 +29,9 @@ pub struct Observation {
     pub gripper_opening: f32,
     /// Cube centre position.
     pub cube_pos: [f32; 3],
-    /// Cube orientation as a unit quaternion `[x, y, z, w]`.
+    /// Cube orientation as a unit quaternion `[x, y, z, w]`, modulo the cube's symmetries: a
+    /// cube rolled onto another face reads as the upright cube it looks like (yaw in
+    /// [−45°, 45°]); an upright cube's is its physics quaternion.
     pub cube_quat: [f32; 4],
     /// Cube position minus end-effector position.
     pub cube_rel_ee: [f32; 3],

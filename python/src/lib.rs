@@ -313,6 +313,42 @@ impl Outcome {
     }
 }
 
+/// `f(k, core)` for every `(k, core)` of `work` on `threads` scoped threads, each taking the
+/// next item when it is free (episodes differ in cost, so fixed chunks would leave a thread
+/// idle); results in `work`'s order.
+fn on_threads<R: Send>(
+    threads: usize,
+    work: Vec<(usize, &mut Core)>,
+    f: &(impl Fn(usize, &mut Core) -> PyResult<R> + Sync),
+) -> PyResult<Vec<R>> {
+    let n = work.len();
+    let queue = std::sync::Mutex::new(work.into_iter().enumerate());
+    let next = || queue.lock().ok().and_then(|mut q| q.next());
+    let drain = || {
+        let mut out = Vec::new();
+        while let Some((j, (k, core))) = next() {
+            out.push((j, f(k, core)));
+        }
+        out
+    };
+    // The calling thread is one of the workers.
+    let mut rows: Vec<(usize, PyResult<R>)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (1..threads.clamp(1, n.max(1)))
+            .map(|_| s.spawn(drain))
+            .collect();
+        let mut rows = drain();
+        for h in handles {
+            rows.extend(
+                h.join()
+                    .unwrap_or_else(|_| vec![(0, Err(value_error("an environment panicked")))]),
+            );
+        }
+        rows
+    });
+    rows.sort_by_key(|r| r.0);
+    rows.into_iter().map(|r| r.1).collect()
+}
+
 /// A batch of environments stepped together in Rust threads, the GIL released.
 #[pyclass(module = "vfaug._vfaug")]
 struct VecEnv {
@@ -322,39 +358,34 @@ struct VecEnv {
 
 impl VecEnv {
     /// `f(k, env k)` for every environment, in the environments' order, on `threads` scoped
-    /// threads (contiguous chunks) with the GIL released.
+    /// threads with the GIL released.
     fn each<R: Send>(
         &mut self,
         py: Python<'_>,
         f: impl Fn(usize, &mut Core) -> PyResult<R> + Sync,
     ) -> PyResult<Vec<R>> {
-        let per = self.cores.len().div_ceil(self.threads);
-        let f = &f;
-        let rows: Vec<PyResult<R>> = py.detach(|| {
-            std::thread::scope(|s| {
-                let handles: Vec<_> = self
-                    .cores
-                    .chunks_mut(per)
-                    .enumerate()
-                    .map(|(c, cs)| {
-                        s.spawn(move || {
-                            cs.iter_mut()
-                                .enumerate()
-                                .map(|(j, core)| f(c * per + j, core))
-                                .collect::<Vec<_>>()
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| {
-                        h.join()
-                            .unwrap_or_else(|_| vec![Err(value_error("an environment panicked"))])
-                    })
-                    .collect()
-            })
-        });
-        rows.into_iter().collect()
+        let threads = self.threads;
+        let work: Vec<(usize, &mut Core)> = self.cores.iter_mut().enumerate().collect();
+        py.detach(|| on_threads(threads, work, &f))
+    }
+
+    /// (observations, success, done) after a step.
+    #[allow(clippy::type_complexity)]
+    fn stepped<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Vec<bool>, Vec<bool>)> {
+        let success = self
+            .cores
+            .iter()
+            .map(|c| c.outcome().is_some_and(|o| o.success))
+            .collect();
+        let done = self
+            .cores
+            .iter()
+            .map(|c| c.ep.as_ref().is_none_or(EvalEpisode::done))
+            .collect();
+        Ok((self.observations(py)?, success, done))
     }
 
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
@@ -433,10 +464,28 @@ impl VecEnv {
         if let Some(k) = envs.iter().find(|&&k| k >= n) {
             return Err(value_error(format!("environment {k}: there are {n}")));
         }
-        let mut flat = Vec::with_capacity(envs.len() * OBS_DIM);
-        // A reset draws the episode and rebuilds the world: cheap next to a step batch.
+        // A reset rebuilds the world (a few control steps' worth of work): in parallel too, or
+        // the threads would wait on the restarts of a batch.
+        let mut want = vec![None; n];
         for (&k, &i) in envs.iter().zip(&indices) {
-            self.cores[k].reset(i);
+            want[k] = Some(i);
+        }
+        let threads = self.threads;
+        let work: Vec<(usize, &mut Core)> = self
+            .cores
+            .iter_mut()
+            .enumerate()
+            .filter(|(k, _)| want[*k].is_some())
+            .collect();
+        let reset = |k: usize, c: &mut Core| {
+            if let Some(i) = want[k] {
+                c.reset(i);
+            }
+            Ok(())
+        };
+        py.detach(|| on_threads(threads, work, &reset))?;
+        let mut flat = Vec::with_capacity(envs.len() * OBS_DIM);
+        for &k in &envs {
             flat.extend_from_slice(&self.cores[k].obs.to_array());
         }
         PyArray1::from_vec(py, flat)
@@ -467,17 +516,26 @@ impl VecEnv {
             }
             Ok(())
         })?;
-        let success = self
-            .cores
-            .iter()
-            .map(|c| c.outcome().is_some_and(|o| o.success))
-            .collect();
-        let done = self
-            .cores
-            .iter()
-            .map(|c| c.ep.as_ref().is_none_or(EvalEpisode::done))
-            .collect();
-        Ok((self.observations(py)?, success, done))
+        self.stepped(py)
+    }
+
+    /// [`Self::step`] with every environment's expert action (`"field"` or `"scripted"`):
+    /// acting and stepping in one pass of the threads.
+    #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (kind="field"))]
+    fn step_expert<'py>(
+        &mut self,
+        py: Python<'py>,
+        kind: &str,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Vec<bool>, Vec<bool>)> {
+        self.each(py, |_, c| {
+            if c.ep.as_ref().is_some_and(|e| !e.done()) {
+                let a = c.expert_action(kind)?;
+                c.step(&a)?;
+            }
+            Ok(())
+        })?;
+        self.stepped(py)
     }
 
     /// Environment k's expert action (see [`Env::expert_action`]) for every k: `[n, 5]`.

@@ -289,3 +289,99 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
     let png = std::fs::read(out.join("table1.png")).expect("plot");
     assert_eq!(&png[..4], b"\x89PNG");
 }
+
+/// `eval --trace DIR` runs the very episodes of the untraced evaluation: the same outcomes,
+/// episode by episode, with one observation and one action per control step run, and it never
+/// writes over an earlier trace.
+#[test]
+fn trace_holds_every_step_of_the_episodes_eval_runs() {
+    let dir = TempDir::new("trace");
+    let trace = dir.join("trace");
+    let t = trace.to_str().expect("utf-8");
+    let extra = ["--triggers", "pre-grasp", "--per-episode"];
+    let plain = eval("field", &[&extra[..], &["--workers", "2"]].concat());
+    let traced = eval("field", &[&extra[..], &["--trace", t]].concat());
+    assert_eq!(plain, traced);
+    let layout: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trace.join("layout.json")).expect("layout.json"))
+            .expect("layout.json is JSON");
+    let width = |k: &str| -> usize {
+        layout[k]
+            .as_array()
+            .expect("fields")
+            .iter()
+            .map(|f| f[2].as_u64().expect("length") as usize)
+            .sum()
+    };
+    let (obs_dim, act_dim) = (width("observation_fields"), width("action_fields"));
+    for (cell, file) in
+        plain
+            .as_array()
+            .expect("cells")
+            .iter()
+            .zip(["t0.jsonl", "t30.jsonl", "pre-grasp.jsonl"])
+    {
+        let text = std::fs::read_to_string(trace.join(file)).expect(file);
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a JSON line"))
+            .collect();
+        let want = cell["per_episode"].as_array().expect("per_episode");
+        assert_eq!(lines.len(), want.len(), "{file}");
+        for (l, w) in lines.iter().zip(want) {
+            for k in [
+                "index",
+                "success",
+                "perturbed",
+                "phase",
+                "fired_at",
+                "steps",
+            ] {
+                assert_eq!(l[k], w[k], "{file}: {k}");
+            }
+            let steps = l["steps"].as_u64().expect("steps") as usize;
+            let (obs, act) = (
+                l["obs"].as_array().expect("obs"),
+                l["actions"].as_array().expect("actions"),
+            );
+            assert_eq!((obs.len(), act.len()), (steps, steps), "{file}");
+            assert!(
+                obs.iter()
+                    .all(|o| o.as_array().expect("row").len() == obs_dim)
+            );
+            assert!(
+                act.iter()
+                    .all(|a| a.as_array().expect("row").len() == act_dim)
+            );
+            // The observation of the step the re-placement fires at shows the cube moved
+            // (`cube_pos` is at 6..9; a fresh pose is at least centimetres away).
+            if let (true, Some(f @ 1..)) = (l["perturbed"] == true, l["fired_at"].as_u64()) {
+                let f = f as usize;
+                let cube = |t: usize| -> Vec<f64> {
+                    (6..9).map(|j| obs[t][j].as_f64().expect("float")).collect()
+                };
+                let (a, b) = (cube(f - 1), cube(f));
+                let d = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                assert!(d > 0.01, "{file}: the cube moved {d} m at step {f}");
+            }
+        }
+    }
+    let o = vfaug(&[
+        "eval",
+        "--model",
+        "field",
+        "--episodes",
+        "1",
+        "--perturb-steps",
+        "0",
+        "--trace",
+        t,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not empty"), "{}", stderr(&o));
+}

@@ -127,7 +127,30 @@ fn quick_sampling_study_compares_every_strategy_on_really_perturbed_episodes() {
     let curve = j["curve"].as_array().expect("curve");
     assert!(curve.iter().any(|e| e["strategy"] == "rnd"));
     assert!(curve.iter().any(|e| e["strategy"] == "around"));
-    assert!(!j["ablations"].as_array().expect("ablations").is_empty());
+    // Every ablation is reported: evaluated at t = 70 and closing, or, when the ablated field
+    // cannot label the budget's recoveries (no gating at all fails every grasp), as that
+    // field's own count, without a policy (a study once ended there: "only 0 of 500 around
+    // rollouts succeeded").
+    let abl = j["ablations"].as_array().expect("ablations");
+    for value in ["2", "none (no gating)"] {
+        let of: Vec<_> = abl.iter().filter(|e| e["value"] == value).collect();
+        match of.as_slice() {
+            [e] => {
+                assert_eq!(e["trained"], false, "{e}");
+                assert!(
+                    e["field_kept"].as_u64() < e["recoveries_wanted"].as_u64(),
+                    "{e}"
+                );
+            }
+            [a, b] => {
+                assert_eq!(
+                    (&a["trigger"], &b["trigger"]),
+                    (&"t=70".into(), &"closing".into())
+                );
+            }
+            other => panic!("ablation {value}: {other:?}"),
+        }
+    }
     for png in ["sampling_equal_budget.png", "sampling_curve.png"] {
         let b = std::fs::read(out.join(png)).expect("plot");
         assert!(b.starts_with(b"\x89PNG"), "{png}");

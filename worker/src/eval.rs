@@ -321,6 +321,20 @@ fn phase_of(cfg: &Config, env: &CubeLiftEnv) -> Phase {
     }
 }
 
+fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    crate::math::norm3([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+}
+
+/// Whether the cube moved by more than `margin` beyond what the end effector moved since
+/// `last` (cube, end effector): it was re-placed, not carried or pushed.
+fn jumped(
+    last: Option<([f32; 3], [f32; 3])>,
+    obs: &vfaug_protocol::Observation,
+    margin: f32,
+) -> bool {
+    last.is_some_and(|(cube, ee)| dist(obs.cube_pos, cube) > dist(obs.ee_pos, ee) + margin)
+}
+
 /// Appends `obs` to a policy's observation history of `horizon` entries, padding it at the
 /// episode start by repeating the first observation (as training does).
 fn push_history(
@@ -356,6 +370,8 @@ enum Live {
     Dp {
         queue: std::collections::VecDeque<Action>,
         history: std::collections::VecDeque<Vec<f32>>,
+        /// The cube's and the end effector's positions at the previous step.
+        last: Option<([f32; 3], [f32; 3])>,
     },
     Expert(Expert),
 }
@@ -417,6 +433,7 @@ impl<'a> Runner<'a> {
             Controller::Dp(_) => Live::Dp {
                 queue: Default::default(),
                 history: Default::default(),
+                last: None,
             },
             Controller::Scripted => Live::Expert(Expert::scripted()),
             Controller::Field => Live::Expert(Expert::field(cfg, env, init)),
@@ -439,8 +456,22 @@ impl<'a> Runner<'a> {
                 let y = p.act_batch(&flat);
                 Action::from_array(&[y[0], y[1], y[2], y[3], y[4]])
             }
-            (Live::Dp { queue, history }, Controller::Dp(p)) => {
+            (
+                Live::Dp {
+                    queue,
+                    history,
+                    last,
+                },
+                Controller::Dp(p),
+            ) => {
                 let spec = p.spec();
+                if spec.replan_jump > 0.0 {
+                    if jumped(*last, obs, spec.replan_jump) {
+                        queue.clear();
+                        history.clear();
+                    }
+                    *last = Some((obs.cube_pos, obs.ee_pos));
+                }
                 push_history(history, obs, spec.obs_horizon);
                 if queue.is_empty() {
                     let flat: Vec<f32> = history.iter().flatten().copied().collect();
@@ -588,13 +619,68 @@ pub fn eval_episode(
     pert: &Perturbation,
     index: u64,
 ) -> EvalOutcome {
+    eval_episode_watched(cfg, env, ctrl, seed, pert, index, |_, _| {})
+}
+
+/// [`eval_episode`], handing every control step's observation (after a re-placement at that
+/// step) and the action taken on it to `watch` — the trace of `vfaug eval --trace`.
+pub fn eval_episode_watched(
+    cfg: &Config,
+    env: &mut CubeLiftEnv,
+    ctrl: &Controller,
+    seed: u64,
+    pert: &Perturbation,
+    index: u64,
+    mut watch: impl FnMut(&vfaug_protocol::Observation, &Action),
+) -> EvalOutcome {
     let mut ep = EvalEpisode::new(cfg, seed, *pert, index);
     let mut runner = Runner::new(cfg, env, ctrl, ep.init());
     ep.reset(env);
     while !ep.done() {
         let obs = ep.observe(cfg, env);
         let a = runner.act(env, &obs, || ep.noise());
+        watch(&obs, &a);
         ep.step(env, &a);
     }
     ep.outcome()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Diffusion Policy's re-plan trigger: a re-placed cube, not a carried or pushed one.
+    #[test]
+    fn a_replaced_cube_is_a_jump_a_carried_one_is_not() {
+        let obs = |cube: [f32; 3], ee: [f32; 3]| vfaug_protocol::Observation {
+            cube_pos: cube,
+            ee_pos: ee,
+            ..Default::default()
+        };
+        let before = Some(([0.0, 0.0, 0.025], [0.0, 0.0, 0.1]));
+        // Re-placed 5 cm away while the gripper stood still.
+        assert!(jumped(
+            before,
+            &obs([0.05, 0.0, 0.025], [0.0, 0.0, 0.1]),
+            0.01
+        ));
+        // Carried 3 cm up with the gripper.
+        assert!(!jumped(
+            before,
+            &obs([0.0, 0.0, 0.055], [0.0, 0.0, 0.13]),
+            0.01
+        ));
+        // Pushed 5 mm by it.
+        assert!(!jumped(
+            before,
+            &obs([0.005, 0.0, 0.025], [0.005, 0.0, 0.1]),
+            0.01
+        ));
+        // The first step of an episode has nothing to compare with.
+        assert!(!jumped(
+            None,
+            &obs([0.05, 0.0, 0.025], [0.0, 0.0, 0.1]),
+            0.01
+        ));
+    }
 }

@@ -53,7 +53,7 @@
 //! velocity filter in the spirit of a control barrier function).
 
 use crate::demos::{GraspLaw, gripper_spheres};
-use crate::math::{cube_yaw_of, wrap_pi};
+use crate::math::{cube_yaw_of, norm3, wrap_pi};
 use crate::planner::{Obstacle, Sphere, box_sdf, sphere_world};
 use crate::scripted::grasp_height;
 use vfaug_protocol::episodes::Episode;
@@ -227,10 +227,6 @@ fn read_obs(o: &Observation) -> (Pose4, [f32; 2], f32) {
         [o.cube_pos[0], o.cube_pos[1]],
         cube_yaw,
     )
-}
-
-fn norm3(v: [f32; 3]) -> f32 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
 impl VelocityField {

@@ -98,7 +98,8 @@ impl Cache {
         }
     }
 
-    fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, JobError> {
+    /// The controller of `spec`, loaded once.
+    pub fn controller(&mut self, spec: &EvalSpec) -> Result<std::rc::Rc<Controller>, JobError> {
         let key = match spec {
             EvalSpec::Model(p) => p.clone(),
             EvalSpec::Scripted => "<scripted>".into(),

@@ -376,7 +376,7 @@ impl CubeLiftEnv {
             ee_yaw_cos_sin: cos_sin(self.command.ee_yaw),
             gripper_opening: self.opening(),
             cube_pos: cp.to_array(),
-            cube_quat: [q.x, q.y, q.z, q.w],
+            cube_quat: crate::math::canonical_cube_quat([q.x, q.y, q.z, q.w]),
             cube_rel_ee: (cp - ee).to_array(),
             gripper_target: self.command.opening_target,
         }

@@ -18,7 +18,8 @@ fn demos(cfg: &Config, env: &mut CubeLiftEnv, n: u64) -> Vec<Episode> {
 /// 1,000-start version; see the issue note.)
 #[test]
 fn rollouts_around_demos_converge_and_succeed() {
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    cfg.field.strategy = vfaug_protocol::Strategy::Around;
     assert_eq!(cfg.field.radius, [0.01, 0.10]);
     let mut env = CubeLiftEnv::new(&cfg.task);
     let demos = demos(&cfg, &mut env, 20);
@@ -46,6 +47,7 @@ fn rollouts_around_demos_converge_and_succeed() {
 #[test]
 fn uniform_starts_find_their_phase_and_mostly_succeed() {
     let mut cfg = Config::default();
+    cfg.field.strategy = vfaug_protocol::Strategy::Around;
     cfg.field.uniform_share = 1.0;
     let mut env = CubeLiftEnv::new(&cfg.task);
     let demos = demos(&cfg, &mut env, 10);
@@ -84,7 +86,8 @@ fn rollout_depends_only_on_seed_demo_and_k() {
 /// geometries are in `field_recovers.rs`).
 #[test]
 fn low_start_beside_the_cube_does_not_knock_it_over() {
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    cfg.field.strategy = vfaug_protocol::Strategy::Around;
     let mut env = CubeLiftEnv::new(&cfg.task);
     let d = generate_demo(&cfg, &mut env, 1, 1, false)
         .result

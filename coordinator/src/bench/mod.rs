@@ -319,7 +319,10 @@ pub(crate) fn timed_main_job(
     exec: &mut dyn crate::exec::Executor,
     seed: u64,
 ) -> crate::Result<(f64, u64)> {
-    let dir = std::env::temp_dir().join(format!("vfaug-bench-{}", std::process::id()));
+    // Unique per call: the parallel ceiling of `bench pool` runs several at once.
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("vfaug-bench-{}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
     let t = Instant::now();
@@ -378,6 +381,31 @@ fn generate_rss(demos: u64, rollouts: u64) -> crate::Result<(u64, f64)> {
     Ok((kb, j["seconds"].as_f64().unwrap_or(0.0)))
 }
 
+/// `n` in-process main jobs at once on `n` threads, as transitions/s in all: what this machine's
+/// cores give to `n` independent copies of the job, with no coordinator, messaging or shared
+/// output — the ceiling a pool of `n` can reach here. (On a VM whose cores share a physical core
+/// or its memory bandwidth this is below `n` × one job, and no pool can do better.)
+fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<f64> {
+    let t = Instant::now();
+    let runs: Vec<crate::Result<(f64, u64)>> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..n)
+            .map(|_| s.spawn(|| timed_main_job(cfg, &mut crate::exec::InProcess::default(), 0)))
+            .collect();
+        hs.into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(crate::err!("a parallel job panicked")))
+            })
+            .collect()
+    });
+    let wall = t.elapsed().as_secs_f64();
+    let mut total = 0;
+    for r in runs {
+        total += r?.1;
+    }
+    Ok(total as f64 / wall)
+}
+
 /// The `vfaug bench pool` command.
 pub fn pool(
     args: &BenchPoolOptions,
@@ -391,14 +419,18 @@ pub fn pool(
         args.repeats > 0 && !args.workers.is_empty(),
         "nothing to measure"
     );
+    // The parallel ceiling for every worker count above one.
+    let multi: Vec<usize> = args.workers.iter().copied().filter(|&w| w > 1).collect();
     let pb = progress::bar(
-        args.repeats as u64 * (2 + args.workers.len() as u64),
+        args.repeats as u64 * (2 + (args.workers.len() + multi.len()) as u64),
         "runs",
         args.common.quiet,
     );
     let mut in_proc = Vec::new();
     let mut pool_rates: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut ceilings: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
+    let mut ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     for _ in 0..args.repeats {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
         // third over minutes, and a ratio against one side of the drift is off by that much.
@@ -415,6 +447,11 @@ pub fn pool(
             drop(p);
             pb.inc(1);
         }
+        let mut par = Vec::new();
+        for &w in &multi {
+            par.push(parallel_in_process(&cfg, w)?);
+            pb.inc(1);
+        }
         let after = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
         pb.inc(1);
         let base = 0.5 * (before + after);
@@ -422,6 +459,10 @@ pub fn pool(
         for (k, r) in rates.into_iter().enumerate() {
             pool_rates[k].push(r);
             ratios[k].push(r / base);
+        }
+        for (k, r) in par.into_iter().enumerate() {
+            ceilings[k].push(r);
+            ceiling_ratios[k].push(r / base);
         }
     }
     pb.finish_and_clear();
@@ -442,6 +483,18 @@ pub fn pool(
         ));
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
+    }
+    for (k, &w) in multi.iter().enumerate() {
+        let (r, q) = (
+            crate::util::stats::median(&ceilings[k]),
+            crate::util::stats::median(&ceiling_ratios[k]),
+        );
+        rep.line(format!(
+            "  {w} in-process jobs at once (the machine's ceiling for pool({w})): {r:.0} \
+             transitions/s = {q:.3} of one (median)"
+        ));
+        report.insert(format!("parallel_{w}_transitions_per_s"), json!(r));
+        report.insert(format!("parallel_{w}_ratio"), json!(q));
     }
     if args.rss {
         let (small, s_secs) = generate_rss(200, 500)?;

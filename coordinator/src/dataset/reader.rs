@@ -104,46 +104,8 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
             }
             SCENE_TOPIC => scenes += 1,
             TF_TOPIC => tfs += 1,
-            topic if topic.starts_with("/vfaug/camera/") => {
-                let _sec = r.u32()?;
-                let _nsec = r.u32()?;
-                let _frame = r.string()?;
-                let (w, h) = (r.u32()?, r.u32()?);
-                let encoding = r.string()?;
-                let step = r.u32()?;
-                let n = r.u32()? as usize;
-                let data = r.take(n)?;
-                let px = match encoding.as_str() {
-                    "rgb8" => 3,
-                    "32FC1" => 4,
-                    other => crate::bail!("{topic}: unknown image encoding {other:?}"),
-                };
-                crate::ensure!(
-                    step == w * px && n == (w * h * px) as usize,
-                    "{topic}: image {w}×{h} {encoding} with step {step} and {n} bytes"
-                );
-                if encoding == "32FC1" {
-                    crate::ensure!(
-                        data.chunks_exact(4)
-                            .all(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite()),
-                        "{topic}: non-finite depth"
-                    );
-                }
-                let s = images.entry(topic.to_string()).or_insert(ImageStream {
-                    encoding: encoding.clone(),
-                    width: w,
-                    height: h,
-                    data: Vec::new(),
-                    count: 0,
-                });
-                crate::ensure!(
-                    (s.width, s.height, &s.encoding) == (w, h, &encoding),
-                    "{topic}: image size or encoding changes"
-                );
-                s.count += 1;
-                if keep_images {
-                    s.data.extend_from_slice(data);
-                }
+            topic if topic.starts_with(CAMERA_PREFIX) => {
+                image_message(&mut r, topic, keep_images, &mut images)?
             }
             other => crate::bail!("unexpected topic {other}"),
         }
@@ -155,18 +117,9 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
             "{scenes} scene and {tfs} transform messages for {steps} steps"
         );
     }
-    let cameras = metadata.get("cameras").cloned().unwrap_or_default();
-    let depth = metadata.get("camera_depth").map(String::as_str) == Some("true");
-    for cam in cameras.split(',').filter(|c| !c.is_empty()) {
-        for kind in if depth {
-            &["rgb", "depth"][..]
-        } else {
-            &["rgb"][..]
-        } {
-            let topic = format!("/vfaug/camera/{cam}/{kind}");
-            let n = images.get(&topic).map_or(0, |s| s.count);
-            crate::ensure!(n == steps, "{topic}: {n} images for {steps} steps");
-        }
+    for topic in camera_topics(&metadata) {
+        let n = images.get(&topic).map_or(0, |s| s.count);
+        crate::ensure!(n == steps, "{topic}: {n} images for {steps} steps");
     }
     for (i, (ep, len)) in episodes.iter().zip(&expected_len).enumerate() {
         crate::ensure!(
@@ -190,6 +143,75 @@ pub(crate) fn decode_dataset(buf: &[u8], keep_images: bool) -> crate::Result<Dat
         episodes,
         images,
     })
+}
+
+/// The topics of the camera streams.
+pub(crate) const CAMERA_PREFIX: &str = "/vfaug/camera/";
+
+/// The camera topics a dataset's metadata says it holds, one image per step each.
+pub(crate) fn camera_topics(metadata: &BTreeMap<String, String>) -> Vec<String> {
+    let cameras = metadata.get("cameras").cloned().unwrap_or_default();
+    let depth = metadata.get("camera_depth").map(String::as_str) == Some("true");
+    let kinds: &[&str] = if depth { &["rgb", "depth"] } else { &["rgb"] };
+    cameras
+        .split(',')
+        .filter(|c| !c.is_empty())
+        .flat_map(|cam| {
+            kinds
+                .iter()
+                .map(move |k| format!("{CAMERA_PREFIX}{cam}/{k}"))
+        })
+        .collect()
+}
+
+/// Decodes and checks one camera image message of `topic` and counts it in `images` (its
+/// pixels appended if `keep`).
+pub(crate) fn image_message(
+    r: &mut CdrReader,
+    topic: &str,
+    keep: bool,
+    images: &mut BTreeMap<String, ImageStream>,
+) -> crate::Result<()> {
+    let _sec = r.u32()?;
+    let _nsec = r.u32()?;
+    let _frame = r.string()?;
+    let (w, h) = (r.u32()?, r.u32()?);
+    let encoding = r.string()?;
+    let step = r.u32()?;
+    let n = r.u32()? as usize;
+    let data = r.take(n)?;
+    let px = match encoding.as_str() {
+        "rgb8" => 3,
+        "32FC1" => 4,
+        other => crate::bail!("{topic}: unknown image encoding {other:?}"),
+    };
+    crate::ensure!(
+        step == w * px && n == (w * h * px) as usize,
+        "{topic}: image {w}×{h} {encoding} with step {step} and {n} bytes"
+    );
+    if encoding == "32FC1" {
+        crate::ensure!(
+            data.chunks_exact(4)
+                .all(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite()),
+            "{topic}: non-finite depth"
+        );
+    }
+    let s = images.entry(topic.to_string()).or_insert(ImageStream {
+        encoding: encoding.clone(),
+        width: w,
+        height: h,
+        data: Vec::new(),
+        count: 0,
+    });
+    crate::ensure!(
+        (s.width, s.height, &s.encoding) == (w, h, &encoding),
+        "{topic}: image size or encoding changes"
+    );
+    s.count += 1;
+    if keep {
+        s.data.extend_from_slice(data);
+    }
+    Ok(())
 }
 
 /// Refuses a dataset of a version or layout this build does not read, by name.

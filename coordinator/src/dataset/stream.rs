@@ -11,7 +11,10 @@
 
 use crate::Context;
 use crate::dataset::cdr::CdrReader;
-use crate::dataset::reader::{MCAP_MAGIC, check_section_crcs, check_versions};
+use crate::dataset::reader::{
+    CAMERA_PREFIX, ImageStream, MCAP_MAGIC, camera_topics, check_section_crcs, check_versions,
+    image_message,
+};
 use crate::dataset::schema::*;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
@@ -115,21 +118,35 @@ fn read_metadata(f: &mut std::fs::File) -> crate::Result<BTreeMap<String, String
     Ok(metadata)
 }
 
+/// The camera images of one episode by topic, one per step (empty without cameras).
+pub type EpisodeImages = BTreeMap<String, ImageStream>;
+
 impl DatasetStream {
     /// Calls `f(index, episode)` for every episode, in file order, holding one episode at a
-    /// time. An error from `f` stops the read and is returned.
+    /// time. An error from `f` stops the read and is returned. Camera images are checked, not
+    /// kept.
     pub fn for_each_episode(
         &self,
-        f: impl FnMut(usize, Episode) -> crate::Result<()>,
+        mut f: impl FnMut(usize, Episode) -> crate::Result<()>,
     ) -> crate::Result<StreamSummary> {
-        for_each_episode(&self.path, &self.metadata, f)
+        for_each_episode(&self.path, &self.metadata, false, |i, ep, _| f(i, ep))
+    }
+
+    /// [`Self::for_each_episode`] with the episode's camera images (one per step and camera
+    /// topic, checked against the metadata's cameras).
+    pub fn for_each_episode_with_images(
+        &self,
+        f: impl FnMut(usize, Episode, &EpisodeImages) -> crate::Result<()>,
+    ) -> crate::Result<StreamSummary> {
+        for_each_episode(&self.path, &self.metadata, true, f)
     }
 }
 
 fn for_each_episode(
     path: &Path,
     metadata: &BTreeMap<String, String>,
-    mut f: impl FnMut(usize, Episode) -> crate::Result<()>,
+    keep_images: bool,
+    mut f: impl FnMut(usize, Episode, &EpisodeImages) -> crate::Result<()>,
 ) -> crate::Result<StreamSummary> {
     let what = || format!("{} is not a valid vfaug dataset", path.display());
     let mut file =
@@ -146,20 +163,35 @@ fn for_each_episode(
     let mut topics: HashMap<u16, String> = HashMap::new();
     let mut current: Option<(Episode, usize)> = None;
     let (mut episodes, mut transitions) = (0usize, 0u64);
-    // Hands the finished episode to `f` once its length is checked against its header.
-    let mut finish = |cur: &mut Option<(Episode, usize)>, episodes: &mut usize| {
-        if let Some((ep, len)) = cur.take() {
-            crate::ensure!(
-                ep.actions.len() == len,
-                "episode {episodes}: {} steps, its header says {len}",
-                ep.actions.len()
-            );
-            transitions += len as u64;
-            f(*episodes, ep)?;
-            *episodes += 1;
-        }
-        Ok::<(), crate::Error>(())
-    };
+    let cameras = camera_topics(metadata);
+    let mut images = EpisodeImages::new();
+    // Hands the finished episode to `f` once its length (and its image count per camera) is
+    // checked against its header.
+    let mut finish =
+        |cur: &mut Option<(Episode, usize)>, images: &mut EpisodeImages, episodes: &mut usize| {
+            if let Some((ep, len)) = cur.take() {
+                crate::ensure!(
+                    ep.actions.len() == len,
+                    "episode {episodes}: {} steps, its header says {len}",
+                    ep.actions.len()
+                );
+                for topic in &cameras {
+                    let n = images.get(topic).map_or(0, |s| s.count);
+                    crate::ensure!(
+                        n == len as u64,
+                        "episode {episodes}: {n} images on {topic} for {len} steps"
+                    );
+                }
+                transitions += len as u64;
+                f(*episodes, ep, images)?;
+                *episodes += 1;
+            }
+            for s in images.values_mut() {
+                s.data.clear();
+                s.count = 0;
+            }
+            Ok::<(), crate::Error>(())
+        };
     while let Some(ev) = reader.next_event() {
         match ev.with_context(what)? {
             LinearReadEvent::ReadRequest(need) => {
@@ -180,7 +212,8 @@ fn for_each_episode(
                         let mut r = CdrReader::new(&data)?;
                         match topic.as_str() {
                             EPISODE_TOPIC => {
-                                finish(&mut current, &mut episodes).with_context(what)?;
+                                finish(&mut current, &mut images, &mut episodes)
+                                    .with_context(what)?;
                                 current = Some(
                                     crate::dataset::reader::episode_header(&mut r, episodes)
                                         .with_context(what)?,
@@ -201,7 +234,16 @@ fn for_each_episode(
                                 ep.obs.push(o);
                                 ep.actions.push(a);
                             }
-                            // Visualisation and camera streams: not part of the episodes.
+                            topic if topic.starts_with(CAMERA_PREFIX) => {
+                                crate::ensure!(
+                                    current.is_some(),
+                                    "{}: an image before the first episode",
+                                    what()
+                                );
+                                image_message(&mut r, topic, keep_images, &mut images)
+                                    .with_context(what)?;
+                            }
+                            // Visualisation streams: not part of the episodes.
                             _ => {}
                         }
                     }
@@ -210,7 +252,7 @@ fn for_each_episode(
             }
         }
     }
-    finish(&mut current, &mut episodes).with_context(what)?;
+    finish(&mut current, &mut images, &mut episodes).with_context(what)?;
     let n: usize = metadata
         .get("episodes")
         .context("no episode count")?

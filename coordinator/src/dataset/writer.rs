@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use vfaug_protocol::episodes::{Episode, Source};
 use vfaug_protocol::layout::LAYOUT_VERSION;
 use vfaug_protocol::{Action, CameraConfig, Config, Observation, TaskConfig};
@@ -44,7 +45,9 @@ impl DatasetCounts {
 /// Streams episodes into an MCAP file under a temporary name; `finish` renames it into place.
 pub struct DatasetWriter {
     /// `None` once finished; dropping an unfinished writer removes the temporary file.
-    w: Option<Writer<BufWriter<File>>>,
+    w: Option<Writer<Latched>>,
+    /// The first I/O error of the file under `w`, which mcap never sees (see [`Latched`]).
+    failure: Failure,
     tmp: PathBuf,
     path: PathBuf,
     episode_ch: u16,
@@ -105,7 +108,8 @@ impl DatasetWriter {
             .compression(Some(Compression::Lz4))
             .profile("vfaug")
             .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
-        let mut w = Writer::with_options(BufWriter::new(file), opts)?;
+        let failure = Failure::default();
+        let mut w = Writer::with_options(Latched::new(BufWriter::new(file), &failure), opts)?;
         let step_schema =
             w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
         let ep_schema = w.add_schema(
@@ -151,9 +155,10 @@ impl DatasetWriter {
                 camera_ch.push((id, rgb, depth));
             }
         }
-        Ok(Self {
+        let me = Self {
             _signals: crate::util::signal::Region::enter(),
             w: Some(w),
+            failure,
             tmp,
             path: path.to_path_buf(),
             episode_ch,
@@ -168,7 +173,19 @@ impl DatasetWriter {
             scene,
             cameras: cfg.dataset.cameras.clone(),
             camera_ch,
-        })
+        };
+        me.check_io()?;
+        Ok(me)
+    }
+
+    /// The first write error of the file, if one happened, as the error of this dataset.
+    fn check_io(&self) -> crate::Result<()> {
+        match self.failure.take() {
+            Some(e) => {
+                Err(e).with_context(|| format!("writing the dataset {}", self.path.display()))
+            }
+            None => Ok(()),
+        }
     }
 
     fn msg(&mut self, channel: u16, t: u64, data: &[u8]) -> crate::Result<()> {
@@ -184,7 +201,7 @@ impl DatasetWriter {
             .context("the dataset writer is finished")?
             .write_to_known_channel(&header, data)
             .with_context(|| format!("writing the dataset {}", self.path.display()))?;
-        Ok(())
+        self.check_io()
     }
 
     /// Appends one episode (call in canonical order).
@@ -295,7 +312,7 @@ impl DatasetWriter {
 
     fn finish_file(
         &self,
-        mut w: Writer<BufWriter<File>>,
+        mut w: Writer<Latched>,
         metadata: BTreeMap<String, String>,
     ) -> crate::Result<()> {
         w.write_metadata(&Metadata {
@@ -303,8 +320,12 @@ impl DatasetWriter {
             metadata,
         })?;
         w.finish()?;
+        if let Some(e) = self.failure.take() {
+            return Err(e.into());
+        }
         let file = w
             .into_inner()
+            .inner
             .into_inner()
             .map_err(|e| e.into_error())
             .context("flushing")?;
@@ -322,6 +343,109 @@ impl Drop for DatasetWriter {
         if self.w.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+/// The first I/O error under an MCAP writer, shared between the writer's sink and its owner.
+#[derive(Debug, Default, Clone)]
+struct Failure(Arc<Mutex<Option<std::io::Error>>>);
+
+impl Failure {
+    fn set(&self, e: std::io::Error) {
+        let mut g = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        g.get_or_insert(e);
+    }
+
+    fn is_set(&self) -> bool {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).is_some()
+    }
+
+    fn take(&self) -> Option<std::io::Error> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).take()
+    }
+}
+
+/// The file under the MCAP writer: its first error is latched into a [`Failure`] and every
+/// later write is discarded, so mcap itself never sees an error.
+///
+/// Why: mcap 0.24 loses its inner writer when the start of a chunk fails (`start_chunk` takes it
+/// out and returns the error before putting it back), and its `Drop` then panics with "self.writer
+/// should never be None". A disk that fills at the dataset's first bytes crashed `generate` that
+/// way instead of naming the file. After a failure, seeks are tracked, not done, so mcap's offset
+/// arithmetic stays consistent while it finishes into nothing; the temporary is removed anyway.
+struct Latched {
+    inner: BufWriter<File>,
+    failure: Failure,
+    /// Logical position and end, kept once the file has failed.
+    pos: u64,
+    end: u64,
+}
+
+impl Latched {
+    fn new(inner: BufWriter<File>, failure: &Failure) -> Self {
+        Self {
+            inner,
+            failure: failure.clone(),
+            pos: 0,
+            end: 0,
+        }
+    }
+
+    fn failed(&self) -> bool {
+        self.failure.is_set()
+    }
+
+    fn latch(&mut self, e: std::io::Error) {
+        self.failure.set(e);
+    }
+}
+
+impl std::io::Write for Latched {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if !self.failed() {
+            match self.inner.write(buf) {
+                Ok(n) => {
+                    self.pos += n as u64;
+                    self.end = self.end.max(self.pos);
+                    return Ok(n);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Err(e),
+                Err(e) => self.latch(e),
+            }
+        }
+        self.pos += buf.len() as u64;
+        self.end = self.end.max(self.pos);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if !self.failed()
+            && let Err(e) = self.inner.flush()
+        {
+            self.latch(e);
+        }
+        Ok(())
+    }
+}
+
+impl std::io::Seek for Latched {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        if !self.failed() {
+            match self.inner.seek(to) {
+                Ok(p) => {
+                    self.pos = p;
+                    return Ok(p);
+                }
+                Err(e) => self.latch(e),
+            }
+        }
+        let base = |b: u64, d: i64| b.checked_add_signed(d).unwrap_or(0);
+        self.pos = match to {
+            std::io::SeekFrom::Start(p) => p,
+            std::io::SeekFrom::Current(d) => base(self.pos, d),
+            std::io::SeekFrom::End(d) => base(self.end, d),
+        };
+        Ok(self.pos)
     }
 }
 

@@ -12,7 +12,7 @@ use vfaug_worker::job::{ItemResult, JobKind, RolloutInfo};
 /// Acceptance and convergence statistics of a batch of rollouts.
 #[derive(Debug, Clone, Default)]
 pub struct RolloutStats {
-    /// (around attempted, around kept, uniform attempted, uniform kept).
+    /// (near attempted, near kept, uniform attempted, uniform kept).
     pub by_kind: [u64; 4],
     /// Distance to the reference at the start and after 10, 20 and 40 steps, per rollout.
     pub distances: Vec<[f32; 4]>,
@@ -59,7 +59,7 @@ impl RolloutStats {
             rollouts_attempted: att,
             rollouts_kept: ok,
             acceptance_rate: stats::rate(ok, att),
-            around: kind(b[0], b[1]),
+            near: kind(b[0], b[1]),
             uniform: kind(b[2], b[3]),
             distance_median_mm: [med(0), med(1), med(2), med(3)],
         }
@@ -86,8 +86,9 @@ pub struct RolloutReport {
     pub rollouts_kept: u64,
     /// `kept / attempted`.
     pub acceptance_rate: f64,
-    /// Starts perturbed around the reference.
-    pub around: KindCount,
+    /// Starts taken from the demonstration: the end effector displaced around τ (`around`) or
+    /// the cube re-placed in the demonstration's world (`object`).
+    pub near: KindCount,
     /// Starts uniform in the workspace.
     pub uniform: KindCount,
     /// Median distance to the reference (mm) at the start and after 10, 20 and 40 steps.
@@ -99,13 +100,13 @@ impl RolloutReport {
     pub fn line(&self) -> String {
         let d = self.distance_median_mm;
         format!(
-            "rollouts: {}/{} kept ({:.1} %); around τ {}/{}, uniform {}/{}; median distance \
+            "rollouts: {}/{} kept ({:.1} %); from τ {}/{}, uniform {}/{}; median distance \
              to τ {:.1} mm at the start, {:.1} after 10 steps, {:.1} after 20, {:.1} after 40",
             self.rollouts_kept,
             self.rollouts_attempted,
             100.0 * self.acceptance_rate,
-            self.around.kept,
-            self.around.attempted,
+            self.near.kept,
+            self.near.attempted,
             self.uniform.kept,
             self.uniform.attempted,
             d[0],

@@ -21,7 +21,7 @@ use vfaug_protocol::{Config, Strategy};
 use vfaug_worker::job::JobKind;
 
 /// The first `n` successful field rollouts around `demos` of the strategy in `cfg.field`
-/// (`around`, `uniform` or `object`).
+/// (`around`, `uniform` or `object`); an error if the attempt limit comes first.
 pub fn field_recoveries(
     cfg: &Config,
     exec: &mut dyn Executor,
@@ -30,6 +30,26 @@ pub fn field_recoveries(
     n: u64,
     quiet: bool,
 ) -> crate::Result<Vec<Episode>> {
+    let (out, _) = try_field_recoveries(cfg, exec, seed, demos, n, quiet)?;
+    crate::ensure!(
+        out.len() as u64 == n,
+        "only {} of {n} {} rollouts succeeded",
+        out.len(),
+        cfg.field.strategy.name()
+    );
+    Ok(out)
+}
+
+/// [`field_recoveries`], returning what the attempt limit gave (fewer than `n` when the field
+/// of `cfg` fails too often, as an ablation may) and the rollouts attempted.
+pub fn try_field_recoveries(
+    cfg: &Config,
+    exec: &mut dyn Executor,
+    seed: u64,
+    demos: &[Episode],
+    n: u64,
+    quiet: bool,
+) -> crate::Result<(Vec<Episode>, u64)> {
     crate::ensure!(
         cfg.field.strategy != Strategy::OnPolicy,
         "on-policy recoveries need rounds of training: use on_policy_recoveries"
@@ -43,7 +63,7 @@ pub fn field_recoveries(
         n,
         limit: crate::generate::plan::rollout_limit(n.max(1)),
     };
-    exec.run(cfg, seed, &kind, target, &mut |r| {
+    let stats = exec.run(cfg, seed, &kind, target, &mut |r| {
         if let Ok(ep) = r.outcome {
             out.push(ep);
             pb.inc(1);
@@ -51,13 +71,7 @@ pub fn field_recoveries(
         Ok(())
     })?;
     pb.finish_and_clear();
-    crate::ensure!(
-        out.len() as u64 == n,
-        "only {} of {n} {} rollouts succeeded",
-        out.len(),
-        cfg.field.strategy.name()
-    );
-    Ok(out)
+    Ok((out, stats.attempted))
 }
 
 /// On-policy rounds of `round_size` episodes each until `n` are gathered, continuing from

@@ -28,6 +28,8 @@ pub struct EvalOptions {
     pub seed: Option<u64>,
     /// List every episode's outcome in the JSON summary.
     pub per_episode: bool,
+    /// Write the episodes' observations and actions into this directory ([`super::trace`]).
+    pub trace: Option<std::path::PathBuf>,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
     /// Shared options.
@@ -328,19 +330,49 @@ pub fn eval_cmd(
     }
     let controller = controller_of(&args.model)?;
     let seed = args.seed.unwrap_or(cfg.run.seed);
-    let mut exec = args.pool.executor(&cfg)?;
     let t0 = Instant::now();
-    let cells = evaluate(
-        &cfg,
-        exec.as_mut(),
-        seed,
-        &controller,
-        &triggers,
-        args.episodes,
-        args.common.quiet,
-    )?;
-    let workers = exec.workers();
-    drop(exec);
+    let (cells, workers) = if let Some(dir) = &args.trace {
+        super::trace::check_dir(dir)?;
+        let pb = progress::bar(
+            triggers.len() as u64 * args.episodes,
+            "episodes",
+            args.common.quiet,
+        );
+        let traced = super::trace::evaluate_traced(
+            &cfg,
+            seed,
+            &controller,
+            &triggers,
+            args.episodes,
+            dir,
+            &pb,
+        )?;
+        pb.finish_and_clear();
+        let cells = traced
+            .into_iter()
+            .map(|(tr, outcomes)| {
+                let mut c = Cell::new(tr);
+                c.horizon = cfg.task.horizon;
+                for o in &outcomes {
+                    c.add(o);
+                }
+                c
+            })
+            .collect();
+        (cells, 0)
+    } else {
+        let mut exec = args.pool.executor(&cfg)?;
+        let cells = evaluate(
+            &cfg,
+            exec.as_mut(),
+            seed,
+            &controller,
+            &triggers,
+            args.episodes,
+            args.common.quiet,
+        )?;
+        (cells, exec.workers())
+    };
     rep.line(format!(
         "eval {} ({} episodes a step, seed {seed}, {:.1} s):",
         args.model,

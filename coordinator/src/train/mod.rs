@@ -2,6 +2,7 @@
 //! object re-placement, on the pool) in [`eval`].
 
 pub mod eval;
+pub mod trace;
 
 use crate::{util::output, util::progress};
 use serde::Serialize;
@@ -110,6 +111,9 @@ pub struct DpChoice {
     pub action_horizon: usize,
     /// Share of training windows whose history holds a cube re-placement (0: none).
     pub history_jump: f64,
+    /// Re-plan from the current observation alone when the cube jumps by this much more than
+    /// the end effector in one step (m; 0: never). An inference setting, kept in the sidecar.
+    pub replan_jump: f32,
 }
 
 impl Default for DpChoice {
@@ -123,6 +127,7 @@ impl Default for DpChoice {
             denoiser: DenoiserKind::Resmlp,
             action_horizon: 4,
             history_jump: 0.1,
+            replan_jump: 0.0,
         }
     }
 }
@@ -140,6 +145,11 @@ impl DpChoice {
             "--history-jump {} must be in [0, 1]",
             self.history_jump
         );
+        crate::ensure_usage!(
+            self.replan_jump.is_finite() && self.replan_jump >= 0.0,
+            "--replan-jump {} must be a distance of at least 0 m",
+            self.replan_jump
+        );
         Ok(())
     }
 
@@ -149,6 +159,7 @@ impl DpChoice {
             "denoiser": self.denoiser.name(),
             "action_horizon": self.action_horizon,
             "history_jump": self.history_jump,
+            "replan_jump": self.replan_jump,
         })
     }
 
@@ -158,6 +169,7 @@ impl DpChoice {
             obs_horizon,
             action_horizon: self.action_horizon,
             denoiser: self.denoiser,
+            replan_jump: self.replan_jump,
             ..DpSpec::new(OBS_DIM, ACTION_DIM)
         }
     }

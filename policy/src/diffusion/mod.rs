@@ -132,6 +132,16 @@ pub struct DpSpec {
     pub ema_power: f64,
     /// EMA decay cap.
     pub ema_max_decay: f64,
+    /// At inference, when the object moves this much more (m) in one step than the end
+    /// effector does (it was re-placed, not carried or pushed), the queued actions and the
+    /// observation history are dropped and the policy plans from the current observation alone,
+    /// as at an episode's start. 0: never (the paper's receding horizon).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub replan_jump: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 impl DpSpec {
@@ -154,6 +164,7 @@ impl DpSpec {
             inference_steps: 16,
             ema_power: 0.75,
             ema_max_decay: 0.9999,
+            replan_jump: 0.0,
         }
     }
 
@@ -165,6 +176,12 @@ impl DpSpec {
         }
         if self.obs_horizon == 0 {
             return bad("obs_horizon must be at least 1".into());
+        }
+        if !(self.replan_jump.is_finite() && self.replan_jump >= 0.0) {
+            return bad(format!(
+                "replan_jump {}: expected a distance of at least 0 m",
+                self.replan_jump
+            ));
         }
         if self.channels.is_empty() || self.channels.len() > 4 {
             return bad(format!(
@@ -506,7 +523,9 @@ pub fn train_dp_snapshots(
     let mut model = {
         let _init = crate::INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         device.seed(train.seed);
-        Denoiser::new(&spec, &device)
+        let m = Denoiser::new(&spec, &device);
+        crate::init_now(&m);
+        m
     };
     let mut ema = model.valid();
     let parameters = model.num_params();

@@ -273,9 +273,12 @@ def evaluate(
     for pert in perturbations:
         n = min(num_envs, episodes)
         venv = _vfaug.VecEnv(n, config, run_seed, pert, threads)
-        # Episode i runs in environment i % n, so the assignment never depends on timing.
-        queues = [list(range(k, episodes, n)) for k in range(n)]
-        first = [q.pop(0) for q in queues]
+        # The first n episodes start together; each environment that finishes takes the next
+        # episode in order. The loop is in lockstep, so which environment runs which episode
+        # depends on the episodes' lengths only, never on timing, and an episode's outcome on
+        # its index only; no environment idles while episodes are left.
+        first = list(range(n))
+        pending = list(range(episodes - 1, n - 1, -1))
         obs = np.asarray(venv.reset(first), dtype=np.float32)
         running = np.ones(n, dtype=bool)
         if callable(getattr(policy, "reset", None)):
@@ -284,14 +287,14 @@ def evaluate(
         current = list(first)
         while running.any():
             if isinstance(policy, str):
-                actions = np.asarray(venv.expert_actions(policy), dtype=np.float32)
+                obs, _, done = venv.step_expert(policy)
             else:
                 actions = np.ascontiguousarray(policy(obs), dtype=np.float32)
                 if actions.shape != (n, ACTION_DIM):
                     raise ValueError(
                         f"the policy returned actions of shape {actions.shape}, expected {(n, ACTION_DIM)}"
                     )
-            obs, _, done = venv.step(actions)
+                obs, _, done = venv.step(actions)
             obs = np.asarray(obs, dtype=np.float32)
             finished = [k for k in range(n) if running[k] and done[k]]
             if not finished:
@@ -300,8 +303,8 @@ def evaluate(
             restart = []
             for k in finished:
                 outcomes[current[k]] = results[k]
-                if queues[k]:
-                    current[k] = queues[k].pop(0)
+                if pending:
+                    current[k] = pending.pop()
                     restart.append(k)
                 else:
                     running[k] = False

@@ -275,16 +275,7 @@ fn full_disk_before_generate() {
     std::fs::write(out.join("dataset.mcap"), b"an earlier dataset\n").expect("w");
     let before = tree(&dir.0);
     let t0 = std::time::Instant::now();
-    let o = run(&[
-        "generate",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&out),
-        "--force",
-        "--in-process",
-        "-q",
-    ]);
+    let o = run(&force_generate(&cfg, &out));
     fails(
         &o,
         1,
@@ -326,16 +317,7 @@ fn full_disk_during_generate() {
     )
     .expect("w");
     let before = tree(&dir.0);
-    let args = [
-        "generate",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&out),
-        "--force",
-        "--in-process",
-        "-q",
-    ];
+    let args = force_generate(&cfg, &out);
     let (o, reason) = if mount.is_some() {
         let child = Command::new(bin("vfaug"))
             .args(args)
@@ -375,14 +357,65 @@ fn run_on_full_disk(mounted: bool, args: &[&str]) -> (Output, &'static str) {
     if mounted {
         return (run(args), "No space left on device");
     }
-    let o = Command::new("sh")
+    (run_with_file_limit(64, args), "File too large")
+}
+
+/// `generate --force` of `cfg` into `out`, in-process and quiet: the run the full-disk tests
+/// start over an earlier dataset.
+fn force_generate<'a>(cfg: &'a std::path::Path, out: &'a std::path::Path) -> [&'a str; 8] {
+    [
+        "generate",
+        "--config",
+        s(cfg),
+        "--out",
+        s(out),
+        "--force",
+        "--in-process",
+        "-q",
+    ]
+}
+
+/// `vfaug args` with files limited to `blocks` × 512 bytes (`RLIMIT_FSIZE`; a write past it
+/// fails with EFBIG, the signal ignored).
+fn run_with_file_limit(blocks: u32, args: &[&str]) -> Output {
+    Command::new("sh")
         .arg("-c")
-        .arg("trap '' XFSZ; ulimit -f 64; exec \"$0\" \"$@\"")
+        .arg(format!(
+            "trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""
+        ))
         .arg(bin("vfaug"))
         .args(args)
         .output()
-        .expect("sh runs");
-    (o, "File too large")
+        .expect("sh runs")
+}
+
+/// Regression: a disk full at the dataset's very first bytes crashed `generate` (exit 101, a
+/// panic in mcap's `Drop`, "self.writer should never be None") instead of naming the file. CI
+/// met it when the filler of [`full_disk_during_generate`] won the race to the header; here the
+/// limit is a file size of 0, so the first write of the temporary fails every time.
+#[test]
+fn full_disk_at_the_first_bytes_of_the_dataset() {
+    let dir = TempDir::new("bi-full-first");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "[dataset]\ndemos = 2\nrollouts = 4\nrnd_demos = 2\n",
+    );
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::fs::write(out.join("dataset.mcap"), b"an earlier dataset\n").expect("w");
+    let before = tree(&dir.0);
+    let o = run_with_file_limit(0, &force_generate(&cfg, &out));
+    fails(
+        &o,
+        1,
+        &[
+            "writing the dataset",
+            s(&out.join("dataset.mcap")),
+            "File too large",
+        ],
+    );
+    unchanged(&dir.0, &before);
 }
 
 /// A full disk when a checkpoint is saved: `train --force` into a 256 KiB tmpfs (the MLP's

@@ -16,8 +16,9 @@
 //! Data files roll over at LeRobot's 100 MB default, at episode boundaries (an episode lives in
 //! one file); 1000 files a chunk directory. Parquet with Snappy, as LeRobot writes it.
 
-use super::table::{OutDir, Table, action_names, observation_names};
+use super::table::{OutDir, action_names, camera_streams, control_dt_ns, observation_names};
 use crate::Context;
+use crate::dataset::stream::{DatasetStream, EpisodeImages, StreamSummary};
 use arrow_array::builder::{ListBuilder, StringBuilder};
 use arrow_array::{
     ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Int64Array, ListArray, RecordBatch,
@@ -51,130 +52,9 @@ fn chunk_path(dir: &str, file_no: usize) -> String {
     format!("{dir}/chunk-{c:03}/file-{f:03}.parquet")
 }
 
-/// Per-element statistics of a feature over a set of rows.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Stats {
-    /// Minimum per element.
-    pub min: Vec<f64>,
-    /// Maximum per element.
-    pub max: Vec<f64>,
-    /// Mean per element.
-    pub mean: Vec<f64>,
-    /// Population standard deviation per element (numpy's default).
-    pub std: Vec<f64>,
-    /// Rows.
-    pub count: u64,
-}
-
-impl Stats {
-    /// Statistics of `rows` rows of `dim` values each, given row by row.
-    pub fn of(dim: usize, rows: impl Iterator<Item = impl AsRef<[f64]>>) -> Self {
-        let mut min = vec![f64::INFINITY; dim];
-        let mut max = vec![f64::NEG_INFINITY; dim];
-        let mut sum = vec![0.0; dim];
-        let mut sq = vec![0.0; dim];
-        let mut count = 0u64;
-        for r in rows {
-            for (i, &v) in r.as_ref().iter().enumerate().take(dim) {
-                min[i] = min[i].min(v);
-                max[i] = max[i].max(v);
-                sum[i] += v;
-                sq[i] += v * v;
-            }
-            count += 1;
-        }
-        let n = count.max(1) as f64;
-        let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
-        let std = sq
-            .iter()
-            .zip(&mean)
-            .map(|(q, m)| (q / n - m * m).max(0.0).sqrt())
-            .collect();
-        if count == 0 {
-            min.fill(0.0);
-            max.fill(0.0);
-        }
-        Self {
-            min,
-            max,
-            mean,
-            std,
-            count,
-        }
-    }
-
-    fn json(&self) -> serde_json::Value {
-        json!({"min": self.min, "max": self.max, "mean": self.mean, "std": self.std,
-               "count": [self.count]})
-    }
-}
-
-/// The scalar frame features in file order: name, dtype.
-const SCALARS: [(&str, &str); 5] = [
-    ("timestamp", "float32"),
-    ("frame_index", "int64"),
-    ("episode_index", "int64"),
-    ("index", "int64"),
-    ("task_index", "int64"),
-];
-
-/// The scalar columns of a table's frames, computed per frame (as f64 for the statistics).
-struct Scalars<'a> {
-    t: &'a Table,
-}
-
-impl Scalars<'_> {
-    /// timestamp, frame_index, episode_index, index, task_index of global frame `i` in episode `e`.
-    fn row(&self, e: usize, i: usize) -> [f64; 5] {
-        let r = &self.t.episodes[e];
-        let f = (i - r.from) as f64;
-        [(f * self.t.dt) as f32 as f64, f, e as f64, i as f64, 0.0]
-    }
-}
-
-fn feature_stats(t: &Table, eps: std::ops::Range<usize>) -> BTreeMap<String, Stats> {
-    let (from, to) = if eps.is_empty() {
-        (0, 0)
-    } else {
-        (
-            t.episodes[eps.start].from,
-            t.episodes[eps.end - 1].from + t.episodes[eps.end - 1].len,
-        )
-    };
-    let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
-    let mut m = BTreeMap::new();
-    m.insert(
-        "observation.state".to_string(),
-        Stats::of(
-            OBS_DIM,
-            t.state[from * OBS_DIM..to * OBS_DIM]
-                .chunks_exact(OBS_DIM)
-                .map(f64s),
-        ),
-    );
-    m.insert(
-        "action".to_string(),
-        Stats::of(
-            ACTION_DIM,
-            t.action[from * ACTION_DIM..to * ACTION_DIM]
-                .chunks_exact(ACTION_DIM)
-                .map(f64s),
-        ),
-    );
-    let s = Scalars { t };
-    let rows: Vec<[f64; 5]> = eps
-        .clone()
-        .flat_map(|e| {
-            let r = &t.episodes[e];
-            (r.from..r.from + r.len).map(move |i| (e, i))
-        })
-        .map(|(e, i)| s.row(e, i))
-        .collect();
-    for (j, (name, _)) in SCALARS.iter().enumerate() {
-        m.insert(name.to_string(), Stats::of(1, rows.iter().map(|r| [r[j]])));
-    }
-    m
-}
+mod stats;
+pub use stats::Stats;
+use stats::{EpisodeFrames, FeatureStats, SCALARS, StatsAcc};
 
 fn float_list(values: &[f32], dim: usize) -> crate::Result<ArrayRef> {
     let item = Arc::new(Field::new("item", DataType::Float32, true));
@@ -211,36 +91,45 @@ pub fn png_rgb(w: u32, h: u32, rgb: &[u8]) -> crate::Result<Vec<u8>> {
     Ok(buf)
 }
 
-/// The RGB cameras of a table, with every frame as PNG.
-struct Images {
+/// The dataset's RGB cameras, in the export's key order (scene first): their camera topics,
+/// feature keys and shapes.
+#[derive(Debug, Clone, Default)]
+struct Cameras {
+    topics: Vec<String>,
     keys: Vec<String>,
     shapes: Vec<(u32, u32)>,
-    /// `pngs[camera][frame]`
-    pngs: Vec<Vec<Vec<u8>>>,
 }
 
-impl Images {
-    fn of(t: &Table) -> crate::Result<Self> {
-        let mut s = Self {
-            keys: Vec::new(),
-            shapes: Vec::new(),
-            pngs: Vec::new(),
-        };
-        for c in t.cameras.iter().filter(|c| !c.depth) {
+impl Cameras {
+    fn of(images: &EpisodeImages) -> crate::Result<Self> {
+        let mut s = Self::default();
+        for c in camera_streams(images)?.into_iter().filter(|c| !c.depth) {
+            s.topics.push(c.topic.to_string());
             s.keys.push(format!("observation.images.{}", c.camera));
-            s.shapes.push((c.height, c.width));
-            s.pngs.push(
-                c.data
-                    .chunks_exact(c.frame_bytes())
-                    .map(|f| png_rgb(c.width, c.height, f))
-                    .collect::<crate::Result<_>>()?,
-            );
+            s.shapes.push((c.images.height, c.images.width));
         }
         Ok(s)
     }
+
+    /// Every RGB frame of an episode as PNG, per camera.
+    fn pngs(&self, images: &EpisodeImages) -> crate::Result<Vec<Vec<Vec<u8>>>> {
+        self.topics
+            .iter()
+            .map(|t| {
+                let img = images
+                    .get(t)
+                    .with_context(|| format!("no images on {t} in an episode"))?;
+                let frame = (img.width * img.height * 3) as usize;
+                img.data
+                    .chunks_exact(frame)
+                    .map(|f| png_rgb(img.width, img.height, f))
+                    .collect()
+            })
+            .collect()
+    }
 }
 
-fn frame_schema(images: &Images) -> Arc<Schema> {
+fn frame_schema(images: &Cameras) -> Arc<Schema> {
     let list = |n: usize| {
         DataType::FixedSizeList(
             Arc::new(Field::new("item", DataType::Float32, true)),
@@ -269,55 +158,62 @@ fn props() -> WriterProperties {
         .build()
 }
 
-fn write_parquet(out: &OutDir, rel: &str, batches: &[RecordBatch]) -> crate::Result<()> {
+/// A parquet file's row group is closed once it holds this much, so the writer's buffer stays
+/// small whatever the file's size.
+const ROW_GROUP_BYTES: usize = 1 << 20;
+
+fn create_parquet(
+    out: &OutDir,
+    rel: &str,
+    schema: Arc<Schema>,
+) -> crate::Result<ArrowWriter<std::fs::File>> {
     let path = out.file(rel)?;
-    let schema = batches.first().context("no batch")?.schema();
     let file = std::fs::File::create(&path).with_context(|| format!("creating {rel}"))?;
-    let mut w = ArrowWriter::try_new(file, schema, Some(props()))
-        .with_context(|| format!("writing {rel}"))?;
-    for b in batches {
-        w.write(b).with_context(|| format!("writing {rel}"))?;
+    ArrowWriter::try_new(file, schema, Some(props())).with_context(|| format!("writing {rel}"))
+}
+
+fn append(w: &mut ArrowWriter<std::fs::File>, rel: &str, b: &RecordBatch) -> crate::Result<()> {
+    w.write(b).with_context(|| format!("writing {rel}"))?;
+    if w.in_progress_size() > ROW_GROUP_BYTES {
+        w.flush().with_context(|| format!("writing {rel}"))?;
     }
+    Ok(())
+}
+
+fn write_parquet(out: &OutDir, rel: &str, batch: &RecordBatch) -> crate::Result<()> {
+    let mut w = create_parquet(out, rel, batch.schema())?;
+    append(&mut w, rel, batch)?;
     w.close().with_context(|| format!("closing {rel}"))?;
     Ok(())
 }
 
-/// The frames of episodes `eps` as one record batch.
-fn frames_batch(
-    t: &Table,
-    images: &Images,
-    eps: std::ops::Range<usize>,
-) -> crate::Result<RecordBatch> {
-    let s = Scalars { t };
-    let (from, to) = (
-        t.episodes[eps.start].from,
-        t.episodes[eps.end - 1].from + t.episodes[eps.end - 1].len,
-    );
-    let mut ts = Vec::with_capacity(to - from);
+/// The frames of one episode as a record batch.
+fn frames_batch(e: &EpisodeFrames, cams: &Cameras, dt: f64) -> crate::Result<RecordBatch> {
+    let n = e.len();
+    let mut ts = Vec::with_capacity(n);
     let mut cols: [Vec<i64>; 4] = Default::default();
-    for e in eps {
-        let r = &t.episodes[e];
-        for i in r.from..r.from + r.len {
-            let row = s.row(e, i);
-            ts.push(row[0] as f32);
-            for j in 0..4 {
-                cols[j].push(row[j + 1] as i64);
-            }
+    for f in 0..n {
+        let row = e.scalars(f, dt);
+        ts.push(row[0] as f32);
+        for j in 0..4 {
+            cols[j].push(row[j + 1] as i64);
         }
     }
     let [fi, ei, ii, ti] = cols;
+    let state: Vec<f32> = e.ep.obs.iter().flatten().copied().collect();
+    let action: Vec<f32> = e.ep.actions.iter().flatten().copied().collect();
     let mut arrays: Vec<ArrayRef> = vec![
-        float_list(&t.state[from * OBS_DIM..to * OBS_DIM], OBS_DIM)?,
-        float_list(&t.action[from * ACTION_DIM..to * ACTION_DIM], ACTION_DIM)?,
+        float_list(&state, OBS_DIM)?,
+        float_list(&action, ACTION_DIM)?,
         Arc::new(Float32Array::from(ts)),
         Arc::new(Int64Array::from(fi)),
         Arc::new(Int64Array::from(ei)),
         Arc::new(Int64Array::from(ii)),
         Arc::new(Int64Array::from(ti)),
     ];
-    for pngs in &images.pngs {
-        let bytes = BinaryArray::from_iter_values(pngs[from..to].iter());
-        let paths = StringArray::from(vec![None::<&str>; to - from]);
+    for pngs in &e.pngs {
+        let bytes = BinaryArray::from_iter_values(pngs.iter());
+        let paths = StringArray::from(vec![None::<&str>; n]);
         let DataType::Struct(fields) = image_type() else {
             unreachable!("image_type is a struct")
         };
@@ -327,7 +223,7 @@ fn frames_batch(
             None,
         )?));
     }
-    Ok(RecordBatch::try_new(frame_schema(images), arrays)?)
+    Ok(RecordBatch::try_new(frame_schema(cams), arrays)?)
 }
 
 /// Estimated parquet bytes of a frame, for the file rollover.
@@ -362,7 +258,16 @@ fn tasks_list(n: usize) -> ListArray {
     b.finish()
 }
 
-fn info(t: &Table, images: &Images, files: usize) -> serde_json::Value {
+/// What `meta/info.json` says of the whole dataset.
+struct Totals<'a> {
+    episodes: usize,
+    frames: usize,
+    fps: u32,
+    files: usize,
+    metadata: &'a BTreeMap<String, String>,
+}
+
+fn info(t: &Totals, images: &Cameras) -> serde_json::Value {
     let scalar = |dtype: &str| json!({"dtype": dtype, "shape": [1], "names": null});
     let mut features = serde_json::Map::new();
     features.insert(
@@ -386,14 +291,14 @@ fn info(t: &Table, images: &Images, files: usize) -> serde_json::Value {
     json!({
         "codebase_version": CODEBASE_VERSION,
         "robot_type": "vfaug_parallel_jaw_gripper",
-        "total_episodes": t.episodes.len(),
-        "total_frames": t.frames(),
+        "total_episodes": t.episodes,
+        "total_frames": t.frames,
         "total_tasks": 1,
         "chunks_size": CHUNKS_SIZE,
         "data_files_size_in_mb": DATA_FILE_MB,
         "video_files_size_in_mb": 500,
-        "fps": t.fps(),
-        "splits": {"train": format!("0:{}", t.episodes.len())},
+        "fps": t.fps,
+        "splits": {"train": format!("0:{}", t.episodes)},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
         "video_path": null,
         "features": features,
@@ -402,7 +307,7 @@ fn info(t: &Table, images: &Images, files: usize) -> serde_json::Value {
             "layout_version": m.get("layout_version"),
             "seed": m.get("seed"),
             "config_sha256": m.get("config_sha256"),
-            "data_files": files,
+            "data_files": t.files,
         },
     })
 }
@@ -439,48 +344,26 @@ fn tasks_batch() -> crate::Result<RecordBatch> {
     )?)
 }
 
-/// Writes the LeRobot v3.0 dataset of `t` into `out`.
-pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
-    // Episodes → data files, rolling over at the size limit on episode boundaries.
-    let images = Images::of(t)?;
-    let mut files: Vec<std::ops::Range<usize>> = Vec::new();
-    let mut start = 0;
-    let mut bytes = 0u64;
-    for (e, r) in t.episodes.iter().enumerate() {
-        let png: usize = images
-            .pngs
-            .iter()
-            .flat_map(|p| &p[r.from..r.from + r.len])
-            .map(Vec::len)
-            .sum();
-        let b = r.len as u64 * frame_bytes() + png as u64;
-        if e > start && bytes + b > DATA_FILE_MB << 20 {
-            files.push(start..e);
-            start = e;
-            bytes = 0;
-        }
-        bytes += b;
-    }
-    if start < t.episodes.len() {
-        files.push(start..t.episodes.len());
-    }
-    let mut file_of = vec![0usize; t.episodes.len()];
-    for (f, eps) in files.iter().enumerate() {
-        for e in eps.clone() {
-            file_of[e] = f;
-        }
-        write_parquet(
-            out,
-            &chunk_path("data", f),
-            &[frames_batch(t, &images, eps.clone())?],
-        )?;
-    }
+/// One row of `meta/episodes`.
+struct EpisodeRow {
+    len: usize,
+    from: usize,
+    file: usize,
+    source: &'static str,
+    demo_id: u64,
+    k: u32,
+    stats: BTreeMap<String, Stats>,
+}
 
-    // Episode metadata, with per-episode statistics flattened as LeRobot does (`stats/<f>/<s>`).
-    let n = t.episodes.len();
-    let per_ep: Vec<BTreeMap<String, Stats>> = (0..n).map(|e| feature_stats(t, e..e + 1)).collect();
-    let i64col = |f: &dyn Fn(usize) -> i64| -> ArrayRef {
-        Arc::new(Int64Array::from((0..n).map(f).collect::<Vec<_>>()))
+/// Episode rows buffered before they go to `meta/episodes` as one batch.
+const EPISODE_BATCH: usize = 128;
+
+/// `meta/episodes` rows `first..first + rows.len()`, with the per-episode statistics flattened
+/// as LeRobot does (`stats/<feature>/<statistic>`).
+fn episodes_batch(first: usize, rows: &[EpisodeRow]) -> crate::Result<RecordBatch> {
+    let n = rows.len();
+    let i64col = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
+        Arc::new(Int64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
     };
     let mut fields = vec![
         Field::new("episode_index", DataType::Int64, false),
@@ -501,35 +384,37 @@ pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
         Field::new("k", DataType::Int64, false),
     ];
     let mut cols: Vec<ArrayRef> = vec![
-        i64col(&|e| e as i64),
+        Arc::new(Int64Array::from(
+            (first..first + n).map(|e| e as i64).collect::<Vec<_>>(),
+        )),
         Arc::new(tasks_list(n)),
-        i64col(&|e| t.episodes[e].len as i64),
-        i64col(&|e| t.episodes[e].from as i64),
-        i64col(&|e| (t.episodes[e].from + t.episodes[e].len) as i64),
-        i64col(&|e| chunk_file(file_of[e]).0),
-        i64col(&|e| chunk_file(file_of[e]).1),
+        i64col(&|r| r.len as i64),
+        i64col(&|r| r.from as i64),
+        i64col(&|r| (r.from + r.len) as i64),
+        i64col(&|r| chunk_file(r.file).0),
+        i64col(&|r| chunk_file(r.file).1),
         i64col(&|_| 0),
         i64col(&|_| 0),
         Arc::new(StringArray::from(
-            t.episodes.iter().map(|r| r.source).collect::<Vec<_>>(),
+            rows.iter().map(|r| r.source).collect::<Vec<_>>(),
         )),
-        i64col(&|e| t.episodes[e].demo_id as i64),
-        i64col(&|e| t.episodes[e].k as i64),
+        i64col(&|r| r.demo_id as i64),
+        i64col(&|r| r.k as i64),
     ];
     let list_f64 = DataType::List(Arc::new(Field::new("item", DataType::Float64, true)));
     let list_i64 = DataType::List(Arc::new(Field::new("item", DataType::Int64, true)));
-    if let Some(first) = per_ep.first() {
-        for feat in first.keys() {
+    if let Some(first) = rows.first() {
+        for feat in first.stats.keys() {
             for stat in ["min", "max", "mean", "std"] {
                 fields.push(Field::new(
                     format!("stats/{feat}/{stat}"),
                     list_f64.clone(),
                     false,
                 ));
-                let rows: Vec<Vec<f64>> = per_ep
+                let v: Vec<Vec<f64>> = rows
                     .iter()
-                    .map(|m| {
-                        let s = &m[feat];
+                    .map(|r| {
+                        let s = &r.stats[feat];
                         match stat {
                             "min" => s.min.clone(),
                             "max" => s.max.clone(),
@@ -538,7 +423,7 @@ pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
                         }
                     })
                     .collect();
-                cols.push(f64_list(&rows));
+                cols.push(f64_list(&v));
             }
             fields.push(Field::new(
                 format!("stats/{feat}/count"),
@@ -546,46 +431,155 @@ pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
                 false,
             ));
             cols.push(i64_list(
-                &per_ep
+                &rows
                     .iter()
-                    .map(|m| m[feat].count as i64)
+                    .map(|r| r.stats[feat].count as i64)
                     .collect::<Vec<_>>(),
             ));
         }
     }
-    if n > 0 {
-        let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)?;
-        write_parquet(out, &chunk_path("meta/episodes", 0), &[batch])?;
-    }
-    write_parquet(out, "meta/tasks.parquet", &[tasks_batch()?])?;
+    Ok(RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)?)
+}
 
-    let mut stats: serde_json::Map<String, serde_json::Value> = feature_stats(t, 0..n)
+/// A parquet file being written and its path in the output.
+type Parquet = (ArrowWriter<std::fs::File>, String);
+
+fn close(w: Option<Parquet>) -> crate::Result<()> {
+    if let Some((w, rel)) = w {
+        w.close().with_context(|| format!("closing {rel}"))?;
+    }
+    Ok(())
+}
+
+/// Writes the LeRobot v3.0 dataset of `dataset` into `out`, streaming it an episode at a
+/// time: the parquet writers hold at most a row group of [`ROW_GROUP_BYTES`] and
+/// [`EPISODE_BATCH`] episode rows, and the statistics are accumulated.
+pub fn write(dataset: &DatasetStream, out: &OutDir) -> crate::Result<StreamSummary> {
+    let m = dataset.metadata();
+    let dt = control_dt_ns(m)? as f64 * 1e-9;
+    let mut cams: Option<Cameras> = None;
+    let mut data: Option<Parquet> = None;
+    let mut episodes_file: Option<Parquet> = None;
+    let (mut file_no, mut files, mut bytes) = (0usize, 0usize, 0u64);
+    let mut totals = FeatureStats::new();
+    let mut pixels: Vec<StatsAcc> = Vec::new();
+    let mut pending: Vec<EpisodeRow> = Vec::new();
+    let mut flushed = 0usize;
+    let mut frames = 0usize;
+    let flush_rows = |pending: &mut Vec<EpisodeRow>,
+                      w: &mut Option<Parquet>,
+                      flushed: &mut usize|
+     -> crate::Result<()> {
+        if pending.is_empty() {
+            return Ok(());
+        }
+        let batch = episodes_batch(*flushed, pending)?;
+        let rel = chunk_path("meta/episodes", 0);
+        if w.is_none() {
+            *w = Some((create_parquet(out, &rel, batch.schema())?, rel.clone()));
+        }
+        if let Some((w, rel)) = w.as_mut() {
+            append(w, rel, &batch)?;
+        }
+        *flushed += pending.len();
+        pending.clear();
+        Ok(())
+    };
+    let summary = dataset.for_each_episode_with_images(|i, ep, images| {
+        crate::util::signal::check()?;
+        if cams.is_none() {
+            cams = Some(Cameras::of(images)?);
+        }
+        let cams = cams.as_ref().context("the cameras")?;
+        let e = EpisodeFrames {
+            index: i,
+            from: frames,
+            ep: &ep,
+            pngs: cams.pngs(images)?,
+        };
+        // Data files roll over at the size limit, on episode boundaries.
+        let png: usize = e.pngs.iter().flatten().map(Vec::len).sum();
+        let b = e.len() as u64 * frame_bytes() + png as u64;
+        if data.is_some() && bytes + b > DATA_FILE_MB << 20 {
+            close(data.take())?;
+            file_no += 1;
+            bytes = 0;
+        }
+        if data.is_none() {
+            let rel = chunk_path("data", file_no);
+            data = Some((create_parquet(out, &rel, frame_schema(cams))?, rel));
+            files += 1;
+        }
+        if let Some((w, rel)) = data.as_mut() {
+            append(w, rel, &frames_batch(&e, cams, dt)?)?;
+        }
+        bytes += b;
+        totals.add(&e, dt);
+        // Image statistics as LeRobot keeps them: per channel, over pixels scaled to [0, 1].
+        pixels.resize_with(cams.topics.len(), || StatsAcc::new(3));
+        for (acc, topic) in pixels.iter_mut().zip(&cams.topics) {
+            if let Some(img) = images.get(topic) {
+                for p in img.data.chunks_exact(3) {
+                    acc.add(&[
+                        p[0] as f64 / 255.0,
+                        p[1] as f64 / 255.0,
+                        p[2] as f64 / 255.0,
+                    ]);
+                }
+            }
+        }
+        let mut own = FeatureStats::new();
+        own.add(&e, dt);
+        pending.push(EpisodeRow {
+            len: e.len(),
+            from: frames,
+            file: file_no,
+            source: ep.id.source.name(),
+            demo_id: ep.id.demo_id,
+            k: ep.id.k,
+            stats: own.stats(),
+        });
+        if pending.len() == EPISODE_BATCH {
+            flush_rows(&mut pending, &mut episodes_file, &mut flushed)?;
+        }
+        frames += e.len();
+        Ok(())
+    })?;
+    flush_rows(&mut pending, &mut episodes_file, &mut flushed)?;
+    close(data)?;
+    close(episodes_file)?;
+    write_parquet(out, "meta/tasks.parquet", &tasks_batch()?)?;
+
+    let cams = cams.unwrap_or_default();
+    let mut stats: serde_json::Map<String, serde_json::Value> = totals
+        .stats()
         .into_iter()
         .map(|(k, s)| (k, s.json()))
         .collect();
-    // Image statistics as LeRobot keeps them: per channel, over pixels scaled to [0, 1], shaped
-    // (3, 1, 1).
-    for c in t.cameras.iter().filter(|c| !c.depth) {
-        let s = Stats::of(
-            3,
-            c.data
-                .chunks_exact(3)
-                .map(|p| p.iter().map(|&v| v as f64 / 255.0).collect::<Vec<_>>()),
-        );
+    // Shaped (3, 1, 1), as LeRobot keeps image statistics.
+    for (key, acc) in cams.keys.iter().zip(&pixels) {
+        let s = acc.stats();
         let nest = |v: &[f64]| v.iter().map(|x| json!([[x]])).collect::<Vec<_>>();
         stats.insert(
-            format!("observation.images.{}", c.camera),
+            key.clone(),
             json!({"min": nest(&s.min), "max": nest(&s.max), "mean": nest(&s.mean),
-                   "std": nest(&s.std), "count": [t.frames()]}),
+                   "std": nest(&s.std), "count": [frames]}),
         );
     }
     out.write(
         "meta/stats.json",
         serde_json::to_string_pretty(&stats)?.as_bytes(),
     )?;
+    let t = Totals {
+        episodes: summary.episodes,
+        frames,
+        fps: (1.0 / dt).round() as u32,
+        files,
+        metadata: m,
+    };
     out.write(
         "meta/info.json",
-        serde_json::to_string_pretty(&info(t, &images, files.len()))?.as_bytes(),
+        serde_json::to_string_pretty(&info(&t, &cams))?.as_bytes(),
     )?;
-    Ok(())
+    Ok(summary)
 }

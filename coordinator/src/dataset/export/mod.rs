@@ -8,17 +8,18 @@
 //! * [`robomimic`]: robomimic's (and MimicGen's) HDF5 file, written episode by episode while the
 //!   MCAP file is streamed.
 //!
-//! LeRobot and zarr read the dataset with [`crate::dataset::mcap::read_dataset`] (the same validation as `vfaug
-//! inspect`), flatten it into [`Table`] and write into a hidden temporary directory beside `--out`
-//! that is renamed into place when complete, so a failed export leaves nothing behind. The same
-//! dataset gives the same bytes.
+//! Every format streams the dataset ([`DatasetStream`]: an episode at a time, with its camera
+//! images), so memory is flat in the dataset's size, and writes into a hidden temporary
+//! directory (or file) beside `--out` that is renamed into place when complete, so a failed
+//! export leaves nothing behind. The same dataset gives the same bytes.
 
+pub mod hdf5;
 pub mod lerobot;
 pub mod robomimic;
 pub mod table;
 pub mod zarr;
 
-pub use table::{OutDir, Table, action_names, element_names, observation_names};
+pub use table::{OutDir, action_names, element_names, observation_names};
 
 use crate::dataset::stream::DatasetStream;
 
@@ -110,34 +111,13 @@ pub fn export_cmd(
         export_file(args)?
     } else {
         let out = OutDir::create(&args.out, args.force)?;
-        let streamed = match args.format {
-            Format::Robomimic => Some(robomimic::write(
-                &DatasetStream::open(&args.dataset)?,
-                &out.file(robomimic::FILE_NAME)?,
-            )?),
-            // Streamed without cameras; camera images go through the table below.
-            Format::Zarr => {
-                let ds = DatasetStream::open(&args.dataset)?;
-                let cameras = ds.metadata().get("cameras").is_some_and(|c| !c.is_empty());
-                (!cameras)
-                    .then(|| zarr::write_streamed(&ds, &out))
-                    .transpose()?
-            }
-            Format::Lerobot => None,
+        let ds = DatasetStream::open(&args.dataset)?;
+        let s = match args.format {
+            Format::Robomimic => robomimic::write(&ds, &out.file(robomimic::FILE_NAME)?)?,
+            Format::Zarr => zarr::write(&ds, &out)?,
+            Format::Lerobot => lerobot::write(&ds, &out)?,
         };
-        let (episodes, frames) = match streamed {
-            Some(s) => (s.episodes, s.transitions as usize),
-            None => {
-                let d = crate::dataset::mcap::read_dataset_with(&args.dataset, true)?;
-                let table = Table::of(&d).with_context(|| format!("{}", args.dataset.display()))?;
-                if args.format == Format::Zarr {
-                    zarr::write(&table, &out)?;
-                } else {
-                    lerobot::write(&table, &out)?;
-                }
-                (table.episodes.len(), table.frames())
-            }
-        };
+        let (episodes, frames) = (s.episodes, s.transitions as usize);
         let (files, bytes) = dir_size(out.path())?;
         out.finish()?;
         ExportSummary {

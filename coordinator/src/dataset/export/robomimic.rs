@@ -1,7 +1,7 @@
 //! robomimic's HDF5 dataset (also MimicGen's), written episode by episode as the MCAP file is
-//! streamed ([`crate::dataset::stream`]). The reading side is flat in the dataset's size; the
-//! writer (rust-hdf5) is not: it holds every object header until the file is closed
-//! (`docs/dataset.md` has the figures).
+//! streamed ([`crate::dataset::stream`]) by vfaug's own streaming writer ([`super::hdf5`]):
+//! each episode's objects go to the file as it is read, and only their names and addresses
+//! are kept, so memory is flat in the dataset's size (`docs/dataset.md` has the figures).
 //!
 //! Layout, as robomimic's `SequenceDataset` reads it:
 //! * `data` (attributes `total`: transitions, `env_args`: JSON with `env_name`, `type` 2 —
@@ -21,40 +21,16 @@
 //! under a temporary name and renamed when complete.
 
 use crate::Context;
+use crate::dataset::export::hdf5::{Attr, Dtype, H5Writer};
+use crate::dataset::export::table::le_bytes;
 use crate::dataset::stream::{DatasetStream, StreamSummary};
-use rust_hdf5::H5File;
 use std::path::Path;
 use vfaug_protocol::Observation;
 use vfaug_protocol::layout::{ACTION_DIM, OBS_DIM};
 
-fn h5<T>(r: Result<T, rust_hdf5::Hdf5Error>, what: impl FnOnce() -> String) -> crate::Result<T> {
-    r.map_err(|e| crate::err!("{}: {e}", what()))
-}
-
-/// A demo's name as robomimic's own files store filter keys: a fixed-length, null-padded ASCII
-/// string (numpy `S16`; h5py reads `bytes`, which robomimic decodes). rust-hdf5 0.7 writes an
-/// empty variable-length string dataset that h5py cannot open, and a key may be empty.
-#[derive(Debug, Clone, Copy)]
-#[repr(transparent)]
-struct DemoName(#[allow(dead_code, reason = "read by rust-hdf5 as the element bytes")] [u8; 16]);
-
-impl DemoName {
-    fn new(name: &str) -> Self {
-        let mut b = [0u8; 16];
-        let n = name.len().min(16);
-        b[..n].copy_from_slice(&name.as_bytes()[..n]);
-        Self(b)
-    }
-}
-
-impl rust_hdf5::types::H5Type for DemoName {
-    fn hdf5_type() -> rust_hdf5::DatatypeMessage {
-        rust_hdf5::DatatypeMessage::fixed_string(16)
-    }
-    fn element_size() -> usize {
-        16
-    }
-}
+/// A filter key's element: a demo's name as robomimic's own files store them, a fixed-length,
+/// null-padded ASCII string (numpy `S16`; h5py reads `bytes`, which robomimic decodes).
+const NAME_LEN: usize = 16;
 
 /// The file's name in an `--out` directory.
 pub const FILE_NAME: &str = "dataset.hdf5";
@@ -66,19 +42,20 @@ pub fn is_valid(i: usize) -> bool {
 
 /// Writes the robomimic file of `dataset` at `tmp` (the caller renames it into place).
 pub fn write(dataset: &DatasetStream, tmp: &Path) -> crate::Result<StreamSummary> {
-    let file = h5(H5File::create(tmp), || {
-        format!("creating {}", tmp.display())
-    })?;
-    let data = h5(file.create_group("data"), || "creating group data".into())?;
-    let mut names: Vec<(String, &'static str, bool)> = Vec::new();
+    let file = || tmp.display().to_string();
+    let mut h5 = H5Writer::create(tmp).with_context(|| format!("creating {}", file()))?;
+    // (name, object header, source, held out) of every episode written so far.
+    let mut demos: Vec<(String, u64, &'static str, bool)> = Vec::new();
     let summary = dataset.for_each_episode(|i, ep| {
         crate::util::signal::check()?;
         let name = format!("demo_{i}");
-        let at = || format!("writing data/{name}");
-        let g = h5(data.create_group(&name), at)?;
-        let t = ep.actions.len();
-        let obs = h5(g.create_group("obs"), at)?;
-        let next = h5(g.create_group("next_obs"), at)?;
+        let t = ep.actions.len() as u64;
+        let mut obs = Vec::new();
+        let mut next = Vec::new();
+        let put = |h5: &mut H5Writer, dtype, dims: &[u64], data: &[u8]| {
+            h5.dataset(dtype, dims, data, &[])
+                .with_context(|| format!("writing data/{name} to {}", file()))
+        };
         for &(key, off, len) in &Observation::FIELDS {
             let cur: Vec<f32> = ep
                 .obs
@@ -88,37 +65,70 @@ pub fn write(dataset: &DatasetStream, tmp: &Path) -> crate::Result<StreamSummary
             // The observation after step t is the one step t + 1 was taken in; the last repeats.
             let mut nxt = cur[len.min(cur.len())..].to_vec();
             nxt.extend_from_slice(&cur[cur.len().saturating_sub(len)..]);
-            for (grp, vals) in [(&obs, &cur), (&next, &nxt)] {
-                let ds = h5(grp.new_dataset::<f32>().shape([t, len]).create(key), at)?;
-                h5(ds.write_raw(vals), at)?;
-            }
+            let dims = [t, len as u64];
+            obs.push((
+                key,
+                put(
+                    &mut h5,
+                    Dtype::F32,
+                    &dims,
+                    &le_bytes(&cur, f32::to_le_bytes),
+                )?,
+            ));
+            next.push((
+                key,
+                put(
+                    &mut h5,
+                    Dtype::F32,
+                    &dims,
+                    &le_bytes(&nxt, f32::to_le_bytes),
+                )?,
+            ));
         }
         let actions: Vec<f32> = ep.actions.iter().flatten().copied().collect();
-        let ds = h5(
-            g.new_dataset::<f32>()
-                .shape([t, ACTION_DIM])
-                .create("actions"),
-            at,
+        let actions = put(
+            &mut h5,
+            Dtype::F32,
+            &[t, ACTION_DIM as u64],
+            &le_bytes(&actions, f32::to_le_bytes),
         )?;
-        h5(ds.write_raw(&actions), at)?;
-        let mut rewards = vec![0.0f64; t];
-        let mut dones = vec![0i64; t];
+        let mut rewards = vec![0.0f64; t as usize];
+        let mut dones = vec![0i64; t as usize];
         if let (Some(r), Some(d)) = (rewards.last_mut(), dones.last_mut()) {
             *r = if ep.success { 1.0 } else { 0.0 };
             *d = 1;
         }
-        let ds = h5(g.new_dataset::<f64>().shape([t]).create("rewards"), at)?;
-        h5(ds.write_raw(&rewards), at)?;
-        let ds = h5(g.new_dataset::<i64>().shape([t]).create("dones"), at)?;
-        h5(ds.write_raw(&dones), at)?;
-        h5(g.set_attr_numeric("num_samples", &(t as i64)), at)?;
-        h5(g.set_attr_string("source", ep.id.source.name()), at)?;
-        h5(g.set_attr_numeric("demo_id", &ep.id.demo_id), at)?;
-        h5(g.set_attr_numeric("k", &ep.id.k), at)?;
-        h5(g.set_attr_numeric("success", &u8::from(ep.success)), at)?;
-        // Hands the episode's bytes to the OS rather than rust-hdf5's write accumulator.
-        h5(file.flush(), at)?;
-        names.push((name, ep.id.source.name(), is_valid(i)));
+        let rewards = put(
+            &mut h5,
+            Dtype::F64,
+            &[t],
+            &le_bytes(&rewards, f64::to_le_bytes),
+        )?;
+        let dones = put(
+            &mut h5,
+            Dtype::I64,
+            &[t],
+            &le_bytes(&dones, i64::to_le_bytes),
+        )?;
+        let at = || format!("writing data/{name} to {}", file());
+        let obs = h5.group(&obs, &[]).with_context(at)?;
+        let next = h5.group(&next, &[]).with_context(at)?;
+        let attrs = [
+            Attr::i64("num_samples", t as i64),
+            Attr::string("source", ep.id.source.name()),
+            Attr::u64("demo_id", ep.id.demo_id),
+            Attr::u32("k", ep.id.k),
+            Attr::u8("success", u8::from(ep.success)),
+        ];
+        let links = [
+            ("obs", obs),
+            ("next_obs", next),
+            ("actions", actions),
+            ("rewards", rewards),
+            ("dones", dones),
+        ];
+        let g = h5.group(&links, &attrs).with_context(at)?;
+        demos.push((name, g, ep.id.source.name(), is_valid(i)));
         Ok(())
     })?;
     let m = dataset.metadata();
@@ -137,41 +147,52 @@ pub fn write(dataset: &DatasetStream, tmp: &Path) -> crate::Result<StreamSummary
             "config_toml": get("config_toml"),
         },
     });
-    let at = || "writing the attributes of data".to_string();
-    h5(
-        data.set_attr_numeric("total", &(summary.transitions as i64)),
-        at,
-    )?;
-    h5(data.set_attr_string("env_args", &env_args.to_string()), at)?;
-    let meta = serde_json::to_string(m).context("encoding the metadata")?;
-    h5(file.set_attr_string("vfaug_metadata", &meta), at)?;
-    let mask = h5(file.create_group("mask"), || "creating group mask".into())?;
+    let at = |what: &str| format!("writing {what} to {}", file());
+    let links: Vec<(&str, u64)> = demos.iter().map(|d| (d.0.as_str(), d.1)).collect();
+    let data = h5
+        .group(
+            &links,
+            &[
+                Attr::i64("total", summary.transitions as i64),
+                Attr::string("env_args", &env_args.to_string()),
+            ],
+        )
+        .with_context(|| at("data"))?;
+    let mut masks = Vec::new();
     for key in ["train", "valid", "demo", "field", "rnd"] {
-        let list: Vec<&str> = names
-            .iter()
-            .filter(|(_, source, valid)| match key {
+        let mut names = Vec::new();
+        for (name, _, source, valid) in &demos {
+            let member = match key {
                 "train" => !valid,
                 "valid" => *valid,
                 _ => *source == key,
-            })
-            .map(|n| n.0.as_str())
-            .collect();
+            };
+            if member {
+                let mut b = [0u8; NAME_LEN];
+                let n = name.len().min(NAME_LEN);
+                b[..n].copy_from_slice(&name.as_bytes()[..n]);
+                names.extend_from_slice(&b);
+            }
+        }
         // A source with no episodes gets no key (an empty train or valid key is kept).
-        if list.is_empty() && !matches!(key, "train" | "valid") {
+        if names.is_empty() && !matches!(key, "train" | "valid") {
             continue;
         }
-        let at = || format!("writing mask/{key}");
-        let names: Vec<DemoName> = list.iter().map(|n| DemoName::new(n)).collect();
-        let ds = h5(
-            mask.new_dataset::<DemoName>()
-                .shape([names.len()])
-                .create(key),
-            at,
-        )?;
-        if !names.is_empty() {
-            h5(ds.write_raw(&names), at)?;
-        }
+        let n = (names.len() / NAME_LEN) as u64;
+        let ds = h5
+            .dataset(Dtype::FixedString(NAME_LEN as u32), &[n], &names, &[])
+            .with_context(|| at(&format!("mask/{key}")))?;
+        masks.push((key, ds));
     }
-    h5(file.close(), || format!("closing {}", tmp.display()))?;
+    let mask = h5.group(&masks, &[]).with_context(|| at("mask"))?;
+    let meta = serde_json::to_string(m).context("encoding the metadata")?;
+    let root = h5
+        .group(
+            &[("data", data), ("mask", mask)],
+            &[Attr::string("vfaug_metadata", &meta)],
+        )
+        .with_context(|| at("the root group"))?;
+    h5.finish(root)
+        .with_context(|| format!("closing {}", file()))?;
     Ok(summary)
 }

@@ -1,126 +1,51 @@
-//! A dataset flattened for the exports: one table of frames (observations, actions, episode and
-//! frame indices, camera columns), the element names of the flat vectors, and the output
-//! directory written under a temporary name and renamed into place when complete.
+//! What the exports share: the element names of the flat vectors, the control period, and the
+//! output directory written under a temporary name and renamed into place when complete.
 
 use crate::Context;
-use crate::dataset::mcap::Dataset;
 use std::path::{Path, PathBuf};
-use vfaug_protocol::layout::{ACTION_DIM, Field, OBS_DIM};
+use vfaug_protocol::layout::Field;
 use vfaug_protocol::{Action, Observation};
 
-/// The dataset flattened over time: every episode's steps one after another.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Table {
-    /// Observations, `frames × OBS_DIM`, row-major.
-    pub state: Vec<f32>,
-    /// Actions, `frames × ACTION_DIM`, row-major.
-    pub action: Vec<f32>,
-    /// Per episode: source name, demo id, k, first frame, frame count.
-    pub episodes: Vec<EpisodeRow>,
-    /// Control period (s).
-    pub dt: f64,
-    /// Metadata of the source dataset (seed, config hash, versions).
-    pub metadata: std::collections::BTreeMap<String, String>,
-    /// Camera streams, one image per frame (empty when the dataset has no cameras).
-    pub cameras: Vec<CameraColumn>,
+/// Little-endian bytes of a slice of numbers (`le_bytes(&v, f32::to_le_bytes)`), as an array's
+/// data.
+pub fn le_bytes<T: Copy, const N: usize>(v: &[T], to: fn(T) -> [u8; N]) -> Vec<u8> {
+    v.iter().flat_map(|x| to(*x)).collect()
 }
 
-/// One camera stream of a [`Table`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct CameraColumn {
-    /// Camera name: "scene" or "wrist".
-    pub camera: String,
+/// One camera stream of an episode, as the exports name it.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraStream<'a> {
+    /// The camera: `scene` or `wrist`.
+    pub camera: &'a str,
     /// Depth (float32 metres) rather than RGB (uint8).
     pub depth: bool,
-    /// Image width.
-    pub width: u32,
-    /// Image height.
-    pub height: u32,
-    /// Pixel bytes of every frame in order (RGB: h × w × 3 u8; depth: h × w little-endian f32).
-    pub data: Vec<u8>,
+    /// Its topic, `/vfaug/camera/<camera>/<rgb|depth>`.
+    pub topic: &'a str,
+    /// The episode's images on it.
+    pub images: &'a crate::dataset::mcap::ImageStream,
 }
 
-impl CameraColumn {
-    /// Bytes of one frame.
-    pub fn frame_bytes(&self) -> usize {
-        (self.width * self.height) as usize * if self.depth { 4 } else { 3 }
-    }
-}
-
-/// One episode of a [`Table`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct EpisodeRow {
-    /// "demo", "field" or "rnd".
-    pub source: &'static str,
-    /// The demonstration id.
-    pub demo_id: u64,
-    /// Rollout index around the demonstration.
-    pub k: u32,
-    /// Index of its first frame in the table.
-    pub from: usize,
-    /// Number of frames.
-    pub len: usize,
-}
-
-impl Table {
-    /// Flattens a dataset read back from MCAP.
-    pub fn of(d: &Dataset) -> crate::Result<Self> {
-        let dt_ns = control_dt_ns(&d.metadata)?;
-        let n: usize = d.episodes.iter().map(|e| e.actions.len()).sum();
-        let mut t = Self {
-            state: Vec::with_capacity(n * OBS_DIM),
-            action: Vec::with_capacity(n * ACTION_DIM),
-            episodes: Vec::with_capacity(d.episodes.len()),
-            dt: dt_ns as f64 * 1e-9,
-            metadata: d.metadata.clone(),
-            cameras: Vec::new(),
+/// The camera streams of an episode in the exports' key order: the scene camera first, then
+/// by name, RGB before depth.
+pub fn camera_streams(
+    images: &crate::dataset::stream::EpisodeImages,
+) -> crate::Result<Vec<CameraStream<'_>>> {
+    let prefix = crate::dataset::reader::CAMERA_PREFIX;
+    let mut out = Vec::new();
+    for (topic, img) in images {
+        let mut parts = topic.trim_start_matches(prefix).split('/');
+        let (Some(camera), Some(kind)) = (parts.next(), parts.next()) else {
+            crate::bail!("camera topic {topic} is not {prefix}<camera>/<kind>");
         };
-        for (topic, img) in &d.images {
-            // /vfaug/camera/<camera>/<rgb|depth>
-            let mut parts = topic.trim_start_matches("/vfaug/camera/").split('/');
-            let (Some(camera), Some(kind)) = (parts.next(), parts.next()) else {
-                crate::bail!("camera topic {topic} is not /vfaug/camera/<camera>/<kind>");
-            };
-            let col = CameraColumn {
-                camera: camera.to_string(),
-                depth: kind == "depth",
-                width: img.width,
-                height: img.height,
-                data: img.data.clone(),
-            };
-            crate::ensure!(
-                col.data.len() == n * col.frame_bytes(),
-                "{topic}: {} image bytes for {n} frames",
-                col.data.len()
-            );
-            t.cameras.push(col);
-        }
-        // Scene camera first, RGB before depth: the order of the exported keys.
-        t.cameras
-            .sort_by_key(|c| (c.camera != "scene", c.camera.clone(), c.depth));
-        for e in &d.episodes {
-            t.episodes.push(EpisodeRow {
-                source: e.id.source.name(),
-                demo_id: e.id.demo_id,
-                k: e.id.k,
-                from: t.frames(),
-                len: e.actions.len(),
-            });
-            e.obs.iter().for_each(|o| t.state.extend_from_slice(o));
-            e.actions.iter().for_each(|a| t.action.extend_from_slice(a));
-        }
-        Ok(t)
+        out.push(CameraStream {
+            camera,
+            depth: kind == "depth",
+            topic,
+            images: img,
+        });
     }
-
-    /// Frames (transitions) in all.
-    pub fn frames(&self) -> usize {
-        self.action.len() / ACTION_DIM
-    }
-
-    /// Frames per second of the control loop (LeRobot's `fps`).
-    pub fn fps(&self) -> u32 {
-        (1.0 / self.dt).round() as u32
-    }
+    out.sort_by_key(|c| (c.camera != "scene", c.camera, c.depth));
+    Ok(out)
 }
 
 /// The control period (ns) a dataset's metadata records.

@@ -19,7 +19,9 @@
 //! decodes without Blosc. zarr v2 is small enough to write directly: per array a `.zarray` JSON
 //! and one file per chunk named by its chunk index (`3.0`).
 
-use super::table::{OutDir, Table, action_names, control_dt_ns, observation_names};
+use super::table::{
+    OutDir, action_names, camera_streams, control_dt_ns, le_bytes, observation_names,
+};
 use crate::Context;
 use crate::dataset::stream::{DatasetStream, StreamSummary};
 use serde_json::json;
@@ -58,16 +60,6 @@ impl Dtype {
             Self::U8 => 1,
         }
     }
-}
-
-/// Little-endian bytes of f32 values.
-pub fn f32_bytes(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
-/// Little-endian bytes of i64 values.
-pub fn i64_bytes(v: &[i64]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 /// Rows per chunk of an array of `rows` rows of `row_bytes` bytes (about [`CHUNK_BYTES`]).
@@ -146,11 +138,12 @@ pub fn write_array(
     Ok(())
 }
 
-/// A float32 `[rows, width]` array written a chunk at a time as rows arrive (the row count is
-/// known up front from the dataset's metadata), so memory is one chunk, not the array.
+/// An array of `rows` rows written a chunk at a time as rows arrive (the row count is known up
+/// front from the dataset's metadata), so memory is one chunk, not the array.
 struct StreamedArray {
     rel: String,
-    width: usize,
+    suffix: String,
+    row_bytes: usize,
     rows: usize,
     chunk_rows: usize,
     buf: Vec<u8>,
@@ -159,30 +152,61 @@ struct StreamedArray {
 }
 
 impl StreamedArray {
-    fn create(out: &OutDir, rel: &str, rows: usize, width: usize) -> crate::Result<Self> {
-        let chunk_rows = chunk_rows(rows, width * 4);
-        write_meta(out, rel, &[rows, width], Dtype::F32, chunk_rows)?;
+    /// A float32 `[rows, width]` array.
+    fn floats(out: &OutDir, rel: &str, rows: usize, width: usize) -> crate::Result<Self> {
+        Self::create(out, rel, &[rows, width], Dtype::F32)
+    }
+
+    fn create(out: &OutDir, rel: &str, shape: &[usize], dtype: Dtype) -> crate::Result<Self> {
+        let row_bytes = shape[1..].iter().product::<usize>() * dtype.size();
+        let chunk_rows = chunk_rows(shape[0], row_bytes);
+        write_meta(out, rel, shape, dtype, chunk_rows)?;
         Ok(Self {
             rel: rel.to_string(),
-            width,
-            rows,
+            suffix: shape[1..].iter().map(|_| ".0").collect(),
+            row_bytes,
+            rows: shape[0],
             chunk_rows,
-            buf: Vec::with_capacity(chunk_rows * width * 4),
+            buf: Vec::with_capacity(chunk_rows * row_bytes),
             written: 0,
             next_chunk: 0,
         })
     }
 
+    /// Appends one row of float32 values.
     fn push(&mut self, out: &OutDir, row: &[f32]) -> crate::Result<()> {
+        self.push_row(out, row.len() * 4, |b| {
+            b.extend(row.iter().flat_map(|x| x.to_le_bytes()))
+        })
+    }
+
+    /// Appends one row of little-endian element bytes.
+    fn push_bytes(&mut self, out: &OutDir, row: &[u8]) -> crate::Result<()> {
+        self.push_row(out, row.len(), |b| b.extend_from_slice(row))
+    }
+
+    /// A chunk is whole rows, so a row always fits in the one being filled.
+    fn push_row(
+        &mut self,
+        out: &OutDir,
+        len: usize,
+        extend: impl FnOnce(&mut Vec<u8>),
+    ) -> crate::Result<()> {
+        crate::ensure!(
+            len == self.row_bytes,
+            "{}: a row of {len} bytes, the array's are {}",
+            self.rel,
+            self.row_bytes
+        );
         crate::ensure!(
             self.written < self.rows,
             "{}: more rows than the metadata's {}",
             self.rel,
             self.rows
         );
-        self.buf.extend(row.iter().flat_map(|x| x.to_le_bytes()));
+        extend(&mut self.buf);
         self.written += 1;
-        if self.buf.len() == self.chunk_rows * self.width * 4 {
+        if self.buf.len() == self.chunk_rows * self.row_bytes {
             self.flush(out)?;
         }
         Ok(())
@@ -190,8 +214,15 @@ impl StreamedArray {
 
     fn flush(&mut self, out: &OutDir) -> crate::Result<()> {
         if !self.buf.is_empty() {
-            let full = self.chunk_rows * self.width * 4;
-            write_chunk(out, &self.rel, ".0", self.next_chunk, &self.buf, full)?;
+            let full = self.chunk_rows * self.row_bytes;
+            write_chunk(
+                out,
+                &self.rel,
+                &self.suffix,
+                self.next_chunk,
+                &self.buf,
+                full,
+            )?;
             self.next_chunk += 1;
             self.buf.clear();
         }
@@ -249,7 +280,7 @@ fn write_episode_meta(out: &OutDir, rows: &[(usize, &str, u64, u32)]) -> crate::
         "meta/episode_ends",
         &[e],
         Dtype::I64,
-        &i64_bytes(&ends),
+        &le_bytes(&ends, i64::to_le_bytes),
     )?;
     let src: Vec<u8> = rows
         .iter()
@@ -266,16 +297,21 @@ fn write_episode_meta(out: &OutDir, rows: &[(usize, &str, u64, u32)]) -> crate::
         "meta/episode_demo_id",
         &[e],
         Dtype::I64,
-        &i64_bytes(&ids),
+        &le_bytes(&ids, i64::to_le_bytes),
     )?;
     let ks: Vec<i64> = rows.iter().map(|r| r.3 as i64).collect();
-    write_array(out, "meta/episode_k", &[e], Dtype::I64, &i64_bytes(&ks))
+    write_array(
+        out,
+        "meta/episode_k",
+        &[e],
+        Dtype::I64,
+        &le_bytes(&ks, i64::to_le_bytes),
+    )
 }
 
-/// Writes the replay buffer of the dataset at `dataset` (one without cameras) into `out`,
-/// streaming it an episode at a time: memory is a chunk per array, flat in the dataset's size.
-/// The same bytes as [`write`] of the whole table.
-pub fn write_streamed(dataset: &DatasetStream, out: &OutDir) -> crate::Result<StreamSummary> {
+/// Writes the replay buffer of the dataset at `dataset` into `out`, streaming it an episode at a
+/// time: memory is a chunk per array, flat in the dataset's size.
+pub fn write(dataset: &DatasetStream, out: &OutDir) -> crate::Result<StreamSummary> {
     let m = dataset.metadata();
     let n: usize = m
         .get("transitions")
@@ -290,27 +326,41 @@ pub fn write_streamed(dataset: &DatasetStream, out: &OutDir) -> crate::Result<St
     )?;
     group(out, "data", None)?;
     group(out, "meta", None)?;
-    let mut state = StreamedArray::create(out, "data/state", n, OBS_DIM)?;
-    let mut action = StreamedArray::create(out, "data/action", n, ACTION_DIM)?;
+    let mut state = StreamedArray::floats(out, "data/state", n, OBS_DIM)?;
+    let mut action = StreamedArray::floats(out, "data/action", n, ACTION_DIM)?;
     let mut fields = Observation::FIELDS
         .iter()
         .map(|&(name, off, len)| {
             Ok((
-                StreamedArray::create(out, &format!("data/{name}"), n, len)?,
+                StreamedArray::floats(out, &format!("data/{name}"), n, len)?,
                 off,
                 len,
             ))
         })
         .collect::<crate::Result<Vec<_>>>()?;
+    // The camera arrays, created when the first episode shows their image size; scene camera
+    // first, RGB before depth.
+    let mut cameras: Vec<(String, StreamedArray)> = Vec::new();
     let mut rows = Vec::new();
     let mut end = 0usize;
-    let s = dataset.for_each_episode(|_, ep| {
+    let s = dataset.for_each_episode_with_images(|_, ep, images| {
         crate::util::signal::check()?;
         for (o, a) in ep.obs.iter().zip(&ep.actions) {
             state.push(out, o)?;
             action.push(out, a)?;
             for (arr, off, len) in &mut fields {
                 arr.push(out, &o[*off..*off + *len])?;
+            }
+        }
+        if cameras.is_empty() && !images.is_empty() {
+            cameras = camera_arrays(out, images, n)?;
+        }
+        for (topic, arr) in &mut cameras {
+            let img = images
+                .get(topic)
+                .with_context(|| format!("no images on {topic} in an episode"))?;
+            for frame in img.data.chunks_exact(arr.row_bytes) {
+                arr.push_bytes(out, frame)?;
             }
         }
         end += ep.actions.len();
@@ -322,58 +372,31 @@ pub fn write_streamed(dataset: &DatasetStream, out: &OutDir) -> crate::Result<St
     for (arr, _, _) in fields {
         arr.finish(out)?;
     }
+    for (_, arr) in cameras {
+        arr.finish(out)?;
+    }
     write_episode_meta(out, &rows)?;
     Ok(s)
 }
 
-/// Writes the replay buffer of `t` into `out`.
-pub fn write(t: &Table, out: &OutDir) -> crate::Result<()> {
-    let n = t.frames();
-    let m = &t.metadata;
-    group(out, "", Some(root_attrs(m, t.fps())))?;
-    group(out, "data", None)?;
-    group(out, "meta", None)?;
-    write_array(
-        out,
-        "data/state",
-        &[n, OBS_DIM],
-        Dtype::F32,
-        &f32_bytes(&t.state),
-    )?;
-    write_array(
-        out,
-        "data/action",
-        &[n, ACTION_DIM],
-        Dtype::F32,
-        &f32_bytes(&t.action),
-    )?;
-    for (name, off, len) in Observation::FIELDS {
-        let mut v = Vec::with_capacity(n * len);
-        for row in t.state.chunks_exact(OBS_DIM) {
-            v.extend_from_slice(&row[off..off + len]);
-        }
-        write_array(
-            out,
-            &format!("data/{name}"),
-            &[n, len],
-            Dtype::F32,
-            &f32_bytes(&v),
-        )?;
-    }
-    for c in &t.cameras {
-        let (h, w) = (c.height as usize, c.width as usize);
-        if c.depth {
-            let key = format!("data/camera_{}_depth", c.camera);
-            write_array(out, &key, &[n, h, w], Dtype::F32, &c.data)?;
-        } else {
-            let key = format!("data/camera_{}_rgb", c.camera);
-            write_array(out, &key, &[n, h, w, 3], Dtype::U8, &c.data)?;
-        }
-    }
-    let rows: Vec<(usize, &str, u64, u32)> = t
-        .episodes
-        .iter()
-        .map(|r| (r.from + r.len, r.source, r.demo_id, r.k))
-        .collect();
-    write_episode_meta(out, &rows)
+/// The zarr arrays of an episode's camera streams, in the export's key order.
+fn camera_arrays(
+    out: &OutDir,
+    images: &crate::dataset::stream::EpisodeImages,
+    frames: usize,
+) -> crate::Result<Vec<(String, StreamedArray)>> {
+    camera_streams(images)?
+        .into_iter()
+        .map(|c| {
+            let (h, w) = (c.images.height as usize, c.images.width as usize);
+            let arr = if c.depth {
+                let key = format!("data/camera_{}_depth", c.camera);
+                StreamedArray::create(out, &key, &[frames, h, w], Dtype::F32)?
+            } else {
+                let key = format!("data/camera_{}_rgb", c.camera);
+                StreamedArray::create(out, &key, &[frames, h, w, 3], Dtype::U8)?
+            };
+            Ok((c.topic.to_string(), arr))
+        })
+        .collect()
 }

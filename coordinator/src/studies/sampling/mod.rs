@@ -21,10 +21,9 @@ mod plan;
 mod report;
 
 use crate::Context;
-use crate::dataset::mcap::DatasetWriter;
 use crate::exec::{Executor, Target};
 use crate::generate::demos::build_demo_set;
-use crate::generate::sampling::{field_recoveries, on_policy_recoveries};
+use crate::generate::sampling::{field_recoveries, on_policy_recoveries, try_field_recoveries};
 use crate::studies::options::ReproduceOptions;
 use crate::train::eval::{Cell, CellBudget, controller_of, evaluate_until};
 use crate::train::{PolicyClass, TrainRequest, run_parallel, train_episodes};
@@ -33,7 +32,7 @@ use plan::{Arm, Plan, ablations, model_dir, recoveries_for};
 use report::{plot_curve, plot_equal_budget, print_tables};
 use serde_json::json;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 use vfaug_protocol::episodes::Episode;
 use vfaug_protocol::{Config, Strategy};
@@ -62,19 +61,6 @@ fn arm_config(base: &Config, arm: Arm) -> Config {
         c.field.strategy = s;
     }
     c
-}
-
-/// Writes demos + recoveries as an MCAP dataset (for inspection; training reads memory).
-fn write_dataset(cfg: &Config, seed: u64, path: &Path, eps: &[&Episode]) -> crate::Result<String> {
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
-    }
-    let mut w = DatasetWriter::for_run(path, cfg, seed)?;
-    for e in eps {
-        w.write(e)?;
-    }
-    w.finish()?;
-    crate::util::hash::sha256_file(path)
 }
 
 /// A model to train: (arm, recoveries, class) → directory.
@@ -241,7 +227,7 @@ pub fn sampling_cmd(
         sizes.insert(arm.name(), n as u64);
         let eps: Vec<&Episode> = demos.iter().chain(r.iter().take(n)).collect();
         let path = out.join("datasets").join(arm.name()).join("dataset.mcap");
-        let sha = write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
+        let sha = report::write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
         let transitions_of: usize = eps.iter().map(|e| e.actions.len()).sum();
         rep.line(format!(
             "dataset {:<10} {} trajectories ({} demos + {} recoveries), {transitions_of} transitions",
@@ -509,13 +495,26 @@ pub fn sampling_cmd(
     if !args.no_ablations {
         let list = ablations(args.quick);
         let mut jobs = Vec::new();
+        let mut trained = Vec::new();
         for (i, a) in list.iter().enumerate() {
             let mut cfg = base.clone();
             (a.apply)(&mut cfg);
             cfg.validate()?;
             let mut ex = args.pool.executor(&cfg)?;
-            let r = field_recoveries(&cfg, ex.as_mut(), seed, &demos, plan.recoveries, quiet)?;
+            let (r, attempted) =
+                try_field_recoveries(&cfg, ex.as_mut(), seed, &demos, plan.recoveries, quiet)?;
+            if (r.len() as u64) < plan.recoveries {
+                // The ablated field is itself the result: no equal-budget policy to train.
+                abl.push(report::untrained_ablation(
+                    a,
+                    r.len(),
+                    attempted,
+                    plan.recoveries,
+                ));
+                continue;
+            }
             let data: Vec<Episode> = demos.iter().chain(r.iter()).cloned().collect();
+            trained.push(a);
             jobs.push(Job {
                 arm: format!("around {}={}", a.parameter, a.value),
                 seed,
@@ -528,7 +527,7 @@ pub fn sampling_cmd(
         }
         train_jobs(&jobs, &plan, quiet, &mut train_log)?;
         let pb = progress::bar(0, "ablation episodes", quiet);
-        for (a, j) in list.iter().zip(&jobs) {
+        for (a, j) in trained.iter().zip(&jobs) {
             let spec = controller_of(&j.dir.display().to_string())?;
             for tr in [Trigger::Step(70), Trigger::Closing] {
                 let c = evaluate_until(

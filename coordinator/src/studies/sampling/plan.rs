@@ -102,7 +102,15 @@ impl Plan {
             },
             // Every arm trains the same optimizer steps; epochs only when asked for.
             mlp_train: Budget::of(args.epochs, args.steps, if q { 40 } else { 10_000 }),
-            dp_train: Budget::of(args.dp_epochs, args.dp_steps, if q { 15 } else { 5_000 }),
+            dp_train: Budget::of(
+                args.dp_epochs,
+                args.dp_steps,
+                if q {
+                    15
+                } else {
+                    crate::studies::table1::DP_STEPS
+                },
+            ),
             seeds,
             on_policy_epochs: if q { 3 } else { 40 },
             mlp_budget: CellBudget {

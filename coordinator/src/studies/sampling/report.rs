@@ -2,6 +2,7 @@
 //! and the ablations, printed and plotted.
 
 use super::plan::Plan;
+use crate::Context;
 use crate::train::eval::Cell;
 use std::path::Path;
 
@@ -66,6 +67,17 @@ pub(crate) fn print_tables(
     if !abl.is_empty() {
         rep.line("\nField ablations (around, MLP, really perturbed):".to_string());
         for e in abl {
+            if e["trained"] == false {
+                rep.line(format!(
+                    "  {:<12} {:<18} the field recovers {} of {} starts (wanted {}): no policy",
+                    e["parameter"].as_str().unwrap_or(""),
+                    e["value"].as_str().unwrap_or(""),
+                    e["field_kept"],
+                    e["field_attempted"],
+                    e["recoveries_wanted"],
+                ));
+                continue;
+            }
             rep.line(format!(
                 "  {:<12} {:<18} {:<10} {:.2} [{:.2},{:.2}] {}/{}",
                 e["parameter"].as_str().unwrap_or(""),
@@ -203,4 +215,42 @@ pub(crate) fn plot_curve(path: &Path, rows: &[(String, Vec<(u64, Cell)>)]) -> cr
         Ok(())
     })?;
     Ok(())
+}
+
+/// The entry of an ablation whose field cannot label the budget's `wanted` recoveries (it kept
+/// `kept` of `attempted` starts), announced on stderr.
+pub(crate) fn untrained_ablation(
+    a: &super::plan::Ablation,
+    kept: usize,
+    attempted: u64,
+    wanted: u64,
+) -> serde_json::Value {
+    eprintln!(
+        "ablation {} = {}: the field recovers {kept} of {attempted} starts, short of {wanted}; \
+         no policy trained",
+        a.parameter, a.value
+    );
+    serde_json::json!({
+        "strategy": "around", "policy": "mlp", "parameter": a.parameter,
+        "value": a.value, "trained": false, "field_kept": kept,
+        "field_attempted": attempted, "recoveries_wanted": wanted,
+    })
+}
+
+/// Writes demos + recoveries as an MCAP dataset (for inspection; training reads memory).
+pub(crate) fn write_dataset(
+    cfg: &vfaug_protocol::Config,
+    seed: u64,
+    path: &Path,
+    eps: &[&vfaug_protocol::episodes::Episode],
+) -> crate::Result<String> {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    let mut w = crate::dataset::mcap::DatasetWriter::for_run(path, cfg, seed)?;
+    for e in eps {
+        w.write(e)?;
+    }
+    w.finish()?;
+    crate::util::hash::sha256_file(path)
 }

@@ -26,6 +26,7 @@ impl From<DpArgs> for lib::train::DpChoice {
             }),
             action_horizon: a.action_horizon.map_or(d.action_horizon, |h| h as usize),
             history_jump: a.history_jump.unwrap_or(d.history_jump),
+            replan_jump: a.replan_jump.unwrap_or(d.replan_jump),
         }
     }
 }
@@ -242,6 +243,7 @@ impl From<EvalArgs> for lib::train::eval::EvalOptions {
             episodes: a.episodes,
             seed: a.seed,
             per_episode: a.per_episode,
+            trace: a.trace,
             pool: a.pool.into(),
             common: a.common.into(),
         }

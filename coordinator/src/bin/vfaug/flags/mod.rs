@@ -96,7 +96,7 @@ pub enum Command {
     Cancel(CancelArgs),
     /// Summarise and validate a dataset file (non-zero exit on a bad file).
     Inspect(InspectArgs),
-    /// Export a dataset as LeRobot v3.0 (parquet) or Diffusion Policy's zarr replay buffer.
+    /// Export a dataset as LeRobot v3.0 (parquet), Diffusion Policy's zarr replay buffer or robomimic's HDF5 file.
     Export(ExportArgs),
     /// Train a policy on a dataset.
     Train(TrainArgs),

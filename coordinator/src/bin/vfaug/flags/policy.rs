@@ -55,6 +55,11 @@ pub struct DpArgs {
     /// re-placement, in [0, 1] [default: the library's].
     #[arg(long)]
     pub history_jump: Option<f64>,
+    /// Diffusion Policy: when the cube moves this much more (m) in one step than the end
+    /// effector, drop the queued actions and the history and plan from the current observation
+    /// [default: 0, never].
+    #[arg(long, value_name = "METRES")]
+    pub replan_jump: Option<f32>,
 }
 
 /// A Diffusion Policy denoiser.
@@ -99,6 +104,12 @@ pub struct EvalArgs {
     /// index, success, perturbed, phase, fired_at), in episode order.
     #[arg(long)]
     pub per_episode: bool,
+    /// Also write every episode's observations and actions, a control step at a time, into
+    /// DIR (absent or empty): `<trigger>.jsonl` per cell, one line an episode, and
+    /// `layout.json` with the field names. The episodes run in this process, one at a time;
+    /// the outcomes are those of the untraced evaluation.
+    #[arg(long, value_name = "DIR", conflicts_with = "workers")]
+    pub trace: Option<std::path::PathBuf>,
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
@@ -150,7 +161,7 @@ pub struct ReproduceArgs {
     /// of --epochs.
     #[arg(long, conflicts_with = "epochs")]
     pub steps: Option<usize>,
-    /// Diffusion Policy optimizer steps, the same for every dataset or arm (default 5000; 40
+    /// Diffusion Policy optimizer steps, the same for every dataset or arm (default 10000; 40
     /// with --quick, 15 for the quick sampling study; the DP curve's length, default 5000, 16
     /// with --quick). Takes the place of --dp-epochs.
     #[arg(long, conflicts_with = "dp_epochs")]
