@@ -108,6 +108,22 @@ fn same_sha256_in_process_and_with_1_2_4_workers() {
         // target needs computes nothing it throws away (it used to: up to 16 items a phase).
         assert_eq!(j["stale_messages"], 0, "workers {w}: work past the target");
         assert!(j["transitions_per_s"].as_f64().expect("rate") > 0.0);
+        // Where a pool's time goes: the jobs inside the run, and the workers' idle time inside
+        // the jobs (each worker waits at least for its first order), at most all of it.
+        let (wall, jobs) = (
+            j["seconds"].as_f64().expect("s"),
+            j["executor_seconds"].as_f64().expect("s"),
+        );
+        let idle = j["worker_idle_seconds"].as_f64().expect("idle");
+        assert!(
+            0.0 < jobs && jobs <= wall,
+            "workers {w}: jobs {jobs} s of {wall} s"
+        );
+        let n: f64 = w.parse().expect("n");
+        assert!(
+            0.0 < idle && idle <= n * jobs,
+            "workers {w}: idle {idle} s of {n} x {jobs} s"
+        );
         assert_clean(&j, &seen);
     }
 }

@@ -36,7 +36,8 @@ pub struct BenchGenerateOptions {
 
 /// One run of the main job on `exec`: (seconds, transitions).
 fn main_job(cfg: &vfaug_protocol::Config, exec: &mut dyn Executor) -> crate::Result<(f64, u64)> {
-    super::timed_main_job(cfg, exec, cfg.run.seed)
+    let r = super::timed_main_job(cfg, exec, cfg.run.seed)?;
+    Ok((r.secs, r.transitions))
 }
 
 fn on_pool(

@@ -312,13 +312,29 @@ pub fn field(
     Ok(())
 }
 
-/// Runs the "w/ aug" dataset of `cfg` for `seed` on `exec` into a scratch file; returns
-/// (seconds, transitions).
+/// One timed run of the main job.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TimedRun {
+    /// Wall time, s.
+    pub secs: f64,
+    /// Transitions written.
+    pub transitions: u64,
+    /// The executor's statistics, summed over the job's phases.
+    pub exec: crate::exec::ExecStats,
+}
+
+impl TimedRun {
+    fn rate(&self) -> f64 {
+        self.transitions as f64 / self.secs
+    }
+}
+
+/// Runs the "w/ aug" dataset of `cfg` for `seed` on `exec` into a scratch file.
 pub(crate) fn timed_main_job(
     cfg: &vfaug_protocol::Config,
     exec: &mut dyn crate::exec::Executor,
     seed: u64,
-) -> crate::Result<(f64, u64)> {
+) -> crate::Result<TimedRun> {
     // Unique per call: the parallel ceiling of `bench pool` runs several at once.
     static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -337,16 +353,11 @@ pub(crate) fn timed_main_job(
     )?;
     let secs = t.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
-    Ok((secs, g.built.counts.transitions))
-}
-
-/// [`timed_main_job`] for seed 0 as transitions/s.
-fn timed_generate(
-    cfg: &vfaug_protocol::Config,
-    exec: &mut dyn crate::exec::Executor,
-) -> crate::Result<f64> {
-    let (secs, n) = timed_main_job(cfg, exec, 0)?;
-    Ok(n as f64 / secs)
+    Ok(TimedRun {
+        secs,
+        transitions: g.built.counts.transitions,
+        exec: g.exec,
+    })
 }
 
 /// Peak RSS of a `vfaug generate` subprocess producing `demos` + `rollouts` trajectories.
@@ -387,7 +398,7 @@ fn generate_rss(demos: u64, rollouts: u64) -> crate::Result<(u64, f64)> {
 /// or its memory bandwidth this is below `n` × one job, and no pool can do better.)
 fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<f64> {
     let t = Instant::now();
-    let runs: Vec<crate::Result<(f64, u64)>> = std::thread::scope(|s| {
+    let runs: Vec<crate::Result<TimedRun>> = std::thread::scope(|s| {
         let hs: Vec<_> = (0..n)
             .map(|_| s.spawn(|| timed_main_job(cfg, &mut crate::exec::InProcess::default(), 0)))
             .collect();
@@ -401,7 +412,7 @@ fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<
     let wall = t.elapsed().as_secs_f64();
     let mut total = 0;
     for r in runs {
-        total += r?.1;
+        total += r?.transitions;
     }
     Ok(total as f64 / wall)
 }
@@ -429,12 +440,17 @@ pub fn pool(
     let mut in_proc = Vec::new();
     let mut pool_rates: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    // Where a pool's run loses against n busy workers: the share of the workers' time in the
+    // jobs without a shard, and the share of the wall time between the jobs (the coordinator
+    // alone, e.g. between the demonstration and the rollout phase).
+    let mut idle: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut between: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ceilings: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     let mut ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     for _ in 0..args.repeats {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
         // third over minutes, and a ratio against one side of the drift is off by that much.
-        let before = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
+        let before = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?.rate();
         pb.inc(1);
         let mut rates = Vec::new();
         for &w in &args.workers {
@@ -443,7 +459,11 @@ pub fn pool(
             // Throughput, not start-up: `start` returns with the first worker ready, and a run
             // of a few seconds lost up to a fifth of pool(2) to the second one coming up.
             p.wait_all_ready()?;
-            rates.push(timed_generate(&cfg, &mut p)?);
+            let run = timed_main_job(&cfg, &mut p, 0)?;
+            let (e, w_us) = (run.exec, 1e6 * run.secs * w as f64);
+            idle[rates.len()].push(e.worker_idle_us as f64 / w_us);
+            between[rates.len()].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
+            rates.push(run.rate());
             drop(p);
             pb.inc(1);
         }
@@ -452,7 +472,7 @@ pub fn pool(
             par.push(parallel_in_process(&cfg, w)?);
             pb.inc(1);
         }
-        let after = timed_generate(&cfg, &mut crate::exec::InProcess::default())?;
+        let after = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?.rate();
         pb.inc(1);
         let base = 0.5 * (before + after);
         in_proc.push(base);
@@ -478,11 +498,21 @@ pub fn pool(
             crate::util::stats::median(&pool_rates[k]),
             crate::util::stats::median(&ratios[k]),
         );
+        let (i, b) = (
+            crate::util::stats::median(&idle[k]),
+            crate::util::stats::median(&between[k]),
+        );
         rep.line(format!(
-            "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median)"
+            "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median); \
+             workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
+             the phases",
+            100.0 * i,
+            100.0 * b
         ));
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
+        report.insert(format!("pool_{w}_worker_idle_share"), json!(i));
+        report.insert(format!("pool_{w}_between_phases_share"), json!(b));
     }
     for (k, &w) in multi.iter().enumerate() {
         let (r, q) = (

@@ -204,6 +204,11 @@ impl DatasetWriter {
         self.check_io()
     }
 
+    /// Appends episodes in the order given.
+    pub fn write_all(&mut self, eps: &[Episode]) -> crate::Result<()> {
+        eps.iter().try_for_each(|ep| self.write(ep))
+    }
+
     /// Appends one episode (call in canonical order).
     pub fn write(&mut self, ep: &Episode) -> crate::Result<()> {
         crate::util::signal::check()?;

@@ -71,6 +71,11 @@ pub struct ExecStats {
     pub rejected_messages: u64,
     /// Valid messages ignored as stale (a superseded attempt, a job already finished).
     pub stale_messages: u64,
+    /// Wall time inside the executor's runs, µs.
+    pub run_us: u64,
+    /// Worker time without a shard during those runs, summed over the workers, µs: what the
+    /// pool loses to dispatch latency and a job's start and tail (0 in-process).
+    pub worker_idle_us: u64,
 }
 
 impl ExecStats {
@@ -82,6 +87,8 @@ impl ExecStats {
         self.workers_started = self.workers_started.max(b.workers_started);
         self.rejected_messages += b.rejected_messages;
         self.stale_messages += b.stale_messages;
+        self.run_us += b.run_us;
+        self.worker_idle_us += b.worker_idle_us;
     }
 }
 
@@ -135,6 +142,7 @@ impl Executor for InProcess {
     ) -> crate::Result<ExecStats> {
         // Items are polled for a signal one by one: it stops the run cleanly (exit 130).
         let _signals = crate::util::signal::Region::enter();
+        let t0 = std::time::Instant::now();
         let mut env = CubeLiftEnv::new(&cfg.task);
         let mut stats = ExecStats::default();
         if let JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } = kind
@@ -156,6 +164,7 @@ impl Executor for InProcess {
         };
         let done = run();
         self.starts = std::mem::take(&mut cache.starts);
+        stats.run_us = t0.elapsed().as_micros() as u64;
         done.map(|()| stats)
     }
 

@@ -67,9 +67,6 @@ pub fn augment_cmd(
     let pb = progress::bar(len, "rollouts", args.common.quiet);
     let t0 = Instant::now();
     let mut w = DatasetWriter::for_run(&args.out, &cfg, seed)?;
-    for d in &demos.episodes {
-        w.write(d)?;
-    }
     let per_attempt = matches!(target, Target::Attempts(_));
     let (stats, es) = stream_rollouts(
         &cfg,

@@ -117,7 +117,10 @@ impl RolloutReport {
     }
 }
 
-/// Runs rollouts around `demos` on `exec`, writing each kept one to `out` as it arrives.
+/// Writes `demos` to `out`, then runs rollouts around them on `exec` and writes each kept one as
+/// it arrives. The demonstrations are written when the first rollout result comes in, not
+/// before the job starts: on a pool the workers compute the first rollouts meanwhile instead of
+/// waiting for the coordinator (the file is the same either way).
 pub fn stream_rollouts(
     cfg: &Config,
     exec: &mut dyn Executor,
@@ -131,7 +134,11 @@ pub fn stream_rollouts(
     let kind = JobKind::Rollouts {
         demos: demos.to_vec(),
     };
+    let mut unwritten = Some(demos);
     let exec_stats = exec.run(cfg, seed, &kind, target, &mut |r| {
+        if let Some(d) = unwritten.take() {
+            out.write_all(d)?;
+        }
         stats.add(&r);
         let ok = r.outcome.is_ok();
         if let Ok(ep) = &r.outcome {
@@ -140,5 +147,9 @@ pub fn stream_rollouts(
         on_done(ok);
         Ok(())
     })?;
+    // No rollout came back (none asked for): the demonstrations still make the dataset.
+    if let Some(d) = unwritten {
+        out.write_all(d)?;
+    }
     Ok((stats, exec_stats))
 }

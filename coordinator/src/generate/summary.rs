@@ -86,6 +86,14 @@ pub struct RunFacts {
     /// Valid messages ignored as stale.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stale_messages: Option<u64>,
+    /// Wall time inside the executor's jobs (s); the rest is the coordinator alone, between
+    /// the phases and opening and closing the file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub executor_seconds: Option<f64>,
+    /// Time the workers were without a shard during those jobs, summed over the workers (s; a
+    /// pool's only): dispatch latency and the jobs' start and tail.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub worker_idle_seconds: Option<f64>,
     /// The iceoryx2 prefix of the run's shared-memory files.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub run_prefix: Option<String>,

@@ -60,9 +60,6 @@ pub fn build_variant(
         ));
     }
     let mut w = DatasetWriter::for_run(path, cfg, seed)?;
-    for ep in &set.episodes {
-        w.write(ep)?;
-    }
     let (mut rollouts, mut rounds) = (None, None);
     if let Some(
         spec @ PhaseSpec {
@@ -71,6 +68,7 @@ pub fn build_variant(
         },
     ) = next
     {
+        w.write_all(&set.episodes)?;
         // DAgger rounds: the learners are intermediate, trained beside the output and removed.
         let mut walk = PhaseWalk::new(spec, true);
         let log = crate::generate::walk::walk_on_policy(
@@ -106,6 +104,8 @@ pub fn build_variant(
         let report = stats.report();
         rep.line(report.line());
         rollouts = Some(report);
+    } else {
+        w.write_all(&set.episodes)?;
     }
     let counts = w.finish()?;
     Ok(Generated {

@@ -213,6 +213,8 @@ pub fn generate_cmd(
             redispatched: Some(g.exec.redispatched),
             rejected_messages: Some(g.exec.rejected_messages),
             stale_messages: Some(g.exec.stale_messages),
+            executor_seconds: Some(g.exec.run_us as f64 / 1e6),
+            worker_idle_seconds: (workers > 0).then_some(g.exec.worker_idle_us as f64 / 1e6),
             run_prefix,
             coordinator_peak_rss_kb: crate::util::output::peak_rss_kb(),
             ..RunFacts::default()

@@ -73,6 +73,10 @@ impl Executor for Pool {
             merge_front: 0,
         };
         self.next_shard_base += n_shards;
+        let t0 = Instant::now();
+        for slot in &mut self.slots {
+            slot.idle_since = slot.outstanding.is_empty().then_some(t0);
+        }
         let window = (self.slots.len() * self.opts.inflight * 2).max(4) as u64;
         while !target.met(attempted, kept) && st.merge_front < n_shards {
             // 1. Results.
@@ -124,16 +128,23 @@ impl Executor for Pool {
             self.wait(Duration::from_millis(50))?;
         }
         // Anything still outstanding belongs to a finished job: forget it.
+        let end = Instant::now();
         for slot in &mut self.slots {
             slot.outstanding
                 .retain(|(shard, _)| *shard >= st.base + n_shards);
+            if let Some(t) = slot.idle_since.take() {
+                self.stats.worker_idle_us += (end - t).as_micros() as u64;
+            }
         }
+        self.stats.run_us += (end - t0).as_micros() as u64;
         let mut out = self.stats;
         out.attempted = attempted;
         out.kept = kept;
         out.redispatched -= before.redispatched;
         out.rejected_messages -= before.rejected_messages;
         out.stale_messages -= before.stale_messages;
+        out.run_us -= before.run_us;
+        out.worker_idle_us -= before.worker_idle_us;
         Ok(out)
     }
 
@@ -204,9 +215,12 @@ impl Pool {
                 if h.index == count && part.len() as u64 == count {
                     let items = st.partial.remove(&local).unwrap_or_default();
                     st.committed.insert(local, items);
-                    self.slots[slot]
-                        .outstanding
+                    let sl = &mut self.slots[slot];
+                    sl.outstanding
                         .retain(|&(sh, a)| !(sh == h.shard && a == h.attempt));
+                    if sl.outstanding.is_empty() {
+                        sl.idle_since = Some(Instant::now());
+                    }
                 } else {
                     // A shard with items missing: it can never be committed as sent.
                     self.stats.rejected_messages += 1;
@@ -297,7 +311,11 @@ impl Pool {
                 }
                 let slot = &mut self.slots[i];
                 if slot.outstanding.is_empty() {
-                    slot.last_progress = Instant::now();
+                    let now = Instant::now();
+                    slot.last_progress = now;
+                    if let Some(t) = slot.idle_since.take() {
+                        self.stats.worker_idle_us += (now - t).as_micros() as u64;
+                    }
                 }
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {

@@ -113,6 +113,8 @@ struct Slot {
     /// Last dispatch to it or result from it: a worker that heartbeats but makes no progress
     /// on its shards for `10 × hang_timeout` is treated as hung too.
     last_progress: Instant,
+    /// Since when it has had no shard in a run (for [`ExecStats::worker_idle_us`]).
+    idle_since: Option<Instant>,
 }
 
 /// The worker pool.
@@ -375,6 +377,7 @@ impl Pool {
             outstanding: Vec::new(),
             misbehaved: false,
             last_progress: now,
+            idle_since: None,
         })
     }
 
