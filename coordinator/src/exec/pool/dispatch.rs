@@ -319,9 +319,9 @@ impl Pool {
                 }
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {
-                    send_order(slot, &h, &refs, &tail)?
+                    slot.send_order(&h, &refs, &tail)?
                 } else {
-                    send_bytes(slot, &h, &path)?
+                    slot.send_bytes(&h, &path)?
                 };
                 if !sent {
                     // Not delivered: the worker is gone; the health check restarts it and

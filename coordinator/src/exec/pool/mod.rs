@@ -28,15 +28,11 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, WireError, order_kind, result_kind};
 use vfaug_worker::ipc::{self, Ipc, PoolSizes};
-
-/// An empty segment older than this is one whose creator died or stopped: creating and sizing
-/// one takes microseconds.
-const UNSIZED_SEGMENT_AGE: Duration = Duration::from_secs(1);
 
 /// Pool tunables.
 #[derive(Debug, Clone)]
@@ -90,31 +86,6 @@ impl PoolOptions {
             replay_starts: false,
         }
     }
-}
-
-struct Slot {
-    generation: u32,
-    child: Child,
-    orders: ipc::OrderPublisher,
-    results: ipc::ResultSubscriber,
-    wake: iceoryx2::port::notifier::Notifier<Ipc>,
-    _services: (
-        ipc::OrdersService,
-        ipc::ResultsService,
-        iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-    ),
-    ready: bool,
-    started: Instant,
-    last_seen: Instant,
-    /// (shard, attempt) dispatched to this incarnation and not yet committed.
-    outstanding: Vec<(u64, u32)>,
-    /// It sent a malformed message or an inconsistent shard: restart it.
-    misbehaved: bool,
-    /// Last dispatch to it or result from it: a worker that heartbeats but makes no progress
-    /// on its shards for `10 × hang_timeout` is treated as hung too.
-    last_progress: Instant,
-    /// Since when it has had no shard in a run (for [`ExecStats::worker_idle_us`]).
-    idle_since: Option<Instant>,
 }
 
 /// The worker pool.
@@ -184,67 +155,6 @@ pub fn worker_binary() -> crate::Result<PathBuf> {
         p.display()
     );
     Ok(p)
-}
-
-/// The run prefix `vfaug_<coordinator pid>_<tag>_` a file name starts with, if that coordinator
-/// is no longer running.
-fn dead_run_prefix(name: &str) -> Option<String> {
-    let mut parts = name.strip_prefix("vfaug_")?.splitn(3, '_');
-    let (pid, tag) = (parts.next()?.parse::<u32>().ok()?, parts.next()?);
-    (!std::path::Path::new(&format!("/proc/{pid}")).exists()).then(|| format!("vfaug_{pid}_{tag}_"))
-}
-
-/// What earlier runs whose coordinator is dead left behind.
-#[derive(Debug, Default)]
-pub struct Stale {
-    /// The dead runs' prefixes (`vfaug_<pid>_<tag>_`).
-    pub prefixes: BTreeSet<String>,
-    /// Their files in /dev/shm and under iceoryx2's root, per-node folders included.
-    pub files: Vec<PathBuf>,
-    /// Configuration copies (`<prefix>config.toml` in the temp directory) of versions that
-    /// passed the configuration in a file; it now goes through the worker's stdin.
-    pub configs: Vec<PathBuf>,
-    /// iceoryx2 node folders left empty for a minute or more.
-    pub empty_node_dirs: Vec<PathBuf>,
-}
-
-/// Lists what [`clean_stale_runs`] would remove.
-pub fn stale_runs() -> Stale {
-    let mut s = Stale::default();
-    s.files = ipc::files_in_run_dirs(|name| match dead_run_prefix(name) {
-        Some(p) => {
-            s.prefixes.insert(p);
-            true
-        }
-        None => false,
-    });
-    if let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) {
-        for e in rd.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if dead_run_prefix(&name).is_some_and(|p| name == format!("{p}config.toml")) {
-                s.configs.push(e.path());
-            }
-        }
-    }
-    s.empty_node_dirs = ipc::empty_node_dirs(Duration::from_secs(60));
-    s
-}
-
-/// Removes the /dev/shm and iceoryx2 files (and emptied node folders) of earlier runs whose
-/// coordinator is dead, and their configuration copies; returns what it found.
-pub fn clean_stale_runs() -> Stale {
-    let s = stale_runs();
-    for p in &s.prefixes {
-        ipc::remove_run_files(p);
-    }
-    for c in &s.configs {
-        let _ = std::fs::remove_file(c);
-    }
-    for d in &s.empty_node_dirs {
-        // Fails, as it should, if a node has put a file there since.
-        let _ = std::fs::remove_dir(d);
-    }
-    s
 }
 
 fn random_tag() -> u64 {
@@ -526,7 +436,7 @@ impl Pool {
                 if h.kind == result_kind::READY {
                     if h.index == slot.generation as u64 && !slot.ready {
                         let _ = slot.orders.update_connections();
-                        send_order(slot, &go_header(run_id), &[], &[])?;
+                        slot.send_order(&go_header(run_id), &[], &[])?;
                         slot.ready = true;
                     }
                     continue;
@@ -620,7 +530,7 @@ impl Pool {
                 run_id: self.run_id,
                 ..Default::default()
             };
-            let _ = send_order(s, &h, &[], &[]);
+            let _ = s.send_order(&h, &[], &[]);
         }
         let t0 = Instant::now();
         for s in &mut self.slots {
@@ -653,76 +563,6 @@ struct Received {
     )>,
 }
 
-fn go_header(run_id: u64) -> OrderHeader {
-    OrderHeader {
-        version: WIRE_VERSION,
-        kind: order_kind::GO,
-        run_id,
-        ..Default::default()
-    }
-}
-
-fn send_order(
-    slot: &mut Slot,
-    h: &OrderHeader,
-    refs: &[(u32, &vfaug_protocol::episodes::Episode)],
-    tail: &[u8],
-) -> crate::Result<bool> {
-    let len = refs.iter().map(|(_, e)| wire::ref_len(e)).sum::<usize>() + tail.len();
-    send_with(slot, h, len, |dst| {
-        wire::write_refs_and(dst, refs, tail);
-    })
-}
-
-fn send_bytes(slot: &mut Slot, h: &OrderHeader, bytes: &[u8]) -> crate::Result<bool> {
-    send_with(slot, h, bytes.len(), |dst| {
-        for (i, b) in dst.iter_mut().enumerate() {
-            b.write(bytes.get(i).copied().unwrap_or(0));
-        }
-    })
-}
-
-/// Loans an order of `len` payload bytes, lets `fill` initialise every byte, sends it and wakes
-/// the worker. Returns whether the worker's subscriber got it.
-fn send_with(
-    slot: &mut Slot,
-    h: &OrderHeader,
-    len: usize,
-    fill: impl FnOnce(&mut [core::mem::MaybeUninit<u8>]),
-) -> crate::Result<bool> {
-    let mut s = slot
-        .orders
-        .loan_slice_uninit(len.max(1))
-        .map_err(ipc::ice("loaning an order"))?;
-    *s.user_header_mut() = *h;
-    fill(s.payload_mut());
-    // SAFETY: `fill` initialises every byte (both callers write the whole slice).
-    let s = unsafe { s.assume_init() };
-    let delivered = matches!(s.send(), Ok(1));
-    let _ = slot.wake.notify();
-    Ok(delivered)
-}
-
-/// iceoryx2's clean-up of dead nodes, which in 0.10 waits without a timeout on a segment its
-/// creator left unsized (a worker killed, or stopped, between creating and sizing it) until the
-/// file is gone. Such segments of the run older than `age` are removed before and for as long as
-/// the clean-up runs: one younger than `age` at the start, whose creator had been stopped by
-/// `vfaug stress`, hung the stress run for good.
-fn cleanup_dead_nodes(node: &Node<Ipc>, prefix: &str, age: Duration) {
-    ipc::remove_unsized_segments(prefix, age);
-    let done = std::sync::atomic::AtomicBool::new(false);
-    std::thread::scope(|s| {
-        s.spawn(|| {
-            while !done.load(std::sync::atomic::Ordering::Relaxed) {
-                std::thread::sleep(Duration::from_millis(100));
-                ipc::remove_unsized_segments(prefix, age);
-            }
-        });
-        let _ = node.try_cleanup_dead_nodes();
-        done.store(true, std::sync::atomic::Ordering::Relaxed);
-    });
-}
-
 impl Drop for Pool {
     fn drop(&mut self) {
         self.shutdown();
@@ -734,3 +574,9 @@ impl Drop for Pool {
 
 mod dispatch;
 pub mod limits;
+mod slot;
+mod stale;
+
+use slot::{Slot, go_header};
+pub use stale::{Stale, clean_stale_runs, stale_runs};
+use stale::{UNSIZED_SEGMENT_AGE, cleanup_dead_nodes};
