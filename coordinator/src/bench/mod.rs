@@ -453,7 +453,7 @@ pub fn pool(
         let before = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?.rate();
         pb.inc(1);
         let mut rates = Vec::new();
-        for &w in &args.workers {
+        for (k, &w) in args.workers.iter().enumerate() {
             let mut p =
                 crate::exec::pool::Pool::start(&cfg, crate::exec::pool::PoolOptions::new(w))?;
             // Throughput, not start-up: `start` returns with the first worker ready, and a run
@@ -461,8 +461,8 @@ pub fn pool(
             p.wait_all_ready()?;
             let run = timed_main_job(&cfg, &mut p, 0)?;
             let (e, w_us) = (run.exec, 1e6 * run.secs * w as f64);
-            idle[rates.len()].push(e.worker_idle_us as f64 / w_us);
-            between[rates.len()].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
+            idle[k].push(e.worker_idle_us as f64 / w_us);
+            between[k].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
             rates.push(run.rate());
             drop(p);
             pb.inc(1);

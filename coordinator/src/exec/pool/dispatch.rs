@@ -132,9 +132,7 @@ impl Executor for Pool {
         for slot in &mut self.slots {
             slot.outstanding
                 .retain(|(shard, _)| *shard >= st.base + n_shards);
-            if let Some(t) = slot.idle_since.take() {
-                self.stats.worker_idle_us += (end - t).as_micros() as u64;
-            }
+            self.stats.worker_idle_us += slot.end_idle(end);
         }
         self.stats.run_us += (end - t0).as_micros() as u64;
         let mut out = self.stats;
@@ -313,9 +311,7 @@ impl Pool {
                 if slot.outstanding.is_empty() {
                     let now = Instant::now();
                     slot.last_progress = now;
-                    if let Some(t) = slot.idle_since.take() {
-                        self.stats.worker_idle_us += (now - t).as_micros() as u64;
-                    }
+                    self.stats.worker_idle_us += slot.end_idle(now);
                 }
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {

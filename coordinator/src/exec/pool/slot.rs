@@ -32,6 +32,13 @@ pub(super) struct Slot {
 }
 
 impl Slot {
+    /// Ends the slot's idle spell, if it is in one, at `now`; returns its length in µs.
+    pub(super) fn end_idle(&mut self, now: Instant) -> u64 {
+        self.idle_since
+            .take()
+            .map_or(0, |t| (now - t).as_micros() as u64)
+    }
+
     pub(super) fn send_order(
         &mut self,
         h: &OrderHeader,
