@@ -60,6 +60,38 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// The SHA-256 taken while writing (chunks as they pass, then the re-ordered summary read
+    /// back) is the finished file's, over many chunks.
+    #[test]
+    fn hash_taken_while_writing_is_the_files_hash() {
+        let dir = std::env::temp_dir().join(format!("vfaug-mcap-sha-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("d.mcap");
+        let prov = Provenance {
+            seed: 9,
+            config_toml: "[run]\nseed = 9\n".into(),
+        };
+        let mut w = DatasetWriter::create(&path, prov, &Config::default()).expect("create");
+        // Steps of distinct values, so LZ4 leaves the chunks large: several MiB in all.
+        for i in 0..40u32 {
+            let mut e = ep(Source::Field, u64::from(i), i, 400);
+            for (t, o) in e.obs.iter_mut().enumerate() {
+                for (j, v) in o.iter_mut().enumerate() {
+                    *v = ((i as usize * 7919 + t * 31 + j) as f32).sin();
+                }
+            }
+            w.write(&e).expect("write");
+        }
+        let c = w.finish().expect("finish");
+        let len = std::fs::metadata(&path).expect("meta").len();
+        assert!(len > 2 << 20, "{len} bytes: want several chunks");
+        assert_eq!(
+            c.sha256,
+            crate::util::hash::sha256_file(&path).expect("hash")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn schema_names_every_field() {
         let s = step_schema();

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use vfaug_protocol::episodes::{Episode, Source};
 use vfaug_protocol::layout::LAYOUT_VERSION;
@@ -33,6 +34,8 @@ pub struct DatasetCounts {
     pub by_source: [u64; 3],
     /// Control steps (transitions) in all.
     pub transitions: u64,
+    /// SHA-256 of the finished file (hex), hashed as it was written; empty until `finish`.
+    pub sha256: String,
 }
 
 impl DatasetCounts {
@@ -48,6 +51,8 @@ pub struct DatasetWriter {
     w: Option<Writer<Latched>>,
     /// The first I/O error of the file under `w`, which mcap never sees (see [`Latched`]).
     failure: Failure,
+    /// Set once the data section's chunks are written: [`Latched`] stops hashing there.
+    tap_off: Arc<AtomicBool>,
     tmp: PathBuf,
     path: PathBuf,
     episode_ch: u16,
@@ -104,12 +109,17 @@ impl DatasetWriter {
             .truncate(true)
             .open(&tmp)
             .with_context(|| format!("creating {}", tmp.display()))?;
+        // No seeking: every chunk is written once, in order, so the file can be hashed as it is
+        // written instead of read back (the bytes are the same as with seeking).
         let opts = WriteOptions::new()
+            .disable_seeking(true)
             .compression(Some(Compression::Lz4))
             .profile("vfaug")
             .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
         let failure = Failure::default();
-        let mut w = Writer::with_options(Latched::new(BufWriter::new(file), &failure), opts)?;
+        let tap_off = Arc::new(AtomicBool::new(false));
+        let mut w =
+            Writer::with_options(Latched::new(BufWriter::new(file), &failure, &tap_off), opts)?;
         let step_schema =
             w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
         let ep_schema = w.add_schema(
@@ -159,6 +169,7 @@ impl DatasetWriter {
             _signals: crate::util::signal::Region::enter(),
             w: Some(w),
             failure,
+            tap_off,
             tmp,
             path: path.to_path_buf(),
             episode_ch,
@@ -311,15 +322,24 @@ impl DatasetWriter {
         if r.is_err() {
             let _ = std::fs::remove_file(&self.tmp);
         }
-        r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
-        Ok(self.counts.clone())
+        let sha = r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        Ok(DatasetCounts {
+            sha256: sha,
+            ..self.counts.clone()
+        })
     }
 
+    /// Writes the metadata and the summary, orders the summary, renames the file into place and
+    /// returns its SHA-256.
     fn finish_file(
         &self,
         mut w: Writer<Latched>,
         metadata: BTreeMap<String, String>,
-    ) -> crate::Result<()> {
+    ) -> crate::Result<String> {
+        // The last chunk; everything after it (metadata, summary, footer) is hashed from the file
+        // once the summary is in its final order.
+        w.flush()?;
+        self.tap_off.store(true, Ordering::Relaxed);
         w.write_metadata(&Metadata {
             name: "vfaug".into(),
             metadata,
@@ -328,17 +348,23 @@ impl DatasetWriter {
         if let Some(e) = self.failure.take() {
             return Err(e.into());
         }
-        let file = w
-            .into_inner()
+        let latched = w.into_inner();
+        let (hasher, hashed) = (latched.hasher, latched.hashed);
+        let file = latched
             .inner
             .into_inner()
             .map_err(|e| e.into_error())
             .context("flushing")?;
         canonicalize_summary(&file).context("ordering the summary")?;
         file.sync_all().context("syncing")?;
+        let sha = match hasher {
+            Some(h) => hash_rest(h, &file, hashed).context("hashing the summary")?,
+            // A seek back into hashed bytes (not expected without seeking): read it all back.
+            None => crate::util::hash::sha256_file(&self.tmp)?,
+        };
         std::fs::rename(&self.tmp, &self.path)
             .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
-        Ok(())
+        Ok(sha)
     }
 }
 
@@ -378,21 +404,46 @@ impl Failure {
 /// should never be None". A disk that fills at the dataset's first bytes crashed `generate` that
 /// way instead of naming the file. After a failure, seeks are tracked, not done, so mcap's offset
 /// arithmetic stays consistent while it finishes into nothing; the temporary is removed anyway.
+///
+/// It also hashes the bytes as they pass, up to the end of the data section's chunks (until
+/// `tap_off` is set), so the finished file is not read back to be hashed.
 struct Latched {
     inner: BufWriter<File>,
     failure: Failure,
     /// Logical position and end, kept once the file has failed.
     pos: u64,
     end: u64,
+    /// SHA-256 of bytes `0..hashed`; `None` once a seek made the written bytes differ from the
+    /// bytes hashed.
+    hasher: Option<sha2::Sha256>,
+    hashed: u64,
+    tap_off: Arc<AtomicBool>,
 }
 
 impl Latched {
-    fn new(inner: BufWriter<File>, failure: &Failure) -> Self {
+    fn new(inner: BufWriter<File>, failure: &Failure, tap_off: &Arc<AtomicBool>) -> Self {
         Self {
             inner,
             failure: failure.clone(),
             pos: 0,
             end: 0,
+            hasher: Some(sha2::Digest::new()),
+            hashed: 0,
+            tap_off: tap_off.clone(),
+        }
+    }
+
+    /// Hashes `buf`, just written at `self.pos`, while the tap is on.
+    fn tap(&mut self, buf: &[u8]) {
+        if self.tap_off.load(Ordering::Relaxed) {
+            return;
+        }
+        match &mut self.hasher {
+            Some(h) if self.pos == self.hashed => {
+                sha2::Digest::update(h, buf);
+                self.hashed += buf.len() as u64;
+            }
+            _ => self.hasher = None,
         }
     }
 
@@ -410,6 +461,7 @@ impl std::io::Write for Latched {
         if !self.failed() {
             match self.inner.write(buf) {
                 Ok(n) => {
+                    self.tap(&buf[..n]);
                     self.pos += n as u64;
                     self.end = self.end.max(self.pos);
                     return Ok(n);
@@ -452,6 +504,16 @@ impl std::io::Seek for Latched {
         };
         Ok(self.pos)
     }
+}
+
+/// Finishes `h`, the SHA-256 of `file`'s first `from` bytes, with the rest of the file.
+fn hash_rest(mut h: sha2::Sha256, file: &File, from: u64) -> std::io::Result<String> {
+    use std::os::unix::fs::FileExt;
+    let len = file.metadata()?.len();
+    let mut rest = vec![0u8; len.saturating_sub(from) as usize];
+    file.read_exact_at(&mut rest, from)?;
+    sha2::Digest::update(&mut h, &rest);
+    Ok(crate::util::hash::hex(&sha2::Digest::finalize(h)))
 }
 
 /// Sorts the schema and channel records of the summary section by id and fixes the footer CRC.

@@ -85,7 +85,7 @@ pub fn augment_cmd(
     drop(exec);
     let counts = w.finish()?;
     let secs = t0.elapsed().as_secs_f64();
-    let sha = crate::util::hash::sha256_file(&args.out)?;
+    let sha = counts.sha256.clone();
     let report = stats.report();
     rep.line(report.line().to_string());
     let mut j = serde_json::to_value(&report)?;

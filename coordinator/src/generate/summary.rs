@@ -158,7 +158,7 @@ impl Built {
         }
     }
 
-    /// The summary of the file at `path` (hashed here), with the run's facts.
+    /// The summary of the file at `path`, with the run's facts.
     pub fn summary(&self, path: &Path, run: RunFacts) -> Result<Summary> {
         let c = &self.counts;
         Ok(Summary {
@@ -176,7 +176,12 @@ impl Built {
                 rnd: c.by_source[2],
             },
             transitions: c.transitions,
-            sha256: crate::util::hash::sha256_file(path)?,
+            // Hashed as it was written; a file from elsewhere is read back.
+            sha256: if c.sha256.is_empty() {
+                crate::util::hash::sha256_file(path)?
+            } else {
+                c.sha256.clone()
+            },
             dataset: path.display().to_string(),
             run,
         })

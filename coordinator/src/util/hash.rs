@@ -18,7 +18,7 @@ pub fn sha256_file(path: &Path) -> crate::Result<String> {
     Ok(hex(&h.finalize()))
 }
 
-fn hex(d: &[u8]) -> String {
+pub(crate) fn hex(d: &[u8]) -> String {
     d.iter().map(|b| format!("{b:02x}")).collect()
 }
 
