@@ -9,6 +9,11 @@ impl Cdr {
     pub(crate) fn new() -> Self {
         Self(vec![0x00, 0x01, 0x00, 0x00])
     }
+    /// Empties the message for the next one, keeping its buffer: a dataset's steps are encoded
+    /// one after another into one allocation.
+    pub(crate) fn reset(&mut self) {
+        self.0.truncate(4);
+    }
     pub(crate) fn align(&mut self, n: usize) {
         while !(self.0.len() - 4).is_multiple_of(n) {
             self.0.push(0);

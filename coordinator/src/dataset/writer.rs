@@ -236,7 +236,7 @@ impl DatasetWriter {
         c.f32s(&ep.init);
         self.msg(self.episode_ch, t0, &c.0)?;
         for (t, (o, a)) in ep.obs.iter().zip(&ep.actions).enumerate() {
-            let mut c = Cdr::new();
+            c.reset();
             c.u32(index);
             c.u32(t as u32);
             c.f32s(o);
