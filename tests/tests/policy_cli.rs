@@ -80,6 +80,39 @@ fn train_then_eval_is_identical_for_any_worker_count() {
         assert_eq!(a, eval(m, &["--workers", "2"]), "{class}");
         assert_eq!(a[0]["episodes"], 6);
     }
+    // `eval --action-horizon` on a checkpoint is the checkpoint trained with that horizon.
+    let ah2 = dir.join("dp-ah2");
+    let t = vfaug(&[
+        "train",
+        "--dataset",
+        dataset.to_str().expect("utf-8"),
+        "--policy",
+        "dp",
+        "--out",
+        ah2.to_str().expect("utf-8"),
+        "--epochs",
+        "2",
+        "--action-horizon",
+        "2",
+        "-q",
+    ]);
+    assert!(t.status.success(), "{}", stderr(&t));
+    let dp = dir.join("dp");
+    let dp = dp.to_str().expect("utf-8");
+    assert_eq!(
+        eval(dp, &["--in-process", "--action-horizon", "2"]),
+        eval(ah2.to_str().expect("utf-8"), &["--in-process"])
+    );
+    let mlp = dir.join("mlp");
+    let o = vfaug(&[
+        "eval",
+        "--model",
+        mlp.to_str().expect("utf-8"),
+        "--action-horizon",
+        "2",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no action horizon"), "{}", stderr(&o));
 }
 
 #[test]

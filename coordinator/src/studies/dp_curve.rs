@@ -16,8 +16,7 @@ use crate::train::{
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vfaug_policy::{DenoiserKind, DpPolicy};
-use vfaug_protocol::layout::LAYOUT_VERSION;
+use vfaug_policy::DenoiserKind;
 use vfaug_worker::eval::Trigger;
 use vfaug_worker::job::EvalSpec;
 
@@ -195,15 +194,13 @@ pub fn dp_curve_cmd(
 
 /// A copy of the checkpoint in `dir` that executes `h` actions of each chunk.
 fn with_action_horizon(dir: &Path, h: usize) -> crate::Result<PathBuf> {
-    let mut p = DpPolicy::load(dir, LAYOUT_VERSION)?;
-    p.sidecar.dp.action_horizon = h;
     let out = dir.with_file_name(format!(
         "{}-ah{h}",
         dir.file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default()
     ));
-    p.save(&out)?;
+    crate::train::with_action_horizon(dir, h, &out)?;
     Ok(out)
 }
 

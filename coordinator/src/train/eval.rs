@@ -30,6 +30,8 @@ pub struct EvalOptions {
     pub per_episode: bool,
     /// Write the episodes' observations and actions into this directory ([`super::trace`]).
     pub trace: Option<std::path::PathBuf>,
+    /// Diffusion Policy: execute this many actions of each chunk instead of the checkpoint's.
+    pub action_horizon: Option<usize>,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
     /// Shared options.
@@ -328,7 +330,21 @@ pub fn eval_cmd(
             ),
         }
     }
-    let controller = controller_of(&args.model)?;
+    let mut controller = controller_of(&args.model)?;
+    // Held until the evaluation is done: the workers load the copy by path.
+    let _copy = match (args.action_horizon, &controller) {
+        (None, _) => None,
+        (Some(h), EvalSpec::Model(dir)) => {
+            let copy = ActionHorizonCopy::new(dir, h)
+                .with_context(|| format!("--action-horizon {h} for --model {}", args.model))?;
+            controller = EvalSpec::Model(copy.dir.clone());
+            Some(copy)
+        }
+        (Some(_), _) => crate::bail_usage!(
+            "--action-horizon: applies to a Diffusion Policy checkpoint, not to --model {}",
+            args.model
+        ),
+    };
     let seed = args.seed.unwrap_or(cfg.run.seed);
     let t0 = Instant::now();
     let (cells, workers) = if let Some(dir) = &args.trace {
@@ -382,6 +398,7 @@ pub fn eval_cmd(
     print_cells(&args.model, &cells, rep);
     rep.json(&json!({
         "model": args.model,
+        "action_horizon": args.action_horizon,
         "seed": seed,
         "workers": workers,
         "seconds": t0.elapsed().as_secs_f64(),
@@ -394,6 +411,30 @@ pub fn eval_cmd(
         }).collect::<Vec<_>>(),
     }));
     Ok(())
+}
+
+/// A temporary copy of a Diffusion Policy checkpoint that executes `h` actions of each chunk,
+/// removed on drop: inference settings tried without touching the checkpoint.
+struct ActionHorizonCopy {
+    dir: std::path::PathBuf,
+}
+
+impl ActionHorizonCopy {
+    fn new(dir: &std::path::Path, h: usize) -> crate::Result<Self> {
+        static COPIES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = COPIES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let copy =
+            std::env::temp_dir().join(format!("vfaug-eval-ah{h}-{}-{n}", std::process::id()));
+        let me = Self { dir: copy };
+        crate::train::with_action_horizon(dir, h, &me.dir)?;
+        Ok(me)
+    }
+}
+
+impl Drop for ActionHorizonCopy {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
 }
 
 /// Appends one results.json entry per cell.

@@ -8,7 +8,7 @@ use crate::{util::output, util::progress};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
-use vfaug_policy::{DenoiserKind, DpSpec, HistoryJump, MlpSpec, Samples, TrainSpec};
+use vfaug_policy::{DenoiserKind, DpSpec, HistoryJump, MlpSpec, Policy, Samples, TrainSpec};
 use vfaug_protocol::episodes::Episode;
 use vfaug_protocol::layout::{ACTION_DIM, LAYOUT_VERSION, OBS_DIM};
 
@@ -470,6 +470,27 @@ pub fn train_cmd(
         args.out.display()
     ));
     rep.json(&j.json());
+    Ok(())
+}
+
+/// Saves into `out` a copy of the Diffusion Policy checkpoint in `dir` that executes `h` actions
+/// of each chunk before planning again (the weights unchanged).
+pub fn with_action_horizon(dir: &Path, h: usize, out: &Path) -> crate::Result<()> {
+    let p = match Policy::load(dir, LAYOUT_VERSION)? {
+        Policy::Dp(p) => p,
+        Policy::Mlp(_) => crate::bail_usage!(
+            "{}: an MLP checkpoint has no action horizon (it plans every step)",
+            dir.display()
+        ),
+    };
+    let mut p = *p;
+    let pred = p.sidecar.dp.pred_horizon;
+    crate::ensure_usage!(
+        (1..=pred).contains(&h),
+        "action horizon {h}: must be in 1..={pred}, the checkpoint's prediction horizon"
+    );
+    p.sidecar.dp.action_horizon = h;
+    p.save(out)?;
     Ok(())
 }
 

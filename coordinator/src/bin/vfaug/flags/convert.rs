@@ -244,6 +244,7 @@ impl From<EvalArgs> for lib::train::eval::EvalOptions {
             seed: a.seed,
             per_episode: a.per_episode,
             trace: a.trace,
+            action_horizon: a.action_horizon.map(|h| h as usize),
             pool: a.pool.into(),
             common: a.common.into(),
         }

@@ -110,6 +110,10 @@ pub struct EvalArgs {
     /// the outcomes are those of the untraced evaluation.
     #[arg(long, value_name = "DIR", conflicts_with = "workers")]
     pub trace: Option<std::path::PathBuf>,
+    /// Diffusion Policy: actions of each 16-action chunk executed before planning again,
+    /// instead of the checkpoint's (evaluated on a temporary copy; the checkpoint is unchanged).
+    #[arg(long)]
+    pub action_horizon: Option<u64>,
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
