@@ -162,7 +162,7 @@ fn train_rejects_bad_dp_choices_by_flag() {
 /// The DP learning-curve study, quick: every arm's snapshots evaluated at t = 0 and the grasp
 /// trigger, action horizons 8 and 4 on the last, results.json and the plot.
 #[test]
-fn dp_curve_quick_evaluates_every_snapshot_and_both_action_horizons() {
+fn dp_curve_quick_evaluates_every_snapshot_and_every_action_horizon() {
     let dir = TempDir::new("dp-curve");
     let out = dir.join("c");
     let o = vfaug(&[
@@ -207,7 +207,7 @@ fn dp_curve_quick_evaluates_every_snapshot_and_both_action_horizons() {
             .iter()
             .filter_map(|h| h["action_horizon"].as_u64())
             .collect();
-        assert_eq!(hs, [8, 4]);
+        assert_eq!(hs, [8, 4, 1]);
         assert!(a["seconds_per_step"].as_f64().expect("s/step") > 0.0);
     }
     let png = std::fs::read(out.join("dp_curve.png")).expect("plot");

@@ -147,7 +147,7 @@ pub fn dp_curve_cmd(
         }
         let mut horizons = Vec::new();
         let last = snapshot_dir(&models.join(name), total);
-        for h in [8, 4] {
+        for h in [8, 4, 1] {
             let dir = if h == choice.action_horizon {
                 last.clone()
             } else {

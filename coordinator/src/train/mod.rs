@@ -117,15 +117,16 @@ pub struct DpChoice {
 }
 
 impl Default for DpChoice {
-    /// The residual MLP with history jumps on a tenth of the windows, re-planning every 4
-    /// actions: on this CPU it trains ~12× faster a step than the U-Net; without jumps the
+    /// The residual MLP with history jumps on a tenth of the windows, re-planning after every
+    /// action: on this CPU it trains ~12× faster a step than the U-Net; without jumps the
     /// Diffusion Policy never recovers from a re-placement at the grasp (0/24 really perturbed,
     /// against 19/27 with them); horizon 4 recovers more than 8 on the same weights under every
-    /// trigger (`docs/policies.md`).
+    /// trigger, and horizon 1 more than 4 (on held-out episodes, Table I's weights: 596/598
+    /// against 587/599 under the three triggers; `docs/policies.md`), at 4× the planning.
     fn default() -> Self {
         Self {
             denoiser: DenoiserKind::Resmlp,
-            action_horizon: 4,
+            action_horizon: 1,
             history_jump: 0.1,
             replan_jump: 0.0,
         }

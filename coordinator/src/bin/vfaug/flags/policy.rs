@@ -48,7 +48,7 @@ pub struct DpArgs {
     #[arg(long, value_enum)]
     pub denoiser: Option<Denoiser>,
     /// Diffusion Policy: actions of each 16-action chunk executed before planning again
-    /// [default: 4].
+    /// [default: 1].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16))]
     pub action_horizon: Option<u64>,
     /// Diffusion Policy: share of training windows whose observation history holds a cube
@@ -236,7 +236,7 @@ pub enum Study {
     /// field ablations, on really-perturbed episodes and event triggers.
     Sampling,
     /// The Diffusion Policy's learning curves: U-Net vs. residual-MLP denoiser, history jumps,
-    /// action horizon 8 vs. 4 (`--dp-steps` is the curve's length).
+    /// action horizon 8 vs. 4 vs. 1 (`--dp-steps` is the curve's length).
     DpCurve,
 }
 
