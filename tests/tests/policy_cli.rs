@@ -321,6 +321,56 @@ fn reproduce_quick_writes_every_cell_and_the_plot() {
     }
     let png = std::fs::read(out.join("table1.png")).expect("plot");
     assert_eq!(&png[..4], b"\x89PNG");
+
+    // Again with --reuse-models: no training, the same models, so the same cells.
+    let again = |epochs: &str, extra: &[&str]| {
+        let mut args = vec![
+            "reproduce",
+            "--quick",
+            "--min-perturbed",
+            "6",
+            "--max-episodes",
+            "20",
+            "--epochs",
+            epochs,
+            "--seeds",
+            "2",
+            "--policies",
+            "mlp",
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--reuse-models",
+            "-q",
+        ];
+        args.extend_from_slice(extra);
+        vfaug(&args)
+    };
+    let o = again("2", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r2: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).expect("results"))
+            .expect("JSON");
+    assert_eq!(r2["cells"], r["cells"]);
+    let training = r2["training"].as_array().expect("training");
+    assert_eq!(training.len(), 6);
+    for t in training {
+        assert_eq!(t["train"]["reused"], true, "{t}");
+    }
+    // A model trained with other settings is refused, not overwritten.
+    let o = again("2", &["--seed", "5"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("trained on another dataset"),
+        "{}",
+        stderr(&o)
+    );
+    let o = again("3", &[]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("with other training settings"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// `eval --trace DIR` runs the very episodes of the untraced evaluation: the same outcomes,

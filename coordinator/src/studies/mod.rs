@@ -14,6 +14,10 @@ pub fn reproduce_cmd(
     opts: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
+    crate::ensure_usage!(
+        !opts.reuse_models || opts.study == Study::Table1,
+        "--reuse-models: only Table I reuses its models (the other studies train every run)"
+    );
     match opts.study {
         Study::Table1 => table1::table1_cmd(opts, rep),
         Study::Sampling => sampling::sampling_cmd(opts, rep),

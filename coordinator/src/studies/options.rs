@@ -37,6 +37,9 @@ pub struct ReproduceOptions {
     pub dp: crate::train::DpChoice,
     /// Policy classes to train and evaluate (comma-separated).
     pub policies: Vec<crate::train::PolicyClass>,
+    /// Table I: keep the checkpoints an earlier run left in `out` where they were trained as
+    /// this run would train them ([`crate::train::reuse`]).
+    pub reuse_models: bool,
     /// Seed (default: the config's `run.seed`).
     pub seed: Option<u64>,
     /// Worker pool options.

@@ -127,49 +127,72 @@ pub fn table1_cmd(
             g.built.counts.episodes(),
             g.built.counts.transitions
         ));
-        datasets.push((variant, tag, path, g.built.counts.transitions));
+        let sha = g.built.counts.sha256.clone();
+        datasets.push((variant, tag, path, g.built.counts.transitions, sha));
     }
     // 2. Every model (policy × dataset × training seed), one training per core at once (each is
     //    single-threaded and seeded, so the models do not depend on the schedule); the longest
     //    first. Training seed i is `seed + i`: seed 0 of a run is the run seed, as before.
     let mut jobs = Vec::new();
     for &class in args.policies.iter().rev() {
-        for (variant, tag, path, _) in &datasets {
+        for (variant, tag, path, _, sha) in &datasets {
             for i in 0..n_seeds {
                 let model = model_dir(&args.out, tag, class, i);
                 let b = match class {
                     PolicyClass::Mlp => mlp_budget,
                     PolicyClass::Dp => dp_budget,
                 };
-                jobs.push((*variant, class, path.clone(), model, b, seed + i));
+                let req = TrainRequest {
+                    class,
+                    epochs: b.epochs(),
+                    steps: b.steps(),
+                    seed: seed + i,
+                    obs_horizon: None,
+                    dp: args.dp,
+                    snapshots: Vec::new(),
+                };
+                jobs.push((*variant, path.clone(), sha, model, req));
             }
         }
     }
+    // `--reuse-models`: the checkpoints of an earlier run trained exactly so (checked here,
+    // before any training starts) are not trained again.
+    let mut reused = Vec::new();
+    for (_, _, sha, model, req) in &jobs {
+        reused.push(if args.reuse_models {
+            crate::train::reuse::reused(sha, model, req)?
+        } else {
+            None
+        });
+    }
     let threads = train_threads(jobs.len());
     let t_train = Instant::now();
-    let trained = run_parallel(&jobs, |(_, class, path, model, b, s), multi| {
-        let req = TrainRequest {
-            class: *class,
-            epochs: b.epochs(),
-            steps: b.steps(),
-            seed: *s,
-            obs_horizon: None,
-            dp: args.dp,
-            snapshots: Vec::new(),
-        };
-        train_file(path, model, req, Some(multi), args.common.quiet)
+    let todo: Vec<usize> = (0..jobs.len()).filter(|&i| reused[i].is_none()).collect();
+    let trained = run_parallel(&todo, |&i, multi| {
+        let (_, path, _, model, req) = &jobs[i];
+        train_file(path, model, req.clone(), Some(multi), args.common.quiet)
     });
+    for (i, r) in todo.into_iter().zip(trained) {
+        reused[i] = Some(r?);
+    }
+    let n_reused = reused.iter().flatten().filter(|r| r.reused).count();
     rep.line(format!(
-        "trained {} models in {:.1} min on {threads} threads",
-        jobs.len(),
-        t_train.elapsed().as_secs_f64() / 60.0
+        "trained {} models in {:.1} min on {threads} threads{}",
+        jobs.len() - n_reused,
+        t_train.elapsed().as_secs_f64() / 60.0,
+        if n_reused > 0 {
+            format!(" ({n_reused} reused from {})", args.out.display())
+        } else {
+            String::new()
+        }
     ));
-    for ((variant, class, _, _, _, s), r) in jobs.iter().zip(trained) {
-        let tj = r?;
+    for ((variant, _, _, _, req), tj) in jobs.iter().zip(reused.into_iter().flatten()) {
+        let s = req.seed;
         rep.line(format!(
-            "  {} {} seed {s}: {}",
-            class.name(),
+            "  {} {} seed {s}{}: {}",
+            req.class.name(),
             variant.name(),
+            if tj.reused { " (reused)" } else { "" },
             tj.line()
         ));
         train_log.push(json!({"dataset": variant.name(), "seed": s, "train": tj.json()}));
@@ -178,7 +201,7 @@ pub fn table1_cmd(
     //    seed's model meets the same episodes (the evaluation seed is the run's).
     let mut evals = Vec::new();
     for &class in &args.policies {
-        for (variant, tag, _, trans) in &datasets {
+        for (variant, tag, _, trans, _) in &datasets {
             let name = class.name();
             for i in 0..n_seeds {
                 let model = model_dir(&args.out, tag, class, i);

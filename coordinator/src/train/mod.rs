@@ -2,6 +2,7 @@
 //! object re-placement, on the pool) in [`eval`].
 
 pub mod eval;
+pub mod reuse;
 pub mod trace;
 
 use crate::{util::output, util::progress};
@@ -223,6 +224,40 @@ pub struct TrainRequest {
     pub snapshots: Vec<usize>,
 }
 
+impl TrainRequest {
+    /// The optimizer's settings this request trains with (as the checkpoint records them).
+    pub fn train_spec(&self) -> TrainSpec {
+        match self.class {
+            PolicyClass::Mlp => TrainSpec {
+                epochs: self.epochs,
+                steps: self.steps,
+                seed: self.seed,
+                ..Default::default()
+            },
+            PolicyClass::Dp => TrainSpec {
+                history_jump: self.dp.jump(),
+                ..dp_train_spec(self.epochs, self.steps, self.seed)
+            },
+        }
+    }
+
+    /// The MLP's layout for this request.
+    pub fn mlp_spec(&self) -> MlpSpec {
+        MlpSpec {
+            obs_dim: OBS_DIM,
+            act_dim: ACTION_DIM,
+            hidden: 256,
+            layers: 3,
+            obs_horizon: self.obs_horizon.unwrap_or(MLP_OBS_HORIZON),
+        }
+    }
+
+    /// The Diffusion Policy's network and inference settings for this request.
+    pub fn dp_spec(&self) -> DpSpec {
+        self.dp.spec(self.obs_horizon.unwrap_or(2))
+    }
+}
+
 /// Where the snapshot of step `step` of a training into `out` is saved.
 pub fn snapshot_dir(out: &Path, step: usize) -> std::path::PathBuf {
     out.join("snapshots").join(step.to_string())
@@ -265,27 +300,13 @@ pub fn train_episodes(
 ) -> crate::Result<TrainReport> {
     let TrainRequest {
         class,
-        epochs,
-        steps,
-        seed,
-        obs_horizon,
-        dp,
-        snapshots,
+        ref snapshots,
+        ..
     } = req;
     crate::ensure!(!episodes.is_empty(), "no episodes to train {what} on");
     let data = samples_of(episodes);
-    let train = match class {
-        PolicyClass::Mlp => TrainSpec {
-            epochs,
-            steps,
-            seed,
-            ..Default::default()
-        },
-        PolicyClass::Dp => TrainSpec {
-            history_jump: dp.jump(),
-            ..dp_train_spec(epochs, steps, seed)
-        },
-    };
+    let train = req.train_spec();
+    let mlp_spec = req.mlp_spec();
     let (total_steps, epochs) = train.schedule(data.len());
     let what = format!("{} {what}", class.name());
     let mut pb = progress::bar(total_steps as u64, &what, quiet);
@@ -301,14 +322,7 @@ pub fn train_episodes(
     let _unpolled = crate::util::signal::Unpolled::enter();
     let (stats, model) = match class {
         PolicyClass::Mlp => {
-            let spec = MlpSpec {
-                obs_dim: OBS_DIM,
-                act_dim: ACTION_DIM,
-                hidden: 256,
-                layers: 3,
-                obs_horizon: obs_horizon.unwrap_or(MLP_OBS_HORIZON),
-            };
-            let p = vfaug_policy::train_mlp(&data, spec, train, sha, LAYOUT_VERSION, on_step)?;
+            let p = vfaug_policy::train_mlp(&data, mlp_spec, train, sha, LAYOUT_VERSION, on_step)?;
             p.save(out)?;
             (
                 p.sidecar.stats.clone(),
@@ -318,11 +332,11 @@ pub fn train_episodes(
             )
         }
         PolicyClass::Dp => {
-            let spec = dp.spec(obs_horizon.unwrap_or(2));
+            let spec = req.dp_spec();
             let mut save =
                 |p: vfaug_policy::DpPolicy| p.save(&snapshot_dir(out, p.sidecar.stats.steps));
             let snaps = vfaug_policy::Snapshots {
-                at: &snapshots,
+                at: snapshots,
                 each: &mut save,
             };
             let p = vfaug_policy::train_dp_snapshots(
@@ -356,6 +370,7 @@ pub fn train_episodes(
         seconds_per_epoch_median: crate::util::stats::median(&stats.epoch_seconds),
         out: out.display().to_string(),
         model,
+        reused: false,
     })
 }
 
@@ -401,6 +416,9 @@ pub struct TrainReport {
     /// The architecture.
     #[serde(flatten)]
     pub model: ModelSpec,
+    /// Taken from an earlier run's checkpoint instead of trained (`--reuse-models`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub reused: bool,
 }
 
 impl TrainReport {

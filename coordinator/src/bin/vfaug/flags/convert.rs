@@ -268,6 +268,7 @@ impl From<ReproduceArgs> for lib::studies::ReproduceOptions {
             dp_steps: a.dp_steps,
             seeds: a.seeds,
             policies: a.policies.into_iter().map(Into::into).collect(),
+            reuse_models: a.reuse_models,
             dp: a.dp.into(),
             seed: a.seed,
             pool: a.pool.into(),

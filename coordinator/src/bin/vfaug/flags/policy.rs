@@ -147,6 +147,12 @@ pub struct ReproduceArgs {
     /// default all). The MLP is trained on every arm.
     #[arg(long, value_delimiter = ',', value_parser = ["around", "uniform", "object", "on-policy", "rnd"])]
     pub dp_arms: Option<Vec<String>>,
+    /// Table I: keep the models an earlier run left in `--out` where each was trained exactly
+    /// as this run would train it (same dataset bytes, class, network, steps and seed; a
+    /// Diffusion Policy's inference settings are updated in place), and train only the rest;
+    /// a model trained differently is an error.
+    #[arg(long)]
+    pub reuse_models: bool,
     /// Output directory (datasets, models, results.json, table1.png).
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
