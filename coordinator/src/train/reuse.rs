@@ -71,7 +71,13 @@ pub fn reused(
     if sha != dataset_sha {
         return Err(differs("on another dataset"));
     }
-    if train != req.train_spec() {
+    // Under a step budget the pass count is not a setting (`vfaug train --steps` records its
+    // default epochs, `reproduce` one).
+    let mut want = req.train_spec();
+    if want.steps.is_some() && train.steps == want.steps {
+        want.epochs = train.epochs;
+    }
+    if train != want {
         return Err(differs(
             "with other training settings (steps, epochs or seed)",
         ));
