@@ -6,6 +6,15 @@ use vfaug_tests::{TempDir, generate_json, path_str, stderr, vfaug, write_config}
 
 const SMALL: &str = "[dataset]\ndemos = 4\nrollouts = 6\n";
 
+/// Held by every test here that starts a pool: a pool's start removes the files of dead runs,
+/// and would take those of the run `vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else`
+/// kills before that test lists them (it failed so in a full suite on a loaded machine).
+static POOLS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn pools() -> std::sync::MutexGuard<'static, ()> {
+    POOLS.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 #[test]
 fn version_names_the_commit_and_completions_are_printed() {
     let v = vfaug(&["--version"]);
@@ -71,6 +80,7 @@ fn workers_above_what_the_machine_holds_are_refused_with_the_bound() {
 
 #[test]
 fn summary_is_the_same_bytes_on_the_pool_and_in_process_and_run_facts_go_beside_it() {
+    let _pools = pools();
     let dir = TempDir::new("ops-summary");
     let cfg = write_config(&dir, "small.toml", SMALL);
     let a = generate_json(&cfg, &dir.join("a"), "3", &["--workers", "2"]);
@@ -96,6 +106,7 @@ fn summary_is_the_same_bytes_on_the_pool_and_in_process_and_run_facts_go_beside_
 
 #[test]
 fn temporaries_of_a_killed_run_are_gone_after_the_next_run() {
+    let _pools = pools();
     let dir = TempDir::new("ops-temps");
     let cfg = write_config(&dir, "small.toml", SMALL);
     let out = dir.join("k");
@@ -114,6 +125,7 @@ fn temporaries_of_a_killed_run_are_gone_after_the_next_run() {
 
 #[test]
 fn sigint_or_sigterm_at_any_moment_of_a_run_exits_130_and_leaves_nothing() {
+    let _pools = pools();
     use std::os::unix::process::ExitStatusExt;
     let dir = TempDir::new("ops-signals");
     let cfg = write_config(&dir, "c.toml", "[dataset]\ndemos = 12\nrollouts = 40\n");
@@ -207,6 +219,7 @@ fn vfaug_with_small_tmpfs(
 /// starts, naming /dev/shm and the size needed; the in-process executor needs none.
 #[test]
 fn a_small_dev_shm_is_refused_up_front_not_a_sigbus() {
+    let _pools = pools();
     let dir = TempDir::new("ops-shm");
     let cfg = write_config(&dir, "small.toml", SMALL);
     let out = dir.join("o");
@@ -232,6 +245,7 @@ fn a_small_dev_shm_is_refused_up_front_not_a_sigbus() {
 /// `vfaug clean`, which touches nothing of a live process.
 #[test]
 fn vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else() {
+    let _pools = pools();
     let dir = TempDir::new("ops-clean");
     let cfg = write_config(&dir, "c.toml", "[dataset]\ndemos = 12\nrollouts = 200\n");
     let out = dir.join("o");
