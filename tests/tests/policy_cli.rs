@@ -40,11 +40,18 @@ fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
 fn train_then_eval_is_identical_for_any_worker_count() {
     let dir = TempDir::new("policy");
     let dataset = generate_small(&dir, "[dataset]\ndemos = 6\nrollouts = 10\n");
-    // The DP's default (residual MLP, history jumps) and the paper's U-Net.
+    // The DP's default (residual MLP, history jumps) and the paper's U-Net. They re-plan every
+    // 8 actions, not every action as by default: a debug-build plan costs about a second, and
+    // the identity across worker counts does not depend on how often it runs.
     for (name, class, epochs, extra) in [
         ("mlp", "mlp", "3", &[][..]),
-        ("dp", "dp", "2", &[][..]),
-        ("dp-unet", "dp", "2", &["--denoiser", "unet"][..]),
+        ("dp", "dp", "2", &["--action-horizon", "8"][..]),
+        (
+            "dp-unet",
+            "dp",
+            "2",
+            &["--denoiser", "unet", "--action-horizon", "8"][..],
+        ),
     ] {
         let model = dir.join(name);
         let mut args = vec![
@@ -174,6 +181,9 @@ fn dp_curve_quick_evaluates_every_snapshot_and_every_action_horizon() {
         "8",
         "--episodes",
         "2",
+        // The snapshots at horizon 8 (cheap in a debug build); 4 and 1 are measured on copies.
+        "--action-horizon",
+        "8",
         "--out",
         out.to_str().expect("utf-8"),
         "-q",
