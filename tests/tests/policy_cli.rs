@@ -40,6 +40,25 @@ fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
 fn train_then_eval_is_identical_for_any_worker_count() {
     let dir = TempDir::new("policy");
     let dataset = generate_small(&dir, "[dataset]\ndemos = 6\nrollouts = 10\n");
+    let train = |out: &std::path::Path, class: &str, epochs: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--dataset",
+            dataset.to_str().expect("utf-8"),
+            "--policy",
+            class,
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--epochs",
+            epochs,
+            "--json",
+            "-q",
+        ];
+        args.extend_from_slice(extra);
+        let t = vfaug(&args);
+        assert!(t.status.success(), "{}", stderr(&t));
+        last_json(&t)
+    };
     // The DP's default (residual MLP, history jumps) and the paper's U-Net. They re-plan every
     // 8 actions, not every action as by default: a debug-build plan costs about a second, and
     // the identity across worker counts does not depend on how often it runs.
@@ -54,23 +73,7 @@ fn train_then_eval_is_identical_for_any_worker_count() {
         ),
     ] {
         let model = dir.join(name);
-        let mut args = vec![
-            "train",
-            "--dataset",
-            dataset.to_str().expect("utf-8"),
-            "--policy",
-            class,
-            "--out",
-            model.to_str().expect("utf-8"),
-            "--epochs",
-            epochs,
-            "--json",
-            "-q",
-        ];
-        args.extend_from_slice(extra);
-        let t = vfaug(&args);
-        assert!(t.status.success(), "{}", stderr(&t));
-        let tj = last_json(&t);
+        let tj = train(&model, class, epochs, extra);
         assert_eq!(tj["policy"], class);
         if class == "dp" {
             let want = if name == "dp" { "resmlp" } else { "unet" };
@@ -89,21 +92,7 @@ fn train_then_eval_is_identical_for_any_worker_count() {
     }
     // `eval --action-horizon` on a checkpoint is the checkpoint trained with that horizon.
     let ah2 = dir.join("dp-ah2");
-    let t = vfaug(&[
-        "train",
-        "--dataset",
-        dataset.to_str().expect("utf-8"),
-        "--policy",
-        "dp",
-        "--out",
-        ah2.to_str().expect("utf-8"),
-        "--epochs",
-        "2",
-        "--action-horizon",
-        "2",
-        "-q",
-    ]);
-    assert!(t.status.success(), "{}", stderr(&t));
+    train(&ah2, "dp", "2", &["--action-horizon", "2"]);
     let dp = dir.join("dp");
     let dp = dp.to_str().expect("utf-8");
     assert_eq!(

@@ -158,10 +158,11 @@ impl Built {
         }
     }
 
-    /// The summary of the file at `path`, with the run's facts.
-    pub fn summary(&self, path: &Path, run: RunFacts) -> Result<Summary> {
+    /// The summary of the file at `path`, with the run's facts; its `sha256` is the one the
+    /// writer took while writing the file.
+    pub fn summary(&self, path: &Path, run: RunFacts) -> Summary {
         let c = &self.counts;
-        Ok(Summary {
+        Summary {
             variant: self.variant.name().to_string(),
             seed: self.seed,
             demos_planned: self.demos.0,
@@ -176,15 +177,10 @@ impl Built {
                 rnd: c.by_source[2],
             },
             transitions: c.transitions,
-            // Hashed as it was written; a file from elsewhere is read back.
-            sha256: if c.sha256.is_empty() {
-                crate::util::hash::sha256_file(path)?
-            } else {
-                c.sha256.clone()
-            },
+            sha256: c.sha256.clone(),
             dataset: path.display().to_string(),
             run,
-        })
+        }
     }
 }
 

@@ -322,7 +322,7 @@ impl Daemon {
                 job: Some(id.to_string()),
                 ..RunFacts::default()
             },
-        )?;
+        );
         summary.write(&out_dir.join("summary.json"))?;
         let sha = summary.sha256;
         st.state = "done".into();

@@ -166,7 +166,7 @@ pub fn merge_cmd(
             items_computed_by_merge: Some(computed),
             ..RunFacts::default()
         },
-    )?;
+    );
     s.write(&args.out.join("summary.json"))?;
     rep.line(format!(
         "merge: {} shards -> {} ({} trajectories: {} demo, {} field, {} rnd; {} transitions; \

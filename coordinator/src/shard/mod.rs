@@ -219,7 +219,7 @@ pub fn generate_cmd(
             coordinator_peak_rss_kb: crate::util::output::peak_rss_kb(),
             ..RunFacts::default()
         },
-    )?;
+    );
     summary.write(&args.out.join("summary.json"))?;
     rep.line(format!(
         "generate ({}): {} trajectories ({} demo, {} field, {} rnd), {} transitions in {secs:.1} s \

@@ -156,10 +156,10 @@ pub fn table1_cmd(
         }
     }
     // `--reuse-models`: the checkpoints of an earlier run trained exactly so (checked here,
-    // before any training starts) are not trained again.
-    let mut reused = Vec::new();
+    // before any training starts) are not trained again. Each job's report, reused or trained.
+    let mut reports = Vec::new();
     for (_, _, sha, model, req) in &jobs {
-        reused.push(if args.reuse_models {
+        reports.push(if args.reuse_models {
             crate::train::reuse::reused(sha, model, req)?
         } else {
             None
@@ -167,15 +167,15 @@ pub fn table1_cmd(
     }
     let threads = train_threads(jobs.len());
     let t_train = Instant::now();
-    let todo: Vec<usize> = (0..jobs.len()).filter(|&i| reused[i].is_none()).collect();
+    let todo: Vec<usize> = (0..jobs.len()).filter(|&i| reports[i].is_none()).collect();
     let trained = run_parallel(&todo, |&i, multi| {
         let (_, path, _, model, req) = &jobs[i];
         train_file(path, model, req.clone(), Some(multi), args.common.quiet)
     });
     for (i, r) in todo.into_iter().zip(trained) {
-        reused[i] = Some(r?);
+        reports[i] = Some(r?);
     }
-    let n_reused = reused.iter().flatten().filter(|r| r.reused).count();
+    let n_reused = reports.iter().flatten().filter(|r| r.reused).count();
     rep.line(format!(
         "trained {} models in {:.1} min on {threads} threads{}",
         jobs.len() - n_reused,
@@ -186,7 +186,7 @@ pub fn table1_cmd(
             String::new()
         }
     ));
-    for ((variant, _, _, _, req), tj) in jobs.iter().zip(reused.into_iter().flatten()) {
+    for ((variant, _, _, _, req), tj) in jobs.iter().zip(reports.into_iter().flatten()) {
         let s = req.seed;
         rep.line(format!(
             "  {} {} seed {s}{}: {}",
