@@ -278,3 +278,95 @@ fn trainings_side_by_side_give_the_models_they_give_alone() {
     });
     assert_eq!(alone, together);
 }
+
+/// Episodes of a gripper turning towards an upright object's nearest face: obs (cos ψ, sin ψ,
+/// quaternion of the object), action = the bounded yaw step and a flag.
+fn yaw_data(episodes: usize) -> Samples {
+    let mut s = Samples {
+        obs_dim: 6,
+        act_dim: 2,
+        ..Default::default()
+    };
+    let quarter = std::f32::consts::FRAC_PI_2;
+    for e in 0..episodes {
+        let obj = (e % 9) as f32 * 0.37 - 1.4;
+        let mut ee = (e % 4) as f32 * 0.5 - 0.7;
+        for _ in 0..20 {
+            let err = (obj - ee + quarter / 2.0).rem_euclid(quarter) - quarter / 2.0;
+            let a = err.clamp(-0.1, 0.1);
+            let h = obj / 2.0;
+            s.obs
+                .extend_from_slice(&[ee.cos(), ee.sin(), 0.0, 0.0, h.sin(), h.cos()]);
+            s.act
+                .extend_from_slice(&[a, if err.abs() < 0.02 { 1.0 } else { -1.0 }]);
+            ee += a;
+        }
+        s.episode_ends.push(s.act.len() / 2);
+    }
+    s
+}
+
+#[test]
+fn rel_yaw_widens_the_frames_and_survives_a_checkpoint() {
+    let rel = vfaug_policy::RelYaw {
+        ee_cos_sin: 0,
+        quat: 2,
+        order: 4,
+    };
+    let spec = DpSpec {
+        rel_yaw: Some(rel),
+        ..DpSpec {
+            obs_dim: 6,
+            ..resmlp()
+        }
+    };
+    assert_eq!(spec.frame_dim(), 8);
+    let jump = HistoryJump {
+        prob: 0.5,
+        take: vec![2, 3, 4, 5],
+        relative: Vec::new(),
+    };
+    let t = TrainSpec {
+        steps: Some(8),
+        history_jump: Some(jump),
+        ..train_spec(1)
+    };
+    let p = train_dp(
+        &yaw_data(18),
+        spec.clone(),
+        t.clone(),
+        "sha",
+        1,
+        |_, _, _| {},
+    )
+    .expect("trains");
+    assert_eq!(
+        p.sidecar.obs_norm.min.len(),
+        8,
+        "normalized over the widened frames"
+    );
+    let plain = DpSpec {
+        rel_yaw: None,
+        ..spec.clone()
+    };
+    let q = train_dp(&yaw_data(18), plain, t.clone(), "sha", 1, |_, _, _| {}).expect("trains");
+    let obs = [1.0f32, 0.0, 0.0, 0.0, 0.2f32.sin(), 0.2f32.cos()].repeat(2);
+    assert_ne!(
+        p.plan(&obs, 1),
+        q.plan(&obs, 1),
+        "the feature reaches the network"
+    );
+    let dir = std::env::temp_dir().join(format!("vfaug-dp-relyaw-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    p.save(&dir).expect("saves");
+    let r = DpPolicy::load(&dir, 1).expect("loads");
+    assert_eq!(r.spec().rel_yaw, Some(rel));
+    assert_eq!(p.plan(&obs, 1), r.plan(&obs, 1), "bit-identical plans");
+    let _ = std::fs::remove_dir_all(&dir);
+    let bad = DpSpec {
+        rel_yaw: Some(vfaug_policy::RelYaw { quat: 3, ..rel }),
+        ..spec
+    };
+    let e = train_dp(&yaw_data(4), bad, t, "sha", 1, |_, _, _| {}).expect_err("quat past 6");
+    assert!(e.to_string().contains("rel_yaw"), "{e}");
+}

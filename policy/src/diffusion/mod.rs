@@ -24,7 +24,7 @@ use crate::{
     CHECKPOINT_VERSION, HistoryJump, MinMax, PolicyError, SplitMix, TrainSpec, TrainStats,
     bad_checkpoint, gather, load_weights, read_sidecar, save_checkpoint, scalar, shuffle, to_vec,
 };
-use crate::{Samples, cosine_lr};
+use crate::{RelYaw, Samples, cosine_lr};
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
@@ -138,6 +138,10 @@ pub struct DpSpec {
     /// as at an episode's start. 0: never (the paper's receding horizon).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub replan_jump: f32,
+    /// Appends the object's yaw relative to the end effector's to every observation frame
+    /// ([`RelYaw`]); absent: the raw frames only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rel_yaw: Option<RelYaw>,
 }
 
 fn is_zero(v: &f32) -> bool {
@@ -165,6 +169,7 @@ impl DpSpec {
             ema_power: 0.75,
             ema_max_decay: 0.9999,
             replan_jump: 0.0,
+            rel_yaw: None,
         }
     }
 
@@ -241,11 +246,28 @@ impl DpSpec {
         if !(0.0..1.0).contains(&self.ema_max_decay) || self.ema_power <= 0.0 {
             return bad("ema_max_decay must be in [0, 1) and ema_power positive".into());
         }
+        if let Some(r) = &self.rel_yaw {
+            r.validate(self.obs_dim)?;
+        }
         Ok(())
     }
 
     fn cond_dim(&self) -> usize {
-        self.step_embed + self.obs_horizon * self.obs_dim
+        self.step_embed + self.obs_horizon * self.frame_dim()
+    }
+
+    /// Floats of one observation frame as the network sees it: the raw observation and the
+    /// derived features.
+    pub fn frame_dim(&self) -> usize {
+        self.obs_dim + self.rel_yaw.map_or(0, |_| RelYaw::DIM)
+    }
+
+    /// `obs` (raw frames of `obs_dim` floats) as the network's frames.
+    fn frames(&self, obs: &[f32]) -> Vec<f32> {
+        match &self.rel_yaw {
+            Some(r) => r.expand(obs, self.obs_dim),
+            None => obs.to_vec(),
+        }
     }
 }
 
@@ -386,7 +408,7 @@ struct Windows<'a> {
     rows: Vec<(usize, usize, usize)>,
     /// The `obs_horizon` observation rows of every sample ([`crate::mlp::history_rows`]).
     history: Vec<usize>,
-    /// Re-placements in the history, with the raw observations they are built from.
+    /// Re-placements in the history, with the unnormalized frames they are built from.
     jump: Option<(&'a HistoryJump, &'a [f32], &'a MinMax)>,
 }
 
@@ -395,7 +417,7 @@ impl Windows<'_> {
     /// optimizer step `step`.
     fn batch(&self, idx: &[usize], seed: u64, step: usize) -> (Vec<f32>, Vec<f32>) {
         let s = self.spec;
-        let (to, tp, od, ad) = (s.obs_horizon, s.pred_horizon, s.obs_dim, s.act_dim);
+        let (to, tp, od, ad) = (s.obs_horizon, s.pred_horizon, s.frame_dim(), s.act_dim);
         let mut obs_rows = Vec::with_capacity(idx.len() * to);
         let mut chunk = vec![0f32; idx.len() * ad * tp];
         for (b, &i) in idx.iter().enumerate() {
@@ -426,6 +448,9 @@ impl Windows<'_> {
                     }
                     for &[dst, x, y] in &jump.relative {
                         row[dst] = other[x] - row[y];
+                    }
+                    if let Some(r) = &s.rel_yaw {
+                        r.refresh(&mut row, s.obs_dim);
                     }
                     norm.normalize(&mut row);
                     obs[k * od..(k + 1) * od].copy_from_slice(&row);
@@ -498,11 +523,13 @@ pub fn train_dp_snapshots(
     if let Some(j) = &train.history_jump {
         j.validate(spec.obs_dim)?;
     }
-    let obs_norm = MinMax::fit(&data.obs, data.obs_dim);
+    // The network's frames: the raw observations and the derived features.
+    let frames = spec.frames(&data.obs);
+    let obs_norm = MinMax::fit(&frames, spec.frame_dim());
     let act_norm = MinMax::fit(&data.act, data.act_dim);
     let mut w = Windows {
         spec: &spec,
-        obs: data.obs.clone(),
+        obs: frames.clone(),
         act: data.act.clone(),
         rows: Vec::with_capacity(data.len()),
         history: crate::mlp::history_rows(data, spec.obs_horizon),
@@ -510,7 +537,7 @@ pub fn train_dp_snapshots(
             .history_jump
             .as_ref()
             .filter(|j| j.prob > 0.0 && spec.obs_horizon > 1)
-            .map(|j| (j, data.obs.as_slice(), &obs_norm)),
+            .map(|j| (j, frames.as_slice(), &obs_norm)),
     };
     obs_norm.normalize(&mut w.obs);
     act_norm.normalize(&mut w.act);
@@ -537,7 +564,7 @@ pub fn train_dp_snapshots(
     let (total, epochs) = train.schedule(n);
     let warmup = (total / 20).min(500);
     let (ad, tp) = (spec.act_dim, spec.pred_horizon);
-    let cond_len = spec.obs_horizon * spec.obs_dim;
+    let cond_len = spec.obs_horizon * spec.frame_dim();
     let mut stats = TrainStats {
         samples: n,
         ..Default::default()
@@ -645,9 +672,10 @@ impl DpPolicy {
         let (ad, tp) = (s.act_dim, s.pred_horizon);
         let mut o = obs.to_vec();
         o.resize(s.obs_horizon * s.obs_dim, 0.0);
+        let mut o = s.frames(&o);
         self.sidecar.obs_norm.normalize(&mut o);
         let cond = Tensor::<2>::from_data(
-            TensorData::new(o, [1, s.obs_horizon * s.obs_dim]),
+            TensorData::new(o, [1, s.obs_horizon * s.frame_dim()]),
             &self.device,
         );
         let mut rng = SplitMix::new(noise_seed, 0xD1FF);
@@ -693,7 +721,7 @@ impl DpPolicy {
         let s = &sidecar.dp;
         s.validate()
             .map_err(|e| bad_checkpoint(dir, format!("policy.json: {e}")))?;
-        if sidecar.obs_norm.min.len() != s.obs_dim || sidecar.act_norm.min.len() != s.act_dim {
+        if sidecar.obs_norm.min.len() != s.frame_dim() || sidecar.act_norm.min.len() != s.act_dim {
             return Err(bad_checkpoint(
                 dir,
                 "normalization does not match the architecture".into(),

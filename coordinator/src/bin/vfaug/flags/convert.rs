@@ -27,6 +27,7 @@ impl From<DpArgs> for lib::train::DpChoice {
             action_horizon: a.action_horizon.map_or(d.action_horizon, |h| h as usize),
             history_jump: a.history_jump.unwrap_or(d.history_jump),
             replan_jump: a.replan_jump.unwrap_or(d.replan_jump),
+            rel_yaw: a.rel_yaw || d.rel_yaw,
         }
     }
 }
