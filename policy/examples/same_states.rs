@@ -13,23 +13,25 @@
 //! median yaw action of each policy towards the cube's nearest face (rad per control step).
 
 use std::io::BufRead;
-use vfaug_policy::{DpPolicy, MlpPolicy, Policy};
+use vfaug_policy::{DpPolicy, MlpPolicy, Policy, RelYaw};
 
 type Error = Box<dyn std::error::Error>;
 
-/// Layout v2 (docs/dataset.md): `ee_yaw_cos_sin` at 3, `cube_quat` (x, y, z, w) at 9.
-const COS: usize = 3;
-const QUAT: usize = 9;
+/// Layout v2 (docs/dataset.md): `ee_yaw_cos_sin` at 3, `cube_quat` (x, y, z, w) at 9; the
+/// cube's yaw is 4-fold symmetric.
+const REL: RelYaw = RelYaw {
+    ee_cos_sin: 3,
+    quat: 9,
+    order: 4,
+};
 const LAYOUT: u32 = 2;
 const STEPS: usize = 12;
 
-/// The gripper's yaw minus the cube's, wrapped to the nearest face (radians).
+/// The gripper's yaw minus the cube's, wrapped to the nearest face (radians): the angle of
+/// [`RelYaw`]'s feature, which is 4 × (cube − gripper), brought back.
 fn yaw_error(o: &[f32]) -> f64 {
-    let ee = (o[COS + 1] as f64).atan2(o[COS] as f64);
-    let q: Vec<f64> = o[QUAT..QUAT + 4].iter().map(|&v| v as f64).collect();
-    let cube = (2.0 * (q[3] * q[2] + q[0] * q[1])).atan2(1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]));
-    let quarter = std::f64::consts::FRAC_PI_2;
-    (ee - cube + quarter / 2.0).rem_euclid(quarter) - quarter / 2.0
+    let [c, s] = REL.of(o);
+    -(s as f64).atan2(c as f64) / REL.order as f64
 }
 
 fn median(mut x: Vec<f64>) -> f64 {

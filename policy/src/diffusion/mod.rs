@@ -29,6 +29,7 @@ use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::path::Path;
 
 pub mod resmlp;
@@ -262,11 +263,12 @@ impl DpSpec {
         self.obs_dim + self.rel_yaw.map_or(0, |_| RelYaw::DIM)
     }
 
-    /// `obs` (raw frames of `obs_dim` floats) as the network's frames.
-    fn frames(&self, obs: &[f32]) -> Vec<f32> {
+    /// `obs` (raw frames of `obs_dim` floats) as the network's frames: borrowed when there is
+    /// nothing to append.
+    fn frames<'a>(&self, obs: &'a [f32]) -> Cow<'a, [f32]> {
         match &self.rel_yaw {
-            Some(r) => r.expand(obs, self.obs_dim),
-            None => obs.to_vec(),
+            Some(r) => Cow::Owned(r.expand(obs, self.obs_dim)),
+            None => Cow::Borrowed(obs),
         }
     }
 }
@@ -529,7 +531,7 @@ pub fn train_dp_snapshots(
     let act_norm = MinMax::fit(&data.act, data.act_dim);
     let mut w = Windows {
         spec: &spec,
-        obs: frames.clone(),
+        obs: frames.to_vec(),
         act: data.act.clone(),
         rows: Vec::with_capacity(data.len()),
         history: crate::mlp::history_rows(data, spec.obs_horizon),
@@ -537,7 +539,7 @@ pub fn train_dp_snapshots(
             .history_jump
             .as_ref()
             .filter(|j| j.prob > 0.0 && spec.obs_horizon > 1)
-            .map(|j| (j, frames.as_slice(), &obs_norm)),
+            .map(|j| (j, &*frames, &obs_norm)),
     };
     obs_norm.normalize(&mut w.obs);
     act_norm.normalize(&mut w.act);
@@ -672,7 +674,9 @@ impl DpPolicy {
         let (ad, tp) = (s.act_dim, s.pred_horizon);
         let mut o = obs.to_vec();
         o.resize(s.obs_horizon * s.obs_dim, 0.0);
-        let mut o = s.frames(&o);
+        if let Cow::Owned(f) = s.frames(&o) {
+            o = f;
+        }
         self.sidecar.obs_norm.normalize(&mut o);
         let cond = Tensor::<2>::from_data(
             TensorData::new(o, [1, s.obs_horizon * s.frame_dim()]),
