@@ -57,6 +57,9 @@ pub enum WorkerError {
     /// An item could not be computed (e.g. an unreadable checkpoint).
     #[error(transparent)]
     Item(#[from] crate::job::JobError),
+    /// The test hook `VFAUG_TEST_EXIT_ON_SHARD`: a worker that exits by itself on every shard.
+    #[error("exiting on shard {0} (test hook VFAUG_TEST_EXIT_ON_SHARD)")]
+    TestExit(u64),
 }
 
 /// How long a blocked send waits before the worker gives up.
@@ -104,11 +107,14 @@ struct Worker {
 
 /// Fault-injection hooks for tests, read once from the environment:
 /// `VFAUG_TEST_WIRE_VERSION=V` announces wire version V (a worker of another build);
-/// `VFAUG_TEST_CORRUPT_EVERY=N` sends every N-th item with a malformed header.
+/// `VFAUG_TEST_CORRUPT_EVERY=N` sends every N-th item with a malformed header;
+/// `VFAUG_TEST_EXIT_ON_SHARD=1` exits with an error on receiving a shard (a worker that cannot
+/// do its work: a checkpoint it cannot read, a build that does not fit the coordinator's).
 #[derive(Debug, Default, Clone, Copy)]
 struct TestHooks {
     wire_version: Option<u32>,
     corrupt_every: Option<u64>,
+    exit_on_shard: bool,
 }
 
 impl TestHooks {
@@ -117,6 +123,7 @@ impl TestHooks {
         Self {
             wire_version: num("VFAUG_TEST_WIRE_VERSION").map(|v| v as u32),
             corrupt_every: num("VFAUG_TEST_CORRUPT_EVERY").filter(|&n| n > 0),
+            exit_on_shard: num("VFAUG_TEST_EXIT_ON_SHARD").is_some_and(|n| n != 0),
         }
     }
 }
@@ -475,6 +482,9 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
                     if !go {
                         eprintln!("vfaug-worker {}: shard before GO, ignored", w.args.slot);
                         continue;
+                    }
+                    if w.hooks.exit_on_shard {
+                        return Err(WorkerError::TestExit(h.shard));
                     }
                     if !w.run_shard(&ports, &h, &kind)? {
                         return Ok(());

@@ -84,6 +84,42 @@ fn worker_binary_of_another_wire_version() {
     assert!(workers_of().is_empty(), "workers left: {:?}", workers_of());
 }
 
+/// A worker that exits by itself on its shards (as one that cannot read the checkpoint it is
+/// sent does, or a stale `vfaug-worker` of another build) was restarted forever: the run never
+/// ended and printed the worker's message again and again. It now stops after three such exits
+/// in a row, with the worker's own message and the reason, and writes nothing.
+#[test]
+fn worker_exiting_by_itself_mid_run_fails_the_run_instead_of_restarting_forever() {
+    let dir = TempDir::new("bi-selfexit");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    let t0 = Instant::now();
+    let (o, _) = run_env(
+        &[
+            "generate",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--workers",
+            "2",
+            "-q",
+        ],
+        &[("VFAUG_TEST_EXIT_ON_SHARD", "1")],
+    );
+    fails(
+        &o,
+        1,
+        &[
+            "exiting on shard",
+            "exited by itself 3 times in a row without finishing a shard",
+            "rebuild both",
+        ],
+    );
+    assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+    assert!(t0.elapsed() < Duration::from_secs(60), "stopped promptly");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Command-line values
 

@@ -102,6 +102,7 @@ impl Executor for Pool {
             }
             // 3. Health.
             for i in self.failed_slots() {
+                self.slots[i].count_self_exit(i, &self.worker_bin)?;
                 for (shard, _) in self.restart(i)? {
                     if shard >= st.base && shard - st.base < n_shards {
                         let local = shard - st.base;
@@ -214,6 +215,7 @@ impl Pool {
                     let items = st.partial.remove(&local).unwrap_or_default();
                     st.committed.insert(local, items);
                     let sl = &mut self.slots[slot];
+                    sl.self_exits = 0;
                     sl.outstanding
                         .retain(|&(sh, a)| !(sh == h.shard && a == h.attempt));
                     if sl.outstanding.is_empty() {

@@ -13,8 +13,11 @@
 //! returns nothing for its shards for ten hang timeouts (a lost order), is killed, reaped and
 //! restarted as a new incarnation with fresh services; its outstanding shards are dispatched
 //! again with a higher attempt number, and anything still arriving from an older attempt is
-//! ignored. On SIGINT/SIGTERM the run stops with an error, workers are shut down and the run's
-//! files removed; the caller drops its temporary output.
+//! ignored. A worker that exits by itself (an exit code, not a signal) three times in a row
+//! without finishing a shard stops the run with an error instead: it would fail the same way
+//! forever (a checkpoint it cannot read, a worker of another build). On SIGINT/SIGTERM the run
+//! stops with an error, workers are shut down and the run's files removed; the caller drops its
+//! temporary output.
 //!
 //! Every message is validated before use (`wire::check_result_header`, `wire::decode_item`, then
 //! its shard, attempt, sequence and item id). A message that fails is counted in
@@ -288,6 +291,7 @@ impl Pool {
             misbehaved: false,
             last_progress: now,
             idle_since: None,
+            self_exits: 0,
         })
     }
 
@@ -473,7 +477,8 @@ impl Pool {
         }
         // Reclaim the dead incarnation's resources (its node is now dead).
         cleanup_dead_nodes(&self.node, &self.prefix, UNSIZED_SEGMENT_AGE);
-        let fresh = self.spawn(i, generation)?;
+        let mut fresh = self.spawn(i, generation)?;
+        fresh.self_exits = self.slots[i].self_exits;
         let old = std::mem::replace(&mut self.slots[i], fresh);
         Ok(old.outstanding)
     }

@@ -1,6 +1,8 @@
 //! One worker of the pool as the coordinator sees it: its process and channels, the shards it
 //! holds, and sending it an order.
 
+use std::os::unix::process::ExitStatusExt;
+use std::path::Path;
 use std::process::Child;
 use std::time::Instant;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, order_kind};
@@ -29,9 +31,39 @@ pub(super) struct Slot {
     pub(super) last_progress: Instant,
     /// Since when it has had no shard in a run (for [`crate::exec::ExecStats::worker_idle_us`]).
     pub(super) idle_since: Option<Instant>,
+    /// Incarnations of this slot in a row that exited by themselves (an exit code, not a
+    /// signal) without finishing a shard: carried over by a restart, reset by a finished shard.
+    pub(super) self_exits: u32,
 }
 
+/// Exits by itself in a row after which a slot's worker is not restarted again: one or two can
+/// be a passing failure (a file briefly missing), three of the same are the worker's own.
+pub(super) const MAX_SELF_EXITS: u32 = 3;
+
 impl Slot {
+    /// Counts this worker (slot `i`) if it exited by itself, and fails once one has done so
+    /// [`MAX_SELF_EXITS`] times in a row without finishing a shard. A fault from outside (a
+    /// kill, the OOM killer) is a signal and is restarted without limit; a worker that exits by
+    /// itself — a checkpoint it cannot read, a `vfaug-worker` of another build that rejects it —
+    /// exits the same way again, and restarting it forever would hang the run.
+    pub(super) fn count_self_exit(&mut self, i: usize, worker_bin: &Path) -> crate::Result<()> {
+        if let Ok(Some(status)) = self.child.try_wait()
+            && status.signal().is_none()
+        {
+            self.self_exits += 1;
+            crate::ensure!(
+                self.self_exits < MAX_SELF_EXITS,
+                "worker {i} exited by itself {} times in a row without finishing a shard \
+                 (last: {status}); its own message is above. A worker fails this way on a \
+                 checkpoint it cannot read, or when {} is of another build than this vfaug: \
+                 rebuild both",
+                self.self_exits,
+                worker_bin.display()
+            );
+        }
+        Ok(())
+    }
+
     /// Ends the slot's idle spell, if it is in one, at `now`; returns its length in µs.
     pub(super) fn end_idle(&mut self, now: Instant) -> u64 {
         self.idle_since
