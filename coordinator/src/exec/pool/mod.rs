@@ -13,8 +13,8 @@
 //! returns nothing for its shards for ten hang timeouts (a lost order), is killed, reaped and
 //! restarted as a new incarnation with fresh services; its outstanding shards are dispatched
 //! again with a higher attempt number, and anything still arriving from an older attempt is
-//! ignored. A worker that exits by itself (an exit code, not a signal) three times in a row
-//! without finishing a shard stops the run with an error instead: it would fail the same way
+//! ignored. A worker that fails by itself (a non-zero exit code, not a signal) three times in a
+//! row without finishing a shard stops the run with an error instead: it would fail the same way
 //! forever (a checkpoint it cannot read, a worker of another build). On SIGINT/SIGTERM the run
 //! stops with an error, workers are shut down and the run's files removed; the caller drops its
 //! temporary output.

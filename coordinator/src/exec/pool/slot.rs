@@ -1,7 +1,6 @@
 //! One worker of the pool as the coordinator sees it: its process and channels, the shards it
 //! holds, and sending it an order.
 
-use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::process::Child;
 use std::time::Instant;
@@ -31,8 +30,9 @@ pub(super) struct Slot {
     pub(super) last_progress: Instant,
     /// Since when it has had no shard in a run (for [`crate::exec::ExecStats::worker_idle_us`]).
     pub(super) idle_since: Option<Instant>,
-    /// Incarnations of this slot in a row that exited by themselves (an exit code, not a
-    /// signal) without finishing a shard: carried over by a restart, reset by a finished shard.
+    /// Incarnations of this slot in a row that exited by themselves with a failure (a non-zero
+    /// exit code, not a signal) without finishing a shard: carried over by a restart, reset by
+    /// a finished shard.
     pub(super) self_exits: u32,
 }
 
@@ -41,14 +41,17 @@ pub(super) struct Slot {
 pub(super) const MAX_SELF_EXITS: u32 = 3;
 
 impl Slot {
-    /// Counts this worker (slot `i`) if it exited by itself, and fails once one has done so
-    /// [`MAX_SELF_EXITS`] times in a row without finishing a shard. A fault from outside (a
-    /// kill, the OOM killer) is a signal and is restarted without limit; a worker that exits by
-    /// itself — a checkpoint it cannot read, a `vfaug-worker` of another build that rejects it —
-    /// exits the same way again, and restarting it forever would hang the run.
+    /// Counts this worker (slot `i`) if it exited by itself with a failure (a non-zero exit
+    /// code), and fails once one has done so [`MAX_SELF_EXITS`] times in a row without finishing
+    /// a shard. A fault from outside (a kill, the OOM killer) is a signal and is restarted
+    /// without limit; a worker that fails by itself — a checkpoint it cannot read, a
+    /// `vfaug-worker` of another build that rejects it — fails the same way again, and
+    /// restarting it forever would hang the run.
     pub(super) fn count_self_exit(&mut self, i: usize, worker_bin: &Path) -> crate::Result<()> {
+        // Exit code 0 is a clean end, not a failure: the stress suite's stop/continue faults
+        // make workers exit 0 (their wait returns `Interrupt`); those are restarted.
         if let Ok(Some(status)) = self.child.try_wait()
-            && status.signal().is_none()
+            && status.code().is_some_and(|c| c != 0)
         {
             self.self_exits += 1;
             crate::ensure!(
