@@ -7,14 +7,9 @@ usage: sampling_md.py [docs/sampling-results.json]
 import json
 import sys
 
+from table1_md import cell  # beside this file: the same cell format as Table I's
+
 COLS = ["t=0", "t=30", "t=50", "t=70", "pre-grasp", "grasp", "closing"]
-
-
-def cell(c):
-    k, n = c["perturbed_successes"], c["perturbed_episodes"]
-    if n == 0:
-        return "— (0/0)"
-    return f"{k / n:.2f} [{c['perturbed_ci_low']:.2f}, {c['perturbed_ci_high']:.2f}] {k}/{n}"
 
 
 def main():

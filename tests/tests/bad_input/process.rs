@@ -7,12 +7,16 @@ use vfaug_tests::TempDir;
 // ---------------------------------------------------------------------------------------------
 // Worker binaries
 
-#[test]
-fn worker_binary_missing() {
-    let dir = TempDir::new("bi-noworker");
-    let cfg = config(&dir, "c.toml", TINY);
+/// `vfaug generate` of the tiny config on `workers` pool workers into `dir/out`, with `env` set:
+/// its output, its process id and the output directory.
+fn generate_on_pool(
+    dir: &TempDir,
+    workers: &str,
+    env: &[(&str, &str)],
+) -> (std::process::Output, u32, std::path::PathBuf) {
+    let cfg = config(dir, "c.toml", TINY);
     let out = dir.join("out");
-    let (o, _) = run_env(
+    let (o, pid) = run_env(
         &[
             "generate",
             "--config",
@@ -20,11 +24,18 @@ fn worker_binary_missing() {
             "--out",
             s(&out),
             "--workers",
-            "1",
+            workers,
             "-q",
         ],
-        &[("VFAUG_WORKER", "/nonexistent")],
+        env,
     );
+    (o, pid, out)
+}
+
+#[test]
+fn worker_binary_missing() {
+    let dir = TempDir::new("bi-noworker");
+    let (o, _, out) = generate_on_pool(&dir, "1", &[("VFAUG_WORKER", "/nonexistent")]);
     fails(&o, 1, &["/nonexistent", "VFAUG_WORKER", "missing"]);
     assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
 }
@@ -35,22 +46,8 @@ fn worker_binary_missing() {
 #[test]
 fn worker_binary_of_another_wire_version() {
     let dir = TempDir::new("bi-wire");
-    let cfg = config(&dir, "c.toml", TINY);
-    let out = dir.join("out");
     let t0 = Instant::now();
-    let (o, pid) = run_env(
-        &[
-            "generate",
-            "--config",
-            s(&cfg),
-            "--out",
-            s(&out),
-            "--workers",
-            "1",
-            "-q",
-        ],
-        &[("VFAUG_TEST_WIRE_VERSION", "99")],
-    );
+    let (o, pid, out) = generate_on_pool(&dir, "1", &[("VFAUG_TEST_WIRE_VERSION", "99")]);
     fails(
         &o,
         1,
@@ -91,22 +88,8 @@ fn worker_binary_of_another_wire_version() {
 #[test]
 fn worker_exiting_by_itself_mid_run_fails_the_run_instead_of_restarting_forever() {
     let dir = TempDir::new("bi-selfexit");
-    let cfg = config(&dir, "c.toml", TINY);
-    let out = dir.join("out");
     let t0 = Instant::now();
-    let (o, _) = run_env(
-        &[
-            "generate",
-            "--config",
-            s(&cfg),
-            "--out",
-            s(&out),
-            "--workers",
-            "2",
-            "-q",
-        ],
-        &[("VFAUG_TEST_EXIT_ON_SHARD", "1")],
-    );
+    let (o, _, out) = generate_on_pool(&dir, "2", &[("VFAUG_TEST_EXIT_ON_SHARD", "1")]);
     fails(
         &o,
         1,
