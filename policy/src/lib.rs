@@ -368,7 +368,11 @@ pub(crate) fn save_checkpoint<M: Module + ModuleSnapshot, S: Serialize>(
     let tmp = dir.join(".model.safetensors.tmp");
     let side_tmp = dir.join(".policy.json.tmp");
     let r = (|| {
-        let mut store = SafetensorsStore::from_file(&tmp);
+        // One metadata entry: burn keeps its default three in a HashMap, whose order changed
+        // from save to save, so the same weights gave files with different hashes.
+        let mut store = SafetensorsStore::from_file(&tmp)
+            .clear_metadata()
+            .metadata("producer", "burn 0.22.1 (vfaug-policy)");
         model
             .save_into(&mut store)
             .map_err(|e| io_err(&dir.join("model.safetensors"), &format!("writing: {e}")))?;

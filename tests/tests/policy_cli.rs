@@ -111,6 +111,54 @@ fn train_then_eval_is_identical_for_any_worker_count() {
     assert!(stderr(&o).contains("no action horizon"), "{}", stderr(&o));
 }
 
+/// `vfaug train --snapshot-at`: the EMA weights after each listed step, each a checkpoint
+/// `eval` loads; the one at the last step is the final model, byte for byte (the same weights
+/// used to give files with different hashes: burn wrote its metadata in HashMap order).
+#[test]
+fn train_snapshot_at_saves_a_checkpoint_at_each_listed_step_byte_identical_at_the_last() {
+    let dir = TempDir::new("policy-snap");
+    let dataset = generate_small(&dir, "[dataset]\ndemos = 3\nrollouts = 3\n");
+    let out = dir.join("dp");
+    let t = vfaug(&[
+        "train",
+        "--dataset",
+        dataset.to_str().expect("utf-8"),
+        "--policy",
+        "dp",
+        "--steps",
+        "6",
+        "--snapshot-at",
+        "2,6,99",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(t.status.success(), "{}", stderr(&t));
+    let read = |p: std::path::PathBuf| {
+        std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    };
+    for step in [2, 6] {
+        let snap = out.join("snapshots").join(step.to_string());
+        let side: serde_json::Value =
+            serde_json::from_slice(&read(snap.join("policy.json"))).expect("sidecar");
+        assert_eq!(side["stats"]["steps"], step, "{side}");
+        let e = eval(
+            snap.to_str().expect("utf-8"),
+            &["--in-process", "--action-horizon", "8"],
+        );
+        assert_eq!(e[0]["episodes"], 6);
+    }
+    assert!(
+        !out.join("snapshots").join("99").exists(),
+        "past the run's last step"
+    );
+    assert_eq!(
+        read(out.join("snapshots").join("6").join("model.safetensors")),
+        read(out.join("model.safetensors")),
+        "the last step's snapshot is the final model"
+    );
+}
+
 #[test]
 fn scripted_reference_succeeds_without_perturbation_and_eval_is_deterministic() {
     let a = eval("scripted", &["--workers", "2"]);

@@ -210,6 +210,34 @@ fn worker_sigstop_hang_is_detected_and_redispatched() {
     assert_clean(&j, &seen);
 }
 
+/// A worker stopped for a moment and continued (SIGSTOP then SIGCONT: job control, a
+/// debugger) carries on. It used to take the interrupted wait for its end, exit 0 and be
+/// restarted: 69 such stops of both workers over the default job cost 2 restarts and 3
+/// redispatched shards. A stop lands in the wait only when a worker is between shards, so the
+/// test stops both workers every few tens of milliseconds for the whole run.
+#[test]
+fn worker_stopped_and_continued_carries_on_instead_of_exiting() {
+    let want = reference();
+    let dir = TempDir::new("pool-cont");
+    let mut cycles = 0;
+    let (j, seen) = run_pool(&dir, "cont", &["--workers", "2"], &[], |_, _, workers| {
+        for &w in workers {
+            signal(w, "STOP");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+        for &w in workers {
+            signal(w, "CONT");
+        }
+        cycles += 1;
+    });
+    eprintln!("{cycles} stop/continue cycles; summary {j}");
+    assert!(cycles >= 20, "the run ended before the faults ({cycles})");
+    assert_eq!(j["sha256"], want);
+    assert_eq!(j["workers_started"], 2, "no worker exited: {j}");
+    assert_eq!(j["redispatched"], 0, "{j}");
+    assert_clean(&j, &seen);
+}
+
 #[test]
 fn slow_consumer_loses_nothing() {
     let want = reference();

@@ -459,7 +459,10 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
             CallbackProgression::Continue
         };
         match waitset.wait_and_process_once_with_timeout(&mut on_event, HEARTBEAT) {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => return Ok(()),
+            Ok(WaitSetRunResult::TerminationRequest) => return Ok(()),
+            // Signals keep their default actions in a worker (SIGINT and SIGTERM end it), so an
+            // interrupted wait is a stop and continue (SIGSTOP/SIGCONT, a debugger): carry on.
+            // Returning here made a continued worker exit 0 and be restarted.
             Ok(_) => {}
             Err(e) => return Err(ice("waitset wait")(e).into()),
         }

@@ -62,6 +62,8 @@ pub struct TrainOptions {
     pub obs_horizon: Option<usize>,
     /// Diffusion Policy: network and training choices.
     pub dp: DpChoice,
+    /// Diffusion Policy: optimizer steps after which the EMA weights are saved as well.
+    pub snapshot_at: Vec<usize>,
     /// Replace an existing checkpoint.
     pub force: bool,
     /// Shared options.
@@ -355,6 +357,14 @@ pub fn train_cmd(
         "--obs-horizon must be in 1..=16"
     );
     args.dp.validate()?;
+    crate::ensure_usage!(
+        args.snapshot_at.is_empty() || args.policy == PolicyClass::Dp,
+        "--snapshot-at is for the Diffusion Policy (--policy dp)"
+    );
+    crate::ensure_usage!(
+        !args.snapshot_at.contains(&0),
+        "--snapshot-at steps must be at least 1"
+    );
     let fresh = !args.out.exists();
     output::check_writable(&args.out.join("policy.json"), args.force)?;
     let trained = train_file(
@@ -367,7 +377,7 @@ pub fn train_cmd(
             seed: args.seed,
             obs_horizon: args.obs_horizon,
             dp: args.dp,
-            snapshots: Vec::new(),
+            snapshots: args.snapshot_at.clone(),
         },
         None,
         args.common.quiet,

@@ -227,6 +227,33 @@ fn flag_train_epochs_zero() {
 }
 
 #[test]
+fn flag_train_snapshot_at_for_the_mlp_or_at_step_zero() {
+    let dir = TempDir::new("bi-flag-snapshot");
+    let out = dir.join("model");
+    for (policy, at, want) in [
+        ("mlp", "5", "--snapshot-at is for the Diffusion Policy"),
+        ("dp", "0,5", "--snapshot-at steps must be at least 1"),
+    ] {
+        let o = run(&[
+            "train",
+            "--dataset",
+            s(&fixtures().dataset),
+            "--policy",
+            policy,
+            "--steps",
+            "10",
+            "--snapshot-at",
+            at,
+            "--out",
+            s(&out),
+            "-q",
+        ]);
+        fails(&o, 2, &[want]);
+        assert!(!out.exists(), "nothing written");
+    }
+}
+
+#[test]
 fn flag_demos_count_zero() {
     let dir = TempDir::new("bi-flag-count");
     let out = dir.join("demos.vfe");

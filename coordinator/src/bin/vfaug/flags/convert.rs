@@ -229,6 +229,7 @@ impl From<TrainArgs> for lib::train::TrainOptions {
             seed: a.seed,
             obs_horizon: a.obs_horizon,
             dp: a.dp.into(),
+            snapshot_at: a.snapshot_at,
             force: a.force,
             common: a.common.into(),
         }

@@ -29,6 +29,10 @@ pub struct TrainArgs {
     /// Observations the policy conditions on (default: 1 for the MLP, 2 for the Diffusion Policy).
     #[arg(long)]
     pub obs_horizon: Option<usize>,
+    /// Diffusion Policy: also save the EMA weights after these optimizer steps, each to
+    /// `OUT/snapshots/STEP/` (a learning curve from one run, mid-schedule).
+    #[arg(long, value_name = "STEP,...", value_delimiter = ',')]
+    pub snapshot_at: Vec<usize>,
     /// Replace an existing checkpoint.
     #[arg(long)]
     pub force: bool,
