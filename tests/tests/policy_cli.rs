@@ -129,6 +129,8 @@ fn train_snapshot_at_saves_a_checkpoint_at_each_listed_step_byte_identical_at_th
         "6",
         "--snapshot-at",
         "2,6,99",
+        "--lr",
+        "5e-4",
         "--out",
         out.to_str().expect("utf-8"),
         "-q",
@@ -142,6 +144,10 @@ fn train_snapshot_at_saves_a_checkpoint_at_each_listed_step_byte_identical_at_th
         let side: serde_json::Value =
             serde_json::from_slice(&read(snap.join("policy.json"))).expect("sidecar");
         assert_eq!(side["stats"]["steps"], step, "{side}");
+        assert_eq!(
+            side["train"]["lr"], 5e-4,
+            "--lr is the one trained with: {side}"
+        );
         let e = eval(
             snap.to_str().expect("utf-8"),
             &["--in-process", "--action-horizon", "8"],

@@ -84,6 +84,7 @@ pub fn train(
                     obs_horizon: None,
                     dp: args.dp,
                     snapshots: Vec::new(),
+                    lr: None,
                 },
                 None,
                 args.common.quiet,

@@ -161,6 +161,7 @@ pub fn on_policy_round(
         obs_horizon: None,
         dp: Default::default(),
         snapshots: Vec::new(),
+        lr: None,
     };
     let label = format!("on-policy round {}", r + 1);
     let source = format!(

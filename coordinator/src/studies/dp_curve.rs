@@ -106,6 +106,7 @@ pub fn dp_curve_cmd(
             obs_horizon: None,
             dp: *choice,
             snapshots: at.clone(),
+            lr: None,
         };
         train_file(
             &path,

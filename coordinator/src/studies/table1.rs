@@ -150,6 +150,7 @@ pub fn table1_cmd(
                     obs_horizon: None,
                     dp: args.dp,
                     snapshots: Vec::new(),
+                    lr: None,
                 };
                 jobs.push((*variant, path.clone(), sha, model, req));
             }

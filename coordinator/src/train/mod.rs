@@ -64,6 +64,8 @@ pub struct TrainOptions {
     pub dp: DpChoice,
     /// Diffusion Policy: optimizer steps after which the EMA weights are saved as well.
     pub snapshot_at: Vec<usize>,
+    /// Peak learning rate (default per class when `None`).
+    pub lr: Option<f64>,
     /// Replace an existing checkpoint.
     pub force: bool,
     /// Shared options.
@@ -125,22 +127,32 @@ pub struct TrainRequest {
     /// Diffusion Policy: optimizer steps after which the EMA weights are saved as well, to
     /// `out/snapshots/STEP/` (a learning curve from one run).
     pub snapshots: Vec<usize>,
+    /// Peak learning rate (default per class when `None`).
+    pub lr: Option<f64>,
 }
 
 impl TrainRequest {
     /// The optimizer's settings this request trains with (as the checkpoint records them).
     pub fn train_spec(&self) -> TrainSpec {
         match self.class {
-            PolicyClass::Mlp => TrainSpec {
-                epochs: self.epochs,
-                steps: self.steps,
-                seed: self.seed,
-                ..Default::default()
-            },
-            PolicyClass::Dp => TrainSpec {
-                history_jump: self.dp.jump(),
-                ..dp_train_spec(self.epochs, self.steps, self.seed)
-            },
+            PolicyClass::Mlp => {
+                let d = TrainSpec::default();
+                TrainSpec {
+                    epochs: self.epochs,
+                    steps: self.steps,
+                    seed: self.seed,
+                    lr: self.lr.unwrap_or(d.lr),
+                    ..d
+                }
+            }
+            PolicyClass::Dp => {
+                let d = dp_train_spec(self.epochs, self.steps, self.seed);
+                TrainSpec {
+                    history_jump: self.dp.jump(),
+                    lr: self.lr.unwrap_or(d.lr),
+                    ..d
+                }
+            }
         }
     }
 
@@ -365,6 +377,11 @@ pub fn train_cmd(
         !args.snapshot_at.contains(&0),
         "--snapshot-at steps must be at least 1"
     );
+    crate::ensure_usage!(
+        args.lr
+            .is_none_or(|lr| lr.is_finite() && lr > 0.0 && lr <= 1.0),
+        "--lr must be a learning rate in (0, 1]"
+    );
     let fresh = !args.out.exists();
     output::check_writable(&args.out.join("policy.json"), args.force)?;
     let trained = train_file(
@@ -378,6 +395,7 @@ pub fn train_cmd(
             obs_horizon: args.obs_horizon,
             dp: args.dp,
             snapshots: args.snapshot_at.clone(),
+            lr: args.lr,
         },
         None,
         args.common.quiet,

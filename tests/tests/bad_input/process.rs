@@ -254,6 +254,26 @@ fn flag_train_snapshot_at_for_the_mlp_or_at_step_zero() {
 }
 
 #[test]
+fn flag_train_lr_not_a_learning_rate() {
+    let dir = TempDir::new("bi-flag-lr");
+    let out = dir.join("model");
+    for lr in ["0", "-1e-3", "2", "nan"] {
+        let flag = format!("--lr={lr}");
+        let o = run(&[
+            "train",
+            "--dataset",
+            s(&fixtures().dataset),
+            &flag,
+            "--out",
+            s(&out),
+            "-q",
+        ]);
+        fails(&o, 2, &["--lr must be a learning rate in (0, 1]"]);
+        assert!(!out.exists(), "nothing written");
+    }
+}
+
+#[test]
 fn flag_demos_count_zero() {
     let dir = TempDir::new("bi-flag-count");
     let out = dir.join("demos.vfe");

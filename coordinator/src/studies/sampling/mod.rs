@@ -94,6 +94,7 @@ fn train_jobs(
             obs_horizon: None,
             dp: plan.dp,
             snapshots: Vec::new(),
+            lr: None,
         };
         let what = format!("{} {}", j.arm, j.size);
         train_episodes(&j.data, &j.sha, &what, &j.dir, req, Some(multi), quiet)

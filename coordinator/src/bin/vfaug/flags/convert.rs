@@ -230,6 +230,7 @@ impl From<TrainArgs> for lib::train::TrainOptions {
             obs_horizon: a.obs_horizon,
             dp: a.dp.into(),
             snapshot_at: a.snapshot_at,
+            lr: a.lr,
             force: a.force,
             common: a.common.into(),
         }

@@ -33,6 +33,9 @@ pub struct TrainArgs {
     /// `OUT/snapshots/STEP/` (a learning curve from one run, mid-schedule).
     #[arg(long, value_name = "STEP,...", value_delimiter = ',')]
     pub snapshot_at: Vec<usize>,
+    /// Peak learning rate of the cosine schedule [default: 1e-3 for both classes].
+    #[arg(long)]
+    pub lr: Option<f64>,
     /// Replace an existing checkpoint.
     #[arg(long)]
     pub force: bool,
