@@ -183,6 +183,32 @@ pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
     }
 }
 
+/// How far from `planner.t_grasp` the object strategy's snapshots expect a demonstration's lift
+/// step (the default job's: 2 steps after it, every demonstration).
+const LIFT_WINDOW: u32 = 4;
+
+/// The steps at which demonstration `index` is snapshotted for its rollouts of rounds
+/// `0..rounds`. The object strategy's step is a share of the demonstration's lift step, known
+/// only once it has run: it snapshots every step its rollouts start from for a lift step within
+/// [`LIFT_WINDOW`] of `t_grasp`. A lift step outside leaves a start unsaved, and that rollout
+/// replays to it (the same bits). Every step was kept before: a full copy of the physics each
+/// control step, 6 % of the main job (docs/generation-speed.md).
+fn snapshot_steps(
+    cfg: &Config,
+    index: u64,
+    seed: u64,
+    rounds: u32,
+) -> std::collections::BTreeSet<usize> {
+    let at = |k: u32, lift: u32| start_step_of(cfg, index, seed, k, || lift) as usize;
+    if cfg.field.strategy != Strategy::Object {
+        return (0..rounds).map(|k| at(k, 0)).collect();
+    }
+    let t = cfg.planner.t_grasp;
+    let (lo, hi) = (t.saturating_sub(LIFT_WINDOW), t + LIFT_WINDOW);
+    // The start step grows with the lift step, so the window's ends bound it.
+    (0..rounds).flat_map(|k| at(k, lo)..=at(k, hi)).collect()
+}
+
 /// Puts into `starts` the states of `demo` (saved before each listed step) at which its
 /// rollouts of rounds `0..rounds` start.
 fn save_starts(
@@ -191,7 +217,7 @@ fn save_starts(
     demo: &Episode,
     seed: u64,
     rounds: u32,
-    saved: &[(usize, Snapshot)],
+    mut saved: Vec<(usize, Snapshot)>,
 ) {
     if rounds == 0 {
         return;
@@ -203,8 +229,8 @@ fn save_starts(
         if j == 0 || !done.insert(j) {
             continue;
         }
-        if let Some((_, s)) = saved.iter().find(|(t, _)| *t == j) {
-            starts.put(key, j as u32, s);
+        if let Some(i) = saved.iter().position(|(t, _)| *t == j) {
+            starts.put(key, j as u32, saved.swap_remove(i).1);
         }
     }
 }
@@ -244,23 +270,16 @@ pub fn run_item(
         }
         JobKind::Demos { random_start } => {
             // The rollouts around a home-pose demonstration start from its world at steps
-            // known now; snapshot it there as it runs (the object strategy's steps depend on
-            // the demonstration's lift step, so it keeps every step and picks afterwards).
+            // known now; snapshot it there as it runs, and pick afterwards.
             let rounds = if *random_start || !cache.starts.keeps() {
                 0
             } else {
                 starts::rounds(cfg)
             };
-            // None: every step (the object strategy).
-            let wanted: Option<std::collections::BTreeSet<usize>> =
-                (cfg.field.strategy != Strategy::Object).then(|| {
-                    (0..rounds)
-                        .map(|k| start_step_of(cfg, index, seed, k, || 0) as usize)
-                        .collect()
-                });
+            let wanted = snapshot_steps(cfg, index, seed, rounds);
             let mut saved: Vec<(usize, Snapshot)> = Vec::new();
             let mut watch = |t: usize, env: &CubeLiftEnv| {
-                if rounds > 0 && t > 0 && wanted.as_ref().is_none_or(|w| w.contains(&t)) {
+                if t > 0 && wanted.contains(&t) {
                     saved.push((t, env.snapshot()));
                 }
             };
@@ -269,7 +288,7 @@ pub fn run_item(
             match out.result {
                 Err(_) => Err(FailReason::Plan),
                 Ok(ep) if ep.success => {
-                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, &saved);
+                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, saved);
                     Ok(ep)
                 }
                 Ok(_) => Err(FailReason::Execution),

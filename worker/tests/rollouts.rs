@@ -141,6 +141,12 @@ fn rollouts_from_saved_starts_equal_replayed_rollouts() {
             let want = rollout(&cfg, &mut CubeLiftEnv::new(&cfg.task), d, 4, k);
             assert_eq!(got.episode, want.episode, "{strategy:?} item {i}");
             assert_eq!(got.start, want.start, "{strategy:?} item {i}");
+            if i + 1 == n * rounds(&cfg) as u64 {
+                // Every start of the saved rounds is restored: the object strategy's window
+                // around t_grasp holds these demonstrations' lift steps.
+                let st = cache.starts.stats;
+                assert_eq!(st.replayed_steps, 0, "{strategy:?}: {st:?}");
+            }
         }
         let st = cache.starts.stats;
         assert!(st.restored >= 5, "{strategy:?}: {st:?}");
