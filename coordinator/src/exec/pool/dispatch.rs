@@ -239,8 +239,20 @@ impl Pool {
     /// start).
     fn dispatch(&mut self, st: &mut JobState<'_>, window: u64, horizon: u64) -> crate::Result<()> {
         let s = self.opts.shard_size as u64;
+        // Shards still to send: at the end of a job, one queued behind a busy worker's shard
+        // would wait there while another worker runs dry.
+        let left = |st: &JobState<'_>| {
+            st.pending.len() as u64
+                + st.n_shards
+                    .min(horizon.div_ceil(s))
+                    .saturating_sub(st.next_new)
+        };
+        let n_slots = self.slots.len() as u64;
         for i in 0..self.slots.len() {
-            while self.slots[i].ready && self.slots[i].outstanding.len() < self.opts.inflight {
+            while self.slots[i].ready
+                && self.slots[i].outstanding.len() < self.opts.inflight
+                && (self.slots[i].outstanding.is_empty() || left(st) >= n_slots)
+            {
                 let local = if let Some(l) = st.pending.pop_first() {
                     l
                 } else if st.next_new < st.n_shards
