@@ -393,6 +393,7 @@ fn missing_worker_binary_is_a_clear_error() {
         "{}",
         stderr(&out)
     );
+    assert!(!dir.join("out").exists(), "no empty --out left behind");
 }
 
 /// Regression: a worker's kept episode used to decode as successful whatever happened, so the

@@ -178,6 +178,7 @@ pub fn generate_cmd(
         return generate_shard_cmd(args, &cfg, seed, &shard, rep);
     }
     let data_path = args.out.join("dataset.mcap");
+    let new_dirs = crate::util::output::NewDirs::of(&args.out);
     crate::util::output::check_writable(&data_path, args.force)?;
     // Both files are outputs: a summary.json left on its own is not replaced without --force
     // either.
@@ -221,6 +222,7 @@ pub fn generate_cmd(
         },
     );
     summary.write(&args.out.join("summary.json"))?;
+    new_dirs.keep();
     rep.line(format!(
         "generate ({}): {} trajectories ({} demo, {} field, {} rnd), {} transitions in {secs:.1} s \
          on {} -> {} (sha256 {})",

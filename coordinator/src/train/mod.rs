@@ -382,7 +382,7 @@ pub fn train_cmd(
             .is_none_or(|lr| lr.is_finite() && lr > 0.0 && lr <= 1.0),
         "--lr must be a learning rate in (0, 1]"
     );
-    let fresh = !args.out.exists();
+    let new_dirs = output::NewDirs::of(&args.out);
     output::check_writable(&args.out.join("policy.json"), args.force)?;
     let trained = train_file(
         &args.dataset,
@@ -400,11 +400,8 @@ pub fn train_cmd(
         None,
         args.common.quiet,
     );
-    if trained.is_err() && fresh {
-        // The directory check_writable made to test the output: gone again if still empty.
-        let _ = std::fs::remove_dir(&args.out);
-    }
     let j = trained?;
+    new_dirs.keep();
     rep.line(format!(
         "trained {} on {} samples for {} steps ({} epochs): loss {:.5} → {:.5}, {:.1} s ({:.2} s an epoch) → {}",
         args.policy.name(),

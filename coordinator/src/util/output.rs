@@ -110,3 +110,72 @@ impl Drop for RemoveDirOnDrop {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// The directories a command creates for its output, removed again (while still empty) when it
+/// fails: a failed run leaves nothing behind, not even an empty `--out`. Taken before the
+/// output checks create them; [`Self::keep`] once the output is written.
+#[derive(Debug)]
+pub struct NewDirs {
+    /// Created by this command, innermost first.
+    made: Vec<std::path::PathBuf>,
+}
+
+impl NewDirs {
+    /// Records which of `dir` and its ancestors do not exist yet.
+    pub fn of(dir: &Path) -> Self {
+        let made = dir
+            .ancestors()
+            .filter(|a| !a.as_os_str().is_empty())
+            .take_while(|a| !a.exists())
+            .map(Path::to_path_buf)
+            .collect();
+        Self { made }
+    }
+
+    /// The command succeeded: keep them.
+    pub fn keep(mut self) {
+        self.made.clear();
+    }
+}
+
+impl Drop for NewDirs {
+    fn drop(&mut self) {
+        // `remove_dir` only removes an empty directory: anything another process put there stays.
+        for d in &self.made {
+            if std::fs::remove_dir(d).is_err() {
+                break;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn new_dirs_removes_only_what_it_made_and_only_while_empty() {
+        let base = std::env::temp_dir().join(format!("vfaug-newdirs-{}", std::process::id()));
+        std::fs::create_dir_all(&base).expect("base");
+        let out = base.join("a").join("b");
+        let g = NewDirs::of(&out);
+        std::fs::create_dir_all(&out).expect("out");
+        drop(g);
+        assert!(!base.join("a").exists(), "both made, both removed");
+        assert!(base.exists(), "an existing parent stays");
+        let g = NewDirs::of(&out);
+        std::fs::create_dir_all(&out).expect("out");
+        std::fs::write(out.join("f"), b"x").expect("file");
+        drop(g);
+        assert!(
+            out.join("f").exists(),
+            "a directory with something in it stays"
+        );
+        let out2 = base.join("c");
+        let g = NewDirs::of(&out2);
+        std::fs::create_dir_all(&out2).expect("out2");
+        g.keep();
+        assert!(out2.exists(), "kept on success");
+        std::fs::remove_dir_all(&base).expect("clean");
+    }
+}

@@ -100,6 +100,8 @@ fn worker_exiting_by_itself_mid_run_fails_the_run_instead_of_restarting_forever(
         ],
     );
     assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+    // Regression: the failed run left its --out behind, an empty directory.
+    assert!(!out.exists(), "the --out this run created is gone again");
     assert!(t0.elapsed() < Duration::from_secs(60), "stopped promptly");
 }
 
