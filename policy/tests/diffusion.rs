@@ -108,6 +108,15 @@ fn dp_sampling_respects_shapes_normalization_and_seeds() {
     }
     assert_eq!(a, p.plan(&obs, 7), "same seed, same plan");
     assert_ne!(a, p.plan(&obs, 8), "the starting noise comes from the seed");
+    // From x_T = 0 the plan is the sampler's centre, whatever the seed.
+    let mut z = p.clone();
+    z.sidecar.dp.zero_noise = true;
+    assert_eq!(
+        z.plan(&obs, 7),
+        z.plan(&obs, 8),
+        "zero noise: no seed in the plan"
+    );
+    assert_ne!(z.plan(&obs, 7), a);
 }
 
 #[test]

@@ -143,10 +143,19 @@ pub struct DpSpec {
     /// ([`RelYaw`]); absent: the raw frames only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rel_yaw: Option<RelYaw>,
+    /// At inference, start DDIM from x_T = 0 instead of a draw from the episode's noise
+    /// stream: the deterministic sampler's centre, no sampling variance (a pilot, off by
+    /// default: docs/policies.md).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub zero_noise: bool,
 }
 
 fn is_zero(v: &f32) -> bool {
     *v == 0.0
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 impl DpSpec {
@@ -171,6 +180,7 @@ impl DpSpec {
             ema_max_decay: 0.9999,
             replan_jump: 0.0,
             rel_yaw: None,
+            zero_noise: false,
         }
     }
 
@@ -683,7 +693,11 @@ impl DpPolicy {
             &self.device,
         );
         let mut rng = SplitMix::new(noise_seed, 0xD1FF);
-        let mut x: Vec<f32> = (0..ad * tp).map(|_| rng.normal()).collect();
+        let mut x: Vec<f32> = if s.zero_noise {
+            vec![0.0; ad * tp]
+        } else {
+            (0..ad * tp).map(|_| rng.normal()).collect()
+        };
         let ts = ddim_timesteps(s.diffusion_steps, s.inference_steps);
         for (j, &t) in ts.iter().enumerate() {
             let emb = Tensor::<2>::from_data(
