@@ -20,6 +20,10 @@ pub struct DpChoice {
     /// The network also sees the cube's yaw relative to the end effector's
     /// ([`vfaug_policy::RelYaw`], the cube's 4-fold symmetry).
     pub rel_yaw: bool,
+    /// The network does not see `gripper_target`, the commanded finger opening (an input
+    /// ablation: it is the last action's grip, which a policy can copy instead of reading the
+    /// cube).
+    pub hide_gripper_target: bool,
 }
 
 impl Default for DpChoice {
@@ -36,6 +40,7 @@ impl Default for DpChoice {
             history_jump: 0.1,
             replan_jump: 0.0,
             rel_yaw: false,
+            hide_gripper_target: false,
         }
     }
 }
@@ -73,6 +78,9 @@ impl DpChoice {
         if self.rel_yaw {
             j["rel_yaw"] = true.into();
         }
+        if self.hide_gripper_target {
+            j["hide_gripper_target"] = true.into();
+        }
         j
     }
 
@@ -88,6 +96,11 @@ impl DpChoice {
                 quat: obs_field("cube_quat").start,
                 order: 4,
             }),
+            blind: if self.hide_gripper_target {
+                obs_field("gripper_target").collect()
+            } else {
+                Vec::new()
+            },
             ..DpSpec::new(OBS_DIM, ACTION_DIM)
         }
     }

@@ -148,6 +148,9 @@ pub struct DpSpec {
     /// default: docs/policies.md).
     #[serde(default, skip_serializing_if = "is_false")]
     pub zero_noise: bool,
+    /// Raw observation floats the network sees as 0 (an input ablation; empty: all of them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blind: Vec<usize>,
 }
 
 fn is_zero(v: &f32) -> bool {
@@ -181,6 +184,7 @@ impl DpSpec {
             replan_jump: 0.0,
             rel_yaw: None,
             zero_noise: false,
+            blind: Vec::new(),
         }
     }
 
@@ -260,6 +264,9 @@ impl DpSpec {
         if let Some(r) = &self.rel_yaw {
             r.validate(self.obs_dim)?;
         }
+        if let Some(d) = self.blind.iter().find(|&&d| d >= self.obs_dim) {
+            return bad(format!("blind field {d} outside the {}-float observation", self.obs_dim));
+        }
         Ok(())
     }
 
@@ -276,9 +283,20 @@ impl DpSpec {
     /// `obs` (raw frames of `obs_dim` floats) as the network's frames: borrowed when there is
     /// nothing to append.
     fn frames<'a>(&self, obs: &'a [f32]) -> Cow<'a, [f32]> {
+        let obs: Cow<'a, [f32]> = if self.blind.is_empty() {
+            Cow::Borrowed(obs)
+        } else {
+            let mut o = obs.to_vec();
+            for f in o.chunks_exact_mut(self.obs_dim) {
+                for &d in &self.blind {
+                    f[d] = 0.0;
+                }
+            }
+            Cow::Owned(o)
+        };
         match &self.rel_yaw {
-            Some(r) => Cow::Owned(r.expand(obs, self.obs_dim)),
-            None => Cow::Borrowed(obs),
+            Some(r) => Cow::Owned(r.expand(&obs, self.obs_dim)),
+            None => obs,
         }
     }
 }

@@ -28,6 +28,7 @@ impl From<DpArgs> for lib::train::DpChoice {
             history_jump: a.history_jump.unwrap_or(d.history_jump),
             replan_jump: a.replan_jump.unwrap_or(d.replan_jump),
             rel_yaw: a.rel_yaw || d.rel_yaw,
+            hide_gripper_target: a.hide_gripper_target || d.hide_gripper_target,
         }
     }
 }

@@ -72,6 +72,10 @@ pub struct DpArgs {
     /// docs/policies.md).
     #[arg(long)]
     pub rel_yaw: bool,
+    /// Diffusion Policy: the network does not see `gripper_target`, the commanded finger
+    /// opening (an input ablation, off by default: docs/policies.md).
+    #[arg(long)]
+    pub hide_gripper_target: bool,
 }
 
 /// A Diffusion Policy denoiser.
