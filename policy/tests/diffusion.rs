@@ -379,3 +379,39 @@ fn rel_yaw_widens_the_frames_and_survives_a_checkpoint() {
     let e = train_dp(&yaw_data(4), bad, t, "sha", 1, |_, _, _| {}).expect_err("quat past 6");
     assert!(e.to_string().contains("rel_yaw"), "{e}");
 }
+
+/// `DpSpec.blind`: the network never sees the blinded field, in training or in a plan; a field
+/// outside the observation is refused.
+#[test]
+fn blind_fields_do_not_reach_the_network() {
+    let p = train_with(
+        DpSpec {
+            blind: vec![2],
+            ..resmlp()
+        },
+        1,
+    );
+    let obs = [0.1f32, 0.3, 0.0, 0.12, 0.3, 0.02];
+    let mut other = obs;
+    other[2] = 0.7;
+    other[5] = -0.4;
+    assert_eq!(
+        p.plan(&obs, 5),
+        p.plan(&other, 5),
+        "field 2 of each frame is unseen"
+    );
+    let mut moved = obs;
+    moved[1] = -0.2;
+    assert_ne!(
+        p.plan(&obs, 5),
+        p.plan(&moved, 5),
+        "the other fields are seen"
+    );
+    let e = DpSpec {
+        blind: vec![3],
+        ..resmlp()
+    }
+    .validate()
+    .expect_err("outside");
+    assert!(e.to_string().contains("blind field 3"), "{e}");
+}

@@ -158,6 +158,20 @@ mod tests {
     }
 
     #[test]
+    fn hide_gripper_target_blinds_its_one_float_and_is_recorded() {
+        let on = DpChoice {
+            hide_gripper_target: true,
+            ..Default::default()
+        };
+        // Layout v2: gripper_target 16.
+        assert_eq!(on.spec(2).blind, vec![16]);
+        on.spec(2).validate().expect("inside the observation");
+        assert_eq!(on.json()["hide_gripper_target"], true);
+        let off = DpChoice::default();
+        assert!(off.spec(2).blind.is_empty() && off.json().get("hide_gripper_target").is_none());
+    }
+
+    #[test]
     fn rel_yaw_reads_the_gripper_yaw_and_the_cube_quaternion() {
         let on = DpChoice {
             rel_yaw: true,

@@ -265,7 +265,10 @@ impl DpSpec {
             r.validate(self.obs_dim)?;
         }
         if let Some(d) = self.blind.iter().find(|&&d| d >= self.obs_dim) {
-            return bad(format!("blind field {d} outside the {}-float observation", self.obs_dim));
+            return bad(format!(
+                "blind field {d} outside the {}-float observation",
+                self.obs_dim
+            ));
         }
         Ok(())
     }
