@@ -16,7 +16,8 @@ import sys
 CATEGORIES = [
     ("planning (trajectory optimizer)", re.compile(r"planner|plan_grasp")),
     ("replay to the perturbation step", re.compile(r"replay_to")),
-    ("saving and restoring snapshots", re.compile(r"[Ss]napshot|starts..Starts|postcard")),
+    # The copy of the physics a snapshot takes is `Physics as Clone`, inlined into the watch hook.
+    ("saving and restoring snapshots", re.compile(r"[Ss]napshot|starts..Starts|postcard|Physics as core..clone")),
     ("MCAP writing and encoding", re.compile(r"dataset..writer|DatasetWriter|mcap|lz4|cdr|scene|render")),
     ("velocity field", re.compile(r"VelocityField|field..|GraspLaw")),
     ("start draws (clearance checks)", re.compile(r"clear_of|clearance_at|perturbed_start|replacement_pose")),
