@@ -412,9 +412,21 @@ pub struct FieldConfig {
     /// of each demonstration), so closing and closed grippers are included.
     #[serde(skip_serializing_if = "is_zero")]
     pub object_latest: u32,
+    /// `object`: share of the rollouts whose re-placement step is drawn from the last
+    /// [`OBJECT_LATE_WINDOW`] steps up to the latest (the closing gripper) instead of from all
+    /// of them (0 = none; a pilot on the Diffusion Policy's grasp recoveries).
+    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    pub object_late_share: f32,
     /// `on-policy`: the DAgger rounds.
     #[serde(skip_serializing_if = "OnPolicyConfig::is_default")]
     pub on_policy: OnPolicyConfig,
+}
+
+/// Steps before the latest re-placement step that [`FieldConfig::object_late_share`] draws from.
+pub const OBJECT_LATE_WINDOW: u32 = 8;
+
+fn is_zero_f32(v: &f32) -> bool {
+    *v == 0.0
 }
 
 fn is_zero(v: &u32) -> bool {
@@ -516,6 +528,7 @@ impl Default for FieldConfig {
             hold_steps: 10,
             strategy: Strategy::Object,
             object_latest: 0,
+            object_late_share: 0.0,
             on_policy: OnPolicyConfig::default(),
         }
     }
@@ -847,6 +860,13 @@ impl Config {
         if f.object_latest != 0 {
             c.int_range("field.object_latest", f.object_latest, 1, t.horizon);
         }
+        c.range(
+            "field.object_late_share",
+            f.object_late_share,
+            0.0,
+            1.0,
+            false,
+        );
         c.int_range("field.on_policy.rounds", f.on_policy.rounds, 1, 100);
         c.range("field.on_policy.beta", f.on_policy.beta, 0.0, 1.0, false);
         c.int_range("field.on_policy.epochs", f.on_policy.epochs, 1, 10_000);

@@ -153,7 +153,14 @@ fn draw_phase(cfg: &Config, j_lift: impl FnOnce() -> u32, rng: &mut Rng) -> (Sta
         } else {
             f.object_latest.min(lift)
         };
-        let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
+        // The extra draw only where a share is set: the default keeps its streams.
+        let late = f.object_late_share > 0.0 && rng.unit() < f.object_late_share as f64;
+        let lo = if late {
+            latest.saturating_sub(vfaug_protocol::config::OBJECT_LATE_WINDOW)
+        } else {
+            0
+        };
+        let j = lo + ((rng.unit() * (latest - lo + 1) as f64) as u32).min(latest - lo);
         return (StartKind::Object, j);
     }
     let draw = rng.unit();
@@ -331,5 +338,42 @@ pub fn rollout_from(
         episode: ep,
         start,
         distance,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `field.object_late_share`: that share of the object strategy's steps comes from the
+    /// window before the latest step; without it the steps are the uniform draws they were.
+    #[test]
+    fn late_share_draws_from_the_window_before_the_lift() {
+        let mut cfg = Config::default();
+        cfg.field.strategy = Strategy::Object;
+        let steps = |cfg: &Config| -> Vec<u32> {
+            (0..400)
+                .map(|k| start_step_of(cfg, 3, 9, k, || 76))
+                .collect()
+        };
+        let uniform = steps(&cfg);
+        for (k, &j) in uniform.iter().enumerate() {
+            let mut rng = Rng::for_item(9, Domain::Rollout, &[3, k as u64]);
+            assert_eq!(
+                j,
+                ((rng.unit() * 77.0) as u32).min(76),
+                "the default stream"
+            );
+        }
+        let low = vfaug_protocol::config::OBJECT_LATE_WINDOW;
+        let early = |v: &[u32]| v.iter().filter(|&&j| j < 76 - low).count();
+        cfg.field.object_late_share = 1.0;
+        assert_eq!(early(&steps(&cfg)), 0, "all from the window");
+        cfg.field.object_late_share = 0.3;
+        let some = early(&steps(&cfg)) as f64 / early(&uniform) as f64;
+        assert!(
+            (0.6..0.8).contains(&some),
+            "about 70 % of the early starts stay: {some}"
+        );
     }
 }

@@ -38,6 +38,18 @@ fn config_out_of_range_value() {
 }
 
 #[test]
+fn config_object_late_share_out_of_range() {
+    config_case(
+        "bi-cfg-late",
+        "[field]\nobject_late_share = -0.1\n",
+        &[
+            "`field.object_late_share` = -0.1",
+            "expected a finite number in [0, 1]",
+        ],
+    );
+}
+
+#[test]
 fn config_nan_value() {
     config_case(
         "bi-cfg-nan",
