@@ -217,7 +217,7 @@ fn save_starts(
     demo: &Episode,
     seed: u64,
     rounds: u32,
-    mut saved: Vec<(usize, Snapshot)>,
+    saved: &[(usize, Snapshot)],
 ) {
     if rounds == 0 {
         return;
@@ -229,8 +229,8 @@ fn save_starts(
         if j == 0 || !done.insert(j) {
             continue;
         }
-        if let Some(i) = saved.iter().position(|(t, _)| *t == j) {
-            starts.put(key, j as u32, saved.swap_remove(i).1);
+        if let Some((_, s)) = saved.iter().find(|(t, _)| *t == j) {
+            starts.put(key, j as u32, s);
         }
     }
 }
@@ -288,7 +288,7 @@ pub fn run_item(
             match out.result {
                 Err(_) => Err(FailReason::Plan),
                 Ok(ep) if ep.success => {
-                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, saved);
+                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, &saved);
                     Ok(ep)
                 }
                 Ok(_) => Err(FailReason::Execution),

@@ -111,14 +111,17 @@ impl Starts {
 
     /// Saves `snap`, the world of the demonstration with `key` before its action `j`. A store
     /// that cannot write (a full /dev/shm) keeps nothing: the start will be replayed.
-    pub fn put(&mut self, key: u64, j: u32, snap: Snapshot) {
+    pub fn put(&mut self, key: u64, j: u32, snap: &Snapshot) {
+        if !self.keeps() {
+            return;
+        }
+        let bytes = snap.to_bytes();
         match &mut self.backing {
             Backing::None => return,
             Backing::Memory(m) => {
-                m.insert((key, j), snap.to_bytes());
+                m.insert((key, j), bytes);
             }
             Backing::Shared(prefix) => {
-                let bytes = snap.to_bytes();
                 if !room_for(bytes.len()) {
                     return;
                 }
@@ -135,23 +138,25 @@ impl Starts {
         self.stats.saved += 1;
     }
 
-    /// Puts `env` in the state saved as (`key`, `j`); whether the store held it.
-    fn restore_saved(&self, env: &mut CubeLiftEnv, key: u64, j: u32) -> bool {
-        let from_file = match &self.backing {
-            Backing::None => return false,
+    fn get(&self, key: u64, j: u32) -> Option<Snapshot> {
+        match &self.backing {
+            Backing::None => None,
             Backing::Memory(m) => m.get(&(key, j)).and_then(|b| Snapshot::from_bytes(b)),
             Backing::Shared(prefix) => std::fs::read(Self::path(prefix, key, j))
                 .ok()
                 .and_then(|b| Snapshot::from_bytes(&b)),
-        };
-        from_file.map(|s| env.restore(&s)).is_some()
+        }
     }
 
     /// Puts `env` in `demo`'s world before its action `j`: from a snapshot if the store holds
     /// one, else by replaying the first `j` actions (the same bits either way).
     pub fn restore(&mut self, cfg: &Config, env: &mut CubeLiftEnv, demo: &Episode, j: usize) {
         // The key hashes the whole demonstration: only worth it where something is kept.
-        if j > 0 && self.keeps() && self.restore_saved(env, key(cfg, demo), j as u32) {
+        if j > 0
+            && self.keeps()
+            && let Some(s) = self.get(key(cfg, demo), j as u32)
+        {
+            env.restore(&s);
             self.stats.restored += 1;
             return;
         }
@@ -244,7 +249,7 @@ mod tests {
             eprintln!("/dev/shm is more than half full: nothing to test here");
             return;
         }
-        a.put(key(&cfg, &demo), 5, env.snapshot());
+        a.put(key(&cfg, &demo), 5, &env.snapshot());
         assert_eq!(a.stats.saved, 1);
         let mut b = Starts::shared(&prefix);
         let mut other = CubeLiftEnv::new(&cfg.task);

@@ -134,25 +134,21 @@ pub struct TrainRequest {
 impl TrainRequest {
     /// The optimizer's settings this request trains with (as the checkpoint records them).
     pub fn train_spec(&self) -> TrainSpec {
-        match self.class {
-            PolicyClass::Mlp => {
-                let d = TrainSpec::default();
-                TrainSpec {
-                    epochs: self.epochs,
-                    steps: self.steps,
-                    seed: self.seed,
-                    lr: self.lr.unwrap_or(d.lr),
-                    ..d
-                }
-            }
-            PolicyClass::Dp => {
-                let d = dp_train_spec(self.epochs, self.steps, self.seed);
-                TrainSpec {
-                    history_jump: self.dp.jump(),
-                    lr: self.lr.unwrap_or(d.lr),
-                    ..d
-                }
-            }
+        let class = match self.class {
+            PolicyClass::Mlp => TrainSpec {
+                epochs: self.epochs,
+                steps: self.steps,
+                seed: self.seed,
+                ..Default::default()
+            },
+            PolicyClass::Dp => TrainSpec {
+                history_jump: self.dp.jump(),
+                ..dp_train_spec(self.epochs, self.steps, self.seed)
+            },
+        };
+        TrainSpec {
+            lr: self.lr.unwrap_or(class.lr),
+            ..class
         }
     }
 

@@ -148,7 +148,7 @@ pub struct DpSpec {
     /// default: docs/policies.md).
     #[serde(default, skip_serializing_if = "is_false")]
     pub zero_noise: bool,
-    /// Raw observation floats the network sees as 0 (an input ablation; empty: all of them).
+    /// Raw observation floats the network sees as 0 (an input ablation; empty: it sees them all).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub blind: Vec<usize>,
 }
@@ -283,8 +283,8 @@ impl DpSpec {
         self.obs_dim + self.rel_yaw.map_or(0, |_| RelYaw::DIM)
     }
 
-    /// `obs` (raw frames of `obs_dim` floats) as the network's frames: borrowed when there is
-    /// nothing to append.
+    /// `obs` (raw frames of `obs_dim` floats) as the network's frames: the blinded fields zeroed,
+    /// the features appended; borrowed when there is neither.
     fn frames<'a>(&self, obs: &'a [f32]) -> Cow<'a, [f32]> {
         let obs: Cow<'a, [f32]> = if self.blind.is_empty() {
             Cow::Borrowed(obs)

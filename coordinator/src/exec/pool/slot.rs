@@ -48,8 +48,8 @@ impl Slot {
     /// `vfaug-worker` of another build that rejects it — fails the same way again, and
     /// restarting it forever would hang the run.
     pub(super) fn count_self_exit(&mut self, i: usize, worker_bin: &Path) -> crate::Result<()> {
-        // Exit code 0 is a clean end, not a failure: the stress suite's stop/continue faults
-        // make workers exit 0 (their wait returns `Interrupt`); those are restarted.
+        // Exit code 0 is a clean end, not a failure (a worker whose parent looked gone, say):
+        // restarted like a kill.
         if let Ok(Some(status)) = self.child.try_wait()
             && status.code().is_some_and(|c| c != 0)
         {
