@@ -159,7 +159,13 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
     let want = reference();
     let dir = TempDir::new("pool-kill");
     let mut rng = Rng::for_item(1, Domain::Eval, &[99]);
-    let mut at: Vec<u64> = (0..4).map(|_| 150 + (rng.unit() * 1200.0) as u64).collect();
+    // Moments within the first quarter or so of the in-process time (3 workers take about
+    // 40 % of it): fixed milliseconds (150-1350) outlived the run once a debug-build run got
+    // faster (0.7 s), and only one kill landed.
+    let ref_ms = reference_run().1.as_secs_f64() * 1e3;
+    let mut at: Vec<u64> = (0..4)
+        .map(|_| (ref_ms * (0.03 + 0.22 * rng.unit())) as u64)
+        .collect();
     at.sort_unstable();
     let mut kills = 0;
     let (j, seen) = run_pool(&dir, "k", &["--workers", "3"], &[], |_, t, workers| {
