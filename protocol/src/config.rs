@@ -414,8 +414,9 @@ pub struct FieldConfig {
     pub object_latest: u32,
     /// `object`: share of the rollouts whose re-placement step is drawn from the last
     /// [`OBJECT_LATE_WINDOW`] steps up to the latest (the closing gripper) instead of from all
-    /// of them (0 = none; a pilot on the Diffusion Policy's grasp recoveries).
-    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    /// of them (0 = none: the uniform draw, whose 1 in 10 there left the Diffusion Policy
+    /// forgetting its grasp recoveries past 10k steps; 0.5, the default, keeps them:
+    /// `docs/policies.md`, "The data side").
     pub object_late_share: f32,
     /// `on-policy`: the DAgger rounds.
     #[serde(skip_serializing_if = "OnPolicyConfig::is_default")]
@@ -424,10 +425,6 @@ pub struct FieldConfig {
 
 /// Steps before the latest re-placement step that [`FieldConfig::object_late_share`] draws from.
 pub const OBJECT_LATE_WINDOW: u32 = 8;
-
-fn is_zero_f32(v: &f32) -> bool {
-    *v == 0.0
-}
 
 fn is_zero(v: &u32) -> bool {
     *v == 0
@@ -528,7 +525,7 @@ impl Default for FieldConfig {
             hold_steps: 10,
             strategy: Strategy::Object,
             object_latest: 0,
-            object_late_share: 0.0,
+            object_late_share: 0.5,
             on_policy: OnPolicyConfig::default(),
         }
     }
@@ -914,6 +911,17 @@ mod tests {
         let back = Config::from_toml_str(&d.to_toml_string(), "<rt>").expect("round trip");
         assert_eq!(back, d);
         assert_eq!(Config::from_toml_str("", "<empty>").expect("empty"), d);
+    }
+
+    /// A dataset's recorded config is read back (augment, shard manifests, serve): a share of 0
+    /// set against the default of 0.5 must survive the trip, so it is never left out as "zero".
+    #[test]
+    fn object_late_share_zero_round_trips_against_a_nonzero_default() {
+        assert!(Config::default().field.object_late_share > 0.0);
+        let c = Config::from_toml_str("[field]\nobject_late_share = 0.0\n", "<t>").expect("parse");
+        assert_eq!(c.field.object_late_share, 0.0);
+        let back = Config::from_toml_str(&c.to_toml_string(), "<rt>").expect("round trip");
+        assert_eq!(back.field.object_late_share, 0.0);
     }
 
     #[test]

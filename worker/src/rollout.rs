@@ -153,7 +153,7 @@ fn draw_phase(cfg: &Config, j_lift: impl FnOnce() -> u32, rng: &mut Rng) -> (Sta
         } else {
             f.object_latest.min(lift)
         };
-        // The extra draw only where a share is set: the default keeps its streams.
+        // The extra draw only where a share is set: a share of 0 keeps the uniform draw's streams.
         let late = f.object_late_share > 0.0 && rng.unit() < f.object_late_share as f64;
         let lo = if late {
             latest.saturating_sub(vfaug_protocol::config::OBJECT_LATE_WINDOW)
@@ -346,11 +346,12 @@ mod tests {
     use super::*;
 
     /// `field.object_late_share`: that share of the object strategy's steps comes from the
-    /// window before the latest step; without it the steps are the uniform draws they were.
+    /// window before the latest step; with a share of 0 the steps are the uniform draws they were.
     #[test]
     fn late_share_draws_from_the_window_before_the_lift() {
         let mut cfg = Config::default();
         cfg.field.strategy = Strategy::Object;
+        cfg.field.object_late_share = 0.0;
         let steps = |cfg: &Config| -> Vec<u32> {
             (0..400)
                 .map(|k| start_step_of(cfg, 3, 9, k, || 76))
@@ -362,7 +363,7 @@ mod tests {
             assert_eq!(
                 j,
                 ((rng.unit() * 77.0) as u32).min(76),
-                "the default stream"
+                "the uniform stream"
             );
         }
         let low = vfaug_protocol::config::OBJECT_LATE_WINDOW;

@@ -23,10 +23,12 @@ const PAPER: [(&str, [f64; 3]); 6] = [
     ("DP rnd", [1.0, 0.95, 0.9]),
 ];
 
-/// The Diffusion Policy's optimizer steps in Table I and the sampling study. 10,000: on the new
+/// The Diffusion Policy's optimizer steps in Table I and the sampling study. 15,000: on the new
 /// physics and the `object` data, 5,000 left "rnd" at 0.82 at t = 0 and "w/ aug" at 0.75 under
-/// the pre-grasp trigger; 10,000 gave 0.96 and 0.86 (3 seeds each; README, `docs/policies.md`).
-pub const DP_STEPS: usize = 10_000;
+/// the pre-grasp trigger; 10,000 gave 0.96 and 0.86 (3 seeds each); 15,000 reaches the MLP's
+/// pre-grasp success (596/600, 6 seeds) but forgot the grasp recoveries in 3 of 6 seeds until
+/// `field.object_late_share` put half the re-placements at the closing gripper (`docs/policies.md`).
+pub const DP_STEPS: usize = 15_000;
 
 /// The `vfaug reproduce` command.
 pub fn table1_cmd(

@@ -187,7 +187,7 @@ pub struct ReproduceArgs {
     /// of --epochs.
     #[arg(long, conflicts_with = "epochs")]
     pub steps: Option<usize>,
-    /// Diffusion Policy optimizer steps, the same for every dataset or arm (default 10000; 40
+    /// Diffusion Policy optimizer steps, the same for every dataset or arm (default 15000; 40
     /// with --quick, 15 for the quick sampling study; the DP curve's length, default 5000, 16
     /// with --quick). Takes the place of --dp-epochs.
     #[arg(long, conflicts_with = "dp_epochs")]
