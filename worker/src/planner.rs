@@ -154,9 +154,34 @@ const FEASIBLE_TOL: f64 = 1e-6;
 /// Half-bandwidth of JᵀJ in scalar variables: residuals span 4 consecutive waypoints.
 const BAND: usize = 3 * DIM + (DIM - 1);
 
+/// The sine and cosine of a yaw, computed once for all the points that share it: the solver
+/// evaluates every sphere of every waypoint against every obstacle several times an iteration,
+/// and the trigonometry was most of that. The same `libm` calls on the same angles, so the
+/// plans keep their bits.
+#[derive(Debug, Clone, Copy)]
+pub struct Yaw {
+    s: f64,
+    c: f64,
+}
+
+impl Yaw {
+    /// The sine and cosine of `angle` (rad).
+    pub fn of(angle: f64) -> Self {
+        Self {
+            s: libm::sin(angle),
+            c: libm::cos(angle),
+        }
+    }
+}
+
 /// Signed distance from point `p` to a yawed box, and its gradient (world frame).
 pub fn box_sdf(o: &Obstacle, p: [f64; 3]) -> (f64, [f64; 3]) {
-    let (s, c) = (libm::sin(o.yaw), libm::cos(o.yaw));
+    box_sdf_at(o, Yaw::of(o.yaw), p)
+}
+
+/// [`box_sdf`] with the box's yaw given as its sine and cosine (`Yaw::of(o.yaw)`).
+pub fn box_sdf_at(o: &Obstacle, yaw: Yaw, p: [f64; 3]) -> (f64, [f64; 3]) {
+    let (s, c) = (yaw.s, yaw.c);
     let d = [p[0] - o.center[0], p[1] - o.center[1], p[2] - o.center[2]];
     // Into the box frame (rotate by −yaw).
     let l = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
@@ -201,7 +226,12 @@ pub fn box_sdf(o: &Obstacle, p: [f64; 3]) -> (f64, [f64; 3]) {
 
 /// World position of a sphere centre at waypoint `x`, and d(centre)/d(yaw).
 pub fn sphere_world(x: &Waypoint, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
-    let (s, c) = (libm::sin(x[3]), libm::cos(x[3]));
+    sphere_world_at(x, Yaw::of(x[3]), sp)
+}
+
+/// [`sphere_world`] with the waypoint's yaw given as its sine and cosine (`Yaw::of(x[3])`).
+pub fn sphere_world_at(x: &Waypoint, yaw: Yaw, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
+    let (s, c) = (yaw.s, yaw.c);
     let l = sp.center;
     let w = [
         x[0] + c * l[0] - s * l[1],
@@ -212,17 +242,22 @@ pub fn sphere_world(x: &Waypoint, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
     (w, dyaw)
 }
 
-/// One residual's Jacobian: up to 4 waypoints × 4 dims.
+/// One residual's Jacobian. The widest residual is a speed limit's (2 waypoints × 3 dims); the
+/// capacity is kept small because a row is built, zeroed, for every residual of every
+/// evaluation (178 k rows for 10 plans: zeroing 16 entries was 3 % of the planner's work).
 #[derive(Default)]
 struct Row {
     n: usize,
     /// (waypoint, dim, ∂r/∂q) in scaled coordinates.
-    e: [(usize, usize, f64); 16],
+    e: [(usize, usize, f64); Row::CAP],
 }
 
 impl Row {
+    const CAP: usize = 8;
+
     fn push(&mut self, t: usize, d: usize, v: f64) {
-        if self.n < 16 {
+        debug_assert!(self.n < Self::CAP, "a residual wider than Row::CAP");
+        if self.n < Self::CAP {
             self.e[self.n] = (t, d, v);
             self.n += 1;
         }
@@ -283,9 +318,20 @@ struct Solver<'a> {
     /// Free-variable index of each waypoint, or None when fixed.
     free: Vec<Option<usize>>,
     margin_eff: f64,
+    /// `Yaw::of` each obstacle's yaw, in `p.obstacles`' order.
+    obstacle_yaws: Vec<Yaw>,
 }
 
 impl<'a> Solver<'a> {
+    fn new(p: &'a Problem, free: Vec<Option<usize>>, margin_eff: f64) -> Self {
+        Self {
+            p,
+            free,
+            margin_eff,
+            obstacle_yaws: p.obstacles.iter().map(|o| Yaw::of(o.yaw)).collect(),
+        }
+    }
+
     /// Waypoints to scaled coordinates (yaw × yaw_scale).
     fn scale(&self, x: &Waypoint) -> Waypoint {
         [x[0], x[1], x[2], x[3] * self.p.yaw_scale]
@@ -412,8 +458,9 @@ impl<'a> Solver<'a> {
         let m = self.margin_eff;
         for t in 0..=t_max {
             let fixed = free[t].is_none();
+            let yaw = Yaw::of(x[t][3]);
             for sp in &p.spheres {
-                let (c, dyaw) = sphere_world(&x[t], sp);
+                let (c, dyaw) = sphere_world_at(&x[t], yaw, sp);
                 if let Some(tz) = p.table_z {
                     let h = c[2] - sp.radius - tz;
                     clearance = clearance.min(h);
@@ -425,11 +472,11 @@ impl<'a> Solver<'a> {
                         emit(&row, r, hinge_w, &mut normal);
                     }
                 }
-                for o in &p.obstacles {
+                for (o, &o_yaw) in p.obstacles.iter().zip(&self.obstacle_yaws) {
                     if t < o.active.0 || t >= o.active.1 {
                         continue;
                     }
-                    let (sd, n) = box_sdf(o, c);
+                    let (sd, n) = box_sdf_at(o, o_yaw, c);
                     let h = sd - sp.radius;
                     clearance = clearance.min(h);
                     if !fixed && h < m {
@@ -454,8 +501,9 @@ impl<'a> Solver<'a> {
 /// obstacles active at `t`, with the name of the nearest one.
 pub fn clearance_at(p: &Problem, x: &Waypoint, t: usize) -> (f64, String) {
     let mut best = (f64::INFINITY, String::new());
+    let yaw = Yaw::of(x[3]);
     for sp in &p.spheres {
-        let (c, _) = sphere_world(x, sp);
+        let (c, _) = sphere_world_at(x, yaw, sp);
         if let Some(tz) = p.table_z {
             let h = c[2] - sp.radius - tz;
             if h < best.0 {
@@ -552,11 +600,7 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
     check_fixed(p)?;
     let mut x = initial_guess(p);
     if k == 0 {
-        let solver = Solver {
-            p,
-            free,
-            margin_eff: p.margin,
-        };
+        let solver = Solver::new(p, free, p.margin);
         let (_, viol, clearance) = solver.eval(&x, 1.0, None);
         return Ok(Solution {
             waypoints: x,
@@ -566,11 +610,7 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
         });
     }
     let n = k * DIM;
-    let solver = Solver {
-        p,
-        free,
-        margin_eff: p.margin + MARGIN_SLACK,
-    };
+    let solver = Solver::new(p, free, p.margin + MARGIN_SLACK);
     let (mut normal, pattern) = Normal::new(n);
     let mut chol: Option<CscCholesky<f64>> = None;
     let mut iterations = 0u32;
@@ -640,9 +680,8 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
         });
     }
     let (_, max_violation, min_clearance) = Solver {
-        p,
-        free: solver.free.clone(),
         margin_eff: p.margin,
+        ..solver
     }
     .eval(&x, 1.0, None);
     Ok(Solution {
