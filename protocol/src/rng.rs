@@ -76,11 +76,27 @@ impl Rng {
     pub fn around(&mut self, c: f32, h: f32) -> f32 {
         self.uniform(c - h, c + h)
     }
+
+    /// An integer uniform in [0, max] (one draw; `max` itself only when the floor lands there).
+    pub fn up_to(&mut self, max: u32) -> u32 {
+        ((self.unit() * (max as f64 + 1.0)) as u32).min(max)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn up_to_covers_zero_to_max_and_nothing_else() {
+        let mut r = Rng::for_item(5, Domain::Rollout, &[1]);
+        let mut seen = [0u32; 4];
+        for _ in 0..4000 {
+            seen[r.up_to(3) as usize] += 1;
+        }
+        assert!(seen.iter().all(|&n| (850..1150).contains(&n)), "{seen:?}");
+        assert_eq!(r.up_to(0), 0);
+    }
 
     #[test]
     fn streams_are_fixed_and_distinct() {

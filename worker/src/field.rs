@@ -54,7 +54,7 @@
 
 use crate::demos::{GraspLaw, gripper_spheres};
 use crate::math::{cube_yaw_of, norm3, wrap_pi};
-use crate::planner::{Obstacle, Sphere, Yaw, box_sdf_at, sphere_world_at};
+use crate::planner::{Obstacle, Sphere, Yaw, box_sdf_at, sphere_world};
 use crate::scripted::grasp_height;
 use vfaug_protocol::episodes::Episode;
 use vfaug_protocol::{Action, Config, FieldConfig, Observation};
@@ -302,7 +302,7 @@ impl VelocityField {
         let xw = x.map(f64::from);
         let (g_yaw, c_yaw) = (Yaw::of(xw[3]), Yaw::of(cube.yaw));
         for sp in &self.spheres {
-            let (c, _) = sphere_world_at(&xw, g_yaw, sp);
+            let (c, _) = sphere_world(&xw, g_yaw, sp);
             let (sd, n) = box_sdf_at(&cube, c_yaw, c);
             if sd - sp.radius >= self.p.clearance as f64 {
                 continue;

@@ -21,9 +21,9 @@ fn draw_trigger(cfg: &Config, rng: &mut Rng) -> Trigger {
     if rng.unit() < 0.5 {
         // Up to the closing of a demonstration (the lift starts a few steps later).
         let latest = cfg.planner.t_grasp + 6;
-        Trigger::Step(((rng.unit() * (latest + 1) as f64) as u32).min(latest))
+        Trigger::Step(rng.up_to(latest))
     } else {
-        let i = ((rng.unit() * 3.0) as usize).min(2);
+        let i = rng.up_to(2) as usize;
         Trigger::EVENTS[i]
     }
 }

@@ -224,13 +224,9 @@ pub fn box_sdf_at(o: &Obstacle, yaw: Yaw, p: [f64; 3]) -> (f64, [f64; 3]) {
     (dist, g)
 }
 
-/// World position of a sphere centre at waypoint `x`, and d(centre)/d(yaw).
-pub fn sphere_world(x: &Waypoint, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
-    sphere_world_at(x, Yaw::of(x[3]), sp)
-}
-
-/// [`sphere_world`] with the waypoint's yaw given as its sine and cosine (`Yaw::of(x[3])`).
-pub fn sphere_world_at(x: &Waypoint, yaw: Yaw, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
+/// World position of a sphere centre at waypoint `x`, and d(centre)/d(yaw); `yaw` is
+/// `Yaw::of(x[3])`, computed once for all of the gripper's spheres.
+pub fn sphere_world(x: &Waypoint, yaw: Yaw, sp: &Sphere) -> ([f64; 3], [f64; 3]) {
     let (s, c) = (yaw.s, yaw.c);
     let l = sp.center;
     let w = [
@@ -460,7 +456,7 @@ impl<'a> Solver<'a> {
             let fixed = free[t].is_none();
             let yaw = Yaw::of(x[t][3]);
             for sp in &p.spheres {
-                let (c, dyaw) = sphere_world_at(&x[t], yaw, sp);
+                let (c, dyaw) = sphere_world(&x[t], yaw, sp);
                 if let Some(tz) = p.table_z {
                     let h = c[2] - sp.radius - tz;
                     clearance = clearance.min(h);
@@ -503,7 +499,7 @@ pub fn clearance_at(p: &Problem, x: &Waypoint, t: usize) -> (f64, String) {
     let mut best = (f64::INFINITY, String::new());
     let yaw = Yaw::of(x[3]);
     for sp in &p.spheres {
-        let (c, _) = sphere_world_at(x, yaw, sp);
+        let (c, _) = sphere_world(x, yaw, sp);
         if let Some(tz) = p.table_z {
             let h = c[2] - sp.radius - tz;
             if h < best.0 {

@@ -160,7 +160,7 @@ fn draw_phase(cfg: &Config, j_lift: impl FnOnce() -> u32, rng: &mut Rng) -> (Sta
         } else {
             0
         };
-        let j = lo + ((rng.unit() * (latest - lo + 1) as f64) as u32).min(latest - lo);
+        let j = lo + rng.up_to(latest - lo);
         return (StartKind::Object, j);
     }
     let draw = rng.unit();
@@ -168,7 +168,7 @@ fn draw_phase(cfg: &Config, j_lift: impl FnOnce() -> u32, rng: &mut Rng) -> (Sta
         return (StartKind::Uniform, 0);
     }
     let latest = cfg.planner.t_grasp.saturating_sub(f.phase_before_grasp);
-    let j = ((rng.unit() * (latest + 1) as f64) as u32).min(latest);
+    let j = rng.up_to(latest);
     (StartKind::Around, j)
 }
 
