@@ -388,7 +388,7 @@ pub fn run(args: WorkerArgs) -> Result<(), WorkerError> {
         ),
     };
     let mut w = Worker {
-        env: CubeLiftEnv::new(&cfg.task),
+        env: CubeLiftEnv::new(&cfg.task).without_penetration_query(),
         cache: Cache::with_starts(crate::starts::Starts::shared(&args.prefix)),
         cfg,
         config_hash,

@@ -162,6 +162,9 @@ pub struct CubeLiftEnv {
     command: Command,
     /// Deepest finger–cube interpenetration seen since reset (m).
     max_penetration: f32,
+    /// Whether every control step queries the interpenetration (see
+    /// [`Self::without_penetration_query`]).
+    query_penetration: bool,
 }
 
 impl std::fmt::Debug for CubeLiftEnv {
@@ -230,7 +233,17 @@ impl CubeLiftEnv {
             h,
             command: Command::from_init(&init),
             max_penetration: 0.0,
+            query_penetration: true,
         }
+    }
+
+    /// The environment without the interpenetration query at every control step (an exact
+    /// shape query of each finger against the cube, 1.2 % of the main job's time): the
+    /// generation jobs record no penetration, only `vfaug sim`'s grasp quality does.
+    /// [`Self::max_penetration`] stays 0; the physics, and so every observation, is the same.
+    pub fn without_penetration_query(mut self) -> Self {
+        self.query_penetration = false;
+        self
     }
 
     /// The task configuration.
@@ -357,10 +370,13 @@ impl CubeLiftEnv {
     }
 
     fn update_penetration(&mut self) {
-        self.max_penetration = self.max_penetration.max(self.penetration());
+        if self.query_penetration {
+            self.max_penetration = self.max_penetration.max(self.penetration());
+        }
     }
 
-    /// Deepest finger–cube interpenetration seen at a control step since reset (m).
+    /// Deepest finger–cube interpenetration seen at a control step since reset (m); 0 for an
+    /// environment [`Self::without_penetration_query`].
     pub fn max_penetration(&self) -> f32 {
         self.max_penetration
     }

@@ -194,16 +194,33 @@ pub fn remove_shared(prefix: &str) {
 /// The identity of a demonstration's world states: the task's physics, the initial state and
 /// the actions (the state before action j depends on nothing else).
 pub fn key(cfg: &Config, demo: &Episode) -> u64 {
-    let mut h = Fnv::default();
-    for b in format!("{:?}", cfg.task).bytes() {
-        h.u32(b as u32);
-    }
+    let mut h = Fnv(task_hash(&cfg.task));
     demo.init.iter().for_each(|&x| h.f32(x));
     h.u32(demo.actions.len() as u32);
     for a in &demo.actions {
         a.iter().for_each(|&x| h.f32(x));
     }
     h.0
+}
+
+/// The hash of the task's text, the first part of every [`key`]: formatting the task (its
+/// floats) for every snapshot saved and restored cost more than the rest of the key.
+fn task_hash(task: &vfaug_protocol::TaskConfig) -> u64 {
+    thread_local! {
+        static LAST: std::cell::RefCell<Option<(vfaug_protocol::TaskConfig, u64)>> =
+            const { std::cell::RefCell::new(None) };
+    }
+    LAST.with_borrow_mut(|last| match last {
+        Some((t, h)) if t == task => *h,
+        _ => {
+            let mut h = Fnv::default();
+            for b in format!("{task:?}").bytes() {
+                h.u32(b as u32);
+            }
+            *last = Some((task.clone(), h.0));
+            h.0
+        }
+    })
 }
 
 /// Rollout rounds whose starts a demonstration saves: every demonstration gets ⌈rollouts /

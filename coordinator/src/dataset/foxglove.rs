@@ -125,14 +125,15 @@ fn pose(c: &mut Cdr, p: [f32; 3], q: [f32; 4]) {
     c.f64s(&q.map(f64::from));
 }
 
-/// A `SceneUpdate` with one entity per box (id = the part's name), each one cube primitive.
-pub fn scene_update(t_ns: u64, boxes: &[SceneBox]) -> Vec<u8> {
-    let mut c = Cdr::new();
+/// A `SceneUpdate` with one entity per box (id = the part's name), each one cube primitive,
+/// encoded into `c` (emptied first: a dataset's scenes reuse one buffer).
+pub(crate) fn scene_update(c: &mut Cdr, t_ns: u64, boxes: &[SceneBox]) {
+    c.reset();
     c.u32(0); // deletions
     c.u32(boxes.len() as u32);
     let mut obstacle = 0;
     for b in boxes {
-        time(&mut c, t_ns);
+        time(c, t_ns);
         c.string(WORLD);
         let id = if b.part == vfaug_worker::scene::Part::Obstacle {
             obstacle += 1;
@@ -141,38 +142,37 @@ pub fn scene_update(t_ns: u64, boxes: &[SceneBox]) -> Vec<u8> {
             b.part.name().to_string()
         };
         c.string(&id);
-        time(&mut c, 0); // lifetime 0: until replaced
+        time(c, 0); // lifetime 0: until replaced
         c.bool(false); // frame_locked
         c.u32(0); // metadata
         c.u32(0); // arrows
         c.u32(1); // cubes
         let r = b.pose.rotation;
-        pose(&mut c, b.pose.translation.to_array(), [r.x, r.y, r.z, r.w]);
+        pose(c, b.pose.translation.to_array(), [r.x, r.y, r.z, r.w]);
         c.f64s(&(b.half * 2.0).to_array().map(f64::from));
         c.f64s(&b.part.color().map(f64::from));
         for _ in 0..6 {
             c.u32(0); // spheres, cylinders, lines, triangles, texts, models
         }
     }
-    c.0
 }
 
-/// `FrameTransforms`: world → `ee` (the end-effector point and yaw) and world → `cube`.
-pub fn frame_transforms(t_ns: u64, o: &Observation) -> Vec<u8> {
+/// `FrameTransforms`: world → `ee` (the end-effector point and yaw) and world → `cube`,
+/// encoded into `c` (emptied first).
+pub(crate) fn frame_transforms(c: &mut Cdr, t_ns: u64, o: &Observation) {
     let ee = vfaug_worker::scene::ee_pose(o);
     let r = ee.rotation;
-    let mut c = Cdr::new();
+    c.reset();
     c.u32(2);
     for (child, p, q) in [
         ("ee", o.ee_pos, [r.x, r.y, r.z, r.w]),
         ("cube", o.cube_pos, o.cube_quat),
     ] {
-        time(&mut c, t_ns);
+        time(c, t_ns);
         c.string(WORLD);
         c.string(child);
-        pose(&mut c, p, q);
+        pose(c, p, q);
     }
-    c.0
 }
 
 /// A `RawImage` of the RGB channels (`rgb8`) of a frame.

@@ -246,8 +246,10 @@ impl DatasetWriter {
             let obs = Observation::from_array(o);
             if let Some((scene_ch, tf_ch)) = self.scene {
                 let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
-                self.msg(scene_ch, ts, &foxglove::scene_update(ts, &boxes))?;
-                self.msg(tf_ch, ts, &foxglove::frame_transforms(ts, &obs))?;
+                foxglove::scene_update(&mut c, ts, &boxes);
+                self.msg(scene_ch, ts, &c.0)?;
+                foxglove::frame_transforms(&mut c, ts, &obs);
+                self.msg(tf_ch, ts, &c.0)?;
             }
             for i in 0..self.camera_ch.len() {
                 let (id, rgb_ch, depth_ch) = self.camera_ch[i];

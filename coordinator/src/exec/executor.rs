@@ -143,7 +143,7 @@ impl Executor for InProcess {
         // Items are polled for a signal one by one: it stops the run cleanly (exit 130).
         let _signals = crate::util::signal::Region::enter();
         let t0 = std::time::Instant::now();
-        let mut env = CubeLiftEnv::new(&cfg.task);
+        let mut env = CubeLiftEnv::new(&cfg.task).without_penetration_query();
         let mut stats = ExecStats::default();
         if let JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } = kind
             && demos.is_empty()
