@@ -1,6 +1,7 @@
 //! The work vfaug's workers do: the simulated cube-lifting task, its scripted controller, and
 //! (in later modules) the planner, the velocity field and rollouts.
 
+mod band;
 pub mod demos;
 pub mod eval;
 pub mod field;

@@ -15,16 +15,13 @@
 //! Gauss-Newton with a backtracking line search minimises the sum; the hinge weight grows 10× per
 //! round (penalty continuation) until every constraint holds. Each residual touches at most four
 //! consecutive waypoints, so JᵀJ is banded (half-bandwidth 15); it is assembled straight into a
-//! fixed sparsity pattern and factored with nalgebra-sparse's sparse Cholesky, whose symbolic
-//! analysis is done once per problem and reused by every iteration (`refactor`).
+//! dense band and factored by a band Cholesky (`crate::band`: nalgebra-sparse's left-looking
+//! order of operations without its index lists, so the same bits).
 //!
 //! Without obstacles, bounds or keyframes between the ends, the optimum is the discrete
 //! minimum-acceleration trajectory: a cubic polynomial in t (tested against it).
 
-use nalgebra::DMatrix;
-use nalgebra_sparse::CscMatrix;
-use nalgebra_sparse::factorization::CscCholesky;
-use nalgebra_sparse::pattern::SparsityPattern;
+use crate::band::BandCholesky;
 
 /// Waypoint dimension: x, y, z, yaw.
 pub const DIM: usize = 4;
@@ -260,7 +257,7 @@ impl Row {
     }
 }
 
-/// Dense band storage of the symmetric JᵀJ, mapped onto a fixed CSC pattern.
+/// Dense band storage of the symmetric JᵀJ (both triangles, column-major in the band).
 struct Normal {
     n: usize,
     /// `col_start[j]`: first row stored in column j; values are column-major in the pattern.
@@ -271,31 +268,28 @@ struct Normal {
 }
 
 impl Normal {
-    fn new(n: usize) -> (Self, SparsityPattern) {
+    fn new(n: usize) -> Self {
         let mut offsets = Vec::with_capacity(n + 1);
-        let mut indices = Vec::new();
         let mut col_start = Vec::with_capacity(n);
         offsets.push(0);
         for j in 0..n {
             let lo = j.saturating_sub(BAND);
             let hi = (j + BAND).min(n - 1);
             col_start.push(lo);
-            indices.extend(lo..=hi);
-            offsets.push(indices.len());
+            offsets.push(offsets[j] + hi + 1 - lo);
         }
-        let pattern = SparsityPattern::try_from_offsets_and_indices(n, n, offsets.clone(), indices)
-            .unwrap_or_else(|_| unreachable!("band pattern is sorted and in range"));
-        let nnz = pattern.nnz();
-        (
-            Self {
-                n,
-                col_start,
-                offsets,
-                values: vec![0.0; nnz],
-                grad: vec![0.0; n],
-            },
-            pattern,
-        )
+        Self {
+            n,
+            col_start,
+            values: vec![0.0; offsets[n]],
+            offsets,
+            grad: vec![0.0; n],
+        }
+    }
+
+    /// Entry (i, j) of the band.
+    fn get(&self, i: usize, j: usize) -> f64 {
+        self.values[self.offsets[j] + (i - self.col_start[j])]
     }
 
     fn clear(&mut self) {
@@ -607,8 +601,9 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
     }
     let n = k * DIM;
     let solver = Solver::new(p, free, p.margin + MARGIN_SLACK);
-    let (mut normal, pattern) = Normal::new(n);
-    let mut chol: Option<CscCholesky<f64>> = None;
+    let mut normal = Normal::new(n);
+    let mut chol = BandCholesky::default();
+    let mut step = vec![0.0; n];
     let mut iterations = 0u32;
     let mut hinge_w = 1e3;
     let mut viol = f64::INFINITY;
@@ -621,30 +616,13 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
             for i in 0..normal.n {
                 normal.add(i, i, 1e-10);
             }
-            let factored = match chol.as_mut() {
-                Some(c) => c.refactor(&normal.values).is_ok(),
-                None => {
-                    let m = CscMatrix::try_from_pattern_and_values(
-                        pattern.clone(),
-                        normal.values.clone(),
-                    )
-                    .map_err(|e| PlanError::Malformed(e.to_string()))?;
-                    match CscCholesky::factor(&m) {
-                        Ok(c) => {
-                            chol = Some(c);
-                            true
-                        }
-                        Err(_) => false,
-                    }
-                }
-            };
-            let Some(c) = chol.as_ref().filter(|_| factored) else {
+            if chol.factor(n, BAND, |r, k| normal.get(r, k)).is_err() {
                 return Err(PlanError::Malformed(
                     "normal equations not positive definite".into(),
                 ));
-            };
-            let rhs = DMatrix::from_iterator(n, 1, normal.grad.iter().map(|g| -g));
-            let step = c.solve(&rhs);
+            }
+            step.iter_mut().zip(&normal.grad).for_each(|(s, g)| *s = -g);
+            chol.solve_in_place(&mut step);
             let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             // Backtracking line search on the penalised cost.
             let mut alpha = 1.0;
@@ -688,12 +666,12 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
     })
 }
 
-fn apply(x: &[Waypoint], s: &Solver<'_>, step: &DMatrix<f64>, alpha: f64) -> Vec<Waypoint> {
+fn apply(x: &[Waypoint], s: &Solver<'_>, step: &[f64], alpha: f64) -> Vec<Waypoint> {
     let mut out = x.to_vec();
     for (t, w) in out.iter_mut().enumerate() {
         if let Some(f) = s.free[t] {
             for d in 0..DIM {
-                let v = alpha * step[(f * DIM + d, 0)];
+                let v = alpha * step[f * DIM + d];
                 w[d] += if d == 3 { v / s.p.yaw_scale } else { v };
             }
         }
