@@ -57,7 +57,8 @@ impl BandCholesky {
                 }
             }
             let diag = self.x[0];
-            if !(diag > 0.0) {
+            // NaN fails too, as `diag > 0` does in nalgebra-sparse.
+            if diag.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
                 return Err(NotPositiveDefinite);
             }
             let denom = diag.sqrt();
