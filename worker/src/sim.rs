@@ -498,7 +498,13 @@ impl CubeLiftEnv {
 
     /// Restores a state saved by [`Self::snapshot`] of an environment with the same config.
     pub fn restore(&mut self, s: &Snapshot) {
-        self.physics = s.physics.clone();
+        self.restore_owned(s.clone());
+    }
+
+    /// [`Self::restore`] from a snapshot that is not needed again (one decoded for this
+    /// restore): its world is moved in, not copied.
+    pub fn restore_owned(&mut self, s: Snapshot) {
+        self.physics = s.physics;
         self.command = s.command;
         self.max_penetration = s.max_penetration;
         // The pipeline holds only scratch buffers; a fresh one continues bit-identically

@@ -156,7 +156,7 @@ impl Starts {
             && self.keeps()
             && let Some(s) = self.get(key(cfg, demo), j as u32)
         {
-            env.restore(&s);
+            env.restore_owned(s);
             self.stats.restored += 1;
             return;
         }

@@ -101,7 +101,7 @@ impl Executor for Pool {
                 break;
             }
             // 3. Health.
-            for i in self.failed_slots() {
+            for i in self.failed_slots_due() {
                 self.slots[i].count_self_exit(i, &self.worker_bin)?;
                 for (shard, _) in self.restart(i)? {
                     if shard >= st.base && shard - st.base < n_shards {
