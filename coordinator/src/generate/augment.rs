@@ -72,6 +72,7 @@ pub fn augment_cmd(
         &cfg,
         exec.as_mut(),
         &demos.episodes,
+        &demos.episodes,
         seed,
         target,
         &mut w,

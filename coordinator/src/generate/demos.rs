@@ -6,7 +6,7 @@ use crate::{util::output, util::progress};
 use serde_json::json;
 use std::time::Instant;
 use vfaug_protocol::Config;
-use vfaug_protocol::episodes::EpisodeSet;
+use vfaug_protocol::episodes::{Episode, EpisodeSet};
 use vfaug_worker::job::JobKind;
 
 /// Options of `vfaug demos`.
@@ -28,13 +28,15 @@ pub struct DemosOptions {
     pub common: crate::util::Common,
 }
 
-/// Plans and executes demos of the run `seed` in id order on `exec`.
+/// Plans and executes demos of the run `seed` in id order on `exec`. `on_kept` sees each kept
+/// demonstration as it is merged, in order (the dataset streams them while the rest run).
 pub fn build_demo_set(
     cfg: &Config,
     exec: &mut dyn Executor,
     seed: u64,
     target: Target,
     random_start: bool,
+    mut on_kept: impl FnMut(&Episode) -> crate::Result<()>,
     mut on_done: impl FnMut(),
 ) -> crate::Result<(EpisodeSet, ExecStats, Vec<f64>)> {
     let mut set = EpisodeSet {
@@ -50,7 +52,10 @@ pub fn build_demo_set(
         plan_ms.push(r.plan_ms);
         set.attempted += 1;
         match r.outcome {
-            Ok(ep) => set.episodes.push(ep),
+            Ok(ep) => {
+                on_kept(&ep)?;
+                set.episodes.push(ep)
+            }
             Err(reason) => set.rejected.push((r.id, reason)),
         }
         on_done();
@@ -74,6 +79,7 @@ pub fn cmd(args: &DemosOptions, rep: &mut dyn crate::util::report::Report) -> cr
         seed,
         Target::Attempts(args.count),
         args.random_start,
+        |_| Ok(()),
         || pb.inc(1),
     )?;
     pb.finish_and_clear();

@@ -117,39 +117,54 @@ impl RolloutReport {
     }
 }
 
-/// Writes `demos` to `out`, then runs rollouts around them on `exec` and writes each kept one as
-/// it arrives. The demonstrations are written when the first rollout result comes in, not
-/// before the job starts: on a pool the workers compute the first rollouts meanwhile instead of
-/// waiting for the coordinator (the file is the same either way).
+/// Runs the rollouts around `demos` on `exec` and streams the kept ones into `out`, after
+/// `unwritten` (demonstrations not yet in the file, written ahead of the rollouts; empty when
+/// the demonstration phase already wrote them).
+///
+/// `unwritten` goes into the file a few episodes per merged rollout, the rollouts that come
+/// back meanwhile held until it is all written: in one burst at the first result it kept a
+/// pool's coordinator from dispatching while its workers ran dry.
+#[allow(clippy::too_many_arguments)]
 pub fn stream_rollouts(
     cfg: &Config,
     exec: &mut dyn Executor,
     demos: &[Episode],
+    unwritten: &[Episode],
     seed: u64,
     target: Target,
     out: &mut DatasetWriter,
     mut on_done: impl FnMut(bool),
 ) -> crate::Result<(RolloutStats, ExecStats)> {
+    /// Demonstrations written per merged rollout (each about twice a rollout's steps).
+    const DEMOS_PER_RESULT: usize = 2;
     let mut stats = RolloutStats::default();
     let kind = JobKind::Rollouts {
         demos: demos.to_vec(),
     };
-    let mut unwritten = Some(demos);
+    let mut unwritten = unwritten;
+    let mut held: std::collections::VecDeque<Episode> = std::collections::VecDeque::new();
     let exec_stats = exec.run(cfg, seed, &kind, target, &mut |r| {
-        if let Some(d) = unwritten.take() {
-            out.write_all(d)?;
-        }
+        let (now, later) = unwritten.split_at(unwritten.len().min(DEMOS_PER_RESULT));
+        out.write_all(now)?;
+        unwritten = later;
         stats.add(&r);
         let ok = r.outcome.is_ok();
-        if let Ok(ep) = &r.outcome {
-            out.write(ep)?;
+        if let Ok(ep) = r.outcome {
+            held.push_back(ep);
+        }
+        if unwritten.is_empty() {
+            while let Some(ep) = held.pop_front() {
+                out.write(&ep)?;
+            }
         }
         on_done(ok);
         Ok(())
     })?;
-    // No rollout came back (none asked for): the demonstrations still make the dataset.
-    if let Some(d) = unwritten {
-        out.write_all(d)?;
+    // Fewer rollouts than it took to write the demonstrations (or none asked for): the rest of
+    // them, then the rollouts held back.
+    out.write_all(unwritten)?;
+    for ep in &held {
+        out.write(ep)?;
     }
     Ok((stats, exec_stats))
 }

@@ -43,8 +43,19 @@ pub fn build_variant(
     };
     let n_demos = demo_phase.want;
     let pb = progress::bar(n_demos, "demos", quiet);
-    let (set, mut es, _) =
-        build_demo_set(cfg, exec, seed, demo_phase.target(), random, || pb.inc(1))?;
+    // The demonstrations go into the file as they are merged. Written at the first rollout
+    // instead, they held the coordinator off dispatching for 0.1 s of a 2.5 s pool run while
+    // its workers ran dry (docs/generation-speed.md, "Stop 35").
+    let mut w = DatasetWriter::for_run(path, cfg, seed)?;
+    let (set, mut es, _) = build_demo_set(
+        cfg,
+        exec,
+        seed,
+        demo_phase.target(),
+        random,
+        |ep| w.write(ep),
+        || pb.inc(1),
+    )?;
     pb.finish_and_clear();
     let demos_kept = set.episodes.len() as u64;
     crate::ensure!(
@@ -59,7 +70,6 @@ pub fn build_variant(
             if random { "random" } else { "home" }
         ));
     }
-    let mut w = DatasetWriter::for_run(path, cfg, seed)?;
     let (mut rollouts, mut rounds) = (None, None);
     if let Some(
         spec @ PhaseSpec {
@@ -68,7 +78,6 @@ pub fn build_variant(
         },
     ) = next
     {
-        w.write_all(&set.episodes)?;
         // DAgger rounds: the learners are intermediate, trained beside the output and removed.
         let mut walk = PhaseWalk::new(spec, true);
         let log = crate::generate::walk::walk_on_policy(
@@ -87,11 +96,12 @@ pub fn build_variant(
     } else if let Some(spec) = next {
         let pb = progress::bar(spec.want, "rollouts", quiet);
         let target = spec.target();
-        let (stats, res) = stream_rollouts(cfg, exec, &set.episodes, seed, target, &mut w, |ok| {
-            if ok {
-                pb.inc(1)
-            }
-        })?;
+        let (stats, res) =
+            stream_rollouts(cfg, exec, &set.episodes, &[], seed, target, &mut w, |ok| {
+                if ok {
+                    pb.inc(1)
+                }
+            })?;
         pb.finish_and_clear();
         es.add(&res);
         let kept = stats.totals().1;
@@ -104,8 +114,6 @@ pub fn build_variant(
         let report = stats.report();
         rep.line(report.line());
         rollouts = Some(report);
-    } else {
-        w.write_all(&set.episodes)?;
     }
     let counts = w.finish()?;
     Ok(Generated {

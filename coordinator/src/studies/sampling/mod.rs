@@ -159,6 +159,7 @@ pub fn sampling_cmd(
         seed,
         demo_target(plan.demos),
         false,
+        |_| Ok(()),
         || pb.inc(1),
     )?;
     pb.finish_and_clear();
@@ -177,6 +178,7 @@ pub fn sampling_cmd(
         seed,
         demo_target(plan.curve_max()),
         true,
+        |_| Ok(()),
         || pb.inc(1),
     )?;
     pb.finish_and_clear();
