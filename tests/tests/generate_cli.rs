@@ -209,3 +209,69 @@ fn rewrite_with_version(src: &std::path::Path, dst: &std::path::Path, version: &
     w.write_metadata(&meta).expect("metadata");
     w.finish().expect("finish");
 }
+
+/// The episode records of an MCAP dataset in file order: (index, source).
+fn episode_records(path: &std::path::Path) -> Vec<(u32, String)> {
+    let buf = std::fs::read(path).expect("read");
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&buf).expect("stream") {
+        let m = m.expect("message");
+        if m.channel.topic != "/vfaug/episode" {
+            continue;
+        }
+        // CDR after the 4-byte encapsulation: u32 index, then the source as a u32-length string.
+        let d = &m.data;
+        let u32_at = |i: usize| u32::from_le_bytes(d[i..i + 4].try_into().expect("4 bytes"));
+        let len = u32_at(8) as usize;
+        let source = String::from_utf8(d[12..12 + len - 1].to_vec()).expect("utf-8");
+        out.push((u32_at(4), source));
+    }
+    out
+}
+
+/// Regression: `augment`'s demonstrations, read from a file, go into the dataset two per merged
+/// rollout (in one burst at the first rollout they left a pool's workers without orders), so
+/// the first rollouts come back before the demonstrations are all written and are held back. The
+/// file must still hold every demonstration first, then the rollouts in order, and be the same
+/// in-process and on 2 workers.
+#[test]
+fn augment_writes_its_demonstrations_first_while_early_rollouts_wait() {
+    let dir = TempDir::new("augment-order");
+    let demos = dir.join("demos.bin");
+    let d = vfaug(&[
+        "demos",
+        "--count",
+        "5",
+        "--out",
+        demos.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(d.status.success(), "{}", stderr(&d));
+    let mut files = Vec::new();
+    for (name, placement) in [("in.mcap", "--in-process"), ("pool.mcap", "--workers=2")] {
+        let out = dir.join(name);
+        let a = vfaug(&[
+            "augment",
+            "--demos",
+            demos.to_str().expect("utf-8"),
+            "--per-demo",
+            "2",
+            placement,
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--json",
+            "-q",
+        ]);
+        assert!(a.status.success(), "{}", stderr(&a));
+        let kept = last_json(&a)["rollouts_kept"].as_u64().expect("kept") as usize;
+        let eps = episode_records(&out);
+        assert_eq!(eps.len(), 5 + kept, "{eps:?}");
+        for (i, (index, source)) in eps.iter().enumerate() {
+            assert_eq!(*index as usize, i, "{eps:?}");
+            let want = if i < 5 { "demo" } else { "field" };
+            assert_eq!(source, want, "episode {i} of {name}: {eps:?}");
+        }
+        files.push(std::fs::read(&out).expect("read"));
+    }
+    assert!(files[0] == files[1], "in-process and pool datasets differ");
+}

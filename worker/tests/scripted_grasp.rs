@@ -46,3 +46,25 @@ fn grasp_with_too_little_friction_drops_the_cube() {
         "a cube held below the Coulomb limit must slip out: {s:?}"
     );
 }
+
+/// The generation jobs' environments skip the interpenetration query: the physics, and so every
+/// observation, must be the very same bits as with it; only the reported penetration is 0.
+#[test]
+fn without_the_penetration_query_the_physics_is_the_same() {
+    let cfg = TaskConfig::default();
+    let mut with = CubeLiftEnv::new(&cfg);
+    let mut without = CubeLiftEnv::new(&cfg).without_penetration_query();
+    let init = InitialState::sample_home(&cfg, &mut Rng::for_item(7, Domain::Sim, &[3]));
+    with.reset(&init);
+    without.reset(&init);
+    let a = run_scripted(&mut with, ScriptedParams::default());
+    let b = run_scripted(&mut without, ScriptedParams::default());
+    assert!(a.success && b.success);
+    assert_eq!(with.state_hash(), without.state_hash());
+    assert_eq!(with.observe().to_array(), without.observe().to_array());
+    assert!(
+        with.max_penetration() > 0.0,
+        "the grasp presses the pads in a little"
+    );
+    assert_eq!(without.max_penetration(), 0.0);
+}
