@@ -10,13 +10,68 @@ use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, order_kind, result_k
 use vfaug_worker::eval::{EvalOutcome, Phase};
 use vfaug_worker::job::{EvalSpec, ItemResult, JobKind, RolloutInfo, item_id};
 
+/// How a job's items are cut into shards: `s` items a shard, except single-item shards for the
+/// last `tail` items before the job's expected end (its target when every item is kept).
+///
+/// Why: the end of a phase waits for its last shard, and with two 10 ms demonstrations a shard
+/// one worker sat alone for 20 ms at the end of the demonstration phase of the pool benchmark's
+/// job. Shards of one item everywhere cost a message an item; only the end needs them. The
+/// layout does not change a result (each item is computed from its index alone).
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    s: u64,
+    /// Items before the single-item shards (a multiple of `s`).
+    a: u64,
+    /// The expected end: single-item shards cover `a..e`, shards of `s` follow up to `n`.
+    e: u64,
+    n: u64,
+}
+
+impl Layout {
+    fn new(s: u64, tail: u64, expected_end: u64, n: u64) -> Self {
+        let e = expected_end.min(n);
+        let a = e.saturating_sub(tail) / s * s;
+        Self { s, a, e, n }
+    }
+
+    fn shards(&self) -> u64 {
+        self.a / self.s + (self.e - self.a) + (self.n - self.e).div_ceil(self.s)
+    }
+
+    /// The first item (from the job's start) and item count of shard `local`.
+    fn range(&self, local: u64) -> (u64, u64) {
+        let (n1, n2) = (self.a / self.s, self.e - self.a);
+        if local < n1 {
+            (local * self.s, self.s)
+        } else if local < n1 + n2 {
+            (self.a + local - n1, 1)
+        } else {
+            let first = self.e + (local - n1 - n2) * self.s;
+            (first, self.s.min(self.n - first))
+        }
+    }
+
+    /// Shards whose first item is before item `h`.
+    fn shards_before(&self, h: u64) -> u64 {
+        let n1 = self.a / self.s;
+        let k = if h <= self.a {
+            h.div_ceil(self.s)
+        } else if h <= self.e {
+            n1 + (h - self.a)
+        } else {
+            n1 + (self.e - self.a) + (h - self.e).div_ceil(self.s)
+        };
+        k.min(self.shards())
+    }
+}
+
 struct JobState<'a> {
     kind: &'a JobKind,
     seed: u64,
     base: u64,
     /// Index of the job's first item (non-zero for a [`Target::Range`]).
     first_item: u64,
-    n_items: u64,
+    layout: Layout,
     n_shards: u64,
     attempts: HashMap<u64, u32>,
     partial: HashMap<u64, Vec<ItemResult>>,
@@ -27,12 +82,9 @@ struct JobState<'a> {
 }
 
 impl JobState<'_> {
-    fn shard_range(&self, local: u64, shard_size: u64) -> (u64, u64) {
-        let first = local * shard_size;
-        (
-            self.first_item + first,
-            shard_size.min(self.n_items - first),
-        )
+    fn shard_range(&self, local: u64) -> (u64, u64) {
+        let (first, count) = self.layout.range(local);
+        (self.first_item + first, count)
     }
 }
 
@@ -57,13 +109,19 @@ impl Executor for Pool {
             JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } if demos.is_empty() => 0,
             _ => target.max_items(),
         };
-        let n_shards = n_items.div_ceil(s);
+        let expected_end = match target {
+            Target::Kept { n, .. } => n,
+            _ => n_items,
+        };
+        let tail = (self.slots.len() * self.opts.inflight) as u64 * s;
+        let layout = Layout::new(s, tail, expected_end, n_items);
+        let n_shards = layout.shards();
         let mut st = JobState {
             kind,
             seed,
             base: self.next_shard_base,
             first_item: target.start(),
-            n_items,
+            layout,
             n_shards,
             attempts: HashMap::new(),
             partial: HashMap::new(),
@@ -159,7 +217,6 @@ impl Executor for Pool {
 impl Pool {
     fn accept(&mut self, st: &mut JobState<'_>, slot: usize, r: Received) {
         let h = r.h;
-        let s = self.opts.shard_size as u64;
         // Only the current attempt of a shard of this job, from the incarnation it went to.
         let local = match h.shard.checked_sub(st.base) {
             Some(l) if l < st.n_shards => l,
@@ -178,7 +235,7 @@ impl Pool {
             return;
         }
         self.slots[slot].last_progress = Instant::now();
-        let (first, count) = st.shard_range(local, s);
+        let (first, count) = st.shard_range(local);
         let part = st.partial.entry(local).or_default();
         match (h.kind, r.item) {
             (result_kind::ITEM, Some((id, outcome))) => {
@@ -238,14 +295,10 @@ impl Pool {
     /// shards of the merge front whose first item is before `horizon` (items from the job's
     /// start).
     fn dispatch(&mut self, st: &mut JobState<'_>, window: u64, horizon: u64) -> crate::Result<()> {
-        let s = self.opts.shard_size as u64;
         // Shards still to send: at the end of a job, one queued behind a busy worker's shard
         // would wait there while another worker runs dry.
         let left = |st: &JobState<'_>| {
-            st.pending.len() as u64
-                + st.n_shards
-                    .min(horizon.div_ceil(s))
-                    .saturating_sub(st.next_new)
+            st.pending.len() as u64 + st.layout.shards_before(horizon).saturating_sub(st.next_new)
         };
         let n_slots = self.slots.len() as u64;
         for i in 0..self.slots.len() {
@@ -257,7 +310,7 @@ impl Pool {
                     l
                 } else if st.next_new < st.n_shards
                     && st.next_new < st.merge_front + window
-                    && st.next_new * s < horizon
+                    && st.layout.range(st.next_new).0 < horizon
                 {
                     st.next_new += 1;
                     st.next_new - 1
@@ -266,7 +319,7 @@ impl Pool {
                 };
                 let attempt = st.attempts.get(&local).map_or(0, |a| a + 1);
                 st.attempts.insert(local, attempt);
-                let (first, count) = st.shard_range(local, s);
+                let (first, count) = st.shard_range(local);
                 let mut h = OrderHeader {
                     version: WIRE_VERSION,
                     run_id: self.run_id,
@@ -341,5 +394,43 @@ impl Pool {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Layout;
+
+    #[test]
+    fn shard_layout_tiles_the_items_in_order_with_single_item_shards_before_the_end() {
+        for (s, tail, end, n) in [
+            (2, 8, 40, 82),
+            (2, 8, 160, 160),
+            (2, 8, 3, 3),
+            (2, 8, 0, 0),
+            (3, 4, 10, 25),
+            (1, 4, 10, 10),
+            (2, 0, 7, 7),
+            (4, 8, 50, 30),
+        ] {
+            let l = Layout::new(s, tail, end, n);
+            let mut next = 0;
+            for local in 0..l.shards() {
+                let (first, count) = l.range(local);
+                assert_eq!(first, next, "{l:?} shard {local}");
+                assert!(count >= 1 && count <= s, "{l:?} shard {local}");
+                let single_zone = first >= l.a && first < l.e;
+                assert!(!single_zone || count == 1, "{l:?} shard {local}");
+                next += count;
+            }
+            assert_eq!(next, n, "{l:?}");
+            for h in 0..=n + 3 {
+                let before = (0..l.shards()).filter(|&k| l.range(k).0 < h).count() as u64;
+                assert_eq!(l.shards_before(h), before, "{l:?} h {h}");
+            }
+            // The last `tail` items before the end (or all of them) are single-item shards.
+            let e = end.min(n);
+            assert!(l.a <= e && e.saturating_sub(l.a) >= tail.min(e), "{l:?}");
+        }
     }
 }
