@@ -50,16 +50,7 @@ fn generate_variants_have_their_sources() {
 #[test]
 fn augment_adds_rollouts_to_a_demo_file_and_plot_draws_them() {
     let dir = TempDir::new("augment");
-    let demos = dir.join("demos.bin");
-    let d = vfaug(&[
-        "demos",
-        "--count",
-        "4",
-        "--out",
-        demos.to_str().expect("utf-8"),
-        "-q",
-    ]);
-    assert!(d.status.success(), "{}", stderr(&d));
+    let demos = demo_file(&dir, 4);
     let out = dir.join("aug.mcap");
     let a = vfaug(&[
         "augment",
@@ -210,6 +201,22 @@ fn rewrite_with_version(src: &std::path::Path, dst: &std::path::Path, version: &
     w.finish().expect("finish");
 }
 
+/// `dir/demos.bin` with `n` planned demonstrations (`vfaug demos`).
+fn demo_file(dir: &TempDir, n: u32) -> std::path::PathBuf {
+    let demos = dir.join("demos.bin");
+    let count = n.to_string();
+    let d = vfaug(&[
+        "demos",
+        "--count",
+        &count,
+        "--out",
+        demos.to_str().expect("utf-8"),
+        "-q",
+    ]);
+    assert!(d.status.success(), "{}", stderr(&d));
+    demos
+}
+
 /// The episode records of an MCAP dataset in file order: (index, source).
 fn episode_records(path: &std::path::Path) -> Vec<(u32, String)> {
     let buf = std::fs::read(path).expect("read");
@@ -237,16 +244,7 @@ fn episode_records(path: &std::path::Path) -> Vec<(u32, String)> {
 #[test]
 fn augment_writes_its_demonstrations_first_while_early_rollouts_wait() {
     let dir = TempDir::new("augment-order");
-    let demos = dir.join("demos.bin");
-    let d = vfaug(&[
-        "demos",
-        "--count",
-        "5",
-        "--out",
-        demos.to_str().expect("utf-8"),
-        "-q",
-    ]);
-    assert!(d.status.success(), "{}", stderr(&d));
+    let demos = demo_file(&dir, 5);
     let mut files = Vec::new();
     for (name, placement) in [("in.mcap", "--in-process"), ("pool.mcap", "--workers=2")] {
         let out = dir.join(name);
