@@ -6,9 +6,9 @@
 //! The arithmetic is nalgebra-sparse's left-looking `CscCholesky` and its two triangular solves
 //! on that pattern, operation for operation in the same order — the same bits (the test below
 //! compares them on random band matrices), so the planned demonstrations, and every dataset
-//! built on them, are unchanged. It spends 0.3 of the sparse version's instructions: the sparse
-//! one walks index arrays, searches each column for its diagonal and scatters through a work
-//! vector of length n.
+//! built on them, are unchanged. The sparse one walks index arrays, searches each column for its
+//! diagonal and scatters through a work vector of length n: the band one takes about 0.7 of its
+//! instructions (callgrind of the main job) and a plan 38 % less time (`vfaug bench plan`).
 
 /// The lower factor L of A = L Lᵀ, column-major in the band: `l[k * (b + 1) + i]` is
 /// L[k + i, k].
