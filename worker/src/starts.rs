@@ -112,16 +112,13 @@ impl Starts {
     /// Saves `snap`, the world of the demonstration with `key` before its action `j`. A store
     /// that cannot write (a full /dev/shm) keeps nothing: the start will be replayed.
     pub fn put(&mut self, key: u64, j: u32, snap: &Snapshot) {
-        if !self.keeps() {
-            return;
-        }
-        let bytes = snap.to_bytes();
         match &mut self.backing {
             Backing::None => return,
             Backing::Memory(m) => {
-                m.insert((key, j), bytes);
+                m.insert((key, j), snap.to_bytes());
             }
             Backing::Shared(prefix) => {
+                let bytes = snap.to_bytes();
                 if !room_for(bytes.len()) {
                     return;
                 }
