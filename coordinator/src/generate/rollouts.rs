@@ -129,7 +129,7 @@ pub fn stream_rollouts(
     cfg: &Config,
     exec: &mut dyn Executor,
     demos: &[Episode],
-    unwritten: &[Episode],
+    mut unwritten: &[Episode],
     seed: u64,
     target: Target,
     out: &mut DatasetWriter,
@@ -141,7 +141,6 @@ pub fn stream_rollouts(
     let kind = JobKind::Rollouts {
         demos: demos.to_vec(),
     };
-    let mut unwritten = unwritten;
     let mut held: std::collections::VecDeque<Episode> = std::collections::VecDeque::new();
     let exec_stats = exec.run(cfg, seed, &kind, target, &mut |r| {
         let (now, later) = unwritten.split_at(unwritten.len().min(DEMOS_PER_RESULT));

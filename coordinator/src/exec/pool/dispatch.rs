@@ -72,7 +72,6 @@ struct JobState<'a> {
     /// Index of the job's first item (non-zero for a [`Target::Range`]).
     first_item: u64,
     layout: Layout,
-    n_shards: u64,
     attempts: HashMap<u64, u32>,
     partial: HashMap<u64, Vec<ItemResult>>,
     committed: BTreeMap<u64, Vec<ItemResult>>,
@@ -122,7 +121,6 @@ impl Executor for Pool {
             base: self.next_shard_base,
             first_item: target.start(),
             layout,
-            n_shards,
             attempts: HashMap::new(),
             partial: HashMap::new(),
             committed: BTreeMap::new(),
@@ -219,7 +217,7 @@ impl Pool {
         let h = r.h;
         // Only the current attempt of a shard of this job, from the incarnation it went to.
         let local = match h.shard.checked_sub(st.base) {
-            Some(l) if l < st.n_shards => l,
+            Some(l) if l < st.layout.shards() => l,
             _ => {
                 self.stats.stale_messages += 1;
                 return;
@@ -308,7 +306,7 @@ impl Pool {
             {
                 let local = if let Some(l) = st.pending.pop_first() {
                     l
-                } else if st.next_new < st.n_shards
+                } else if st.next_new < st.layout.shards()
                     && st.next_new < st.merge_front + window
                     && st.layout.range(st.next_new).0 < horizon
                 {
