@@ -9,8 +9,9 @@
 use crate::CubeLiftEnv;
 use crate::demos::{demo_episode_id, generate_demo_watched};
 use crate::eval::{Controller, EvalOutcome, Perturbation, eval_episode};
+use crate::field::Reference;
 use crate::onpolicy::on_policy_episode;
-use crate::rollout::{StartKind, rollout_from, start_step, start_step_of};
+use crate::rollout::{StartKind, rollout_from, start_step_of};
 use crate::sim::Snapshot;
 use crate::starts::{self, Starts};
 use vfaug_protocol::Config;
@@ -87,6 +88,9 @@ pub struct Cache {
     policies: std::collections::HashMap<std::path::PathBuf, std::rc::Rc<Controller>>,
     /// Demonstration states at rollout starts ([`crate::starts`]).
     pub starts: Starts,
+    /// The lift steps of the demonstrations this process has run: where the next one's
+    /// snapshots are taken ([`LiftSeen`]).
+    lifts: LiftSeen,
 }
 
 impl Cache {
@@ -95,6 +99,7 @@ impl Cache {
         Self {
             policies: Default::default(),
             starts,
+            lifts: LiftSeen::default(),
         }
     }
 
@@ -184,27 +189,52 @@ pub fn item_id(kind: &JobKind, index: u64) -> EpisodeId {
 }
 
 /// How far from `planner.t_grasp` the object strategy's snapshots expect a demonstration's lift
-/// step (the default job's: 2 steps after it, every demonstration).
+/// step before this process has seen one.
 const LIFT_WINDOW: u32 = 4;
 
+/// The lift steps (`j_lift`) of the demonstrations this process has run, smallest and
+/// largest: the object strategy's guess at the next demonstration's.
+///
+/// Why: the object strategy's start step is a share of the demonstration's lift step, known only
+/// once it has run, so the demonstration is snapshotted at every step its rollouts start from for
+/// each lift step it might have. A fixed window of ±[`LIFT_WINDOW`] took ~24 copies of the
+/// physics a demonstration to keep 4 (1.2 % of the main job, docs/generation-speed.md), while
+/// every demonstration of the default job lifts 2 steps after `t_grasp`. A lift outside the range
+/// leaves its starts unsaved (those rollouts replay to them: the same bits) and widens the range.
+#[derive(Debug, Default, Clone, Copy)]
+struct LiftSeen(Option<(u32, u32)>);
+
+impl LiftSeen {
+    /// The lift steps to snapshot for.
+    fn window(&self, cfg: &Config) -> (u32, u32) {
+        let t = cfg.planner.t_grasp;
+        self.0
+            .unwrap_or((t.saturating_sub(LIFT_WINDOW), t + LIFT_WINDOW))
+    }
+
+    fn note(&mut self, lift: u32) {
+        let (lo, hi) = self.0.unwrap_or((lift, lift));
+        self.0 = Some((lo.min(lift), hi.max(lift)));
+    }
+}
+
 /// The steps at which demonstration `index` is snapshotted for its rollouts of rounds
-/// `0..rounds`. The object strategy's step is a share of the demonstration's lift step, known
-/// only once it has run: it snapshots every step its rollouts start from for a lift step within
-/// [`LIFT_WINDOW`] of `t_grasp`. A lift step outside leaves a start unsaved, and that rollout
-/// replays to it (the same bits). Every step was kept before: a full copy of the physics each
-/// control step, 6 % of the main job (docs/generation-speed.md).
+/// `0..rounds`, for a lift step in `lifts` (the object strategy's; the others do not depend on
+/// it). A lift step outside leaves a start unsaved, and that rollout replays to it (the same
+/// bits). Every step was kept before: a full copy of the physics each control step, 6 % of the
+/// main job (docs/generation-speed.md).
 fn snapshot_steps(
     cfg: &Config,
     index: u64,
     seed: u64,
     rounds: u32,
+    lifts: (u32, u32),
 ) -> std::collections::BTreeSet<usize> {
     let at = |k: u32, lift: u32| start_step_of(cfg, index, seed, k, || lift) as usize;
     if cfg.field.strategy != Strategy::Object {
         return (0..rounds).map(|k| at(k, 0)).collect();
     }
-    let t = cfg.planner.t_grasp;
-    let (lo, hi) = (t.saturating_sub(LIFT_WINDOW), t + LIFT_WINDOW);
+    let (lo, hi) = lifts;
     // The start step grows with the lift step, so the window's ends bound it.
     (0..rounds).flat_map(|k| at(k, lo)..=at(k, hi)).collect()
 }
@@ -217,6 +247,7 @@ fn save_starts(
     demo: &Episode,
     seed: u64,
     rounds: u32,
+    j_lift: u32,
     saved: &[(usize, Snapshot)],
 ) {
     if rounds == 0 {
@@ -225,7 +256,7 @@ fn save_starts(
     let key = starts::key(cfg, demo);
     let mut done = std::collections::BTreeSet::new();
     for k in 0..rounds {
-        let j = start_step(cfg, demo, seed, k) as usize;
+        let j = start_step_of(cfg, demo.id.demo_id, seed, k, || j_lift) as usize;
         if j == 0 || !done.insert(j) {
             continue;
         }
@@ -276,7 +307,7 @@ pub fn run_item(
             } else {
                 starts::rounds(cfg)
             };
-            let wanted = snapshot_steps(cfg, index, seed, rounds);
+            let wanted = snapshot_steps(cfg, index, seed, rounds, cache.lifts.window(cfg));
             let mut saved: Vec<(usize, Snapshot)> = Vec::new();
             let mut watch = |t: usize, env: &CubeLiftEnv| {
                 if t > 0 && wanted.contains(&t) {
@@ -284,11 +315,17 @@ pub fn run_item(
                 }
             };
             let out = generate_demo_watched(cfg, env, seed, index, *random_start, &mut watch);
+            cache.starts.stats.copied += saved.len() as u64;
             plan_ms = out.plan_ms;
             match out.result {
                 Err(_) => Err(FailReason::Plan),
                 Ok(ep) if ep.success => {
-                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, &saved);
+                    // What `start_step` reads from the episode's field, without building it.
+                    let j_lift = Reference::from_episode(&ep).j_lift() as u32;
+                    if rounds > 0 {
+                        cache.lifts.note(j_lift);
+                    }
+                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, j_lift, &saved);
                     Ok(ep)
                 }
                 Ok(_) => Err(FailReason::Execution),

@@ -81,7 +81,9 @@ pub fn boxes(cfg: &TaskConfig, o: &Observation) -> Vec<SceneBox> {
     let ee = ee_pose(o);
     let q = o.cube_quat;
     let cube_rot = Rotation::from_xyzw(q[0], q[1], q[2], q[3]).normalize();
-    let mut v = vec![
+    // Room for the fingers and the obstacles too: growing it was an allocation a step.
+    let mut v = Vec::with_capacity(5 + cfg.obstacles.len());
+    v.extend([
         SceneBox {
             part: Part::Table,
             pose: Pose::from_parts(Vector::from(TABLE_CENTER), Rotation::IDENTITY),
@@ -100,7 +102,7 @@ pub fn boxes(cfg: &TaskConfig, o: &Observation) -> Vec<SceneBox> {
             ),
             half: Vector::from(cfg.gripper.palm_size) * 0.5,
         },
-    ];
+    ]);
     let coord = g.coord(o.gripper_opening);
     for (part, side) in [(Part::FingerLeft, -1.0f32), (Part::FingerRight, 1.0)] {
         v.push(SceneBox {

@@ -48,6 +48,9 @@ pub struct StartStats {
     pub replayed_steps: u64,
     /// Snapshots saved.
     pub saved: u64,
+    /// Copies of the physics the demonstrations took for them (more than saved where a start
+    /// step depends on the demonstration's lift step, not known until it has run).
+    pub copied: u64,
 }
 
 /// The store of demonstration states at rollout starts.

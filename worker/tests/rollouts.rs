@@ -102,8 +102,9 @@ fn low_start_beside_the_cube_does_not_knock_it_over() {
 
 /// The rollout job restores the world the demonstration job saved at each start
 /// (`vfaug_worker::starts`) instead of replaying the demonstration: the same episodes as
-/// replaying, for the around and the object strategies (the object one keeps every step of the
-/// demonstration and picks its starts afterwards), beyond the saved rounds too (replayed).
+/// replaying, for the around and the object strategies (the object one copies the physics at
+/// every start step of the lift steps it expects and keeps the demonstration's afterwards),
+/// beyond the saved rounds too (replayed).
 #[test]
 fn rollouts_from_saved_starts_equal_replayed_rollouts() {
     use vfaug_worker::job::{Cache, JobKind, run_item};
@@ -122,17 +123,27 @@ fn rollouts_from_saved_starts_equal_replayed_rollouts() {
         let kind = JobKind::Demos {
             random_start: false,
         };
+        let mut after_first = Default::default();
         let demos: Vec<Episode> = (0..3)
             .filter_map(|i| {
-                run_item(&cfg, &mut env, &mut cache, 4, &kind, i)
-                    .expect("demo")
-                    .outcome
-                    .ok()
+                let r = run_item(&cfg, &mut env, &mut cache, 4, &kind, i).expect("demo");
+                if i == 0 {
+                    after_first = cache.starts.stats;
+                }
+                r.outcome.ok()
             })
             .collect();
         assert_eq!(demos.len(), 3);
         let saved = cache.starts.stats.saved;
         assert!(saved >= 6, "{strategy:?}: {saved} starts saved");
+        // Once a demonstration has shown where they lift, the next ones copy the physics only
+        // at the starts they keep (the object strategy's fixed window took ~6 copies a start).
+        let st = cache.starts.stats;
+        assert_eq!(
+            st.copied - after_first.copied,
+            st.saved - after_first.saved,
+            "{strategy:?}: {st:?} ({after_first:?} after the first demonstration)"
+        );
         let n = demos.len() as u64;
         // Rounds 0..rounds are saved; one more round is replayed.
         for i in 0..n * (rounds(&cfg) as u64 + 1) {

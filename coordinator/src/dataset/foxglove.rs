@@ -135,13 +135,13 @@ pub(crate) fn scene_update(c: &mut Cdr, t_ns: u64, boxes: &[SceneBox]) {
     for b in boxes {
         time(c, t_ns);
         c.string(WORLD);
-        let id = if b.part == vfaug_worker::scene::Part::Obstacle {
+        // The fixed parts' names as they are: an owned id a box a step was 0.2 % of the job.
+        if b.part == vfaug_worker::scene::Part::Obstacle {
+            c.string(&format!("obstacle_{obstacle}"));
             obstacle += 1;
-            format!("obstacle_{}", obstacle - 1)
         } else {
-            b.part.name().to_string()
-        };
-        c.string(&id);
+            c.string(b.part.name());
+        }
         time(c, 0); // lifetime 0: until replaced
         c.bool(false); // frame_locked
         c.u32(0); // metadata
