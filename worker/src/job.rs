@@ -197,10 +197,13 @@ const LIFT_WINDOW: u32 = 4;
 ///
 /// Why: the object strategy's start step is a share of the demonstration's lift step, known only
 /// once it has run, so the demonstration is snapshotted at every step its rollouts start from for
-/// each lift step it might have. A fixed window of ±[`LIFT_WINDOW`] took ~24 copies of the
-/// physics a demonstration to keep 4 (1.2 % of the main job, docs/generation-speed.md), while
-/// every demonstration of the default job lifts 2 steps after `t_grasp`. A lift outside the range
-/// leaves its starts unsaved (those rollouts replay to them: the same bits) and widens the range.
+/// each lift step it might have. A fixed window of ±[`LIFT_WINDOW`] took 19 copies of the
+/// physics a demonstration to keep 4 (3,764 for the default job's 743 starts; with their drops
+/// about 1 % of its time, docs/generation-speed.md), while every demonstration of the default job
+/// lifts 2 steps after `t_grasp`. A lift outside the range leaves its starts unsaved (those
+/// rollouts replay to them: the same bits) and widens the range. The range is a process's, over
+/// every configuration it runs: a second configuration's lifts only widen it (more copies, the
+/// same results).
 #[derive(Debug, Default, Clone, Copy)]
 struct LiftSeen(Option<(u32, u32)>);
 

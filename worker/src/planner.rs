@@ -292,8 +292,9 @@ impl Normal {
         self.values[self.offsets[j] + (i - self.col_start[j])]
     }
 
-    fn clear(&mut self) {
-        self.values.iter_mut().for_each(|v| *v = 0.0);
+    /// `base`'s JᵀJ and a zero gradient: the bits of a cleared normal after `base`'s additions.
+    fn load(&mut self, base: &Normal) {
+        self.values.copy_from_slice(&base.values);
         self.grad.iter_mut().for_each(|v| *v = 0.0);
     }
 
@@ -329,37 +330,16 @@ impl<'a> Solver<'a> {
 
     /// Evaluates ½ Σ w r²; accumulates w JᵀJ and w Jᵀr into `normal` when given.
     /// Returns (cost, largest hinge violation, smallest clearance).
-    fn eval(
-        &self,
-        x: &[Waypoint],
-        hinge_w: f64,
-        mut normal: Option<&mut Normal>,
-    ) -> (f64, f64, f64) {
+    fn eval(&self, x: &[Waypoint], hinge_w: f64, normal: Option<&mut Normal>) -> (f64, f64, f64) {
+        self.eval_with(x, hinge_w, normal, false)
+    }
+
+    /// The smoothness residuals' rows at scaled waypoints `q`, in the order [`Self::eval`]
+    /// emits them, with their residual and weight.
+    fn smooth_rows(&self, q: &[Waypoint], mut f: impl FnMut(&Row, f64, f64)) {
         let p = self.p;
         let t_max = p.horizon;
-        let s = p.yaw_scale;
-        let q: Vec<Waypoint> = x.iter().map(|w| self.scale(w)).collect();
-        let mut cost = 0.0;
-        let mut viol = 0.0f64;
-        let mut clearance = f64::INFINITY;
         let free = &self.free;
-        let mut emit = |row: &Row, r: f64, w: f64, normal: &mut Option<&mut Normal>| {
-            cost += 0.5 * w * r * r;
-            if let Some(nm) = normal.as_deref_mut() {
-                for a in 0..row.n {
-                    let (ta, da, va) = row.e[a];
-                    let Some(fa) = free[ta] else { continue };
-                    let ia = fa * DIM + da;
-                    nm.grad[ia] += w * r * va;
-                    for b in 0..row.n {
-                        let (tb, db, vb) = row.e[b];
-                        let Some(fb) = free[tb] else { continue };
-                        let ib = fb * DIM + db;
-                        nm.add(ia, ib, w * va * vb);
-                    }
-                }
-            }
-        };
         // Smoothness: linear stencils per dimension.
         let stencils: [(&[f64], f64); 3] = [
             (&[-1.0, 1.0], p.w_vel),
@@ -382,10 +362,68 @@ impl<'a> Solver<'a> {
                         r += c * q[t0 + k][d];
                         row.push(t0 + k, d, c);
                     }
-                    emit(&row, r, w, &mut normal);
+                    f(&row, r, w);
                 }
             }
         }
+    }
+
+    /// Adds `w ∂r/∂a ∂r/∂b` of `row` into `nm`'s JᵀJ (the one place it is summed, so a
+    /// precomputed part has the bits of the sum it replaces).
+    fn add_jtj(&self, nm: &mut Normal, row: &Row, w: f64) {
+        for a in 0..row.n {
+            let (ta, da, va) = row.e[a];
+            let Some(fa) = self.free[ta] else { continue };
+            let ia = fa * DIM + da;
+            for b in 0..row.n {
+                let (tb, db, vb) = row.e[b];
+                let Some(fb) = self.free[tb] else { continue };
+                let ib = fb * DIM + db;
+                nm.add(ia, ib, w * va * vb);
+            }
+        }
+    }
+
+    /// The smoothness part of JᵀJ into a cleared `nm`: it does not depend on the waypoints
+    /// (the residuals are linear), and it is the first part [`Self::eval`] sums, so
+    /// [`Normal::load`] of it followed by `eval_with(…, true)` gives the bits of `eval` into a
+    /// cleared normal. It was summed again at every Gauss-Newton iteration.
+    fn smooth_jtj(&self, x: &[Waypoint], nm: &mut Normal) {
+        let q: Vec<Waypoint> = x.iter().map(|w| self.scale(w)).collect();
+        self.smooth_rows(&q, |row, _, w| self.add_jtj(nm, row, w));
+    }
+
+    /// [`Self::eval`]; with `smooth_loaded`, `normal` already holds the smoothness part of JᵀJ
+    /// ([`Self::smooth_jtj`]) and only its gradient is added.
+    fn eval_with(
+        &self,
+        x: &[Waypoint],
+        hinge_w: f64,
+        mut normal: Option<&mut Normal>,
+        smooth_loaded: bool,
+    ) -> (f64, f64, f64) {
+        let p = self.p;
+        let t_max = p.horizon;
+        let s = p.yaw_scale;
+        let q: Vec<Waypoint> = x.iter().map(|w| self.scale(w)).collect();
+        let mut cost = 0.0;
+        let mut viol = 0.0f64;
+        let mut clearance = f64::INFINITY;
+        let free = &self.free;
+        let mut emit = |row: &Row, r: f64, w: f64, jtj: bool, normal: &mut Option<&mut Normal>| {
+            cost += 0.5 * w * r * r;
+            if let Some(nm) = normal.as_deref_mut() {
+                for a in 0..row.n {
+                    let (ta, da, va) = row.e[a];
+                    let Some(fa) = free[ta] else { continue };
+                    nm.grad[fa * DIM + da] += w * r * va;
+                }
+                if jtj {
+                    self.add_jtj(nm, row, w);
+                }
+            }
+        };
+        self.smooth_rows(&q, |row, r, w| emit(row, r, w, !smooth_loaded, &mut normal));
         // Workspace bounds.
         if let Some((lo, hi)) = p.bounds {
             let (lo, hi) = (self.scale(&lo), self.scale(&hi));
@@ -405,7 +443,7 @@ impl<'a> Solver<'a> {
                     viol = viol.max(r);
                     let mut row = Row::default();
                     row.push(t, d, g);
-                    emit(&row, r, hinge_w, &mut normal);
+                    emit(&row, r, hinge_w, true, &mut normal);
                 }
             }
         }
@@ -429,7 +467,7 @@ impl<'a> Solver<'a> {
                         row.push(t + 1, d, v / n);
                         row.push(t, d, -v / n);
                     }
-                    emit(&row, r, hinge_w, &mut normal);
+                    emit(&row, r, hinge_w, true, &mut normal);
                 }
                 let dy = q[t + 1][3] - q[t][3];
                 let ys = ymax * s;
@@ -440,7 +478,7 @@ impl<'a> Solver<'a> {
                     let mut row = Row::default();
                     row.push(t + 1, 3, g);
                     row.push(t, 3, -g);
-                    emit(&row, r, hinge_w, &mut normal);
+                    emit(&row, r, hinge_w, true, &mut normal);
                 }
             }
         }
@@ -459,7 +497,7 @@ impl<'a> Solver<'a> {
                         viol = viol.max(r - MARGIN_SLACK);
                         let mut row = Row::default();
                         row.push(t, 2, -1.0);
-                        emit(&row, r, hinge_w, &mut normal);
+                        emit(&row, r, hinge_w, true, &mut normal);
                     }
                 }
                 for (o, &o_yaw) in p.obstacles.iter().zip(&self.obstacle_yaws) {
@@ -478,7 +516,7 @@ impl<'a> Solver<'a> {
                         }
                         let dh_dyaw = n[0] * dyaw[0] + n[1] * dyaw[1] + n[2] * dyaw[2];
                         row.push(t, 3, -dh_dyaw / s);
-                        emit(&row, r, hinge_w, &mut normal);
+                        emit(&row, r, hinge_w, true, &mut normal);
                     }
                 }
             }
@@ -602,6 +640,8 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
     let n = k * DIM;
     let solver = Solver::new(p, free, p.margin + MARGIN_SLACK);
     let mut normal = Normal::new(n);
+    let mut smooth = Normal::new(n);
+    solver.smooth_jtj(&x, &mut smooth);
     let mut chol = BandCholesky::default();
     let mut step = vec![0.0; n];
     let mut iterations = 0u32;
@@ -609,8 +649,8 @@ pub fn solve(p: &Problem) -> Result<Solution, PlanError> {
     let mut viol = f64::INFINITY;
     for _round in 0..p.rounds {
         for _ in 0..p.gn_iterations {
-            normal.clear();
-            let (cost, _, _) = solver.eval(&x, hinge_w, Some(&mut normal));
+            normal.load(&smooth);
+            let (cost, _, _) = solver.eval_with(&x, hinge_w, Some(&mut normal), true);
             iterations += 1;
             // A tiny Levenberg damping keeps the system definite where only hinges act.
             for i in 0..normal.n {
@@ -793,6 +833,73 @@ mod tests {
         );
         // It really went over: the midpoint is above the wall top plus radius and margin.
         assert!(s.waypoints[30][2] >= 0.10 + 0.01 + 0.01 - 1e-9);
+    }
+
+    /// The smoothness part of JᵀJ summed once per plan, then the hinges on top, gives the bits
+    /// of summing everything into a cleared normal at every iteration (what `solve` did), at
+    /// waypoints where hinges of the table, an obstacle and the speed limit are active.
+    #[test]
+    fn preloaded_smoothness_gives_the_bits_of_a_cleared_normal() {
+        let (a, b) = ([-0.2, 0.0, 0.02, 0.0], [0.2, 0.05, 0.08, 0.6]);
+        let mut p = bare(40, vec![(0, a, "start".into()), (40, b, "goal".into())]);
+        (p.w_vel, p.w_jerk, p.margin) = (0.01, 0.1, 0.01);
+        p.table_z = Some(0.0);
+        p.max_step = Some((0.005, 0.01));
+        p.bounds = Some(([-0.3, -0.3, 0.0, -1.0], [0.3, 0.3, 0.3, 1.0]));
+        p.spheres = vec![Sphere {
+            center: [0.01, 0.0, -0.005],
+            radius: 0.01,
+        }];
+        p.obstacles = vec![Obstacle {
+            name: "wall".into(),
+            center: [0.0, 0.0, 0.05],
+            half: [0.06, 0.2, 0.05],
+            yaw: 0.3,
+            active: (0, 41),
+        }];
+        let mut free = vec![None; 41];
+        for (k, f) in free.iter_mut().enumerate().take(40).skip(1) {
+            *f = Some(k - 1);
+        }
+        let n = 39 * DIM;
+        let solver = Solver::new(&p, free, p.margin);
+        // Waypoints through the wall and the table, faster than the limit in places.
+        let x: Vec<Waypoint> = (0..=40)
+            .map(|t| {
+                let u = t as f64 / 40.0;
+                let w = [
+                    a[0] + 0.4 * u,
+                    0.05 * u * u,
+                    0.04 * (6.0 * u).sin(),
+                    0.6 * u,
+                ];
+                if t % 7 == 3 {
+                    [w[0] + 0.02, w[1], w[2], w[3] + 0.05]
+                } else {
+                    w
+                }
+            })
+            .collect();
+        let mut cleared = Normal::new(n);
+        let want = solver.eval(&x, 1e3, Some(&mut cleared));
+        let mut smooth = Normal::new(n);
+        solver.smooth_jtj(&x, &mut smooth);
+        let mut loaded = Normal::new(n);
+        loaded.values.iter_mut().for_each(|v| *v = 7.0);
+        loaded.grad.iter_mut().for_each(|v| *v = 7.0);
+        loaded.load(&smooth);
+        let got = solver.eval_with(&x, 1e3, Some(&mut loaded), true);
+        assert!(want.1 > 0.0, "no hinge is active: {want:?}");
+        assert_eq!(got.0.to_bits(), want.0.to_bits());
+        assert_eq!((got.1, got.2), (want.1, want.2));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&loaded.values), bits(&cleared.values));
+        assert_eq!(bits(&loaded.grad), bits(&cleared.grad));
+        assert_ne!(
+            bits(&smooth.values),
+            bits(&cleared.values),
+            "the hinges add nothing"
+        );
     }
 
     #[test]
