@@ -742,6 +742,23 @@ mod tests {
         }
     }
 
+    /// A gripper sphere of radius 1 cm at `center` and a 12 × 40 × 10 cm wall at the origin,
+    /// turned by `yaw`, active for steps `0..steps`.
+    fn sphere_and_wall(center: [f64; 3], yaw: f64, steps: usize) -> (Vec<Sphere>, Vec<Obstacle>) {
+        let sphere = Sphere {
+            center,
+            radius: 0.01,
+        };
+        let wall = Obstacle {
+            name: "wall".into(),
+            center: [0.0, 0.0, 0.05],
+            half: [0.06, 0.2, 0.05],
+            yaw,
+            active: (0, steps),
+        };
+        (vec![sphere], vec![wall])
+    }
+
     #[test]
     fn endpoint_positions_only_give_a_straight_line() {
         let a = [0.1, -0.2, 0.3, 0.4];
@@ -811,17 +828,7 @@ mod tests {
         p.w_vel = 0.01;
         p.margin = 0.01;
         p.table_z = Some(0.0);
-        p.spheres = vec![Sphere {
-            center: [0.0, 0.0, 0.0],
-            radius: 0.01,
-        }];
-        p.obstacles = vec![Obstacle {
-            name: "wall".into(),
-            center: [0.0, 0.0, 0.05],
-            half: [0.06, 0.2, 0.05],
-            yaw: 0.0,
-            active: (0, 61),
-        }];
+        (p.spheres, p.obstacles) = sphere_and_wall([0.0, 0.0, 0.0], 0.0, 61);
         p.rounds = 6;
         p.gn_iterations = 20;
         let s = solve(&p).expect("a path over the wall exists");
@@ -846,17 +853,7 @@ mod tests {
         p.table_z = Some(0.0);
         p.max_step = Some((0.005, 0.01));
         p.bounds = Some(([-0.3, -0.3, 0.0, -1.0], [0.3, 0.3, 0.3, 1.0]));
-        p.spheres = vec![Sphere {
-            center: [0.01, 0.0, -0.005],
-            radius: 0.01,
-        }];
-        p.obstacles = vec![Obstacle {
-            name: "wall".into(),
-            center: [0.0, 0.0, 0.05],
-            half: [0.06, 0.2, 0.05],
-            yaw: 0.3,
-            active: (0, 41),
-        }];
+        (p.spheres, p.obstacles) = sphere_and_wall([0.01, 0.0, -0.005], 0.3, 41);
         let mut free = vec![None; 41];
         for (k, f) in free.iter_mut().enumerate().take(40).skip(1) {
             *f = Some(k - 1);
