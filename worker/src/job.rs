@@ -253,9 +253,6 @@ fn save_starts(
     j_lift: u32,
     saved: &[(usize, Snapshot)],
 ) {
-    if rounds == 0 {
-        return;
-    }
     let key = starts::key(cfg, demo);
     let mut done = std::collections::BTreeSet::new();
     for k in 0..rounds {
@@ -323,12 +320,12 @@ pub fn run_item(
             match out.result {
                 Err(_) => Err(FailReason::Plan),
                 Ok(ep) if ep.success => {
-                    // What `start_step` reads from the episode's field, without building it.
-                    let j_lift = Reference::from_episode(&ep).j_lift() as u32;
                     if rounds > 0 {
+                        // What `start_step` reads from the episode's field, without building it.
+                        let j_lift = Reference::from_episode(&ep).j_lift() as u32;
                         cache.lifts.note(j_lift);
+                        save_starts(cfg, &mut cache.starts, &ep, seed, rounds, j_lift, &saved);
                     }
-                    save_starts(cfg, &mut cache.starts, &ep, seed, rounds, j_lift, &saved);
                     Ok(ep)
                 }
                 Ok(_) => Err(FailReason::Execution),
