@@ -134,13 +134,11 @@ impl Worker {
         beat(&p.coord, &self.last_beat, self.args.slot, force);
     }
 
-    /// Sends a result; `wake` notifies the coordinator (a heartbeat too).
     fn send(
         &mut self,
         p: &Ports,
         h: ResultHeader,
         item: Option<&ItemResult>,
-        wake: bool,
     ) -> Result<(), WorkerError> {
         let steps = item
             .and_then(|r| r.outcome.as_ref().ok())
@@ -166,9 +164,7 @@ impl Worker {
             }
             Err(e) => return Err(WorkerError::Undeliverable(format!("{e:?}"))),
         }
-        if wake {
-            self.beat(p, true);
-        }
+        self.beat(p, true);
         Ok(())
     }
 
@@ -191,11 +187,6 @@ impl Worker {
         o: &OrderHeader,
         kind: &JobKind,
     ) -> Result<bool, WorkerError> {
-        // The coordinator commits a shard at its DONE, so waking it for each item only made it
-        // preempt a worker to file a partial shard (a context switch per item on a machine whose
-        // cores the workers fill). Where the result buffer cannot hold the whole shard, each item
-        // wakes it, so a full buffer is drained without waiting for its timeout.
-        let wake_per_item = self.sizes.result_buffer <= o.count as usize;
         for (seq, index) in (o.first_index..o.first_index + o.count).enumerate() {
             if !parent_alive(self.args.parent) {
                 return Ok(false);
@@ -249,11 +240,11 @@ impl Worker {
             {
                 h.init[0] = f32::NAN;
             }
-            self.send(p, h, Some(&r), wake_per_item)?;
+            self.send(p, h, Some(&r))?;
         }
         let mut done = self.header(result_kind::DONE, o);
         done.index = o.count;
-        self.send(p, done, None, true)?;
+        self.send(p, done, None)?;
         Ok(true)
     }
 }
