@@ -1,7 +1,6 @@
 //! The worker process loop: open the run's services, handshake READY/GO, then wait on a WaitSet
 //! (wake-up event + heartbeat interval, never spinning), run each shard it is given item by item,
-//! stream the results with backpressure, and send DONE(n), which wakes the coordinator (an item
-//! wakes it only where the result buffer cannot hold the whole shard). It heartbeats while idle, between
+//! stream the results with backpressure, and send DONE(n). It heartbeats while idle, between
 //! items and, through [`crate::pulse`], from inside an item at every control step, and exits cleanly — dropping its ports so no shared-memory files are left — when told to,
 //! when the coordinator process is gone, or when a send cannot be delivered within the deadline.
 
