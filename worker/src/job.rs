@@ -9,9 +9,8 @@
 use crate::CubeLiftEnv;
 use crate::demos::{demo_episode_id, generate_demo_watched};
 use crate::eval::{Controller, EvalOutcome, Perturbation, eval_episode};
-use crate::field::Reference;
 use crate::onpolicy::on_policy_episode;
-use crate::rollout::{StartKind, rollout_from, start_step_of};
+use crate::rollout::{StartKind, lift_step, rollout_from, start_step_of};
 use crate::sim::Snapshot;
 use crate::starts::{self, Starts};
 use vfaug_protocol::Config;
@@ -321,8 +320,7 @@ pub fn run_item(
                 Err(_) => Err(FailReason::Plan),
                 Ok(ep) if ep.success => {
                     if rounds > 0 {
-                        // What `start_step` reads from the episode's field, without building it.
-                        let j_lift = Reference::from_episode(&ep).j_lift() as u32;
+                        let j_lift = lift_step(&ep);
                         cache.lifts.note(j_lift);
                         save_starts(cfg, &mut cache.starts, &ep, seed, rounds, j_lift, &saved);
                     }

@@ -175,8 +175,12 @@ fn draw_phase(cfg: &Config, j_lift: impl FnOnce() -> u32, rng: &mut Rng) -> (Sta
 /// The demonstration step rollout (demo, k) starts from, known before it runs (the start store
 /// saves the demonstration's world there: [`crate::starts`]).
 pub fn start_step(cfg: &Config, demo: &Episode, seed: u64, k: u32) -> u32 {
-    let j_lift = || VelocityField::new(demo, cfg).reference().j_lift() as u32;
-    start_step_of(cfg, demo.id.demo_id, seed, k, j_lift)
+    start_step_of(cfg, demo.id.demo_id, seed, k, || lift_step(demo))
+}
+
+/// The demonstration's lift step, as its field's reference has it, without building the field.
+pub fn lift_step(demo: &Episode) -> u32 {
+    crate::field::Reference::from_episode(demo).j_lift() as u32
 }
 
 /// [`start_step`] of demonstration `demo_id` before it has run: `j_lift` is called (by the

@@ -137,7 +137,7 @@ fn rollouts_from_saved_starts_equal_replayed_rollouts() {
         let saved = cache.starts.stats.saved;
         assert!(saved >= 6, "{strategy:?}: {saved} starts saved");
         // Once a demonstration has shown where they lift, the next ones copy the physics only
-        // at the starts they keep (the object strategy's fixed window took ~6 copies a start).
+        // at the starts they keep (the object strategy's fixed window took 3,764 copies for the default job's 743 starts).
         let st = cache.starts.stats;
         assert_eq!(
             st.copied - after_first.copied,
