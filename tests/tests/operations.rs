@@ -102,6 +102,113 @@ fn summary_is_the_same_bytes_on_the_pool_and_in_process_and_run_facts_go_beside_
         a["seconds"].as_f64().is_some() && b["workers"] == 0,
         "{a} {b}"
     );
+    // What the hypervisor kept of the CPU time asked for: a run's fact, never the dataset's.
+    assert!(s.get("cpu_steal_share").is_none(), "{s}");
+    if on_linux() {
+        let st = run["cpu_steal_share"]
+            .as_f64()
+            .expect("steal share on Linux");
+        assert!((0.0..1.0).contains(&st), "{st}");
+    }
+}
+
+/// Linux's CPU counters, which the steal shares are read from, are on this machine.
+fn on_linux() -> bool {
+    std::path::Path::new("/proc/stat").exists()
+}
+
+/// A share of CPU time in a bench's JSON: a number in [0, 1) on Linux, absent (null) elsewhere.
+fn assert_share(j: &serde_json::Value, key: &str) {
+    match j[key].as_f64() {
+        Some(x) => assert!((0.0..1.0).contains(&x), "{key} = {x}: {j}"),
+        None => assert!(!on_linux() && j[key].is_null(), "{key} missing: {j}"),
+    }
+}
+
+#[test]
+fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
+    let _pools = pools();
+    let dir = TempDir::new("ops-bench");
+    let sim = vfaug_tests::run_ok(&[
+        "bench",
+        "sim",
+        "--episodes",
+        "2",
+        "--repeats",
+        "1",
+        "--json",
+        "--quiet",
+    ]);
+    assert!(sim["env_control_steps_per_s"].as_f64().expect("rate") > 0.0);
+    assert_share(&sim, "steal_share");
+    let pool = vfaug_tests::run_ok(&[
+        "bench",
+        "pool",
+        "--demos",
+        "2",
+        "--rollouts",
+        "4",
+        "--workers",
+        "2",
+        "--repeats",
+        "1",
+        "--json",
+        "--quiet",
+    ]);
+    for key in [
+        "in_process_steal_share",
+        "pool_2_steal_share",
+        "parallel_2_steal_share",
+    ] {
+        assert_share(&pool, key);
+    }
+    for key in [
+        "pool_2_ratio",
+        "pool_2_ratio_without_steal",
+        "parallel_2_ratio_without_steal",
+    ] {
+        assert!(pool[key].as_f64().expect(key) > 0.0, "{key}: {pool}");
+    }
+    let cfg = write_config(&dir, "small.toml", SMALL);
+    let g = vfaug_tests::run_ok(&[
+        "bench",
+        "generate",
+        "--config",
+        path_str(&cfg),
+        "--workers",
+        "2",
+        "--repeats",
+        "1",
+        "--sim-episodes",
+        "2",
+        "--no-reference",
+        "--json",
+        "--quiet",
+    ]);
+    for key in [
+        "env_steal_share",
+        "in_process_steal_share",
+        "pool_2_steal_share",
+    ] {
+        assert_share(&g, key);
+    }
+    // Without steal the fair ratio is the raw one; with it, the raw one scaled by the shares.
+    let (raw, fair) = (
+        g["in_process_of_env"].as_f64().expect("ratio"),
+        g["in_process_of_env_without_steal"]
+            .as_f64()
+            .expect("ratio"),
+    );
+    if let (Some(se), Some(si)) = (
+        g["env_steal_share"].as_f64(),
+        g["in_process_steal_share"].as_f64(),
+    ) {
+        let want = raw * (1.0 - se) / (1.0 - si);
+        assert!(
+            (fair - want).abs() <= 1e-9 * want.abs(),
+            "{fair} vs {want}: {g}"
+        );
+    }
 }
 
 #[test]

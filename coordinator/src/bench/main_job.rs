@@ -9,8 +9,10 @@
 //! pool's start-up (the main job as a user runs it).
 
 use super::{episode_inits, run_env};
+use super::{finite, percent};
 use crate::exec::pool::{Pool, PoolOptions};
 use crate::exec::{Executor, InProcess};
+use crate::util::cpu::{steal_during, without_steal};
 use crate::util::progress;
 use crate::util::stats::median;
 use serde_json::json;
@@ -34,24 +36,31 @@ pub struct BenchGenerateOptions {
     pub common: crate::util::Common,
 }
 
-/// One run of the main job on `exec`: (seconds, transitions).
-fn main_job(cfg: &vfaug_protocol::Config, exec: &mut dyn Executor) -> crate::Result<(f64, u64)> {
+/// One run of the main job on `exec`: (seconds, transitions, steal share).
+fn main_job(
+    cfg: &vfaug_protocol::Config,
+    exec: &mut dyn Executor,
+) -> crate::Result<(f64, u64, f64)> {
     let r = super::timed_main_job(cfg, exec, cfg.run.seed)?;
-    Ok((r.secs, r.transitions))
+    Ok((r.secs, r.transitions, r.steal))
 }
 
+/// The main job on a pool started for it, start-up included: (seconds, transitions, steal share).
 fn on_pool(
     cfg: &vfaug_protocol::Config,
     workers: usize,
     replay: bool,
-) -> crate::Result<(f64, u64)> {
+) -> crate::Result<(f64, u64, f64)> {
     let t = Instant::now();
-    let mut opts = PoolOptions::new(workers);
-    opts.replay_starts = replay;
-    let mut pool = Pool::start(cfg, opts)?;
-    let (_, n) = main_job(cfg, &mut pool)?;
-    drop(pool);
-    Ok((t.elapsed().as_secs_f64(), n))
+    let (n, steal) = steal_during(|| -> crate::Result<u64> {
+        let mut opts = PoolOptions::new(workers);
+        opts.replay_starts = replay;
+        let mut pool = Pool::start(cfg, opts)?;
+        let (_, n, _) = main_job(cfg, &mut pool)?;
+        drop(pool);
+        Ok(n)
+    });
+    Ok((t.elapsed().as_secs_f64(), n?, steal))
 }
 
 /// The `vfaug bench generate` command.
@@ -82,34 +91,43 @@ pub fn generate(
         vec![Vec::new(); n_w],
         vec![Vec::new(); n_w],
     );
+    // The hypervisor's share of the CPU time each side asked for, and the ratios with it given
+    // back (`util::cpu`): on a VM it moves between the sides of one repeat.
+    let (mut env_steal, mut in_steal, mut fair_eff) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut pool_steal, mut fair_pool) = (vec![Vec::new(); n_w], vec![Vec::new(); n_w]);
     let mut transitions = 0;
     for _ in 0..args.repeats {
         let t = Instant::now();
-        let (steps, _) = run_env(&mut env, &inits, false);
+        let ((steps, _), st_env) = steal_during(|| run_env(&mut env, &inits, false));
         let e = steps as f64 / t.elapsed().as_secs_f64();
         env_rate.push(e);
+        env_steal.push(st_env);
         pb.inc(1);
-        let (s, n) = main_job(&cfg, &mut InProcess::default())?;
+        let (s, n, st_in) = main_job(&cfg, &mut InProcess::default())?;
         transitions = n;
         let r = n as f64 / s;
         inproc.push(r);
         inproc_s.push(s);
         eff.push(r / e);
+        in_steal.push(st_in);
+        fair_eff.push(without_steal(r, st_in) / without_steal(e, st_env));
         pb.inc(1);
         for (k, &w) in args.workers.iter().enumerate() {
-            let (s, n) = on_pool(&cfg, w, false)?;
+            let (s, n, st) = on_pool(&cfg, w, false)?;
             pool_rate[k].push(n as f64 / s);
             pool_s[k].push(s);
             pool_ratio[k].push(n as f64 / s / r);
+            pool_steal[k].push(st);
+            fair_pool[k].push(without_steal(n as f64 / s, st) / without_steal(r, st_in));
             pb.inc(1);
         }
         if args.reference {
-            let (s, n) = main_job(&ref_cfg, &mut InProcess::replaying())?;
+            let (s, n, _) = main_job(&ref_cfg, &mut InProcess::replaying())?;
             replay.push(n as f64 / s);
             replay_s.push(s);
             speedup.push(s / inproc_s[inproc_s.len() - 1]);
             pb.inc(1);
-            let (s, _) = on_pool(&ref_cfg, args.workers[0], true)?;
+            let (s, _, _) = on_pool(&ref_cfg, args.workers[0], true)?;
             pool_replay_s.push(s);
             pool_speedup.push(s / pool_s[0][pool_s[0].len() - 1]);
             pb.inc(1);
@@ -121,10 +139,17 @@ pub fn generate(
         "bench generate: the main job ({transitions} transitions), {} repeats, medians",
         args.repeats
     ));
+    let (env_st, in_st, fair_eff_m) = (median(&env_steal), median(&in_steal), median(&fair_eff));
     rep.line(format!(
         "  environment {env_m:.0} control steps/s; in-process {in_m:.0} transitions/s in {:.1} s \
          = {eff_m:.3} of the environment",
         median(&inproc_s)
+    ));
+    rep.line(format!(
+        "  the hypervisor kept {} of the CPU time the environment asked for, {} of the \
+         in-process job's: with it given back, in-process = {fair_eff_m:.3} of the environment",
+        percent(env_st),
+        percent(in_st)
     ));
     let mut out = serde_json::Map::new();
     out.insert("bench".into(), json!("generate"));
@@ -134,19 +159,26 @@ pub fn generate(
     out.insert("in_process_transitions_per_s".into(), json!(in_m));
     out.insert("in_process_seconds".into(), json!(median(&inproc_s)));
     out.insert("in_process_of_env".into(), json!(eff_m));
+    out.insert("env_steal_share".into(), finite(env_st));
+    out.insert("in_process_steal_share".into(), finite(in_st));
+    out.insert("in_process_of_env_without_steal".into(), finite(fair_eff_m));
     for (k, &w) in args.workers.iter().enumerate() {
         let (r, s, q) = (
             median(&pool_rate[k]),
             median(&pool_s[k]),
             median(&pool_ratio[k]),
         );
+        let (st, f) = (median(&pool_steal[k]), median(&fair_pool[k]));
         rep.line(format!(
             "  pool({w}): {r:.0} transitions/s in {s:.1} s (start-up included); pool({w}) / \
-             in-process = {q:.3}"
+             in-process = {q:.3}; the hypervisor kept {}, with the stolen time given back {f:.3}",
+            percent(st)
         ));
         out.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         out.insert(format!("pool_{w}_seconds"), json!(s));
         out.insert(format!("pool_{w}_ratio"), json!(q));
+        out.insert(format!("pool_{w}_steal_share"), finite(st));
+        out.insert(format!("pool_{w}_ratio_without_steal"), finite(f));
     }
     if args.reference {
         let w = args.workers[0];

@@ -134,6 +134,7 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
     let (_, recs) = run_env(&mut env, &inits, true);
     let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
     let (mut env_rates, mut bare_rates, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let cpu0 = crate::util::cpu::CpuTimes::now();
     for _ in 0..args.repeats {
         let t = Instant::now();
         let (n_env, _) = run_env(&mut env, &inits, false);
@@ -147,6 +148,10 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
         pb.inc(1);
     }
     pb.finish_and_clear();
+    let steal = match (cpu0, crate::util::cpu::CpuTimes::now()) {
+        (Some(a), Some(b)) => b.since(&a).steal_share(),
+        _ => f64::NAN,
+    };
     let (env_m, bare_m, ratio_m) = (
         crate::util::stats::median(&env_rates),
         crate::util::stats::median(&bare_rates),
@@ -155,8 +160,15 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
     let physics_step_us = 1e6 / (bare_m * cfg.task.substeps as f64);
     rep.line(format!(
         "bench sim: {} episodes × {} repeats; vfaug env {:.0} control steps/s, bare rapier {:.0} \
-         control steps/s ({:.1} µs a physics step); ratio {:.3} (median)",
-        args.episodes, args.repeats, env_m, bare_m, physics_step_us, ratio_m
+         control steps/s ({:.1} µs a physics step); ratio {:.3} (median); the hypervisor \
+         kept {} of the CPU time asked for",
+        args.episodes,
+        args.repeats,
+        env_m,
+        bare_m,
+        physics_step_us,
+        ratio_m,
+        percent(steal)
     ));
     rep.json(&json!({
         "bench": "sim",
@@ -166,6 +178,7 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
         "bare_control_steps_per_s": bare_m,
         "physics_step_us": physics_step_us,
         "ratio": ratio_m,
+        "steal_share": finite(steal),
     }));
     Ok(())
 }
@@ -321,6 +334,9 @@ pub(crate) struct TimedRun {
     pub transitions: u64,
     /// The executor's statistics, summed over the job's phases.
     pub exec: crate::exec::ExecStats,
+    /// The share of the CPU time asked for that the hypervisor kept during the run (NaN
+    /// where unknown).
+    pub steal: f64,
 }
 
 impl TimedRun {
@@ -342,21 +358,25 @@ pub(crate) fn timed_main_job(
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
     let t = Instant::now();
-    let g = crate::generate::variant::build_variant(
-        cfg,
-        exec,
-        seed,
-        crate::generate::plan::Variant::WAug,
-        &path,
-        true,
-        &mut crate::util::report::Discard,
-    )?;
+    let (g, steal) = crate::util::cpu::steal_during(|| {
+        crate::generate::variant::build_variant(
+            cfg,
+            exec,
+            seed,
+            crate::generate::plan::Variant::WAug,
+            &path,
+            true,
+            &mut crate::util::report::Discard,
+        )
+    });
     let secs = t.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&dir);
+    let g = g?;
     Ok(TimedRun {
         secs,
         transitions: g.built.counts.transitions,
         exec: g.exec,
+        steal,
     })
 }
 
@@ -395,26 +415,47 @@ fn generate_rss(demos: u64, rollouts: u64) -> crate::Result<(u64, f64)> {
 /// `n` in-process main jobs at once on `n` threads, as transitions/s in all: what this machine's
 /// cores give to `n` independent copies of the job, with no coordinator, messaging or shared
 /// output — the ceiling a pool of `n` can reach here. (On a VM whose cores share a physical core
-/// or its memory bandwidth this is below `n` × one job, and no pool can do better.)
-fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<f64> {
+/// or its memory bandwidth this is below `n` × one job, and no pool can do better.) Returns
+/// the rate and the steal share of its interval.
+fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<(f64, f64)> {
     let t = Instant::now();
-    let runs: Vec<crate::Result<TimedRun>> = std::thread::scope(|s| {
-        let hs: Vec<_> = (0..n)
-            .map(|_| s.spawn(|| timed_main_job(cfg, &mut crate::exec::InProcess::default(), 0)))
-            .collect();
-        hs.into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(crate::err!("a parallel job panicked")))
-            })
-            .collect()
+    let (runs, steal): (Vec<crate::Result<TimedRun>>, f64) = crate::util::cpu::steal_during(|| {
+        std::thread::scope(|s| {
+            let hs: Vec<_> = (0..n)
+                .map(|_| s.spawn(|| timed_main_job(cfg, &mut crate::exec::InProcess::default(), 0)))
+                .collect();
+            hs.into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(crate::err!("a parallel job panicked")))
+                })
+                .collect()
+        })
     });
     let wall = t.elapsed().as_secs_f64();
     let mut total = 0;
     for r in runs {
         total += r?.transitions;
     }
-    Ok(total as f64 / wall)
+    Ok((total as f64 / wall, steal))
+}
+
+/// A steal share for a report line ("unknown" where the counters could not be read).
+pub(crate) fn percent(share: f64) -> String {
+    if share.is_finite() {
+        format!("{:.1} %", 100.0 * share)
+    } else {
+        "an unknown share".into()
+    }
+}
+
+/// A JSON number, or null for NaN (which JSON cannot hold).
+pub(crate) fn finite(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        json!(x)
+    } else {
+        serde_json::Value::Null
+    }
 }
 
 /// The `vfaug bench pool` command.
@@ -447,10 +488,17 @@ pub fn pool(
     let mut between: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ceilings: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     let mut ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
+    // What the hypervisor kept of the CPU time each run asked for, and each ratio with that
+    // time given back: on a VM this, not the pool, is what moves the ratios between runs.
+    let mut in_steal = Vec::new();
+    let mut pool_steal: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut fair_ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut ceiling_steal: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
+    let mut fair_ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     for _ in 0..args.repeats {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
         // third over minutes, and a ratio against one side of the drift is off by that much.
-        let before = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?.rate();
+        let before = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?;
         pb.inc(1);
         let mut rates = Vec::new();
         for (k, &w) in args.workers.iter().enumerate() {
@@ -463,7 +511,7 @@ pub fn pool(
             let (e, w_us) = (run.exec, 1e6 * run.secs * w as f64);
             idle[k].push(e.worker_idle_us as f64 / w_us);
             between[k].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
-            rates.push(run.rate());
+            rates.push((run.rate(), run.steal));
             drop(p);
             pb.inc(1);
         }
@@ -472,27 +520,40 @@ pub fn pool(
             par.push(parallel_in_process(&cfg, w)?);
             pb.inc(1);
         }
-        let after = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?.rate();
+        let after = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?;
         pb.inc(1);
-        let base = 0.5 * (before + after);
+        let base = 0.5 * (before.rate() + after.rate());
+        let fair = |r: &TimedRun| crate::util::cpu::without_steal(r.rate(), r.steal);
+        let fair_base = 0.5 * (fair(&before) + fair(&after));
         in_proc.push(base);
-        for (k, r) in rates.into_iter().enumerate() {
+        in_steal.push(0.5 * (before.steal + after.steal));
+        for (k, (r, st)) in rates.into_iter().enumerate() {
             pool_rates[k].push(r);
             ratios[k].push(r / base);
+            pool_steal[k].push(st);
+            fair_ratios[k].push(crate::util::cpu::without_steal(r, st) / fair_base);
         }
-        for (k, r) in par.into_iter().enumerate() {
+        for (k, (r, st)) in par.into_iter().enumerate() {
             ceilings[k].push(r);
             ceiling_ratios[k].push(r / base);
+            ceiling_steal[k].push(st);
+            fair_ceiling_ratios[k].push(crate::util::cpu::without_steal(r, st) / fair_base);
         }
     }
     pb.finish_and_clear();
     let base = crate::util::stats::median(&in_proc);
+    let in_st = crate::util::stats::median(&in_steal);
     rep.line(format!(
-        "bench pool: {} demos + {} rollouts a run, {} repeats; in-process {base:.0} transitions/s",
-        args.demos, args.rollouts, args.repeats
+        "bench pool: {} demos + {} rollouts a run, {} repeats; in-process {base:.0} transitions/s \
+         (the hypervisor kept {} of the CPU time it asked for)",
+        args.demos,
+        args.rollouts,
+        args.repeats,
+        percent(in_st)
     ));
     let mut report = serde_json::Map::new();
     report.insert("in_process_transitions_per_s".into(), json!(base));
+    report.insert("in_process_steal_share".into(), finite(in_st));
     for (k, &w) in args.workers.iter().enumerate() {
         let (r, q) = (
             crate::util::stats::median(&pool_rates[k]),
@@ -502,15 +563,22 @@ pub fn pool(
             crate::util::stats::median(&idle[k]),
             crate::util::stats::median(&between[k]),
         );
+        let (st, f) = (
+            crate::util::stats::median(&pool_steal[k]),
+            crate::util::stats::median(&fair_ratios[k]),
+        );
         rep.line(format!(
             "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median); \
              workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
-             the phases",
+             the phases; the hypervisor kept {}, with the stolen time given back {f:.3}",
             100.0 * i,
-            100.0 * b
+            100.0 * b,
+            percent(st)
         ));
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
+        report.insert(format!("pool_{w}_steal_share"), finite(st));
+        report.insert(format!("pool_{w}_ratio_without_steal"), finite(f));
         report.insert(format!("pool_{w}_worker_idle_share"), json!(i));
         report.insert(format!("pool_{w}_between_phases_share"), json!(b));
     }
@@ -519,12 +587,20 @@ pub fn pool(
             crate::util::stats::median(&ceilings[k]),
             crate::util::stats::median(&ceiling_ratios[k]),
         );
+        let (st, f) = (
+            crate::util::stats::median(&ceiling_steal[k]),
+            crate::util::stats::median(&fair_ceiling_ratios[k]),
+        );
         rep.line(format!(
             "  {w} in-process jobs at once (the machine's ceiling for pool({w})): {r:.0} \
-             transitions/s = {q:.3} of one (median)"
+             transitions/s = {q:.3} of one (median); the hypervisor kept {}, with the stolen \
+             time given back {f:.3}",
+            percent(st)
         ));
         report.insert(format!("parallel_{w}_transitions_per_s"), json!(r));
         report.insert(format!("parallel_{w}_ratio"), json!(q));
+        report.insert(format!("parallel_{w}_steal_share"), finite(st));
+        report.insert(format!("parallel_{w}_ratio_without_steal"), finite(f));
     }
     if args.rss {
         let (small, s_secs) = generate_rss(200, 500)?;

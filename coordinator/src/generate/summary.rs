@@ -94,6 +94,11 @@ pub struct RunFacts {
     /// pool's only): dispatch latency and the jobs' start and tail.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub worker_idle_seconds: Option<f64>,
+    /// The share of the CPU time the machine's work asked for during the run that the
+    /// hypervisor gave to another guest ("steal", `util::cpu`; Linux only): on a virtual
+    /// machine, why the same run takes longer today.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_steal_share: Option<f64>,
     /// The iceoryx2 prefix of the run's shared-memory files.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub run_prefix: Option<String>,

@@ -192,6 +192,7 @@ pub fn generate_cmd(
     let workers = exec.workers();
     let run_prefix = exec.run_prefix();
     let t0 = std::time::Instant::now();
+    let cpu0 = crate::util::cpu::CpuTimes::now();
     let g = crate::generate::variant::build_variant(
         &cfg,
         exec.as_mut(),
@@ -203,6 +204,10 @@ pub fn generate_cmd(
     )?;
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
+    let steal = cpu0
+        .zip(crate::util::cpu::CpuTimes::now())
+        .map(|(a, b)| b.since(&a).steal_share())
+        .filter(|s| s.is_finite());
     let c = &g.built.counts;
     let summary = g.built.summary(
         &data_path,
@@ -216,6 +221,7 @@ pub fn generate_cmd(
             stale_messages: Some(g.exec.stale_messages),
             executor_seconds: Some(g.exec.run_us as f64 / 1e6),
             worker_idle_seconds: (workers > 0).then_some(g.exec.worker_idle_us as f64 / 1e6),
+            cpu_steal_share: steal,
             run_prefix,
             coordinator_peak_rss_kb: crate::util::output::peak_rss_kb(),
             ..RunFacts::default()

@@ -1,6 +1,7 @@
 //! Layer 0: helpers every other layer uses and that know nothing of vfaug's pipeline: atomic
-//! output, hashing, statistics, progress bars and plot fonts.
+//! output, hashing, statistics, progress bars, plot fonts and the machine's CPU time.
 
+pub mod cpu;
 pub mod hash;
 pub mod output;
 pub mod plot;

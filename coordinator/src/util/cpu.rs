@@ -1,0 +1,165 @@
+//! The machine's CPU time over an interval, read from Linux's `/proc/stat`: what the benches
+//! need to tell a slow or poorly scaling run of ours from a virtual machine whose hypervisor
+//! ran someone else on our CPUs ("steal" time). On the 2-vCPU machine this project ran on in
+//! stop 37, the hypervisor kept 16–18 % of the CPU time a main job asked for, and the share
+//! moves from one run to the next by more than the margins `pool(2) / in-process` is judged by.
+
+use std::path::Path;
+
+/// Cumulative CPU time of all CPUs, in the kernel's clock ticks (`USER_HZ`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CpuTimes {
+    /// Time running anything: user, nice, system, irq and softirq.
+    pub busy: u64,
+    /// Idle and waiting for I/O.
+    pub idle: u64,
+    /// Time a CPU wanted to run and the hypervisor ran another guest instead.
+    pub steal: u64,
+}
+
+/// CPU time spent between two readings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CpuInterval {
+    /// Ticks running anything.
+    pub busy: u64,
+    /// Ticks idle or waiting for I/O.
+    pub idle: u64,
+    /// Ticks stolen by the hypervisor.
+    pub steal: u64,
+}
+
+impl CpuTimes {
+    /// This machine's counters now; `None` where `/proc/stat` is missing or unreadable (not
+    /// Linux, a sandbox without procfs): the benches then report no steal instead of failing.
+    pub fn now() -> Option<Self> {
+        Self::read(Path::new("/proc/stat"))
+    }
+
+    fn read(path: &Path) -> Option<Self> {
+        Self::parse(&std::fs::read_to_string(path).ok()?)
+    }
+
+    /// Parses the aggregate `cpu` line of a `/proc/stat` text: `cpu user nice system idle
+    /// iowait irq softirq steal [guest guest_nice]` (guest time is already inside user).
+    pub fn parse(text: &str) -> Option<Self> {
+        let line = text.lines().find(|l| l.starts_with("cpu "))?;
+        let v: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .ok()?;
+        let at = |i: usize| v.get(i).copied().unwrap_or(0);
+        if v.len() < 4 {
+            return None;
+        }
+        Some(Self {
+            busy: at(0) + at(1) + at(2) + at(5) + at(6),
+            idle: at(3) + at(4),
+            steal: at(7),
+        })
+    }
+
+    /// The time spent since `earlier` (counters that went backwards count as zero).
+    pub fn since(&self, earlier: &Self) -> CpuInterval {
+        CpuInterval {
+            busy: self.busy.saturating_sub(earlier.busy),
+            idle: self.idle.saturating_sub(earlier.idle),
+            steal: self.steal.saturating_sub(earlier.steal),
+        }
+    }
+}
+
+impl CpuInterval {
+    /// The share of the CPU time the machine's work asked for that the hypervisor kept:
+    /// steal / (busy + steal). An idle vCPU asks for nothing and accrues no steal, so this is
+    /// the same for one busy CPU of two as for two. NaN over an interval with neither.
+    pub fn steal_share(&self) -> f64 {
+        let asked = self.busy + self.steal;
+        if asked == 0 {
+            f64::NAN
+        } else {
+            self.steal as f64 / asked as f64
+        }
+    }
+}
+
+/// Runs `f` and returns its result with the steal share of the interval it ran in (NaN where
+/// the counters cannot be read).
+pub fn steal_during<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let before = CpuTimes::now();
+    let out = f();
+    let share = match (before, CpuTimes::now()) {
+        (Some(a), Some(b)) => b.since(&a).steal_share(),
+        _ => f64::NAN,
+    };
+    (out, share)
+}
+
+/// A rate measured while the hypervisor kept `steal` of the CPU time asked for, scaled to the
+/// rate with that time given back. Unchanged where the share is unknown (NaN).
+pub fn without_steal(rate: f64, steal: f64) -> f64 {
+    if steal.is_finite() && steal < 1.0 {
+        rate / (1.0 - steal)
+    } else {
+        rate
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STAT: &str = "cpu  1616659 10 100641 814264 9385 3 2601 56002 7 0\n\
+                        cpu0 808000 5 50000 407000 4000 1 1300 28000 0 0\n\
+                        intr 1 2 3\n";
+
+    #[test]
+    fn parses_the_aggregate_line_and_not_a_single_cpus() {
+        let t = CpuTimes::parse(STAT).expect("parses");
+        assert_eq!(t.busy, 1616659 + 10 + 100641 + 3 + 2601);
+        assert_eq!(t.idle, 814264 + 9385);
+        assert_eq!(t.steal, 56002);
+    }
+
+    #[test]
+    fn a_kernel_without_the_steal_column_reads_as_no_steal() {
+        let t = CpuTimes::parse("cpu 10 0 5 100\n").expect("parses");
+        assert_eq!((t.busy, t.idle, t.steal), (15, 100, 0));
+        assert!(CpuTimes::parse("cpu 10 x 5 100\n").is_none());
+        assert!(CpuTimes::parse("cpu 10 0\n").is_none());
+        assert!(CpuTimes::parse("intr 1\n").is_none());
+    }
+
+    #[test]
+    fn steal_share_is_of_the_time_asked_for_not_of_the_idle_cpus() {
+        let a = CpuTimes {
+            busy: 100,
+            idle: 50,
+            steal: 10,
+        };
+        // One CPU busy for 85 ticks, 15 stolen from it; the other idle throughout.
+        let b = CpuTimes {
+            busy: 185,
+            idle: 150,
+            steal: 25,
+        };
+        let d = b.since(&a);
+        assert_eq!((d.busy, d.idle, d.steal), (85, 100, 15));
+        assert!((d.steal_share() - 0.15).abs() < 1e-12);
+        assert!(CpuInterval::default().steal_share().is_nan());
+        assert!((without_steal(85.0, 0.15) - 100.0).abs() < 1e-9);
+        assert_eq!(without_steal(85.0, f64::NAN), 85.0);
+    }
+
+    #[test]
+    fn this_machine_has_counters_that_only_grow() {
+        // Linux is where the benches run; elsewhere there is nothing to read.
+        if let Some(a) = CpuTimes::now() {
+            let (_, share) = steal_during(|| (0..2_000_000u64).fold(0u64, |s, i| s ^ i));
+            let b = CpuTimes::now().expect("read once, read again");
+            assert!(b.busy >= a.busy && b.idle >= a.idle && b.steal >= a.steal);
+            assert!(share.is_nan() || (0.0..=1.0).contains(&share));
+        }
+    }
+}
