@@ -162,11 +162,7 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
     ] {
         assert_share(&pool, key);
     }
-    for key in [
-        "pool_2_ratio",
-        "pool_2_ratio_without_steal",
-        "parallel_2_ratio_without_steal",
-    ] {
+    for key in ["pool_2_ratio", "parallel_2_ratio"] {
         assert!(pool[key].as_f64().expect(key) > 0.0, "{key}: {pool}");
     }
     let cfg = write_config(&dir, "small.toml", SMALL);
@@ -191,23 +187,6 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
         "pool_2_steal_share",
     ] {
         assert_share(&g, key);
-    }
-    // Without steal the fair ratio is the raw one; with it, the raw one scaled by the shares.
-    let (raw, fair) = (
-        g["in_process_of_env"].as_f64().expect("ratio"),
-        g["in_process_of_env_without_steal"]
-            .as_f64()
-            .expect("ratio"),
-    );
-    if let (Some(se), Some(si)) = (
-        g["env_steal_share"].as_f64(),
-        g["in_process_steal_share"].as_f64(),
-    ) {
-        let want = raw * (1.0 - se) / (1.0 - si);
-        assert!(
-            (fair - want).abs() <= 1e-9 * want.abs(),
-            "{fair} vs {want}: {g}"
-        );
     }
 }
 

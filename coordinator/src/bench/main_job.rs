@@ -12,7 +12,7 @@ use super::{episode_inits, run_env};
 use super::{finite, percent};
 use crate::exec::pool::{Pool, PoolOptions};
 use crate::exec::{Executor, InProcess};
-use crate::util::cpu::{steal_during, without_steal};
+use crate::util::cpu::steal_during;
 use crate::util::progress;
 use crate::util::stats::median;
 use serde_json::json;
@@ -91,10 +91,10 @@ pub fn generate(
         vec![Vec::new(); n_w],
         vec![Vec::new(); n_w],
     );
-    // The hypervisor's share of the CPU time each side asked for, and the ratios with it given
-    // back (`util::cpu`): on a VM it moves between the sides of one repeat.
-    let (mut env_steal, mut in_steal, mut fair_eff) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut pool_steal, mut fair_pool) = (vec![Vec::new(); n_w], vec![Vec::new(); n_w]);
+    // The hypervisor's share of the CPU time each side asked for (`util::cpu`): on a VM it
+    // moves between the sides of one repeat.
+    let (mut env_steal, mut in_steal) = (Vec::new(), Vec::new());
+    let mut pool_steal = vec![Vec::new(); n_w];
     let mut transitions = 0;
     for _ in 0..args.repeats {
         let t = Instant::now();
@@ -110,7 +110,6 @@ pub fn generate(
         inproc_s.push(s);
         eff.push(r / e);
         in_steal.push(st_in);
-        fair_eff.push(without_steal(r, st_in) / without_steal(e, st_env));
         pb.inc(1);
         for (k, &w) in args.workers.iter().enumerate() {
             let (s, n, st) = on_pool(&cfg, w, false)?;
@@ -118,7 +117,6 @@ pub fn generate(
             pool_s[k].push(s);
             pool_ratio[k].push(n as f64 / s / r);
             pool_steal[k].push(st);
-            fair_pool[k].push(without_steal(n as f64 / s, st) / without_steal(r, st_in));
             pb.inc(1);
         }
         if args.reference {
@@ -139,15 +137,15 @@ pub fn generate(
         "bench generate: the main job ({transitions} transitions), {} repeats, medians",
         args.repeats
     ));
-    let (env_st, in_st, fair_eff_m) = (median(&env_steal), median(&in_steal), median(&fair_eff));
+    let (env_st, in_st) = (median(&env_steal), median(&in_steal));
     rep.line(format!(
         "  environment {env_m:.0} control steps/s; in-process {in_m:.0} transitions/s in {:.1} s \
          = {eff_m:.3} of the environment",
         median(&inproc_s)
     ));
     rep.line(format!(
-        "  the hypervisor kept {} of the CPU time the environment asked for, {} of the \
-         in-process job's: with it given back, in-process = {fair_eff_m:.3} of the environment",
+        "  the hypervisor kept {} of the CPU time asked for while the environment ran, {} \
+         while the in-process job ran",
         percent(env_st),
         percent(in_st)
     ));
@@ -161,24 +159,22 @@ pub fn generate(
     out.insert("in_process_of_env".into(), json!(eff_m));
     out.insert("env_steal_share".into(), finite(env_st));
     out.insert("in_process_steal_share".into(), finite(in_st));
-    out.insert("in_process_of_env_without_steal".into(), finite(fair_eff_m));
     for (k, &w) in args.workers.iter().enumerate() {
         let (r, s, q) = (
             median(&pool_rate[k]),
             median(&pool_s[k]),
             median(&pool_ratio[k]),
         );
-        let (st, f) = (median(&pool_steal[k]), median(&fair_pool[k]));
+        let st = median(&pool_steal[k]);
         rep.line(format!(
             "  pool({w}): {r:.0} transitions/s in {s:.1} s (start-up included); pool({w}) / \
-             in-process = {q:.3}; the hypervisor kept {}, with the stolen time given back {f:.3}",
+             in-process = {q:.3}; the hypervisor kept {}",
             percent(st)
         ));
         out.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         out.insert(format!("pool_{w}_seconds"), json!(s));
         out.insert(format!("pool_{w}_ratio"), json!(q));
         out.insert(format!("pool_{w}_steal_share"), finite(st));
-        out.insert(format!("pool_{w}_ratio_without_steal"), finite(f));
     }
     if args.reference {
         let w = args.workers[0];

@@ -488,13 +488,11 @@ pub fn pool(
     let mut between: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ceilings: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     let mut ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
-    // What the hypervisor kept of the CPU time each run asked for, and each ratio with that
-    // time given back: on a VM this, not the pool, is what moves the ratios between runs.
+    // What the hypervisor kept of the CPU time each run asked for (`util::cpu`): on a VM it
+    // moves from run to run, and with it the ratios.
     let mut in_steal = Vec::new();
     let mut pool_steal: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
-    let mut fair_ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ceiling_steal: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
-    let mut fair_ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     for _ in 0..args.repeats {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
         // third over minutes, and a ratio against one side of the drift is off by that much.
@@ -523,21 +521,17 @@ pub fn pool(
         let after = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?;
         pb.inc(1);
         let base = 0.5 * (before.rate() + after.rate());
-        let fair = |r: &TimedRun| crate::util::cpu::without_steal(r.rate(), r.steal);
-        let fair_base = 0.5 * (fair(&before) + fair(&after));
         in_proc.push(base);
         in_steal.push(0.5 * (before.steal + after.steal));
         for (k, (r, st)) in rates.into_iter().enumerate() {
             pool_rates[k].push(r);
             ratios[k].push(r / base);
             pool_steal[k].push(st);
-            fair_ratios[k].push(crate::util::cpu::without_steal(r, st) / fair_base);
         }
         for (k, (r, st)) in par.into_iter().enumerate() {
             ceilings[k].push(r);
             ceiling_ratios[k].push(r / base);
             ceiling_steal[k].push(st);
-            fair_ceiling_ratios[k].push(crate::util::cpu::without_steal(r, st) / fair_base);
         }
     }
     pb.finish_and_clear();
@@ -563,14 +557,11 @@ pub fn pool(
             crate::util::stats::median(&idle[k]),
             crate::util::stats::median(&between[k]),
         );
-        let (st, f) = (
-            crate::util::stats::median(&pool_steal[k]),
-            crate::util::stats::median(&fair_ratios[k]),
-        );
+        let st = crate::util::stats::median(&pool_steal[k]);
         rep.line(format!(
             "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median); \
              workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
-             the phases; the hypervisor kept {}, with the stolen time given back {f:.3}",
+             the phases; the hypervisor kept {} of the CPU time asked for",
             100.0 * i,
             100.0 * b,
             percent(st)
@@ -578,7 +569,6 @@ pub fn pool(
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
         report.insert(format!("pool_{w}_steal_share"), finite(st));
-        report.insert(format!("pool_{w}_ratio_without_steal"), finite(f));
         report.insert(format!("pool_{w}_worker_idle_share"), json!(i));
         report.insert(format!("pool_{w}_between_phases_share"), json!(b));
     }
@@ -587,20 +577,15 @@ pub fn pool(
             crate::util::stats::median(&ceilings[k]),
             crate::util::stats::median(&ceiling_ratios[k]),
         );
-        let (st, f) = (
-            crate::util::stats::median(&ceiling_steal[k]),
-            crate::util::stats::median(&fair_ceiling_ratios[k]),
-        );
+        let st = crate::util::stats::median(&ceiling_steal[k]);
         rep.line(format!(
             "  {w} in-process jobs at once (the machine's ceiling for pool({w})): {r:.0} \
-             transitions/s = {q:.3} of one (median); the hypervisor kept {}, with the stolen \
-             time given back {f:.3}",
+             transitions/s = {q:.3} of one (median); the hypervisor kept {}",
             percent(st)
         ));
         report.insert(format!("parallel_{w}_transitions_per_s"), json!(r));
         report.insert(format!("parallel_{w}_ratio"), json!(q));
         report.insert(format!("parallel_{w}_steal_share"), finite(st));
-        report.insert(format!("parallel_{w}_ratio_without_steal"), finite(f));
     }
     if args.rss {
         let (small, s_secs) = generate_rss(200, 500)?;

@@ -1,8 +1,11 @@
 //! The machine's CPU time over an interval, read from Linux's `/proc/stat`: what the benches
 //! need to tell a slow or poorly scaling run of ours from a virtual machine whose hypervisor
 //! ran someone else on our CPUs ("steal" time). On the 2-vCPU machine this project ran on in
-//! stop 37, the hypervisor kept 16–18 % of the CPU time a main job asked for, and the share
-//! moves from one run to the next by more than the margins `pool(2) / in-process` is judged by.
+//! stop 37 the hypervisor kept 4–18 % of the CPU time a main job asked for, moving from one run
+//! to the next. It is no exact correction of a rate: steal accrues mostly where a vCPU wakes
+//! from idle (a pool of one worker, whose coordinator sleeps and wakes at every message, lost
+//! 4.6 CPU-s of a 12 s run; the in-process job 0.8 s; two busy workers 0.6 s), so the benches
+//! report it beside their ratios and leave the ratios as measured.
 
 use std::path::Path;
 
@@ -96,16 +99,6 @@ pub fn steal_during<T>(f: impl FnOnce() -> T) -> (T, f64) {
     (out, share)
 }
 
-/// A rate measured while the hypervisor kept `steal` of the CPU time asked for, scaled to the
-/// rate with that time given back. Unchanged where the share is unknown (NaN).
-pub fn without_steal(rate: f64, steal: f64) -> f64 {
-    if steal.is_finite() && steal < 1.0 {
-        rate / (1.0 - steal)
-    } else {
-        rate
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,8 +141,6 @@ mod tests {
         assert_eq!((d.busy, d.idle, d.steal), (85, 100, 15));
         assert!((d.steal_share() - 0.15).abs() < 1e-12);
         assert!(CpuInterval::default().steal_share().is_nan());
-        assert!((without_steal(85.0, 0.15) - 100.0).abs() < 1e-9);
-        assert_eq!(without_steal(85.0, f64::NAN), 85.0);
     }
 
     #[test]
