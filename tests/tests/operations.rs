@@ -97,6 +97,9 @@ fn summary_is_the_same_bytes_on_the_pool_and_in_process_and_run_facts_go_beside_
     // The run's facts: in run.json, and in --json as before.
     let run: serde_json::Value = serde_json::from_slice(&read("a", "run.json")).expect("json");
     assert_eq!(run["workers"], 2);
+    // The coordinator's own CPU time on the pool is a part of the in-process job's.
+    let own = |j: &serde_json::Value| j["coordinator_cpu_seconds"].as_f64().expect("cpu");
+    assert!(0.0 < own(&a) && own(&a) < own(&b), "{a} {b}");
     assert!(run["seconds"].as_f64().expect("seconds") > 0.0);
     assert!(
         a["seconds"].as_f64().is_some() && b["workers"] == 0,
@@ -165,6 +168,17 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
     for key in ["pool_2_ratio", "parallel_2_ratio"] {
         assert!(pool[key].as_f64().expect(key) > 0.0, "{key}: {pool}");
     }
+    // The coordinator does part of the work (the file), the workers the rest: its CPU time a
+    // transition is above zero and below the in-process job's, which does all of it.
+    let (coord, whole) = (
+        pool["pool_2_coordinator_cpu_us_per_transition"]
+            .as_f64()
+            .expect("coordinator"),
+        pool["in_process_cpu_us_per_transition"]
+            .as_f64()
+            .expect("in-process"),
+    );
+    assert!(0.0 < coord && coord < whole, "{coord} vs {whole}: {pool}");
     let cfg = write_config(&dir, "small.toml", SMALL);
     let g = vfaug_tests::run_ok(&[
         "bench",

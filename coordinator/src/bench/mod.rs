@@ -337,6 +337,9 @@ pub(crate) struct TimedRun {
     /// The share of the CPU time asked for that the hypervisor kept during the run (NaN
     /// where unknown).
     pub steal: f64,
+    /// CPU time of this process during the run (s; NaN where unknown): the whole job
+    /// in-process, the coordinator's part on a pool.
+    pub own_cpu: f64,
 }
 
 impl TimedRun {
@@ -358,6 +361,7 @@ pub(crate) fn timed_main_job(
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
     let t = Instant::now();
+    let cpu0 = crate::util::cpu::process_seconds();
     let (g, steal) = crate::util::cpu::steal_during(|| {
         crate::generate::variant::build_variant(
             cfg,
@@ -370,6 +374,10 @@ pub(crate) fn timed_main_job(
         )
     });
     let secs = t.elapsed().as_secs_f64();
+    let own_cpu = match (cpu0, crate::util::cpu::process_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     let _ = std::fs::remove_dir_all(&dir);
     let g = g?;
     Ok(TimedRun {
@@ -377,6 +385,7 @@ pub(crate) fn timed_main_job(
         transitions: g.built.counts.transitions,
         exec: g.exec,
         steal,
+        own_cpu,
     })
 }
 
@@ -493,6 +502,10 @@ pub fn pool(
     let mut in_steal = Vec::new();
     let mut pool_steal: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ceiling_steal: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
+    // The coordinator's CPU time a transition: what bounds the workers one coordinator can feed
+    // (it writes the whole file); beside it the in-process job's, all of the work.
+    let mut coord_us: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut in_us = Vec::new();
     for _ in 0..args.repeats {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
         // third over minutes, and a ratio against one side of the drift is off by that much.
@@ -510,6 +523,7 @@ pub fn pool(
             idle[k].push(e.worker_idle_us as f64 / w_us);
             between[k].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
             rates.push((run.rate(), run.steal));
+            coord_us[k].push(1e6 * run.own_cpu / run.transitions.max(1) as f64);
             drop(p);
             pb.inc(1);
         }
@@ -523,6 +537,9 @@ pub fn pool(
         let base = 0.5 * (before.rate() + after.rate());
         in_proc.push(base);
         in_steal.push(0.5 * (before.steal + after.steal));
+        for r in [&before, &after] {
+            in_us.push(1e6 * r.own_cpu / r.transitions.max(1) as f64);
+        }
         for (k, (r, st)) in rates.into_iter().enumerate() {
             pool_rates[k].push(r);
             ratios[k].push(r / base);
@@ -548,6 +565,8 @@ pub fn pool(
     let mut report = serde_json::Map::new();
     report.insert("in_process_transitions_per_s".into(), json!(base));
     report.insert("in_process_steal_share".into(), finite(in_st));
+    let in_cpu = crate::util::stats::median(&in_us);
+    report.insert("in_process_cpu_us_per_transition".into(), finite(in_cpu));
     for (k, &w) in args.workers.iter().enumerate() {
         let (r, q) = (
             crate::util::stats::median(&pool_rates[k]),
@@ -558,17 +577,29 @@ pub fn pool(
             crate::util::stats::median(&between[k]),
         );
         let st = crate::util::stats::median(&pool_steal[k]);
+        let cu = crate::util::stats::median(&coord_us[k]);
         rep.line(format!(
             "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median); \
              workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
-             the phases; the hypervisor kept {} of the CPU time asked for",
+             the phases; the hypervisor kept {} of the CPU time asked for; the coordinator \
+             {cu:.1} µs of CPU a transition against the in-process job's {in_cpu:.1} (one \
+             coordinator keeps up with about {:.0} workers)",
             100.0 * i,
             100.0 * b,
-            percent(st)
+            percent(st),
+            in_cpu / cu
         ));
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
         report.insert(format!("pool_{w}_steal_share"), finite(st));
+        report.insert(
+            format!("pool_{w}_coordinator_cpu_us_per_transition"),
+            finite(cu),
+        );
+        report.insert(
+            format!("pool_{w}_workers_one_coordinator_feeds"),
+            finite(in_cpu / cu),
+        );
         report.insert(format!("pool_{w}_worker_idle_share"), json!(i));
         report.insert(format!("pool_{w}_between_phases_share"), json!(b));
     }

@@ -193,6 +193,7 @@ pub fn generate_cmd(
     let run_prefix = exec.run_prefix();
     let t0 = std::time::Instant::now();
     let cpu0 = crate::util::cpu::CpuTimes::now();
+    let own0 = crate::util::cpu::process_seconds();
     let g = crate::generate::variant::build_variant(
         &cfg,
         exec.as_mut(),
@@ -208,6 +209,9 @@ pub fn generate_cmd(
         .zip(crate::util::cpu::CpuTimes::now())
         .map(|(a, b)| b.since(&a).steal_share())
         .filter(|s| s.is_finite());
+    let own = own0
+        .zip(crate::util::cpu::process_seconds())
+        .map(|(a, b)| b - a);
     let c = &g.built.counts;
     let summary = g.built.summary(
         &data_path,
@@ -222,6 +226,7 @@ pub fn generate_cmd(
             executor_seconds: Some(g.exec.run_us as f64 / 1e6),
             worker_idle_seconds: (workers > 0).then_some(g.exec.worker_idle_us as f64 / 1e6),
             cpu_steal_share: steal,
+            coordinator_cpu_seconds: own,
             run_prefix,
             coordinator_peak_rss_kb: crate::util::output::peak_rss_kb(),
             ..RunFacts::default()

@@ -99,6 +99,18 @@ pub fn steal_during<T>(f: impl FnOnce() -> T) -> (T, f64) {
     (out, share)
 }
 
+/// CPU time this process has used so far (user + system, all its threads, not its children), s:
+/// the coordinator's own share of a pool's run, which bounds how many workers one coordinator
+/// can feed. `None` if the call fails.
+pub fn process_seconds() -> Option<f64> {
+    // SAFETY: an all-zero `rusage` is a valid value of the plain C struct.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `getrusage` writes one `rusage` through the pointer, which points at one.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + 1e-6 * t.tv_usec as f64;
+    (rc == 0).then(|| secs(ru.ru_utime) + secs(ru.ru_stime))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -141,6 +153,20 @@ mod tests {
         assert_eq!((d.busy, d.idle, d.steal), (85, 100, 15));
         assert!((d.steal_share() - 0.15).abs() < 1e-12);
         assert!(CpuInterval::default().steal_share().is_nan());
+    }
+
+    #[test]
+    fn process_time_grows_with_work_done_here() {
+        let a = process_seconds().expect("getrusage");
+        let t = std::time::Instant::now();
+        let mut x = 1u64;
+        while t.elapsed() < std::time::Duration::from_millis(200) {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
+        let b = process_seconds().expect("getrusage");
+        // 200 ms of wall time spinning on this thread: some of it on a CPU, even on a VM whose
+        // hypervisor keeps a share, and no more than the wall time of the process's threads.
+        assert!(b - a > 0.02 && b - a < 5.0, "{a} -> {b}");
     }
 
     #[test]
