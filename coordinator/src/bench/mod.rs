@@ -134,7 +134,7 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
     let (_, recs) = run_env(&mut env, &inits, true);
     let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
     let (mut env_rates, mut bare_rates, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-    let cpu0 = crate::util::cpu::CpuTimes::now();
+    let meter = crate::util::cpu::CpuMeter::start();
     for _ in 0..args.repeats {
         let t = Instant::now();
         let (n_env, _) = run_env(&mut env, &inits, false);
@@ -148,10 +148,7 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let steal = match (cpu0, crate::util::cpu::CpuTimes::now()) {
-        (Some(a), Some(b)) => b.since(&a).steal_share(),
-        _ => f64::NAN,
-    };
+    let steal = meter.steal_share();
     let (env_m, bare_m, ratio_m) = (
         crate::util::stats::median(&env_rates),
         crate::util::stats::median(&bare_rates),
@@ -361,23 +358,18 @@ pub(crate) fn timed_main_job(
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
     let t = Instant::now();
-    let cpu0 = crate::util::cpu::process_seconds();
-    let (g, steal) = crate::util::cpu::steal_during(|| {
-        crate::generate::variant::build_variant(
-            cfg,
-            exec,
-            seed,
-            crate::generate::plan::Variant::WAug,
-            &path,
-            true,
-            &mut crate::util::report::Discard,
-        )
-    });
+    let meter = crate::util::cpu::CpuMeter::start();
+    let g = crate::generate::variant::build_variant(
+        cfg,
+        exec,
+        seed,
+        crate::generate::plan::Variant::WAug,
+        &path,
+        true,
+        &mut crate::util::report::Discard,
+    );
     let secs = t.elapsed().as_secs_f64();
-    let own_cpu = match (cpu0, crate::util::cpu::process_seconds()) {
-        (Some(a), Some(b)) => b - a,
-        _ => f64::NAN,
-    };
+    let (steal, own_cpu) = (meter.steal_share(), meter.own_seconds().unwrap_or(f64::NAN));
     let _ = std::fs::remove_dir_all(&dir);
     let g = g?;
     Ok(TimedRun {

@@ -192,8 +192,7 @@ pub fn generate_cmd(
     let workers = exec.workers();
     let run_prefix = exec.run_prefix();
     let t0 = std::time::Instant::now();
-    let cpu0 = crate::util::cpu::CpuTimes::now();
-    let own0 = crate::util::cpu::process_seconds();
+    let meter = crate::util::cpu::CpuMeter::start();
     let g = crate::generate::variant::build_variant(
         &cfg,
         exec.as_mut(),
@@ -205,13 +204,8 @@ pub fn generate_cmd(
     )?;
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();
-    let steal = cpu0
-        .zip(crate::util::cpu::CpuTimes::now())
-        .map(|(a, b)| b.since(&a).steal_share())
-        .filter(|s| s.is_finite());
-    let own = own0
-        .zip(crate::util::cpu::process_seconds())
-        .map(|(a, b)| b - a);
+    let steal = Some(meter.steal_share()).filter(|s| s.is_finite());
+    let own = meter.own_seconds();
     let c = &g.built.counts;
     let summary = g.built.summary(
         &data_path,

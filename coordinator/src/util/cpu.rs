@@ -87,16 +87,43 @@ impl CpuInterval {
     }
 }
 
+/// The readings at the start of an interval, for what the machine and this process spent
+/// since: the steal share and this process's CPU time.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuMeter {
+    machine: Option<CpuTimes>,
+    own: Option<f64>,
+}
+
+impl CpuMeter {
+    /// Starts an interval now.
+    pub fn start() -> Self {
+        Self {
+            machine: CpuTimes::now(),
+            own: process_seconds(),
+        }
+    }
+
+    /// The steal share since [`Self::start`] (NaN where the counters cannot be read).
+    pub fn steal_share(&self) -> f64 {
+        match (self.machine, CpuTimes::now()) {
+            (Some(a), Some(b)) => b.since(&a).steal_share(),
+            _ => f64::NAN,
+        }
+    }
+
+    /// This process's CPU seconds since [`Self::start`] (`None` if unknown).
+    pub fn own_seconds(&self) -> Option<f64> {
+        Some(process_seconds()? - self.own?)
+    }
+}
+
 /// Runs `f` and returns its result with the steal share of the interval it ran in (NaN where
 /// the counters cannot be read).
 pub fn steal_during<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let before = CpuTimes::now();
+    let m = CpuMeter::start();
     let out = f();
-    let share = match (before, CpuTimes::now()) {
-        (Some(a), Some(b)) => b.since(&a).steal_share(),
-        _ => f64::NAN,
-    };
-    (out, share)
+    (out, m.steal_share())
 }
 
 /// CPU time this process has used so far (user + system, all its threads, not its children), s:
