@@ -37,7 +37,7 @@ fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
             BenchCommand::Sim(a) => lib::bench::sim(&a.into(), rep),
             BenchCommand::Plan(a) => lib::bench::plan(&a.into(), rep),
             BenchCommand::Field(a) => lib::bench::field(&a.into(), rep),
-            BenchCommand::Pool(a) => lib::bench::pool(&a.into(), rep),
+            BenchCommand::Pool(a) => lib::bench::scaling::pool(&a.into(), rep),
             BenchCommand::Generate(a) => lib::bench::main_job::generate(&a.into(), rep),
             BenchCommand::Render(a) => lib::bench::render::render(&a.into(), rep),
             BenchCommand::Train(a) => lib::bench::train::train(&a.into(), rep),

@@ -348,7 +348,7 @@ impl From<BenchTrainArgs> for lib::bench::train::BenchTrainOptions {
     }
 }
 
-impl From<BenchPoolArgs> for lib::bench::BenchPoolOptions {
+impl From<BenchPoolArgs> for lib::bench::scaling::BenchPoolOptions {
     fn from(a: BenchPoolArgs) -> Self {
         Self {
             demos: a.demos,
