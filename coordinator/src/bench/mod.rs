@@ -321,13 +321,19 @@ pub(crate) struct TimedRun {
     /// where unknown).
     pub steal: f64,
     /// CPU time of this process during the run (s; NaN where unknown): the whole job
-    /// in-process, the coordinator's part on a pool.
+    /// in-process, the coordinator's part on a pool. All of the process's threads count, so
+    /// a run beside others in one process (`scaling`'s ceiling) has theirs in it too.
     pub own_cpu: f64,
 }
 
 impl TimedRun {
     fn rate(&self) -> f64 {
         self.transitions as f64 / self.secs
+    }
+
+    /// This process's CPU time a transition, µs.
+    fn own_cpu_us_per_transition(&self) -> f64 {
+        1e6 * self.own_cpu / self.transitions.max(1) as f64
     }
 }
 

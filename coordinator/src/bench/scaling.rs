@@ -141,7 +141,7 @@ pub fn pool(
             idle[k].push(e.worker_idle_us as f64 / w_us);
             between[k].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
             rates.push((run.rate(), run.steal));
-            coord_us[k].push(1e6 * run.own_cpu / run.transitions.max(1) as f64);
+            coord_us[k].push(run.own_cpu_us_per_transition());
             drop(p);
             pb.inc(1);
         }
@@ -156,7 +156,7 @@ pub fn pool(
         in_proc.push(base);
         in_steal.push(0.5 * (before.steal + after.steal));
         for r in [&before, &after] {
-            in_us.push(1e6 * r.own_cpu / r.transitions.max(1) as f64);
+            in_us.push(r.own_cpu_us_per_transition());
         }
         for (k, (r, st)) in rates.into_iter().enumerate() {
             pool_rates[k].push(r);

@@ -7,8 +7,6 @@
 //! 4.6 CPU-s of a 12 s run; the in-process job 0.8 s; two busy workers 0.6 s), so the benches
 //! report it beside their ratios and leave the ratios as measured.
 
-use std::path::Path;
-
 /// Cumulative CPU time of all CPUs, in the kernel's clock ticks (`USER_HZ`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct CpuTimes {
@@ -35,11 +33,7 @@ impl CpuTimes {
     /// This machine's counters now; `None` where `/proc/stat` is missing or unreadable (not
     /// Linux, a sandbox without procfs): the benches then report no steal instead of failing.
     pub fn now() -> Option<Self> {
-        Self::read(Path::new("/proc/stat"))
-    }
-
-    fn read(path: &Path) -> Option<Self> {
-        Self::parse(&std::fs::read_to_string(path).ok()?)
+        Self::parse(&std::fs::read_to_string("/proc/stat").ok()?)
     }
 
     /// Parses the aggregate `cpu` line of a `/proc/stat` text: `cpu user nice system idle
