@@ -2,7 +2,10 @@
 //! by Python's mcap), the zarr export and the LeRobot export agree pixel for pixel, and they are
 //! sane — the cube's pixels move when the cube moves (`tests/py/check_cameras.py`).
 
-use vfaug_tests::{TempDir, generate_small, python_check, python_with_mcap, stderr, vfaug};
+use vfaug_tests::{
+    TempDir, generate_json, generate_small, python_check, python_with_mcap, stderr, vfaug,
+    write_config,
+};
 
 #[test]
 fn camera_dataset_images_are_sane_and_exported_exactly() {
@@ -39,6 +42,24 @@ fn camera_dataset_images_are_sane_and_exported_exactly() {
         "camera check failed",
     );
     assert_eq!(p["episodes"], 3);
+}
+
+/// The images render on as many threads as the run has workers, each thread a run of steps of
+/// its own; they are written in step order, so the file is the in-process file whatever the
+/// split (3 threads over episodes of 50-odd steps split them unevenly).
+#[test]
+fn camera_dataset_is_the_same_file_rendered_on_one_thread_or_on_a_pools_three() {
+    let dir = TempDir::new("cameras-threads");
+    let cfg = write_config(
+        &dir,
+        "c.toml",
+        "[dataset]\ndemos = 3\nrollouts = 3\n[dataset.cameras]\nenabled = true\nwidth = 24\nheight = 20\n",
+    );
+    let a = generate_json(&cfg, &dir.join("a"), "5", &["--in-process"]);
+    let b = generate_json(&cfg, &dir.join("b"), "5", &["--workers", "3"]);
+    assert_eq!(a["sha256"], b["sha256"], "{a}\n{b}");
+    assert_eq!(a["transitions"], b["transitions"]);
+    assert!(a["transitions"].as_u64().is_some_and(|n| n > 100), "{a}");
 }
 
 #[test]

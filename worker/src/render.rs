@@ -160,80 +160,112 @@ pub struct Frame {
     pub parts: Vec<Option<Part>>,
 }
 
-/// A box prepared for ray tests: world → box rotation and back, centre, half extents.
+/// A box prepared for ray tests: world → box rotation and back, centre, half extents, and the
+/// squared radius of a sphere around it that no hit lies outside of.
 struct Prepared {
     inv: rapier3d::math::Rotation,
     rot: rapier3d::math::Rotation,
     center: Vector,
     half: [f32; 3],
+    bound2: f32,
 }
 
 fn prepare(boxes: &[SceneBox]) -> Vec<Prepared> {
     boxes
         .iter()
-        .map(|b| Prepared {
-            inv: b.pose.rotation.inverse(),
-            rot: b.pose.rotation,
-            center: b.pose.translation,
-            half: b.half.to_array(),
+        .map(|b| {
+            // 1 % and 10 µm over the half diagonal: the bound only skips boxes, so it must hold
+            // for the slab test's rounding too, never the other way round.
+            let r = b.half.length() * 1.01 + 1e-5;
+            Prepared {
+                inv: b.pose.rotation.inverse(),
+                rot: b.pose.rotation,
+                center: b.pose.translation,
+                half: b.half.to_array(),
+                bound2: r * r,
+            }
         })
         .collect()
 }
 
+/// Whether the ray `o + t d` (`d` a unit vector, `oc` = the box's centre − `o`) can meet the
+/// box's bounding sphere at some t > 0. A cheap test before the exact one: most rays pass far
+/// from most boxes, and the exact test's rotations into the box frame cost the most.
+#[inline]
+fn may_hit(b: &Prepared, oc: Vector, d: Vector) -> bool {
+    let tca = oc.dot(d);
+    let oc2 = oc.dot(oc);
+    if tca < 0.0 && tca * tca > b.bound2 {
+        // The whole sphere lies behind the origin.
+        return false;
+    }
+    oc2 - tca * tca <= b.bound2
+}
+
+/// The slab test of a ray given in the box's frame: the entry distance and the axis and sign of
+/// the face entered, or `None` when the ray misses or starts inside.
+#[inline]
+fn slab(lo: [f32; 3], ld: [f32; 3], h: [f32; 3]) -> Option<(f32, usize, f32)> {
+    let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
+    let mut axis = (0usize, 0.0f32);
+    for k in 0..3 {
+        if ld[k].abs() < 1e-12 {
+            if lo[k].abs() > h[k] {
+                return None;
+            }
+            continue;
+        }
+        let inv_d = 1.0 / ld[k];
+        let (mut a, mut c) = ((-h[k] - lo[k]) * inv_d, (h[k] - lo[k]) * inv_d);
+        let mut sign = -1.0;
+        if a > c {
+            std::mem::swap(&mut a, &mut c);
+            sign = 1.0;
+        }
+        if a > t0 {
+            t0 = a;
+            axis = (k, sign);
+        }
+        t1 = t1.min(c);
+        if t0 > t1 {
+            return None;
+        }
+    }
+    // Rays start outside every box (cameras and shadow origins are offset), so t0 is the hit.
+    if t0 <= 1e-5 || t0 == f32::NEG_INFINITY {
+        return None;
+    }
+    Some((t0, axis.0, axis.1))
+}
+
 /// The nearest hit of a ray with the boxes: distance, box index, outward normal (world).
+/// `local(i, b)` gives the ray's origin and direction in box `i`'s frame; the callers compute
+/// whichever of the two is the same for every pixel of a frame once.
 fn cast(
     boxes: &[Prepared],
     o: Vector,
     d: Vector,
     skip: Option<usize>,
+    local: impl Fn(usize, &Prepared) -> (Vector, Vector),
 ) -> Option<(f32, usize, Vector)> {
-    let mut best: Option<(f32, usize, Vector)> = None;
+    let mut best: Option<(f32, usize, f32, usize)> = None;
     for (i, b) in boxes.iter().enumerate() {
-        if Some(i) == skip {
+        if Some(i) == skip || !may_hit(b, b.center - o, d) {
             continue;
         }
-        let lo = b.inv * (o - b.center);
-        let ld = b.inv * d;
-        let (lo, ld, h) = (lo.to_array(), ld.to_array(), b.half);
-        let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
-        let mut axis = (0usize, 0.0f32);
-        let mut hit = true;
-        for k in 0..3 {
-            if ld[k].abs() < 1e-12 {
-                if lo[k].abs() > h[k] {
-                    hit = false;
-                    break;
-                }
-                continue;
-            }
-            let inv_d = 1.0 / ld[k];
-            let (mut a, mut c) = ((-h[k] - lo[k]) * inv_d, (h[k] - lo[k]) * inv_d);
-            let mut sign = -1.0;
-            if a > c {
-                std::mem::swap(&mut a, &mut c);
-                sign = 1.0;
-            }
-            if a > t0 {
-                t0 = a;
-                axis = (k, sign);
-            }
-            t1 = t1.min(c);
-            if t0 > t1 {
-                hit = false;
-                break;
-            }
-        }
-        // Rays start outside every box (cameras and shadow origins are offset), so t0 is the hit.
-        if !hit || t0 <= 1e-5 || t0 == f32::NEG_INFINITY {
+        let (lo, ld) = local(i, b);
+        let Some((t0, k, sign)) = slab(lo.to_array(), ld.to_array(), b.half) else {
             continue;
-        }
-        if best.is_none_or(|(bt, _, _)| t0 < bt) {
-            let mut n = [0.0f32; 3];
-            n[axis.0] = axis.1;
-            best = Some((t0, i, b.rot * Vector::from(n)));
+        };
+        if best.is_none_or(|(bt, _, _, _)| t0 < bt) {
+            best = Some((t0, i, sign, k));
         }
     }
-    best
+    best.map(|(t, i, sign, k)| {
+        let mut n = [0.0f32; 3];
+        n[k] = sign;
+        (t, i, boxes[i].rot * Vector::from(n))
+    })
 }
 
 /// Renders `boxes` through `cam`; depth too if `depth`.
@@ -245,25 +277,40 @@ pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
     let light = Vector::from(LIGHT).normalize();
     let (cx, cy) = cam.center();
     let prepared = prepare(boxes);
+    // The same for every pixel: the eye in each box's frame (primary rays) and the light's
+    // direction in each box's frame (shadow rays).
+    let eye_local: Vec<Vector> = prepared
+        .iter()
+        .map(|b| b.inv * (cam.eye - b.center))
+        .collect();
+    let light_local: Vec<Vector> = prepared.iter().map(|b| b.inv * light).collect();
     for v in 0..h {
         for u in 0..w {
             let x = (u as f32 + 0.5 - cx) / cam.f;
             let y = (v as f32 + 0.5 - cy) / cam.f;
             let dir = (cam.forward + cam.right * x + cam.down * y).normalize();
-            let (color, z, part) = match cast(&prepared, cam.eye, dir, None) {
+            let primary = cast(&prepared, cam.eye, dir, None, |i, b| {
+                (eye_local[i], b.inv * dir)
+            });
+            let (color, z, part) = match primary {
                 None => (SKY, 0.0, None),
                 Some((t, i, n)) => {
                     let b = &boxes[i];
                     let p = cam.eye + dir * t;
                     let mut c = b.part.color();
                     if b.part == Part::Table {
-                        let k = (libm::floorf(p.x / CHECKER) + libm::floorf(p.y / CHECKER)) as i64;
+                        // `floor` is exact, so the hardware instruction gives libm's bits at a fraction of the cost.
+                        let k = ((p.x / CHECKER).floor() + (p.y / CHECKER).floor()) as i64;
                         let s = if k.rem_euclid(2) == 0 { 1.0 } else { 0.85 };
                         c = [c[0] * s, c[1] * s, c[2] * s, c[3]];
                     }
                     let lambert = n.dot(light).max(0.0);
+                    let so = p + n * 1e-4;
                     let lit = if lambert > 0.0
-                        && cast(&prepared, p + n * 1e-4, light, Some(i)).is_some()
+                        && cast(&prepared, so, light, Some(i), |j, b| {
+                            (b.inv * (so - b.center), light_local[j])
+                        })
+                        .is_some()
                     {
                         0.0
                     } else {
@@ -307,6 +354,9 @@ pub fn render_camera(
     let boxes = scene::boxes(cfg, o);
     render(&boxes, &Camera::of(id, o, width, height), depth)
 }
+
+#[cfg(test)]
+mod reference;
 
 #[cfg(test)]
 mod tests {
@@ -373,6 +423,47 @@ mod tests {
             centroid(&f, Part::FingerLeft).is_some() || centroid(&f, Part::FingerRight).is_some()
         );
         assert!(f.depth.is_empty());
+    }
+
+    /// The fast path (per-frame invariants, bounding spheres) must not change a single byte of a
+    /// frame: datasets with cameras keep their sha256 across the change.
+    #[test]
+    fn the_fast_renderer_gives_the_reference_renderers_bytes() {
+        let mut cfg = TaskConfig::default();
+        cfg.obstacles.push(vfaug_protocol::config::BoxObstacle {
+            center: [0.08, 0.06, 0.03],
+            half_extents: [0.02, 0.015, 0.03],
+        });
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut r = |lo: f32, hi: f32| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            lo + (hi - lo) * (x >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for case in 0..40 {
+            let cube = [r(-0.1, 0.1), r(-0.1, 0.1), r(0.02, 0.12)];
+            let mut o = obs(cube);
+            o.ee_pos = [r(-0.12, 0.12), r(-0.12, 0.12), r(0.03, 0.3)];
+            let yaw = r(-3.1, 3.1);
+            o.ee_yaw_cos_sin = [yaw.cos(), yaw.sin()];
+            o.gripper_opening = r(0.0, 0.09);
+            let (ax, ang) = (
+                Vector::new(r(-1.0, 1.0), r(-1.0, 1.0), 1.0).normalize(),
+                r(-3.0, 3.0),
+            );
+            o.cube_quat = rapier3d::math::Rotation::from_axis_angle(ax, ang).to_array();
+            let boxes = scene::boxes(&cfg, &o);
+            for id in CameraId::ALL {
+                let cam = Camera::of(id, &o, 48, 40);
+                assert_eq!(
+                    render(&boxes, &cam, true),
+                    reference::render(&boxes, &cam, true),
+                    "case {case}, camera {}",
+                    id.name()
+                );
+            }
+        }
     }
 
     #[test]

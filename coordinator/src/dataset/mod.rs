@@ -1,6 +1,7 @@
 //! Layer 2: the dataset on disk: the MCAP writer and reader, its schemas and CDR encoding, its
-//! Foxglove scene messages, the LeRobot and zarr exports, `inspect` and Fig. 1.
+//! Foxglove scene messages and camera images, the exports, `inspect` and Fig. 1.
 
+pub(crate) mod cameras;
 pub mod cdr;
 pub mod export;
 pub mod figure;

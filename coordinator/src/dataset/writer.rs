@@ -2,6 +2,7 @@
 //! temporary name, renamed into place by `finish`; memory does not grow with the dataset.
 
 use crate::Context;
+use crate::dataset::cameras::Cameras;
 use crate::dataset::cdr::Cdr;
 use crate::dataset::foxglove;
 use crate::dataset::schema::*;
@@ -15,8 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use vfaug_protocol::episodes::{Episode, Source};
 use vfaug_protocol::layout::LAYOUT_VERSION;
-use vfaug_protocol::{Action, CameraConfig, Config, Observation, TaskConfig};
-use vfaug_worker::render::{self, CameraId};
+use vfaug_protocol::{Action, Config, Observation, TaskConfig};
 
 /// Provenance stored in the dataset's metadata record.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,9 +67,8 @@ pub struct DatasetWriter {
     task: TaskConfig,
     /// Channels of the scene and the frame transforms, when the scene is recorded.
     scene: Option<(u16, u16)>,
-    cameras: CameraConfig,
-    /// Per camera: its id, RGB channel, depth channel.
-    camera_ch: Vec<(CameraId, u16, Option<u16>)>,
+    /// The cameras recorded (none unless `dataset.cameras.enabled`) and their channels.
+    cameras: Cameras,
     /// A signal stops the write at the next episode, the temporary removed (exit 130).
     _signals: crate::util::signal::Region,
 }
@@ -148,23 +147,7 @@ impl DatasetWriter {
         } else {
             None
         };
-        let mut camera_ch = Vec::new();
-        if cfg.dataset.cameras.enabled {
-            let img = w.add_schema(
-                foxglove::RAW_IMAGE,
-                "ros2msg",
-                foxglove::raw_image_schema().as_bytes(),
-            )?;
-            for id in CameraId::ALL {
-                let rgb = w.add_channel(img, &camera_topic(id, "rgb"), "cdr", &none)?;
-                let depth = if cfg.dataset.cameras.depth {
-                    Some(w.add_channel(img, &camera_topic(id, "depth"), "cdr", &none)?)
-                } else {
-                    None
-                };
-                camera_ch.push((id, rgb, depth));
-            }
-        }
+        let cameras = Cameras::add_channels(&mut w, cfg)?;
         let me = Self {
             _signals: crate::util::signal::Region::enter(),
             w: Some(w),
@@ -182,8 +165,7 @@ impl DatasetWriter {
             counts: DatasetCounts::default(),
             task: cfg.task.clone(),
             scene,
-            cameras: cfg.dataset.cameras.clone(),
-            camera_ch,
+            cameras,
         };
         me.check_io()?;
         Ok(me)
@@ -235,30 +217,29 @@ impl DatasetWriter {
         c.u32(ep.actions.len() as u32);
         c.f32s(&ep.init);
         self.msg(self.episode_ch, t0, &c.0)?;
-        for (t, (o, a)) in ep.obs.iter().zip(&ep.actions).enumerate() {
-            c.reset();
-            c.u32(index);
-            c.u32(t as u32);
-            c.f32s(o);
-            c.f32s(a);
-            let ts = t0 + t as u64 * self.dt_ns;
-            self.msg(self.step_ch, ts, &c.0)?;
-            let obs = Observation::from_array(o);
-            if let Some((scene_ch, tf_ch)) = self.scene {
-                let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
-                foxglove::scene_update(&mut c, ts, &boxes);
-                self.msg(scene_ch, ts, &c.0)?;
-                foxglove::frame_transforms(&mut c, ts, &obs);
-                self.msg(tf_ch, ts, &c.0)?;
-            }
-            for i in 0..self.camera_ch.len() {
-                let (id, rgb_ch, depth_ch) = self.camera_ch[i];
-                let c = &self.cameras;
-                let f = render::render_camera(&self.task, &obs, id, c.width, c.height, c.depth);
-                let frame_id = camera_frame(id);
-                self.msg(rgb_ch, ts, &foxglove::raw_rgb(ts, &frame_id, &f))?;
-                if let Some(d) = depth_ch {
-                    self.msg(d, ts, &foxglove::raw_depth(ts, &frame_id, &f))?;
+        let dt = self.dt_ns;
+        for block in self.cameras.blocks(ep.obs.len()) {
+            let images =
+                (self.cameras).render(&ep.obs[block.clone()], block.start, |t| t0 + t as u64 * dt);
+            for (t, images) in block.zip(images) {
+                let (o, a) = (&ep.obs[t], &ep.actions[t]);
+                c.reset();
+                c.u32(index);
+                c.u32(t as u32);
+                c.f32s(o);
+                c.f32s(a);
+                let ts = t0 + t as u64 * dt;
+                self.msg(self.step_ch, ts, &c.0)?;
+                if let Some((scene_ch, tf_ch)) = self.scene {
+                    let obs = Observation::from_array(o);
+                    let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
+                    foxglove::scene_update(&mut c, ts, &boxes);
+                    self.msg(scene_ch, ts, &c.0)?;
+                    foxglove::frame_transforms(&mut c, ts, &obs);
+                    self.msg(tf_ch, ts, &c.0)?;
+                }
+                for (ch, bytes) in images {
+                    self.msg(ch, ts, &bytes)?;
                 }
             }
         }
@@ -266,6 +247,12 @@ impl DatasetWriter {
         self.counts.by_source[ep.id.source as usize] += 1;
         self.counts.transitions += ep.actions.len() as u64;
         Ok(())
+    }
+
+    /// Renders the camera images on `n` threads (default 1): a run's worker count, so a pool
+    /// of n workers renders n frames at a time. The file is the same for any `n`.
+    pub fn set_render_threads(&mut self, n: usize) {
+        self.cameras.set_threads(n);
     }
 
     /// Counts so far.
@@ -305,15 +292,16 @@ impl DatasetWriter {
             ("scene", self.scene.is_some().to_string()),
             (
                 "cameras",
-                self.camera_ch
+                self.cameras
+                    .channels
                     .iter()
                     .map(|c| c.0.name())
                     .collect::<Vec<_>>()
                     .join(","),
             ),
-            ("camera_width", self.cameras.width.to_string()),
-            ("camera_height", self.cameras.height.to_string()),
-            ("camera_depth", self.cameras.depth.to_string()),
+            ("camera_width", self.cameras.config().width.to_string()),
+            ("camera_height", self.cameras.config().height.to_string()),
+            ("camera_depth", self.cameras.config().depth.to_string()),
         ] {
             m.insert(k.to_string(), v);
         }
