@@ -5,20 +5,26 @@
 //! workers (`DatasetWriter::set_render_threads`): rendered on the coordinator's one thread, a
 //! pool of any size ran at the in-process rate (stop 38: pool(2) 1.001 of in-process). The
 //! threads render disjoint steps; the messages are written in step order afterwards, so the
-//! file is the same for any thread count.
+//! file is the same for any thread count. Compressing and hashing the file (LZ4, its checksum,
+//! SHA-256: a tenth of the work in-process) stays on the writer's one thread.
 
 use crate::dataset::foxglove;
 use crate::dataset::schema::{camera_frame, camera_topic};
 use mcap::Writer;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use vfaug_protocol::layout::OBS_DIM;
 use vfaug_protocol::{CameraConfig, Config, Observation, TaskConfig};
 use vfaug_worker::render::{self, CameraId};
 
-/// Steps rendered between writes: bounds the images held in memory (≈ 128 kB a step for both
-/// cameras at 96 × 96 with depth) while giving each thread a run of steps to itself.
+/// Steps rendered before they are written, at most: an episode of the default task is one block.
+/// Rendering the next block while writing this one was tried: it was no faster (stop 38,
+/// `docs/generation-speed.md`).
 const BLOCK_STEPS: usize = 128;
+/// The images of a block held in memory, at most: 128 steps at 96 × 96 with depth are 17 MB,
+/// one step at 1024 × 1024 is 15 MB.
+const BLOCK_BYTES: usize = 64 << 20;
 
 /// The cameras a dataset records, their channels, and how many threads render them.
 #[derive(Debug)]
@@ -84,7 +90,12 @@ impl Cameras {
         let per = if self.channels.is_empty() {
             len.max(1)
         } else {
-            len.div_ceil(len.div_ceil(BLOCK_STEPS).max(1)).max(1)
+            let c = &self.cfg;
+            // RGB (3 bytes) and depth (4) a pixel, per camera.
+            let px = (c.width * c.height) as usize * self.channels.len();
+            let step_bytes = px * if c.depth { 7 } else { 3 };
+            let most = (BLOCK_BYTES / step_bytes.max(1)).clamp(self.threads, BLOCK_STEPS);
+            len.div_ceil(len.div_ceil(most).max(1)).max(1)
         };
         (0..len).step_by(per).map(move |a| a..(a + per).min(len))
     }
@@ -101,30 +112,34 @@ impl Cameras {
         if self.channels.is_empty() {
             return vec![Vec::new(); block.len()];
         }
-        let stamp = &stamp;
-        let run = |from: usize, steps: &[[f32; OBS_DIM]]| -> Vec<Vec<ImageMessage>> {
-            steps
-                .iter()
-                .enumerate()
-                .map(|(i, o)| self.step(&Observation::from_array(o), stamp(from + i)))
-                .collect()
-        };
+        let one = |i: usize| self.step(&Observation::from_array(&block[i]), stamp(first + i));
         let threads = self.threads.min(block.len());
         if threads <= 1 {
-            return run(first, block);
+            return (0..block.len()).map(one).collect();
         }
-        let per = block.len().div_ceil(threads);
-        std::thread::scope(|s| {
-            let handles: Vec<_> = block
-                .chunks(per)
-                .enumerate()
-                .map(|(j, steps)| s.spawn(move || run(first + j * per, steps)))
-                .collect();
+        // Each thread takes the next step not yet taken, not a fixed share: the threads run
+        // beside the writer and the workers, so the scheduler slows them unevenly, and with
+        // fixed shares a block waits for the slowest while a core idles.
+        let next = AtomicUsize::new(0);
+        let mut done: Vec<(usize, Vec<ImageMessage>)> = std::thread::scope(|s| {
+            let take = || {
+                let mut mine = Vec::new();
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= block.len() {
+                        return mine;
+                    }
+                    mine.push((i, one(i)));
+                }
+            };
+            let handles: Vec<_> = (0..threads).map(|_| s.spawn(take)).collect();
             handles
                 .into_iter()
                 .flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
                 .collect()
-        })
+        });
+        done.sort_unstable_by_key(|(i, _)| *i);
+        done.into_iter().map(|(_, m)| m).collect()
     }
 
     /// Both cameras' messages of one state at time `ts`.
