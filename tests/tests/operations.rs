@@ -179,6 +179,18 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
             .expect("in-process"),
     );
     assert!(0.0 < coord && coord < whole, "{coord} vs {whole}: {pool}");
+    // Of it, the loop's thread (what bounds the workers one coordinator feeds) is a part.
+    let lp = pool["pool_2_coordinator_loop_cpu_us_per_transition"]
+        .as_f64()
+        .expect("loop");
+    assert!(
+        0.0 < lp && lp <= coord * 1.001 + 0.1,
+        "{lp} vs {coord}: {pool}"
+    );
+    let feeds = pool["pool_2_workers_one_coordinator_feeds"]
+        .as_f64()
+        .expect("feeds");
+    assert!((feeds - whole / lp).abs() < 1e-6 * feeds, "{feeds}: {pool}");
     let cfg = write_config(&dir, "small.toml", SMALL);
     let g = vfaug_tests::run_ok(&[
         "bench",

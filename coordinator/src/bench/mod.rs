@@ -324,6 +324,9 @@ pub(crate) struct TimedRun {
     /// in-process, the coordinator's part on a pool. All of the process's threads count, so
     /// a run beside others in one process (`scaling`'s ceiling) has theirs in it too.
     pub own_cpu: f64,
+    /// CPU time of the thread that ran the job (s; NaN where unknown): on a pool, the
+    /// coordinator's loop without its camera render threads.
+    pub main_cpu: f64,
 }
 
 impl TimedRun {
@@ -334,6 +337,11 @@ impl TimedRun {
     /// This process's CPU time a transition, µs.
     fn own_cpu_us_per_transition(&self) -> f64 {
         1e6 * self.own_cpu / self.transitions.max(1) as f64
+    }
+
+    /// The job thread's CPU time a transition, µs.
+    fn main_cpu_us_per_transition(&self) -> f64 {
+        1e6 * self.main_cpu / self.transitions.max(1) as f64
     }
 }
 
@@ -362,6 +370,7 @@ pub(crate) fn timed_main_job(
     );
     let secs = t.elapsed().as_secs_f64();
     let (steal, own_cpu) = (meter.steal_share(), meter.own_seconds().unwrap_or(f64::NAN));
+    let main_cpu = meter.thread_seconds().unwrap_or(f64::NAN);
     let _ = std::fs::remove_dir_all(&dir);
     let g = g?;
     Ok(TimedRun {
@@ -370,6 +379,7 @@ pub(crate) fn timed_main_job(
         exec: g.exec,
         steal,
         own_cpu,
+        main_cpu,
     })
 }
 

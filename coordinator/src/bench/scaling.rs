@@ -123,6 +123,9 @@ pub fn pool(
     // The coordinator's CPU time a transition: what bounds the workers one coordinator can feed
     // (it writes the whole file); beside it the in-process job's, all of the work.
     let mut coord_us: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    // Of it, its loop's thread: the part that does not grow with the workers (camera images
+    // render on as many threads as there are workers).
+    let mut loop_us: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut in_us = Vec::new();
     for _ in 0..args.repeats {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
@@ -142,6 +145,7 @@ pub fn pool(
             between[k].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
             rates.push((run.rate(), run.steal));
             coord_us[k].push(run.own_cpu_us_per_transition());
+            loop_us[k].push(run.main_cpu_us_per_transition());
             drop(p);
             pb.inc(1);
         }
@@ -196,16 +200,17 @@ pub fn pool(
         );
         let st = crate::util::stats::median(&pool_steal[k]);
         let cu = crate::util::stats::median(&coord_us[k]);
+        let lu = crate::util::stats::median(&loop_us[k]);
         rep.line(format!(
             "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median); \
              workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
              the phases; the hypervisor kept {} of the CPU time asked for; the coordinator \
-             {cu:.1} µs of CPU a transition against the in-process job's {in_cpu:.1} (one \
-             coordinator keeps up with about {:.0} workers)",
+             {cu:.1} µs of CPU a transition, {lu:.1} of it on its loop's thread, against the \
+             in-process job's {in_cpu:.1} (one coordinator keeps up with about {:.0} workers)",
             100.0 * i,
             100.0 * b,
             percent(st),
-            in_cpu / cu
+            in_cpu / lu
         ));
         report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
         report.insert(format!("pool_{w}_ratio"), json!(q));
@@ -215,8 +220,12 @@ pub fn pool(
             finite(cu),
         );
         report.insert(
+            format!("pool_{w}_coordinator_loop_cpu_us_per_transition"),
+            finite(lu),
+        );
+        report.insert(
             format!("pool_{w}_workers_one_coordinator_feeds"),
-            finite(in_cpu / cu),
+            finite(in_cpu / lu),
         );
         report.insert(format!("pool_{w}_worker_idle_share"), json!(i));
         report.insert(format!("pool_{w}_between_phases_share"), json!(b));

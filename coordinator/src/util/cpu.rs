@@ -87,6 +87,7 @@ impl CpuInterval {
 pub struct CpuMeter {
     machine: Option<CpuTimes>,
     own: Option<f64>,
+    thread: Option<f64>,
 }
 
 impl CpuMeter {
@@ -95,6 +96,7 @@ impl CpuMeter {
         Self {
             machine: CpuTimes::now(),
             own: process_seconds(),
+            thread: thread_seconds(),
         }
     }
 
@@ -110,6 +112,12 @@ impl CpuMeter {
     pub fn own_seconds(&self) -> Option<f64> {
         Some(process_seconds()? - self.own?)
     }
+
+    /// The calling thread's CPU seconds since [`Self::start`] (call from the thread that
+    /// started it; `None` if unknown).
+    pub fn thread_seconds(&self) -> Option<f64> {
+        Some(thread_seconds()? - self.thread?)
+    }
 }
 
 /// Runs `f` and returns its result with the steal share of the interval it ran in (NaN where
@@ -121,13 +129,31 @@ pub fn steal_during<T>(f: impl FnOnce() -> T) -> (T, f64) {
 }
 
 /// CPU time this process has used so far (user + system, all its threads, not its children), s:
-/// the coordinator's own share of a pool's run, which bounds how many workers one coordinator
-/// can feed. `None` if the call fails.
+/// the coordinator's own share of a pool's run. `None` if the call fails.
 pub fn process_seconds() -> Option<f64> {
+    rusage_seconds(libc::RUSAGE_SELF)
+}
+
+/// CPU time the calling thread has used so far, s (Linux; `None` elsewhere or if the call
+/// fails). The coordinator's loop — merging, compressing, hashing — is one thread, and it bounds
+/// how many workers one coordinator can feed; the threads that render camera images grow with
+/// the workers and are not part of that bound.
+pub fn thread_seconds() -> Option<f64> {
+    #[cfg(target_os = "linux")]
+    {
+        rusage_seconds(libc::RUSAGE_THREAD)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
+
+fn rusage_seconds(who: libc::c_int) -> Option<f64> {
     // SAFETY: an all-zero `rusage` is a valid value of the plain C struct.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
     // SAFETY: `getrusage` writes one `rusage` through the pointer, which points at one.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let rc = unsafe { libc::getrusage(who, &mut ru) };
     let secs = |t: libc::timeval| t.tv_sec as f64 + 1e-6 * t.tv_usec as f64;
     (rc == 0).then(|| secs(ru.ru_utime) + secs(ru.ru_stime))
 }
@@ -199,5 +225,32 @@ mod tests {
             assert!(b.busy >= a.busy && b.idle >= a.idle && b.steal >= a.steal);
             assert!(share.is_nan() || (0.0..=1.0).contains(&share));
         }
+    }
+
+    /// The coordinator's bound is read from its loop's thread: another thread's work counts for
+    /// the process, not for the thread that waited for it.
+    #[test]
+    fn a_threads_cpu_time_leaves_out_the_work_of_the_threads_it_waits_for() {
+        let Some(t0) = thread_seconds() else {
+            return; // not Linux
+        };
+        let p0 = process_seconds().expect("getrusage");
+        std::thread::spawn(|| {
+            let start = thread_seconds().expect("getrusage");
+            let mut x = 1u64;
+            while thread_seconds().expect("getrusage") - start < 0.05 {
+                for _ in 0..10_000 {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            }
+        })
+        .join()
+        .expect("worker thread");
+        let (dt, dp) = (
+            thread_seconds().expect("getrusage") - t0,
+            process_seconds().expect("getrusage") - p0,
+        );
+        assert!(dp >= 0.05, "process {dp}");
+        assert!(dt < 0.5 * dp, "thread {dt} of process {dp}");
     }
 }
