@@ -13,7 +13,7 @@ use crate::dataset::schema::{camera_frame, camera_topic};
 use mcap::Writer;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use vfaug_protocol::layout::OBS_DIM;
 use vfaug_protocol::{CameraConfig, Config, Observation, TaskConfig};
 use vfaug_worker::render::{self, CameraId};
@@ -100,46 +100,66 @@ impl Cameras {
         (0..len).step_by(per).map(move |a| a..(a + per).min(len))
     }
 
-    /// The image messages of steps `first..first + block.len()` in the order they are written,
-    /// step by step (empty when the cameras are off); `stamp(t)` is step t's time. Each thread
-    /// renders a run of steps of its own.
-    pub(crate) fn render(
+    /// Renders steps `first..first + block.len()` and hands each step's image messages to
+    /// `each(t, messages)` in step order (empty when the cameras are off); `stamp(t)` is step
+    /// t's time. With more than one thread, `each` runs on the calling thread while the render
+    /// threads go on: each thread takes the next step not yet taken, and a step is handed on as
+    /// soon as it and every step before it are rendered. An error from `each` stops the threads
+    /// and is returned.
+    pub(crate) fn render_each(
         &self,
         block: &[[f32; OBS_DIM]],
         first: usize,
         stamp: impl Fn(usize) -> u64 + Sync,
-    ) -> Vec<Vec<ImageMessage>> {
+        mut each: impl FnMut(usize, Vec<ImageMessage>) -> crate::Result<()>,
+    ) -> crate::Result<()> {
         if self.channels.is_empty() {
-            return vec![Vec::new(); block.len()];
+            return (0..block.len()).try_for_each(|i| each(first + i, Vec::new()));
         }
         let one = |i: usize| self.step(&Observation::from_array(&block[i]), stamp(first + i));
         let threads = self.threads.min(block.len());
         if threads <= 1 {
-            return (0..block.len()).map(one).collect();
+            return (0..block.len()).try_for_each(|i| each(first + i, one(i)));
         }
-        // Each thread takes the next step not yet taken, not a fixed share: the threads run
-        // beside the writer and the workers, so the scheduler slows them unevenly, and with
-        // fixed shares a block waits for the slowest while a core idles.
-        let next = AtomicUsize::new(0);
-        let mut done: Vec<(usize, Vec<ImageMessage>)> = std::thread::scope(|s| {
-            let take = || {
-                let mut mine = Vec::new();
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= block.len() {
-                        return mine;
+        // Steps are taken, not shared out in fixed runs: the threads run beside the writer and
+        // the workers, so the scheduler slows them unevenly, and with fixed runs a block waited
+        // for the slowest thread while a core idled. Writing as steps come in keeps the writer's
+        // compression beside the rendering instead of after it.
+        let (next, stop) = (AtomicUsize::new(0), AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::channel::<(usize, Vec<ImageMessage>)>();
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                let tx = tx.clone();
+                let (next, stop, one) = (&next, &stop, &one);
+                s.spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= block.len() || tx.send((i, one(i))).is_err() {
+                            return;
+                        }
                     }
-                    mine.push((i, one(i)));
+                });
+            }
+            drop(tx);
+            let mut pending = std::collections::BTreeMap::new();
+            let mut due = 0;
+            let r = (|| {
+                for (i, msgs) in rx.iter() {
+                    pending.insert(i, msgs);
+                    while let Some(msgs) = pending.remove(&due) {
+                        each(first + due, msgs)?;
+                        due += 1;
+                    }
                 }
-            };
-            let handles: Vec<_> = (0..threads).map(|_| s.spawn(take)).collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                .collect()
-        });
-        done.sort_unstable_by_key(|(i, _)| *i);
-        done.into_iter().map(|(_, m)| m).collect()
+                // Every sender is gone: all rendered unless a thread panicked (the scope
+                // re-raises that when it joins).
+                Ok(())
+            })();
+            if r.is_err() {
+                stop.store(true, Ordering::Relaxed);
+            }
+            r
+        })
     }
 
     /// Both cameras' messages of one state at time `ts`.
@@ -155,5 +175,86 @@ impl Cameras {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cameras(threads: usize) -> Cameras {
+        let mut cfg = Config::default();
+        cfg.dataset.cameras.enabled = true;
+        (cfg.dataset.cameras.width, cfg.dataset.cameras.height) = (16, 12);
+        let mut w = Writer::new(std::io::Cursor::new(Vec::new())).expect("writer");
+        let mut c = Cameras::add_channels(&mut w, &cfg).expect("channels");
+        c.set_threads(threads);
+        c
+    }
+
+    /// Observations that differ from step to step, so misordered images would show.
+    fn steps(n: usize) -> Vec<[f32; OBS_DIM]> {
+        (0..n)
+            .map(|t| {
+                let mut o = Observation {
+                    ee_pos: [0.0, 0.0, 0.3 - 0.01 * t as f32],
+                    ee_yaw_cos_sin: [1.0, 0.0],
+                    gripper_opening: 0.09,
+                    cube_pos: [0.002 * t as f32, 0.0, 0.025],
+                    cube_quat: [0.0, 0.0, 0.0, 1.0],
+                    ..Default::default()
+                };
+                o.cube_rel_ee = [o.cube_pos[0], 0.0, o.cube_pos[2] - o.ee_pos[2]];
+                o.to_array()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn render_threads_hand_on_the_steps_in_order_with_the_one_threads_images() {
+        let obs = steps(23);
+        let collect = |c: &Cameras| {
+            let mut got = Vec::new();
+            c.render_each(
+                &obs,
+                7,
+                |t| t as u64,
+                |t, m| {
+                    got.push((t, m));
+                    Ok(())
+                },
+            )
+            .expect("render");
+            got
+        };
+        let one = collect(&cameras(1));
+        assert_eq!(one.len(), 23);
+        assert!(
+            one.iter()
+                .enumerate()
+                .all(|(i, (t, m))| *t == 7 + i && m.len() == 4)
+        );
+        assert_eq!(collect(&cameras(3)), one);
+    }
+
+    #[test]
+    fn an_error_while_writing_stops_the_render_threads_and_is_returned() {
+        let obs = steps(40);
+        let mut calls = Vec::new();
+        let r = cameras(3).render_each(
+            &obs,
+            0,
+            |t| t as u64,
+            |t, _| {
+                calls.push(t);
+                if t == 5 {
+                    crate::bail!("disk full at step {t}");
+                }
+                Ok(())
+            },
+        );
+        let e = r.expect_err("the writer's error");
+        assert!(e.to_string().contains("disk full at step 5"), "{e}");
+        assert_eq!(calls, (0..=5).collect::<Vec<_>>());
     }
 }

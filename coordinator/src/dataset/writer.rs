@@ -2,7 +2,7 @@
 //! temporary name, renamed into place by `finish`; memory does not grow with the dataset.
 
 use crate::Context;
-use crate::dataset::cameras::Cameras;
+use crate::dataset::cameras::{Cameras, ImageMessage};
 use crate::dataset::cdr::Cdr;
 use crate::dataset::foxglove;
 use crate::dataset::schema::*;
@@ -67,8 +67,9 @@ pub struct DatasetWriter {
     task: TaskConfig,
     /// Channels of the scene and the frame transforms, when the scene is recorded.
     scene: Option<(u16, u16)>,
-    /// The cameras recorded (none unless `dataset.cameras.enabled`) and their channels.
-    cameras: Cameras,
+    /// The cameras recorded (none unless `dataset.cameras.enabled`) and their channels; shared
+    /// with the threads that render them.
+    cameras: Arc<Cameras>,
     /// A signal stops the write at the next episode, the temporary removed (exit 130).
     _signals: crate::util::signal::Region,
 }
@@ -147,7 +148,7 @@ impl DatasetWriter {
         } else {
             None
         };
-        let cameras = Cameras::add_channels(&mut w, cfg)?;
+        let cameras = Arc::new(Cameras::add_channels(&mut w, cfg)?);
         let me = Self {
             _signals: crate::util::signal::Region::enter(),
             w: Some(w),
@@ -217,31 +218,16 @@ impl DatasetWriter {
         c.u32(ep.actions.len() as u32);
         c.f32s(&ep.init);
         self.msg(self.episode_ch, t0, &c.0)?;
+        let cams = Arc::clone(&self.cameras);
         let dt = self.dt_ns;
-        for block in self.cameras.blocks(ep.obs.len()) {
-            let images =
-                (self.cameras).render(&ep.obs[block.clone()], block.start, |t| t0 + t as u64 * dt);
-            for (t, images) in block.zip(images) {
-                let (o, a) = (&ep.obs[t], &ep.actions[t]);
-                c.reset();
-                c.u32(index);
-                c.u32(t as u32);
-                c.f32s(o);
-                c.f32s(a);
-                let ts = t0 + t as u64 * dt;
-                self.msg(self.step_ch, ts, &c.0)?;
-                if let Some((scene_ch, tf_ch)) = self.scene {
-                    let obs = Observation::from_array(o);
-                    let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
-                    foxglove::scene_update(&mut c, ts, &boxes);
-                    self.msg(scene_ch, ts, &c.0)?;
-                    foxglove::frame_transforms(&mut c, ts, &obs);
-                    self.msg(tf_ch, ts, &c.0)?;
-                }
-                for (ch, bytes) in images {
-                    self.msg(ch, ts, &bytes)?;
-                }
-            }
+        for block in cams.blocks(ep.obs.len()) {
+            let steps = &ep.obs[block.clone()];
+            cams.render_each(
+                steps,
+                block.start,
+                |t| t0 + t as u64 * dt,
+                |t, images| self.write_step(ep, index, t, t0 + t as u64 * dt, images, &mut c),
+            )?;
         }
         self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
         self.counts.by_source[ep.id.source as usize] += 1;
@@ -249,10 +235,44 @@ impl DatasetWriter {
         Ok(())
     }
 
+    /// Writes step `t` of episode `index` at time `ts` with its images.
+    fn write_step(
+        &mut self,
+        ep: &Episode,
+        index: u32,
+        t: usize,
+        ts: u64,
+        images: Vec<ImageMessage>,
+        c: &mut Cdr,
+    ) -> crate::Result<()> {
+        let (o, a) = (&ep.obs[t], &ep.actions[t]);
+        c.reset();
+        c.u32(index);
+        c.u32(t as u32);
+        c.f32s(o);
+        c.f32s(a);
+        self.msg(self.step_ch, ts, &c.0)?;
+        if let Some((scene_ch, tf_ch)) = self.scene {
+            let obs = Observation::from_array(o);
+            let boxes = vfaug_worker::scene::boxes(&self.task, &obs);
+            foxglove::scene_update(c, ts, &boxes);
+            self.msg(scene_ch, ts, &c.0)?;
+            foxglove::frame_transforms(c, ts, &obs);
+            self.msg(tf_ch, ts, &c.0)?;
+        }
+        for (ch, bytes) in images {
+            self.msg(ch, ts, &bytes)?;
+        }
+        Ok(())
+    }
+
     /// Renders the camera images on `n` threads (default 1): a run's worker count, so a pool
     /// of n workers renders n frames at a time. The file is the same for any `n`.
     pub fn set_render_threads(&mut self, n: usize) {
-        self.cameras.set_threads(n);
+        // Only a running `write` holds a second reference.
+        if let Some(c) = Arc::get_mut(&mut self.cameras) {
+            c.set_threads(n);
+        }
     }
 
     /// Counts so far.
