@@ -299,7 +299,7 @@ pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
                     let p = cam.eye + dir * t;
                     let mut c = b.part.color();
                     if b.part == Part::Table {
-                        // `floor` is exact, so the hardware instruction gives libm's bits at a fraction of the cost.
+                        // std's `floor` (the C library's) for libm's software one: floor is exact, the same bits.
                         let k = ((p.x / CHECKER).floor() + (p.y / CHECKER).floor()) as i64;
                         let s = if k.rem_euclid(2) == 0 { 1.0 } else { 0.85 };
                         c = [c[0] * s, c[1] * s, c[2] * s, c[3]];

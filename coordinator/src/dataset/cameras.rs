@@ -4,9 +4,11 @@
 //! rendering, not the simulation, sets a run's pace. It runs on as many threads as the run has
 //! workers (`DatasetWriter::set_render_threads`): rendered on the coordinator's one thread, a
 //! pool of any size ran at the in-process rate (stop 38: pool(2) 1.001 of in-process). The
-//! threads render disjoint steps; the messages are written in step order afterwards, so the
-//! file is the same for any thread count. Compressing and hashing the file (LZ4, its checksum,
-//! SHA-256: a tenth of the work in-process) stays on the writer's one thread.
+//! threads take steps one at a time and the writer's thread writes each step as soon as it and
+//! every step before it are rendered, in step order, so the file is the same for any thread
+//! count. Compressing and hashing the file (LZ4, its checksum, SHA-256: a tenth of the work
+//! in-process) stays on the writer's one thread, beside the rendering: with cameras it bounds one
+//! coordinator at about 8 workers (`docs/generation-speed.md`, "Stop 38").
 
 use crate::dataset::foxglove;
 use crate::dataset::schema::{camera_frame, camera_topic};
