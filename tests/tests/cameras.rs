@@ -3,8 +3,8 @@
 //! sane — the cube's pixels move when the cube moves (`tests/py/check_cameras.py`).
 
 use vfaug_tests::{
-    TempDir, generate_json, generate_small, python_check, python_with_mcap, stderr, vfaug,
-    write_config,
+    TempDir, generate_json, generate_small, last_json, path_str, python_check, python_with_mcap,
+    stderr, vfaug, write_config,
 };
 
 #[test]
@@ -44,9 +44,9 @@ fn camera_dataset_images_are_sane_and_exported_exactly() {
     assert_eq!(p["episodes"], 3);
 }
 
-/// The images render on as many threads as the run has workers, each thread a run of steps of
-/// its own; they are written in step order, so the file is the in-process file whatever the
-/// split (3 threads over episodes of 50-odd steps split them unevenly).
+/// The images render on as many threads as the run has workers (merge: the node's cores), the
+/// threads taking steps as they go; they are written in step order, so the file is the
+/// in-process file whatever the split.
 #[test]
 fn camera_dataset_is_the_same_file_rendered_on_one_thread_or_on_a_pools_three() {
     let dir = TempDir::new("cameras-threads");
@@ -60,6 +60,22 @@ fn camera_dataset_is_the_same_file_rendered_on_one_thread_or_on_a_pools_three() 
     assert_eq!(a["sha256"], b["sha256"], "{a}\n{b}");
     assert_eq!(a["transitions"], b["transitions"]);
     assert!(a["transitions"].as_u64().is_some_and(|n| n > 100), "{a}");
+    // `merge` renders on the node's cores: two shards merge into the same file.
+    for i in ["0", "1"] {
+        let extra = ["--shard-index", i, "--shard-count", "2", "--in-process"];
+        generate_json(&cfg, &dir.join(&format!("s{i}")), "5", &extra);
+    }
+    let (s0, s1, m) = (dir.join("s0"), dir.join("s1"), dir.join("m"));
+    let merged = vfaug(&[
+        "merge",
+        path_str(&s0),
+        path_str(&s1),
+        "--out",
+        path_str(&m),
+        "--json",
+    ]);
+    assert!(merged.status.success(), "{}", stderr(&merged));
+    assert_eq!(last_json(&merged)["sha256"], a["sha256"]);
 }
 
 #[test]
