@@ -20,9 +20,8 @@ use vfaug_protocol::layout::OBS_DIM;
 use vfaug_protocol::{CameraConfig, Config, Observation, TaskConfig};
 use vfaug_worker::render::{self, CameraId};
 
-/// Steps rendered before they are written, at most: an episode of the default task is one block.
-/// Rendering the next block while writing this one was tried: it was no faster (stop 38,
-/// `docs/generation-speed.md`).
+/// Steps the render threads may get ahead of the writer, at most (the writer is the faster, so
+/// few are held): an episode of the default task is one block.
 const BLOCK_STEPS: usize = 128;
 /// The images of a block held in memory, at most: 128 steps at 96 × 96 with depth are 17 MB,
 /// one step at 1024 × 1024 is 15 MB.

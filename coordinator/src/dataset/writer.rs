@@ -220,10 +220,12 @@ impl DatasetWriter {
         self.msg(self.episode_ch, t0, &c.0)?;
         let cams = Arc::clone(&self.cameras);
         let dt = self.dt_ns;
-        for block in cams.blocks(ep.obs.len()) {
-            let steps = &ep.obs[block.clone()];
+        // Steps are observation–action pairs: as many as the shorter of the two.
+        let steps = ep.obs.len().min(ep.actions.len());
+        for block in cams.blocks(steps) {
+            let obs = &ep.obs[block.clone()];
             cams.render_each(
-                steps,
+                obs,
                 block.start,
                 |t| t0 + t as u64 * dt,
                 |t, images| self.write_step(ep, index, t, t0 + t as u64 * dt, images, &mut c),
