@@ -194,12 +194,14 @@ fn prepare(boxes: &[SceneBox]) -> Vec<Prepared> {
 #[inline]
 fn may_hit(b: &Prepared, oc: Vector, d: Vector) -> bool {
     let tca = oc.dot(d);
-    let oc2 = oc.dot(oc);
     if tca < 0.0 && tca * tca > b.bound2 {
         // The whole sphere lies behind the origin.
         return false;
     }
-    oc2 - tca * tca <= b.bound2
+    // The centre's offset from the ray, formed as a vector: |oc|² − tca² loses its digits to
+    // cancellation for a small box far away, and would skip boxes the ray meets.
+    let off = oc - d * tca;
+    off.dot(off) <= b.bound2
 }
 
 /// The slab test of a ray given in the box's frame: the entry distance and the axis and sign of
@@ -463,6 +465,25 @@ mod tests {
                     id.name()
                 );
             }
+        }
+        // A box a few millimetres across, metres away, through a narrow camera: a box that looks
+        // tiny is where the bounding test's rounding could skip a ray that meets it.
+        let mut far = TaskConfig::default();
+        far.obstacles.push(vfaug_protocol::config::BoxObstacle {
+            center: [3.0, 3.0, 1.0],
+            half_extents: [0.002, 0.0015, 0.0025],
+        });
+        let o = obs([0.0, 0.0, 0.025]);
+        let boxes = scene::boxes(&far, &o);
+        let (eye, target) = (Vector::from(SCENE_EYE), Vector::new(3.0, 3.0, 1.0));
+        for fov in [0.1, 0.5] {
+            let cam = Camera::look_at(eye, target, Vector::Z, fov, 64, 64);
+            let f = render(&boxes, &cam, true);
+            assert!(
+                f.parts.contains(&Some(Part::Obstacle)),
+                "fov {fov}: the box is seen"
+            );
+            assert_eq!(f, reference::render(&boxes, &cam, true), "fov {fov}");
         }
     }
 

@@ -206,7 +206,8 @@ pub fn pool(
              workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
              the phases; the hypervisor kept {} of the CPU time asked for; the coordinator \
              {cu:.1} µs of CPU a transition, {lu:.1} of it on its loop's thread, against the \
-             in-process job's {in_cpu:.1} (one coordinator keeps up with about {:.0} workers)",
+             in-process job's {in_cpu:.1} (one coordinator's loop keeps up with about {:.0} \
+             workers, given cores for them and any render threads)",
             100.0 * i,
             100.0 * b,
             percent(st),

@@ -10,6 +10,7 @@
 //! in-process) stays on the writer's one thread, beside the rendering: with cameras it bounds one
 //! coordinator at about 8 workers (`docs/generation-speed.md`, "Stop 38").
 
+use crate::Context;
 use crate::dataset::foxglove;
 use crate::dataset::schema::{camera_frame, camera_topic};
 use mcap::Writer;
@@ -23,8 +24,8 @@ use vfaug_worker::render::{self, CameraId};
 /// Steps the render threads may get ahead of the writer, at most (the writer is the faster, so
 /// few are held): an episode of the default task is one block.
 const BLOCK_STEPS: usize = 128;
-/// The images of a block held in memory, at most: 128 steps at 96 × 96 with depth are 17 MB,
-/// one step at 1024 × 1024 is 15 MB.
+/// The images of a block held in memory, at most (or one step's, if larger): 128 steps at
+/// 96 × 96 with depth are 17 MB, one step at 1024 × 1024 is 15 MB.
 const BLOCK_BYTES: usize = 64 << 20;
 
 /// The cameras a dataset records, their channels, and how many threads render them.
@@ -77,28 +78,31 @@ impl Cameras {
         &self.cfg
     }
 
-    /// Renders on `n` threads (at least one).
+    /// Renders on `n` threads: at least one, at most the machine's cores (a pool may run up to 8
+    /// workers a core; more render threads than cores would only take turns).
     pub(crate) fn set_threads(&mut self, n: usize) {
-        self.threads = n.max(1);
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        self.threads = n.clamp(1, cores);
     }
 
-    /// The episode's steps `0..len` in blocks, rendered one block at a time: equal lengths, so
-    /// the last one does not leave threads idle.
+    /// The episode's steps `0..len` in blocks, rendered one block at a time: as few as the
+    /// memory bound allows, their lengths differing by one at most, so the last one does not leave
+    /// threads idle.
     pub(crate) fn blocks(
         &self,
         len: usize,
     ) -> impl Iterator<Item = std::ops::Range<usize>> + use<> {
-        let per = if self.channels.is_empty() {
+        let most = if self.channels.is_empty() {
             len.max(1)
         } else {
             let c = &self.cfg;
             // RGB (3 bytes) and depth (4) a pixel, per camera.
             let px = (c.width * c.height) as usize * self.channels.len();
             let step_bytes = px * if c.depth { 7 } else { 3 };
-            let most = (BLOCK_BYTES / step_bytes.max(1)).clamp(self.threads, BLOCK_STEPS);
-            len.div_ceil(len.div_ceil(most).max(1)).max(1)
+            (BLOCK_BYTES / step_bytes.max(1)).clamp(1, BLOCK_STEPS)
         };
-        (0..len).step_by(per).map(move |a| a..(a + per).min(len))
+        let n = len.div_ceil(most);
+        (0..n).map(move |k| k * len / n..(k + 1) * len / n)
     }
 
     /// Renders steps `first..first + block.len()` and hands each step's image messages to
@@ -132,14 +136,20 @@ impl Cameras {
             for _ in 0..threads {
                 let tx = tx.clone();
                 let (next, stop, one) = (&next, &stop, &one);
-                s.spawn(move || {
-                    while !stop.load(Ordering::Relaxed) {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= block.len() || tx.send((i, one(i))).is_err() {
-                            return;
+                let spawned = std::thread::Builder::new()
+                    .name("vfaug-render".into())
+                    .spawn_scoped(s, move || {
+                        while !stop.load(Ordering::Relaxed) {
+                            let i = next.fetch_add(1, Ordering::Relaxed);
+                            if i >= block.len() || tx.send((i, one(i))).is_err() {
+                                return;
+                            }
                         }
-                    }
-                });
+                    });
+                if let Err(e) = spawned {
+                    stop.store(true, Ordering::Relaxed);
+                    return Err(e).context("starting a thread to render the camera images");
+                }
             }
             drop(tx);
             let mut pending = std::collections::BTreeMap::new();
@@ -236,6 +246,32 @@ mod tests {
                 .all(|(i, (t, m))| *t == 7 + i && m.len() == 4)
         );
         assert_eq!(collect(&cameras(3)), one);
+    }
+
+    #[test]
+    fn blocks_cover_an_episode_once_within_the_memory_bound_in_near_equal_lengths() {
+        let small = cameras(300);
+        let mut big = cameras(300);
+        (big.cfg.width, big.cfg.height) = (1024, 1024);
+        for (c, most) in [(&small, BLOCK_STEPS), (&big, 4)] {
+            for len in [0, 1, 3, 10, 127, 128, 129, 300, 1000] {
+                let b: Vec<_> = c.blocks(len).collect();
+                assert_eq!(
+                    b.iter().map(|r| r.len()).sum::<usize>(),
+                    len,
+                    "{len}: {b:?}"
+                );
+                assert!(b.windows(2).all(|w| w[0].end == w[1].start), "{b:?}");
+                assert!(b.iter().all(|r| r.len() <= most && !r.is_empty()), "{b:?}");
+                let (lo, hi) = b.iter().fold((usize::MAX, 0), |(lo, hi), r| {
+                    (lo.min(r.len()), hi.max(r.len()))
+                });
+                assert!(b.is_empty() || hi - lo <= 1, "{len}: {b:?}");
+            }
+        }
+        // More threads than cores asked for (a pool of 8 workers a core) take turns no more.
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        assert_eq!(small.threads, 300.min(cores));
     }
 
     #[test]
