@@ -88,10 +88,7 @@ impl Cameras {
     /// The episode's steps `0..len` in blocks, rendered one block at a time: as few as the
     /// memory bound allows, their lengths differing by one at most, so the last one does not leave
     /// threads idle.
-    pub(crate) fn blocks(
-        &self,
-        len: usize,
-    ) -> impl Iterator<Item = std::ops::Range<usize>> + use<> {
+    fn blocks(&self, len: usize) -> impl Iterator<Item = std::ops::Range<usize>> + use<> {
         let most = if self.channels.is_empty() {
             len.max(1)
         } else {
@@ -105,7 +102,7 @@ impl Cameras {
         (0..n).map(move |k| k * len / n..(k + 1) * len / n)
     }
 
-    /// Renders steps `first..first + block.len()` and hands each step's image messages to
+    /// Renders the steps `obs` block by block and hands each step's image messages to
     /// `each(t, messages)` in step order (empty when the cameras are off); `stamp(t)` is step
     /// t's time. With more than one thread, `each` runs on the calling thread while the render
     /// threads go on: each thread takes the next step not yet taken, and a step is handed on as
@@ -113,10 +110,23 @@ impl Cameras {
     /// and is returned.
     pub(crate) fn render_each(
         &self,
-        block: &[[f32; OBS_DIM]],
-        first: usize,
+        obs: &[[f32; OBS_DIM]],
         stamp: impl Fn(usize) -> u64 + Sync,
         mut each: impl FnMut(usize, Vec<ImageMessage>) -> crate::Result<()>,
+    ) -> crate::Result<()> {
+        for b in self.blocks(obs.len()) {
+            self.render_block(&obs[b.clone()], b.start, &stamp, &mut each)?;
+        }
+        Ok(())
+    }
+
+    /// [`Self::render_each`] for the steps `first..first + block.len()`.
+    fn render_block(
+        &self,
+        block: &[[f32; OBS_DIM]],
+        first: usize,
+        stamp: &(impl Fn(usize) -> u64 + Sync),
+        each: &mut impl FnMut(usize, Vec<ImageMessage>) -> crate::Result<()>,
     ) -> crate::Result<()> {
         if self.channels.is_empty() {
             return (0..block.len()).try_for_each(|i| each(first + i, Vec::new()));
@@ -223,12 +233,12 @@ mod tests {
 
     #[test]
     fn render_threads_hand_on_the_steps_in_order_with_the_one_threads_images() {
-        let obs = steps(23);
+        // Three blocks: the steps of the later ones are handed on with their episode index.
+        let obs = steps(300);
         let collect = |c: &Cameras| {
             let mut got = Vec::new();
             c.render_each(
                 &obs,
-                7,
                 |t| t as u64,
                 |t, m| {
                     got.push((t, m));
@@ -239,11 +249,11 @@ mod tests {
             got
         };
         let one = collect(&cameras(1));
-        assert_eq!(one.len(), 23);
+        assert_eq!(one.len(), 300);
         assert!(
             one.iter()
                 .enumerate()
-                .all(|(i, (t, m))| *t == 7 + i && m.len() == 4)
+                .all(|(i, (t, m))| *t == i && m.len() == 4)
         );
         assert_eq!(collect(&cameras(3)), one);
     }
@@ -280,7 +290,6 @@ mod tests {
         let mut calls = Vec::new();
         let r = cameras(3).render_each(
             &obs,
-            0,
             |t| t as u64,
             |t, _| {
                 calls.push(t);
