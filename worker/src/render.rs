@@ -270,14 +270,14 @@ fn cast(
     })
 }
 
+/// The light's direction (unit, towards the light).
+fn light_dir() -> Vector {
+    Vector::from(LIGHT).normalize()
+}
+
 /// Renders `boxes` through `cam`; depth too if `depth`.
 pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    let mut rgb = Vec::with_capacity(w * h * 3);
-    let mut dep = Vec::with_capacity(if depth { w * h } else { 0 });
-    let mut parts = Vec::with_capacity(w * h);
-    let light = Vector::from(LIGHT).normalize();
-    let (cx, cy) = cam.center();
+    let light = light_dir();
     let prepared = prepare(boxes);
     // The same for every pixel: the eye in each box's frame (primary rays) and the light's
     // direction in each box's frame (shadow rays).
@@ -286,34 +286,59 @@ pub fn render(boxes: &[SceneBox], cam: &Camera, depth: bool) -> Frame {
         .map(|b| b.inv * (cam.eye - b.center))
         .collect();
     let light_local: Vec<Vector> = prepared.iter().map(|b| b.inv * light).collect();
+    shade(
+        boxes,
+        cam,
+        depth,
+        |dir| {
+            cast(&prepared, cam.eye, dir, None, |i, b| {
+                (eye_local[i], b.inv * dir)
+            })
+        },
+        |so, i| {
+            cast(&prepared, so, light, Some(i), |j, b| {
+                (b.inv * (so - b.center), light_local[j])
+            })
+            .is_some()
+        },
+    )
+}
+
+/// The pixels of a frame: `primary(dir)` is the nearest hit of the ray from the eye along `dir`
+/// (distance, box, outward normal), `shadowed(p, i)` whether a ray from `p` towards the light
+/// meets a box other than `i`.
+fn shade(
+    boxes: &[SceneBox],
+    cam: &Camera,
+    depth: bool,
+    primary: impl Fn(Vector) -> Option<(f32, usize, Vector)>,
+    shadowed: impl Fn(Vector, usize) -> bool,
+) -> Frame {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    let mut dep = Vec::with_capacity(if depth { w * h } else { 0 });
+    let mut parts = Vec::with_capacity(w * h);
+    let light = light_dir();
+    let (cx, cy) = cam.center();
     for v in 0..h {
         for u in 0..w {
             let x = (u as f32 + 0.5 - cx) / cam.f;
             let y = (v as f32 + 0.5 - cy) / cam.f;
             let dir = (cam.forward + cam.right * x + cam.down * y).normalize();
-            let primary = cast(&prepared, cam.eye, dir, None, |i, b| {
-                (eye_local[i], b.inv * dir)
-            });
-            let (color, z, part) = match primary {
+            let (color, z, part) = match primary(dir) {
                 None => (SKY, 0.0, None),
                 Some((t, i, n)) => {
                     let b = &boxes[i];
                     let p = cam.eye + dir * t;
                     let mut c = b.part.color();
                     if b.part == Part::Table {
-                        // std's `floor` (the C library's) for libm's software one: floor is exact, the same bits.
+                        // std's `floor` (the C library's) for libm's: floor is exact either way.
                         let k = ((p.x / CHECKER).floor() + (p.y / CHECKER).floor()) as i64;
                         let s = if k.rem_euclid(2) == 0 { 1.0 } else { 0.85 };
                         c = [c[0] * s, c[1] * s, c[2] * s, c[3]];
                     }
                     let lambert = n.dot(light).max(0.0);
-                    let so = p + n * 1e-4;
-                    let lit = if lambert > 0.0
-                        && cast(&prepared, so, light, Some(i), |j, b| {
-                            (b.inv * (so - b.center), light_local[j])
-                        })
-                        .is_some()
-                    {
+                    let lit = if lambert > 0.0 && shadowed(p + n * 1e-4, i) {
                         0.0
                     } else {
                         lambert
