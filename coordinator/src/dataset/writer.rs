@@ -219,13 +219,12 @@ impl DatasetWriter {
         c.f32s(&ep.init);
         self.msg(self.episode_ch, t0, &c.0)?;
         let (cams, dt) = (Arc::clone(&self.cameras), self.dt_ns);
+        let stamp = move |t: usize| t0 + t as u64 * dt;
         // Steps are observation–action pairs: as many as the shorter of the two.
         let steps = &ep.obs[..ep.obs.len().min(ep.actions.len())];
-        cams.render_each(
-            steps,
-            |t| t0 + t as u64 * dt,
-            |t, images| self.write_step(ep, index, t, t0 + t as u64 * dt, images, &mut c),
-        )?;
+        cams.render_each(steps, stamp, |t, images| {
+            self.write_step(ep, index, t, stamp(t), images, &mut c)
+        })?;
         self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
         self.counts.by_source[ep.id.source as usize] += 1;
         self.counts.transitions += ep.actions.len() as u64;

@@ -99,8 +99,9 @@ pub struct RunFacts {
     /// machine, why the same run takes longer today.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpu_steal_share: Option<f64>,
-    /// CPU time of this process during the run (s): the whole job in-process, the
-    /// coordinator's own part on a pool (what bounds the workers one coordinator can feed).
+    /// CPU time of this process during the run (s), all its threads: the whole job in-process,
+    /// the coordinator's own part on a pool (with cameras, its render threads too; `vfaug bench
+    /// pool` reads the bound on the workers one coordinator feeds from its loop's thread alone).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coordinator_cpu_seconds: Option<f64>,
     /// The iceoryx2 prefix of the run's shared-memory files.
