@@ -98,10 +98,19 @@ fn run_pool(
 fn same_sha256_in_process_and_with_1_2_4_workers() {
     let want = reference();
     let dir = TempDir::new("pool-counts");
-    for w in ["1", "2", "4"] {
-        let (j, seen) = run_pool(&dir, &format!("w{w}"), &["--workers", w], &[], |_, _, _| {});
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // With more workers than cores one a core takes shards (the rest are spares) unless
+    // `--oversubscribe`: both, so 4 workers interleave on any machine.
+    for (w, over) in [("1", false), ("2", false), ("4", false), ("4", true)] {
+        let mut args = vec!["--workers", w];
+        args.extend(over.then_some("--oversubscribe"));
+        let name = format!("w{w}{}", if over { "o" } else { "" });
+        let (j, seen) = run_pool(&dir, &name, &args, &[], |_, _, _| {});
         assert_eq!(j["sha256"], want, "workers {w}");
-        assert_eq!(j["workers"], w.parse::<u64>().expect("n"));
+        let n: usize = w.parse().expect("n");
+        assert_eq!(j["workers"], n);
+        let active = if over { n } else { n.min(cores) };
+        assert_eq!(j["active_workers"], active, "{args:?} on {cores} cores");
         assert_eq!(j["redispatched"], 0);
         assert_eq!(j["rejected_messages"], 0);
         // Every item succeeds here, so a pool that dispatches no further than its keep-n
@@ -119,10 +128,10 @@ fn same_sha256_in_process_and_with_1_2_4_workers() {
             0.0 < jobs && jobs <= wall,
             "workers {w}: jobs {jobs} s of {wall} s"
         );
-        let n: f64 = w.parse().expect("n");
+        let a = active as f64;
         assert!(
-            0.0 < idle && idle <= n * jobs,
-            "workers {w}: idle {idle} s of {n} x {jobs} s"
+            0.0 < idle && idle <= a * jobs,
+            "workers {w}: idle {idle} s of {a} x {jobs} s"
         );
         assert_clean(&j, &seen);
     }
@@ -168,7 +177,10 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
         .collect();
     at.sort_unstable();
     let mut kills = 0;
-    let (j, seen) = run_pool(&dir, "k", &["--workers", "3"], &[], |_, t, workers| {
+    // Every one of the 3 takes shards (on 2 cores one would stand by as a spare, and a kill of
+    // it would redispatch nothing).
+    let args = ["--workers", "3", "--oversubscribe"];
+    let (j, seen) = run_pool(&dir, "k", &args, &[], |_, t, workers| {
         if kills < at.len() && t.as_millis() as u64 >= at[kills] && !workers.is_empty() {
             let victim = workers[(rng.unit() * workers.len() as f64) as usize % workers.len()];
             signal(victim, "KILL");
@@ -182,6 +194,85 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
     assert!(
         j["workers_started"].as_u64().expect("n") > 3,
         "a restart happened"
+    );
+    assert_clean(&j, &seen);
+}
+
+/// CPU time of process `pid` so far, in clock ticks (`/proc/PID/stat`'s utime + stime).
+fn cpu_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name, which is in parentheses and may hold spaces.
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// More workers than cores: one a core takes shards and the others stand by. When the active
+/// worker is killed the spare takes its shards over, and the dataset is the same. The run is
+/// held to one core (`taskset`), so on any machine 2 workers are one active and one spare.
+#[test]
+fn a_spare_worker_takes_over_when_the_active_one_is_killed() {
+    let want = reference();
+    let dir = TempDir::new("pool-spare");
+    let cfg = write_config(&dir, "pool.toml", CONFIG);
+    let mut cmd = Command::new("taskset");
+    cmd.args(["-c", "0"])
+        .arg(bin("vfaug"))
+        .args(generate_args(
+            &cfg,
+            &dir.join("sp"),
+            "21",
+            &["--workers", "2"],
+        ))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    // The pool on one core takes at least the in-process time, its first 40 % or so the
+    // demonstrations: half of it is in the rollouts, where the spare, once it has shards, keeps
+    // them to the phase's end (a busy worker is refilled before an idle one is woken).
+    let at = reference_run().1.mul_f64(0.5);
+    let mut child = cmd.spawn().expect("spawn taskset");
+    let (pid, t0) = (child.id(), Instant::now());
+    let mut seen = Vec::new();
+    // (the killed active worker, the spare and its CPU ticks then, its ticks last seen)
+    let mut kill: Option<(u32, u32, u64, u64)> = None;
+    while child.try_wait().expect("try_wait").is_none() {
+        let now = children_named(pid, "vfaug-worker");
+        for p in &now {
+            if !seen.contains(p) {
+                seen.push(*p);
+            }
+        }
+        match kill {
+            None if t0.elapsed() >= at && now.len() == 2 => {
+                let ticks: Vec<u64> = now.iter().map(|&p| cpu_ticks(p).unwrap_or(0)).collect();
+                let (a, s) = if ticks[0] >= ticks[1] { (0, 1) } else { (1, 0) };
+                signal(now[a], "KILL");
+                kill = Some((now[a], now[s], ticks[s], ticks[s]));
+            }
+            Some((_, spare, _, ref mut last)) => {
+                if let Some(t) = cpu_ticks(spare) {
+                    *last = t;
+                }
+            }
+            None => {}
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (_, j) = finish(child);
+    let (victim, spare, before, after) = kill.expect("the run ended before the kill");
+    eprintln!("killed {victim}; spare {spare} {before} -> {after} ticks; summary {j}");
+    assert_eq!(j["sha256"], want, "the same dataset after the kill");
+    assert_eq!(
+        (j["workers"].as_u64(), j["active_workers"].as_u64()),
+        (Some(2), Some(1))
+    );
+    assert!(j["redispatched"].as_u64().expect("n") >= 1, "{j}");
+    // Idle, a spare only heartbeats (5 a second): 50 ms of CPU is work. (/proc counts in
+    // USER_HZ, 100 on Linux.)
+    let hz = 100;
+    assert!(
+        after >= before + hz / 20,
+        "the spare did not take over: {before} -> {after} ticks"
     );
     assert_clean(&j, &seen);
 }

@@ -85,6 +85,27 @@ fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<
     Ok((total as f64 / wall, steal))
 }
 
+/// One pool side's measurements, a value a repeat.
+#[derive(Default)]
+struct PoolSide {
+    rates: Vec<f64>,
+    ratios: Vec<f64>,
+    /// The share of the active workers' time in the jobs without a shard.
+    idle: Vec<f64>,
+    /// The share of the wall time between the jobs (the coordinator alone, e.g. between the
+    /// demonstration and the rollout phase).
+    between: Vec<f64>,
+    /// What the hypervisor kept of the CPU time the run asked for (`util::cpu`): on a VM it
+    /// moves from run to run, and with it the ratios.
+    steal: Vec<f64>,
+    /// The coordinator's CPU time a transition, all its threads.
+    coord_us: Vec<f64>,
+    /// Of it, its loop's thread: the part that does not grow with the workers (camera images
+    /// render on as many threads as there are workers), which bounds the workers one
+    /// coordinator can feed (it writes the whole file).
+    loop_us: Vec<f64>,
+}
+
 /// The `vfaug bench pool` command.
 pub fn pool(
     args: &BenchPoolOptions,
@@ -98,54 +119,56 @@ pub fn pool(
         args.repeats > 0 && !args.workers.is_empty(),
         "nothing to measure"
     );
+    // The pool sides: (workers, every one taking shards). A count above the cores is measured
+    // as the pool runs it (one worker a core takes shards, the rest stand by) and with
+    // `--oversubscribe`, all of them time-sharing the cores.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let sides: Vec<(usize, bool)> = args
+        .workers
+        .iter()
+        .flat_map(|&w| std::iter::once((w, false)).chain((w > cores).then_some((w, true))))
+        .collect();
     // The parallel ceiling for every worker count above one.
     let multi: Vec<usize> = args.workers.iter().copied().filter(|&w| w > 1).collect();
     let pb = progress::bar(
-        args.repeats as u64 * (2 + (args.workers.len() + multi.len()) as u64),
+        args.repeats as u64 * (2 + (sides.len() + multi.len()) as u64),
         "runs",
         args.common.quiet,
     );
     let mut in_proc = Vec::new();
-    let mut pool_rates: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
-    let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
-    // Where a pool's run loses against n busy workers: the share of the workers' time in the
-    // jobs without a shard, and the share of the wall time between the jobs (the coordinator
-    // alone, e.g. between the demonstration and the rollout phase).
-    let mut idle: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
-    let mut between: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    let mut pools: Vec<PoolSide> = sides.iter().map(|_| PoolSide::default()).collect();
     let mut ceilings: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     let mut ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
-    // What the hypervisor kept of the CPU time each run asked for (`util::cpu`): on a VM it
-    // moves from run to run, and with it the ratios.
     let mut in_steal = Vec::new();
-    let mut pool_steal: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
     let mut ceiling_steal: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
-    // The coordinator's CPU time a transition: what bounds the workers one coordinator can feed
-    // (it writes the whole file); beside it the in-process job's, all of the work.
-    let mut coord_us: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
-    // Of it, its loop's thread: the part that does not grow with the workers (camera images
-    // render on as many threads as there are workers).
-    let mut loop_us: Vec<Vec<f64>> = vec![Vec::new(); args.workers.len()];
+    // The in-process job's CPU time a transition: all of the work.
     let mut in_us = Vec::new();
-    for _ in 0..args.repeats {
+    for rep_i in 0..args.repeats as usize {
         // The in-process rate before and after the pool runs: this machine's speed drifts by a
         // third over minutes, and a ratio against one side of the drift is off by that much.
         let before = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?;
         pb.inc(1);
-        let mut rates = Vec::new();
-        for (k, &w) in args.workers.iter().enumerate() {
-            let mut p =
-                crate::exec::pool::Pool::start(&cfg, crate::exec::pool::PoolOptions::new(w))?;
+        // The pool sides in turn, each repeat starting one further along: within a repeat the
+        // drift favours one end, and the order must not decide pool(4) against pool(2).
+        let mut rates = vec![(f64::NAN, f64::NAN); sides.len()];
+        for j in 0..sides.len() {
+            let k = (rep_i + j) % sides.len();
+            let (side, (w, all)) = (&mut pools[k], sides[k]);
+            let mut opts = crate::exec::pool::PoolOptions::new(w);
+            if all {
+                opts.active = w;
+            }
+            let mut p = crate::exec::pool::Pool::start(&cfg, opts)?;
             // Throughput, not start-up: `start` returns with the first worker ready, and a run
             // of a few seconds lost up to a fifth of pool(2) to the second one coming up.
             p.wait_all_ready()?;
             let run = timed_main_job(&cfg, &mut p, 0)?;
-            let (e, w_us) = (run.exec, 1e6 * run.secs * w as f64);
-            idle[k].push(e.worker_idle_us as f64 / w_us);
-            between[k].push(1.0 - e.run_us as f64 / (1e6 * run.secs));
-            rates.push((run.rate(), run.steal));
-            coord_us[k].push(run.own_cpu_us_per_transition());
-            loop_us[k].push(run.main_cpu_us_per_transition());
+            let (e, w_us) = (run.exec, 1e6 * run.secs * p.active() as f64);
+            side.idle.push(e.worker_idle_us as f64 / w_us);
+            side.between.push(1.0 - e.run_us as f64 / (1e6 * run.secs));
+            rates[k] = (run.rate(), run.steal);
+            side.coord_us.push(run.own_cpu_us_per_transition());
+            side.loop_us.push(run.main_cpu_us_per_transition());
             drop(p);
             pb.inc(1);
         }
@@ -162,10 +185,10 @@ pub fn pool(
         for r in [&before, &after] {
             in_us.push(r.own_cpu_us_per_transition());
         }
-        for (k, (r, st)) in rates.into_iter().enumerate() {
-            pool_rates[k].push(r);
-            ratios[k].push(r / base);
-            pool_steal[k].push(st);
+        for (side, (r, st)) in pools.iter_mut().zip(rates) {
+            side.rates.push(r);
+            side.ratios.push(r / base);
+            side.steal.push(st);
         }
         for (k, (r, st)) in par.into_iter().enumerate() {
             ceilings[k].push(r);
@@ -174,69 +197,85 @@ pub fn pool(
         }
     }
     pb.finish_and_clear();
-    let base = crate::util::stats::median(&in_proc);
-    let in_st = crate::util::stats::median(&in_steal);
+    let median = crate::util::stats::median;
+    let base = median(&in_proc);
+    let in_st = median(&in_steal);
     rep.line(format!(
-        "bench pool: {} demos + {} rollouts a run, {} repeats; in-process {base:.0} transitions/s \
-         (the hypervisor kept {} of the CPU time it asked for)",
+        "bench pool: {} demos + {} rollouts a run, {} repeats, {cores} cores; in-process {base:.0} \
+         transitions/s (the hypervisor kept {} of the CPU time it asked for)",
         args.demos,
         args.rollouts,
         args.repeats,
         percent(in_st)
     ));
     let mut report = serde_json::Map::new();
+    report.insert("cores".into(), json!(cores));
     report.insert("in_process_transitions_per_s".into(), json!(base));
     report.insert("in_process_steal_share".into(), finite(in_st));
-    let in_cpu = crate::util::stats::median(&in_us);
+    let in_cpu = median(&in_us);
     report.insert("in_process_cpu_us_per_transition".into(), finite(in_cpu));
-    for (k, &w) in args.workers.iter().enumerate() {
-        let (r, q) = (
-            crate::util::stats::median(&pool_rates[k]),
-            crate::util::stats::median(&ratios[k]),
-        );
-        let (i, b) = (
-            crate::util::stats::median(&idle[k]),
-            crate::util::stats::median(&between[k]),
-        );
-        let st = crate::util::stats::median(&pool_steal[k]);
-        let cu = crate::util::stats::median(&coord_us[k]);
-        let lu = crate::util::stats::median(&loop_us[k]);
+    // Against the pool at one worker a core, run by run (the drift between runs of a repeat
+    // is smaller than between repeats): what more workers than cores buy, or cost.
+    let at_cores = sides.iter().position(|&s| s == (cores, false));
+    for (side, &(w, all)) in pools.iter().zip(&sides) {
+        let mut vs = String::new();
+        if let Some(c) = at_cores.filter(|_| w > cores) {
+            let paired: Vec<f64> = side
+                .rates
+                .iter()
+                .zip(&pools[c].rates)
+                .map(|(a, b)| a / b)
+                .collect();
+            let p = median(&paired);
+            let key = if all { "oversubscribed_" } else { "" };
+            report.insert(format!("pool_{w}_{key}vs_pool_{cores}"), finite(p));
+            vs = format!(", {p:.3} of pool({cores}) run by run");
+        }
+        let (r, q) = (median(&side.rates), median(&side.ratios));
+        let (i, b) = (median(&side.idle), median(&side.between));
+        let st = median(&side.steal);
+        let (cu, lu) = (median(&side.coord_us), median(&side.loop_us));
+        let (name, key) = match (all, w > cores) {
+            (true, _) => (
+                format!("pool({w}), all taking shards"),
+                format!("pool_{w}_oversubscribed"),
+            ),
+            (false, true) => (format!("pool({w}), {cores} at once"), format!("pool_{w}")),
+            (false, false) => (format!("pool({w})"), format!("pool_{w}")),
+        };
         rep.line(format!(
-            "  pool({w}): {r:.0} transitions/s, pool({w}) / in-process(1) = {q:.3} (median); \
-             workers without a shard {:.1} % of their time, {:.1} % of the wall time between \
-             the phases; the hypervisor kept {} of the CPU time asked for; the coordinator \
-             {cu:.1} µs of CPU a transition, {lu:.1} of it on its loop's thread, against the \
-             in-process job's {in_cpu:.1} (one coordinator's loop keeps up with about {:.0} \
-             workers, given cores for them and any render threads)",
+            "  {name}: {r:.0} transitions/s, {q:.3} of in-process(1) (median){vs}; active workers \
+             without a shard {:.1} % of their time, {:.1} % of the wall time between the phases; \
+             the hypervisor kept {} of the CPU time asked for; the coordinator {cu:.1} µs of CPU \
+             a transition, {lu:.1} of it on its loop's thread, against the in-process job's \
+             {in_cpu:.1} (one coordinator's loop keeps up with about {:.0} workers, given cores \
+             for them and any render threads)",
             100.0 * i,
             100.0 * b,
             percent(st),
             in_cpu / lu
         ));
-        report.insert(format!("pool_{w}_transitions_per_s"), json!(r));
-        report.insert(format!("pool_{w}_ratio"), json!(q));
-        report.insert(format!("pool_{w}_steal_share"), finite(st));
+        report.insert(format!("{key}_transitions_per_s"), json!(r));
+        report.insert(format!("{key}_ratio"), json!(q));
+        report.insert(format!("{key}_steal_share"), finite(st));
         report.insert(
-            format!("pool_{w}_coordinator_cpu_us_per_transition"),
+            format!("{key}_coordinator_cpu_us_per_transition"),
             finite(cu),
         );
         report.insert(
-            format!("pool_{w}_coordinator_loop_cpu_us_per_transition"),
+            format!("{key}_coordinator_loop_cpu_us_per_transition"),
             finite(lu),
         );
         report.insert(
-            format!("pool_{w}_workers_one_coordinator_feeds"),
+            format!("{key}_workers_one_coordinator_feeds"),
             finite(in_cpu / lu),
         );
-        report.insert(format!("pool_{w}_worker_idle_share"), json!(i));
-        report.insert(format!("pool_{w}_between_phases_share"), json!(b));
+        report.insert(format!("{key}_worker_idle_share"), json!(i));
+        report.insert(format!("{key}_between_phases_share"), json!(b));
     }
     for (k, &w) in multi.iter().enumerate() {
-        let (r, q) = (
-            crate::util::stats::median(&ceilings[k]),
-            crate::util::stats::median(&ceiling_ratios[k]),
-        );
-        let st = crate::util::stats::median(&ceiling_steal[k]);
+        let (r, q) = (median(&ceilings[k]), median(&ceiling_ratios[k]));
+        let st = median(&ceiling_steal[k]);
         rep.line(format!(
             "  {w} in-process jobs at once (the machine's ceiling for pool({w})): {r:.0} \
              transitions/s = {q:.3} of one (median); the hypervisor kept {}",

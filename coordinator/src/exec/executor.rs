@@ -73,8 +73,9 @@ pub struct ExecStats {
     pub stale_messages: u64,
     /// Wall time inside the executor's runs, µs.
     pub run_us: u64,
-    /// Worker time without a shard during those runs, summed over the workers, µs: what the
-    /// pool loses to dispatch latency and a job's start and tail (0 in-process).
+    /// Worker time without a shard during those runs, summed over the active workers (the
+    /// least idle ones of each run when some stand by as spares), µs: what the pool loses to
+    /// dispatch latency and a job's start and tail (0 in-process).
     pub worker_idle_us: u64,
 }
 
@@ -107,6 +108,11 @@ pub trait Executor {
 
     /// Number of worker processes (0 in-process).
     fn workers(&self) -> usize;
+
+    /// Of them, the workers given shards at once; the rest stand by as spares.
+    fn active_workers(&self) -> usize {
+        self.workers()
+    }
 
     /// The iceoryx2 prefix of the run's shared-memory files, if there are any.
     fn run_prefix(&self) -> Option<String> {

@@ -17,6 +17,8 @@ pub struct Placement {
     pub workers: Option<usize>,
     /// In this process, without workers (the reference for determinism).
     pub in_process: bool,
+    /// Every worker takes shards, even beyond the cores ([`pool::PoolOptions::active`]).
+    pub oversubscribe: bool,
 }
 
 impl Placement {
@@ -38,8 +40,11 @@ impl Placement {
         }
         let n = self.workers.unwrap_or_else(default_workers);
         check_pool_workers(cfg, n)?;
-        let pool = crate::exec::pool::Pool::start(cfg, crate::exec::pool::PoolOptions::new(n))?;
-        Ok(Box::new(pool))
+        let mut opts = crate::exec::pool::PoolOptions::new(n);
+        if self.oversubscribe {
+            opts.active = n;
+        }
+        Ok(Box::new(crate::exec::pool::Pool::start(cfg, opts)?))
     }
 }
 

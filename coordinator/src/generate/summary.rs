@@ -74,6 +74,10 @@ pub struct RunFacts {
     /// Worker processes (0 in-process).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub workers: Option<usize>,
+    /// Of them, the workers given shards at once (the others stood by as spares): at most the
+    /// cores this process may use.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub active_workers: Option<usize>,
     /// Worker processes started in all.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub workers_started: Option<u64>,

@@ -189,7 +189,7 @@ pub fn generate_cmd(
         "the dataset",
     )?;
     let mut exec = args.pool.executor(&cfg)?;
-    let workers = exec.workers();
+    let (workers, active) = (exec.workers(), exec.active_workers());
     let run_prefix = exec.run_prefix();
     let t0 = std::time::Instant::now();
     let meter = crate::util::cpu::CpuMeter::start();
@@ -213,6 +213,7 @@ pub fn generate_cmd(
             seconds: Some(secs),
             transitions_per_s: Some(c.transitions as f64 / secs.max(1e-9)),
             workers: Some(workers),
+            active_workers: (workers > 0).then_some(active),
             workers_started: Some(g.exec.workers_started),
             redispatched: Some(g.exec.redispatched),
             rejected_messages: Some(g.exec.rejected_messages),
@@ -237,10 +238,10 @@ pub fn generate_cmd(
         summary.by_source.field,
         summary.by_source.rnd,
         summary.transitions,
-        if workers == 0 {
-            "this process".to_string()
-        } else {
-            format!("{workers} workers")
+        match (workers, active) {
+            (0, _) => "this process".to_string(),
+            (w, a) if a < w => format!("{w} workers ({a} at once, one a core; {} spares)", w - a),
+            (w, _) => format!("{w} workers"),
         },
         data_path.display(),
         &summary.sha256[..12]
@@ -263,7 +264,7 @@ pub fn generate_shard_cmd(
     );
     let t0 = std::time::Instant::now();
     let mut exec = args.pool.executor(cfg)?;
-    let workers = exec.workers();
+    let (workers, active) = (exec.workers(), exec.active_workers());
     let (m, es) = generate_shard(
         cfg,
         exec.as_mut(),
@@ -309,6 +310,7 @@ pub fn generate_shard_cmd(
         "manifest": args.out.join(MANIFEST).display().to_string(),
         "manifest_sha256": manifest_sha,
         "workers": workers,
+        "active_workers": active,
         "redispatched": es.redispatched,
         "seconds": secs,
     }));

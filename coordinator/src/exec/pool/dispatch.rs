@@ -78,6 +78,8 @@ struct JobState<'a> {
     pending: BTreeSet<u64>,
     next_new: u64,
     merge_front: u64,
+    /// Each slot's time without a shard in this run, µs.
+    idle_us: Vec<u64>,
 }
 
 impl JobState<'_> {
@@ -112,7 +114,8 @@ impl Executor for Pool {
             Target::Kept { n, .. } => n,
             _ => n_items,
         };
-        let tail = (self.slots.len() * self.opts.inflight) as u64 * s;
+        let active = self.active();
+        let tail = (active * self.opts.inflight) as u64 * s;
         let layout = Layout::new(s, tail, expected_end, n_items);
         let n_shards = layout.shards();
         let mut st = JobState {
@@ -127,13 +130,14 @@ impl Executor for Pool {
             pending: BTreeSet::new(),
             next_new: 0,
             merge_front: 0,
+            idle_us: vec![0; self.slots.len()],
         };
         self.next_shard_base += n_shards;
         let t0 = Instant::now();
         for slot in &mut self.slots {
             slot.idle_since = slot.outstanding.is_empty().then_some(t0);
         }
-        let window = (self.slots.len() * self.opts.inflight * 2).max(4) as u64;
+        let window = (active * self.opts.inflight * 2).max(4) as u64;
         while !target.met(attempted, kept) && st.merge_front < n_shards {
             // 1. Results.
             let mut got = Vec::new();
@@ -186,11 +190,15 @@ impl Executor for Pool {
         }
         // Anything still outstanding belongs to a finished job: forget it.
         let end = Instant::now();
-        for slot in &mut self.slots {
+        for (slot, idle) in self.slots.iter_mut().zip(&mut st.idle_us) {
             slot.outstanding
                 .retain(|(shard, _)| *shard >= st.base + n_shards);
-            self.stats.worker_idle_us += slot.end_idle(end);
+            *idle += slot.end_idle(end);
         }
+        // The idle time of the workers that took the run's shards: a spare's whole run without
+        // one is no loss.
+        st.idle_us.sort_unstable();
+        self.stats.worker_idle_us += st.idle_us.iter().take(active).sum::<u64>();
         self.stats.run_us += (end - t0).as_micros() as u64;
         let mut out = self.stats;
         out.attempted = attempted;
@@ -205,6 +213,10 @@ impl Executor for Pool {
 
     fn workers(&self) -> usize {
         self.slots.len()
+    }
+
+    fn active_workers(&self) -> usize {
+        self.active()
     }
 
     fn run_prefix(&self) -> Option<String> {
@@ -291,18 +303,28 @@ impl Pool {
 
     /// Sends shards to workers with room: redispatches first, then new shards within `window`
     /// shards of the merge front whose first item is before `horizon` (items from the job's
-    /// start).
+    /// start). At most [`Pool::active`] workers hold shards at once, the first ready ones in slot
+    /// order, so the spares stay idle until one of them is lost.
     fn dispatch(&mut self, st: &mut JobState<'_>, window: u64, horizon: u64) -> crate::Result<()> {
         // Shards still to send: at the end of a job, one queued behind a busy worker's shard
         // would wait there while another worker runs dry.
         let left = |st: &JobState<'_>| {
             st.pending.len() as u64 + st.layout.shards_before(horizon).saturating_sub(st.next_new)
         };
-        let n_slots = self.slots.len() as u64;
+        let active = self.active();
+        let mut busy = self
+            .slots
+            .iter()
+            .filter(|s| !s.outstanding.is_empty())
+            .count();
         for i in 0..self.slots.len() {
             while self.slots[i].ready
                 && self.slots[i].outstanding.len() < self.opts.inflight
-                && (self.slots[i].outstanding.is_empty() || left(st) >= n_slots)
+                && if self.slots[i].outstanding.is_empty() {
+                    busy < active
+                } else {
+                    left(st) >= active as u64
+                }
             {
                 let local = if let Some(l) = st.pending.pop_first() {
                     l
@@ -376,7 +398,8 @@ impl Pool {
                 if slot.outstanding.is_empty() {
                     let now = Instant::now();
                     slot.last_progress = now;
-                    self.stats.worker_idle_us += slot.end_idle(now);
+                    st.idle_us[i] += slot.end_idle(now);
+                    busy += 1;
                 }
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {

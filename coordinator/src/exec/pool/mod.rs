@@ -45,6 +45,12 @@ pub struct PoolOptions {
     pub shard_size: usize,
     /// Shards outstanding per worker.
     pub inflight: usize,
+    /// Workers given shards at once; the others stand by as spares and take the place of one
+    /// that dies, hangs or is being restarted. Default: every worker, at most the cores this
+    /// process may use (`available_parallelism`, which follows the CPU affinity and a cgroup's
+    /// quota): more workers than cores only time-share them, and measured 0.92–1.01× the
+    /// pool's rate at one worker a core (docs/generation-speed.md, stop 39).
+    pub active: usize,
     /// A worker silent this long (no heartbeat, no result) is treated as hung.
     pub hang_timeout: Duration,
     /// A new worker must say READY within this.
@@ -70,10 +76,12 @@ impl PoolOptions {
             .ok()
             .and_then(|v| v.parse::<u64>().ok())
             .map(Duration::from_millis);
+        let workers = workers.max(1);
         Self {
-            workers: workers.max(1),
+            workers,
             shard_size: 2,
             inflight: 2,
+            active: workers.min(std::thread::available_parallelism().map_or(1, |n| n.get())),
             hang_timeout: std::env::var("VFAUG_HANG_TIMEOUT_MS")
                 .ok()
                 .and_then(|v| v.parse::<u64>().ok())
@@ -135,6 +143,7 @@ impl std::fmt::Debug for Pool {
         f.debug_struct("Pool")
             .field("prefix", &self.prefix)
             .field("workers", &self.slots.len())
+            .field("active", &self.active())
             .finish_non_exhaustive()
     }
 }
@@ -301,6 +310,11 @@ impl Pool {
     /// the jobs of a long-lived pool.
     pub fn clear_starts(&self) {
         vfaug_worker::starts::remove_shared(&self.prefix);
+    }
+
+    /// Workers given shards at once ([`PoolOptions::active`]), at least one and at most all.
+    pub fn active(&self) -> usize {
+        self.opts.active.clamp(1, self.slots.len().max(1))
     }
 
     /// Waits until every worker is ready: a benchmark of the pool's throughput starts its clock

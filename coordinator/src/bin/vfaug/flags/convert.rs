@@ -67,6 +67,7 @@ impl From<PoolArgs> for lib::exec::Placement {
         Self {
             workers: a.workers,
             in_process: a.in_process,
+            oversubscribe: a.oversubscribe,
         }
     }
 }

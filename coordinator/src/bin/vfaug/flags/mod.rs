@@ -69,6 +69,10 @@ pub struct PoolArgs {
     /// Run the same code in this process, without workers (the reference for determinism).
     #[arg(long)]
     pub in_process: bool,
+    /// Give shards to every worker even when there are more than cores (by default one worker
+    /// a core takes shards and the others stand by as spares for a lost one).
+    #[arg(long, conflicts_with = "in_process")]
+    pub oversubscribe: bool,
 }
 
 /// The subcommands.
