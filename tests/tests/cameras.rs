@@ -44,8 +44,8 @@ fn camera_dataset_images_are_sane_and_exported_exactly() {
     assert_eq!(p["episodes"], 3);
 }
 
-/// The images render on as many threads as the run has workers (merge: the node's cores), the
-/// threads taking steps as they go; they are written in step order, so the file is the
+/// The images render on as many threads as the run has workers (in-process and in merge: the
+/// node's cores; `--render-threads` sets it), the threads taking steps as they go; they are written in step order, so the file is the
 /// in-process file whatever the split.
 #[test]
 fn camera_dataset_is_the_same_file_rendered_on_one_thread_or_on_a_pools_three() {
@@ -55,9 +55,13 @@ fn camera_dataset_is_the_same_file_rendered_on_one_thread_or_on_a_pools_three() 
         "c.toml",
         "[dataset]\ndemos = 3\nrollouts = 3\n[dataset.cameras]\nenabled = true\nwidth = 24\nheight = 20\n",
     );
-    let a = generate_json(&cfg, &dir.join("a"), "5", &["--in-process"]);
+    let one = ["--in-process", "--render-threads", "1"];
+    let a = generate_json(&cfg, &dir.join("a"), "5", &one);
     let b = generate_json(&cfg, &dir.join("b"), "5", &["--workers", "3"]);
     assert_eq!(a["sha256"], b["sha256"], "{a}\n{b}");
+    // In-process the images render on one thread a core unless told otherwise.
+    let c = generate_json(&cfg, &dir.join("c"), "5", &["--in-process"]);
+    assert_eq!(a["sha256"], c["sha256"], "{a}\n{c}");
     assert_eq!(a["transitions"], b["transitions"]);
     assert!(a["transitions"].as_u64().is_some_and(|n| n > 100), "{a}");
     // `merge` renders on the node's cores: two shards merge into the same file.

@@ -118,6 +118,12 @@ pub trait Executor {
     fn run_prefix(&self) -> Option<String> {
         None
     }
+
+    /// Threads the coordinator renders a dataset's camera images on (the file is the same for
+    /// any count): by default one a worker.
+    fn render_threads(&self) -> usize {
+        self.workers().max(1)
+    }
 }
 
 /// Runs items in this process, one after another. It keeps the demonstrations' states at
@@ -126,13 +132,22 @@ pub trait Executor {
 #[derive(Debug, Default)]
 pub struct InProcess {
     starts: vfaug_worker::starts::Starts,
+    /// Threads for camera images (0: one, the one-core reference the benchmarks measure).
+    render_threads: usize,
 }
 
 impl InProcess {
+    /// This executor, with camera images rendered on `n` threads.
+    pub fn with_render_threads(mut self, n: usize) -> Self {
+        self.render_threads = n;
+        self
+    }
+
     /// An executor that replays every rollout start (the reference of `vfaug bench generate`).
     pub fn replaying() -> Self {
         Self {
             starts: vfaug_worker::starts::Starts::none(),
+            render_threads: 0,
         }
     }
 }
@@ -176,5 +191,9 @@ impl Executor for InProcess {
 
     fn workers(&self) -> usize {
         0
+    }
+
+    fn render_threads(&self) -> usize {
+        self.render_threads.max(1)
     }
 }

@@ -19,6 +19,8 @@ pub struct Placement {
     pub in_process: bool,
     /// Every worker takes shards, even beyond the cores ([`pool::PoolOptions::active`]).
     pub oversubscribe: bool,
+    /// Threads for camera images (default: one a worker; in-process, every core).
+    pub render_threads: Option<usize>,
 }
 
 impl Placement {
@@ -36,7 +38,8 @@ impl Placement {
     /// in-process.
     pub fn executor(&self, cfg: &Config) -> crate::Result<Box<dyn Executor>> {
         if self.in_process {
-            return Ok(Box::new(InProcess::default()));
+            let threads = self.render_threads.unwrap_or_else(default_workers);
+            return Ok(Box::new(InProcess::default().with_render_threads(threads)));
         }
         let n = self.workers.unwrap_or_else(default_workers);
         check_pool_workers(cfg, n)?;
@@ -44,6 +47,7 @@ impl Placement {
         if self.oversubscribe {
             opts.active = n;
         }
+        opts.render_threads = self.render_threads;
         Ok(Box::new(crate::exec::pool::Pool::start(cfg, opts)?))
     }
 }

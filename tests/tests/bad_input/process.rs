@@ -128,6 +128,26 @@ fn flag_workers_zero() {
 }
 
 #[test]
+fn flag_render_threads_zero() {
+    let dir = TempDir::new("bi-flag-render-threads");
+    let cfg = config(&dir, "c.toml", TINY);
+    let out = dir.join("out");
+    let o = run(&[
+        "generate",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&out),
+        "--in-process",
+        "--render-threads",
+        "0",
+        "-q",
+    ]);
+    fails(&o, 2, &["'--render-threads <N>'", "0 is not in 1..=1024"]);
+    assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+}
+
+#[test]
 fn flag_eval_episodes_zero() {
     let o = run(&[
         "eval",

@@ -219,6 +219,10 @@ impl Executor for Pool {
         self.active()
     }
 
+    fn render_threads(&self) -> usize {
+        self.opts.render_threads.unwrap_or(self.slots.len()).max(1)
+    }
+
     fn run_prefix(&self) -> Option<String> {
         Some(self.prefix.clone())
     }

@@ -51,6 +51,8 @@ pub struct PoolOptions {
     /// quota): more workers than cores only time-share them, and measured 0.92–1.01× the
     /// pool's rate at one worker a core (docs/generation-speed.md, stop 39).
     pub active: usize,
+    /// Threads for camera images in the coordinator (default: one a worker).
+    pub render_threads: Option<usize>,
     /// A worker silent this long (no heartbeat, no result) is treated as hung.
     pub hang_timeout: Duration,
     /// A new worker must say READY within this.
@@ -82,6 +84,7 @@ impl PoolOptions {
             shard_size: 2,
             inflight: 2,
             active: workers.min(std::thread::available_parallelism().map_or(1, |n| n.get())),
+            render_threads: None,
             hang_timeout: std::env::var("VFAUG_HANG_TIMEOUT_MS")
                 .ok()
                 .and_then(|v| v.parse::<u64>().ok())

@@ -68,6 +68,7 @@ impl From<PoolArgs> for lib::exec::Placement {
             workers: a.workers,
             in_process: a.in_process,
             oversubscribe: a.oversubscribe,
+            render_threads: a.render_threads.map(|n| n as usize),
         }
     }
 }
