@@ -34,9 +34,9 @@ fn finish(child: Child) -> (Output, serde_json::Value) {
     (out, j)
 }
 
-/// The fault-free in-process reference, computed once: its sha256 and wall time.
-fn reference_run() -> &'static (String, Duration) {
-    static REF: OnceLock<(String, Duration)> = OnceLock::new();
+/// The fault-free in-process reference, computed once: its sha256, wall time and CPU time (s).
+fn reference_run() -> &'static (String, Duration, f64) {
+    static REF: OnceLock<(String, Duration, f64)> = OnceLock::new();
     REF.get_or_init(|| {
         let dir = TempDir::new("pool-ref");
         let t0 = Instant::now();
@@ -45,7 +45,12 @@ fn reference_run() -> &'static (String, Duration) {
             .expect("spawn");
         let (_, j) = finish(child);
         assert_eq!(j["trajectories"], 120);
-        (j["sha256"].as_str().expect("sha").to_string(), t0.elapsed())
+        let cpu = j["coordinator_cpu_seconds"].as_f64().expect("cpu seconds");
+        (
+            j["sha256"].as_str().expect("sha").to_string(),
+            t0.elapsed(),
+            cpu,
+        )
     })
 }
 
@@ -226,12 +231,15 @@ fn a_spare_worker_takes_over_when_the_active_one_is_killed() {
         ))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    // The pool on one core takes at least the in-process time, its first 40 % or so the
-    // demonstrations: half of it is in the rollouts, where the spare, once it has shards, keeps
-    // them to the phase's end (a busy worker is refilled before an idle one is woken).
-    let at = reference_run().1.mul_f64(0.5);
+    // The kill once the active worker has done 60 % of the in-process job's CPU time: the
+    // first 40 % or so are the demonstrations, so it lands in the rollouts, where the spare,
+    // once it has shards, keeps them to the phase's end (a busy worker is refilled before an
+    // idle one is woken). By CPU time, not wall time: other tests share the core.
+    // (/proc counts in USER_HZ, 100 on Linux.)
+    let hz = 100;
+    let at_ticks = (0.6 * reference_run().2 * hz as f64) as u64;
     let mut child = cmd.spawn().expect("spawn taskset");
-    let (pid, t0) = (child.id(), Instant::now());
+    let pid = child.id();
     let mut seen = Vec::new();
     // (the killed active worker, the spare and its CPU ticks then, its ticks last seen)
     let mut kill: Option<(u32, u32, u64, u64)> = None;
@@ -243,11 +251,13 @@ fn a_spare_worker_takes_over_when_the_active_one_is_killed() {
             }
         }
         match kill {
-            None if t0.elapsed() >= at && now.len() == 2 => {
+            None if now.len() == 2 => {
                 let ticks: Vec<u64> = now.iter().map(|&p| cpu_ticks(p).unwrap_or(0)).collect();
                 let (a, s) = if ticks[0] >= ticks[1] { (0, 1) } else { (1, 0) };
-                signal(now[a], "KILL");
-                kill = Some((now[a], now[s], ticks[s], ticks[s]));
+                if ticks[a] >= at_ticks {
+                    signal(now[a], "KILL");
+                    kill = Some((now[a], now[s], ticks[s], ticks[s]));
+                }
             }
             Some((_, spare, _, ref mut last)) => {
                 if let Some(t) = cpu_ticks(spare) {
@@ -267,9 +277,7 @@ fn a_spare_worker_takes_over_when_the_active_one_is_killed() {
         (Some(2), Some(1))
     );
     assert!(j["redispatched"].as_u64().expect("n") >= 1, "{j}");
-    // Idle, a spare only heartbeats (5 a second): 50 ms of CPU is work. (/proc counts in
-    // USER_HZ, 100 on Linux.)
-    let hz = 100;
+    // Idle, a spare only heartbeats (5 a second): 50 ms of CPU is work.
     assert!(
         after >= before + hz / 20,
         "the spare did not take over: {before} -> {after} ticks"
