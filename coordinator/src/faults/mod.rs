@@ -207,7 +207,9 @@ fn spawn_daemon(ctx: &Ctx<'_>, state: &Path) -> crate::Result<std::process::Chil
     let child = std::process::Command::new(exe)
         .args(["serve", "--state-dir"])
         .arg(state)
-        .args(["--workers", &ctx.workers.to_string(), "--unit-items", "2"])
+        // All of them take shards, as in the other rounds.
+        .args(["--workers", &ctx.workers.to_string(), "--oversubscribe"])
+        .args(["--unit-items", "2"])
         .env(
             "VFAUG_HANG_TIMEOUT_MS",
             ctx.hang_timeout.as_millis().to_string(),

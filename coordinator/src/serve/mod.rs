@@ -55,6 +55,9 @@ pub struct ServeOptions {
     pub workers: Option<usize>,
     /// Items per committed unit: what a crash can lose, and how often the daemon commits.
     pub unit_items: u64,
+    /// Every worker takes shards, even beyond the cores (else one a core does, the rest stand
+    /// by as spares).
+    pub oversubscribe: bool,
     /// The owner's group may use the daemon too: state dir 0750 and socket 0660 (else 0700 and
     /// 0600, the owner only).
     pub group_access: bool,
@@ -216,7 +219,7 @@ impl Daemon {
         &self,
         id: &str,
         pool: &mut Option<WarmPool>,
-        workers: usize,
+        pool_opts: &crate::exec::pool::PoolOptions,
         unit_items: u64,
     ) -> crate::Result<RunEnd> {
         let dir = self.job_dir(id);
@@ -232,11 +235,9 @@ impl Daemon {
         {
             // Another configuration: the workers load theirs at start, so start new ones.
             *pool = None;
-            let mut opts = crate::exec::pool::PoolOptions::new(workers);
-            opts.handle_signals = false;
             *pool = Some(WarmPool {
                 config_sha256: spec.config_sha256.clone(),
-                pool: crate::exec::pool::Pool::start(&cfg, opts)?,
+                pool: crate::exec::pool::Pool::start(&cfg, pool_opts.clone())?,
             });
         }
         let exec = &mut pool.as_mut().context("no pool")?.pool;
@@ -393,10 +394,17 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     });
     let dl = d.clone();
     let listener_thread = std::thread::spawn(move || dl.listen(listener));
+    let mut pool_opts = crate::exec::pool::PoolOptions::new(workers);
+    pool_opts.handle_signals = false;
+    if args.oversubscribe {
+        pool_opts.active = workers;
+    }
     eprintln!(
-        "vfaug serve: {} (pid {}), {workers} workers, units of {} items",
+        "vfaug serve: {} (pid {}), {workers} workers ({} taking shards at once), units of {} \
+         items",
         sock.display(),
         std::process::id(),
+        pool_opts.active,
         args.unit_items
     );
     // The socket answers from here on: tell systemd (Type=notify), if it is watching.
@@ -414,7 +422,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
             }
             let t0 = Instant::now();
             eprintln!("vfaug serve: job {id} started");
-            let end = d.run_job(&id, &mut pool, workers, args.unit_items);
+            let end = d.run_job(&id, &mut pool, &pool_opts, args.unit_items);
             // The job's saved rollout starts are of no use to the next one: /dev/shm must not
             // fill up over a long-lived service.
             if let Some(p) = pool.as_ref() {

@@ -169,6 +169,7 @@ impl From<ServeArgs> for lib::serve::ServeOptions {
             state_dir: a.state_dir,
             workers: a.workers,
             unit_items: a.unit_items,
+            oversubscribe: a.oversubscribe,
             group_access: a.group_access,
         }
     }

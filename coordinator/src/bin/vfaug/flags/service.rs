@@ -16,6 +16,10 @@ pub struct ServeArgs {
     /// Items per committed unit: what a crash can lose, and how often the daemon commits.
     #[arg(long, value_name = "K", default_value_t = 32)]
     pub unit_items: u64,
+    /// Give shards to every worker even when there are more than cores (by default one worker
+    /// a core takes shards and the others stand by as spares for a lost one).
+    #[arg(long)]
+    pub oversubscribe: bool,
     /// Let the owner's group use the daemon: state dir 0750 and socket 0660 (default: the owner
     /// only, 0700 and 0600).
     #[arg(long)]
