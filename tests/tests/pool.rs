@@ -203,6 +203,28 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
     assert_clean(&j, &seen);
 }
 
+/// The first CPU this process may run on (`/proc/self/status`'s `Cpus_allowed_list`, e.g.
+/// "0-3,8"), for `taskset`.
+fn first_allowed_cpu() -> String {
+    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
+    let list = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .expect("Cpus_allowed_list");
+    let first = list.trim().split([',', '-']).next().expect("a CPU");
+    first.to_string()
+}
+
+/// Clock ticks a second of `/proc/PID/stat` (`getconf CLK_TCK`; 100 on Linux).
+fn clock_ticks() -> u64 {
+    Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8_lossy(&o.stdout).trim().parse().ok())
+        .unwrap_or(100)
+}
+
 /// CPU time of process `pid` so far, in clock ticks (`/proc/PID/stat`'s utime + stime).
 fn cpu_ticks(pid: u32) -> Option<u64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
@@ -221,7 +243,7 @@ fn a_spare_worker_takes_over_when_the_active_one_is_killed() {
     let dir = TempDir::new("pool-spare");
     let cfg = write_config(&dir, "pool.toml", CONFIG);
     let mut cmd = Command::new("taskset");
-    cmd.args(["-c", "0"])
+    cmd.args(["-c", &first_allowed_cpu()])
         .arg(bin("vfaug"))
         .args(generate_args(
             &cfg,
@@ -231,13 +253,13 @@ fn a_spare_worker_takes_over_when_the_active_one_is_killed() {
         ))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    // The kill once the active worker has done 60 % of the in-process job's CPU time: the
+    // The kill once the active worker has done 55 % of the in-process job's CPU time: the
     // first 40 % or so are the demonstrations, so it lands in the rollouts, where the spare,
-    // once it has shards, keeps them to the phase's end (a busy worker is refilled before an
-    // idle one is woken). By CPU time, not wall time: other tests share the core.
-    // (/proc counts in USER_HZ, 100 on Linux.)
-    let hz = 100;
-    let at_ticks = (0.6 * reference_run().2 * hz as f64) as u64;
+    // once it has shards, mostly keeps them (a busy worker is refilled before an idle one is
+    // woken; only if it ever runs out of shards does the restarted worker get the next). By CPU
+    // time, not wall time: other tests share the core.
+    let hz = clock_ticks();
+    let at_ticks = (0.55 * reference_run().2 * hz as f64) as u64;
     let mut child = cmd.spawn().expect("spawn taskset");
     let pid = child.id();
     let mut seen = Vec::new();
@@ -293,10 +315,12 @@ fn worker_sigstop_hang_is_detected_and_redispatched() {
     let at = reference_run().1.mul_f64(0.3);
     let dir = TempDir::new("pool-stop");
     let mut stopped = None;
+    // Both take shards even where one core is all there is (else the stopped one may be the
+    // spare, holding nothing to redispatch).
     let (j, seen) = run_pool(
         &dir,
         "s",
-        &["--workers", "2"],
+        &["--workers", "2", "--oversubscribe"],
         &[("VFAUG_HANG_TIMEOUT_MS", "800")],
         |_, t, workers| {
             // Well into the rollouts: a hang in the short demos phase can outlive the phase

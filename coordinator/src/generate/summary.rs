@@ -94,8 +94,9 @@ pub struct RunFacts {
     /// the phases and opening and closing the file.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub executor_seconds: Option<f64>,
-    /// Time the workers were without a shard during those jobs, summed over the workers (s; a
-    /// pool's only): dispatch latency and the jobs' start and tail.
+    /// Time the active workers were without a shard during those jobs (s; a pool's only): the
+    /// integral of the active workers not holding one — dispatch latency and the jobs' start and
+    /// tail. Spares standing by are not counted.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub worker_idle_seconds: Option<f64>,
     /// The share of the CPU time the machine's work asked for during the run that the

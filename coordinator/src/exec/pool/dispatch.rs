@@ -78,8 +78,28 @@ struct JobState<'a> {
     pending: BTreeSet<u64>,
     next_new: u64,
     merge_front: u64,
-    /// Each slot's time without a shard in this run, µs.
-    idle_us: Vec<u64>,
+    /// The active workers' time without a shard in this run so far.
+    idle: IdleClock,
+}
+
+/// The active workers' time without a shard: the integral of `active − busy` over the run, where
+/// `busy` is the workers holding a shard. Per worker it would count a spare's idle run as lost,
+/// and lose track where a spare takes over from a restarted worker.
+struct IdleClock {
+    active: usize,
+    /// Since when `busy` workers have held shards.
+    at: Instant,
+    busy: usize,
+    us: f64,
+}
+
+impl IdleClock {
+    /// From `now` on, `busy` workers hold shards.
+    fn tick(&mut self, now: Instant, busy: usize) {
+        let idle = self.active.saturating_sub(self.busy) as f64;
+        self.us += idle * (now - self.at).as_secs_f64() * 1e6;
+        (self.at, self.busy) = (now, busy);
+    }
 }
 
 impl JobState<'_> {
@@ -130,13 +150,21 @@ impl Executor for Pool {
             pending: BTreeSet::new(),
             next_new: 0,
             merge_front: 0,
-            idle_us: vec![0; self.slots.len()],
+            idle: IdleClock {
+                active,
+                at: Instant::now(),
+                busy: 0,
+                us: 0.0,
+            },
         };
         self.next_shard_base += n_shards;
-        let t0 = Instant::now();
+        // Shards of an earlier job left by a run that failed: forget them (their results are
+        // stale), or they would hold places a spare could take.
         for slot in &mut self.slots {
-            slot.idle_since = slot.outstanding.is_empty().then_some(t0);
+            slot.outstanding.retain(|(shard, _)| *shard >= st.base);
         }
+        let t0 = Instant::now();
+        st.idle.tick(t0, self.busy());
         let window = (active * self.opts.inflight * 2).max(4) as u64;
         while !target.met(attempted, kept) && st.merge_front < n_shards {
             // 1. Results.
@@ -185,20 +213,18 @@ impl Executor for Pool {
                 _ => u64::MAX,
             };
             self.dispatch(&mut st, window, horizon)?;
+            st.idle.tick(Instant::now(), self.busy());
             // 5. Wait for news.
             self.wait(Duration::from_millis(50))?;
         }
         // Anything still outstanding belongs to a finished job: forget it.
         let end = Instant::now();
-        for (slot, idle) in self.slots.iter_mut().zip(&mut st.idle_us) {
+        st.idle.tick(end, 0);
+        for slot in &mut self.slots {
             slot.outstanding
                 .retain(|(shard, _)| *shard >= st.base + n_shards);
-            *idle += slot.end_idle(end);
         }
-        // The idle time of the workers that took the run's shards: a spare's whole run without
-        // one is no loss.
-        st.idle_us.sort_unstable();
-        self.stats.worker_idle_us += st.idle_us.iter().take(active).sum::<u64>();
+        self.stats.worker_idle_us += st.idle.us as u64;
         self.stats.run_us += (end - t0).as_micros() as u64;
         let mut out = self.stats;
         out.attempted = attempted;
@@ -229,6 +255,14 @@ impl Executor for Pool {
 }
 
 impl Pool {
+    /// Workers holding a shard.
+    fn busy(&self) -> usize {
+        self.slots
+            .iter()
+            .filter(|s| !s.outstanding.is_empty())
+            .count()
+    }
+
     fn accept(&mut self, st: &mut JobState<'_>, slot: usize, r: Received) {
         let h = r.h;
         // Only the current attempt of a shard of this job, from the incarnation it went to.
@@ -289,9 +323,6 @@ impl Pool {
                     sl.self_exits = 0;
                     sl.outstanding
                         .retain(|&(sh, a)| !(sh == h.shard && a == h.attempt));
-                    if sl.outstanding.is_empty() {
-                        sl.idle_since = Some(Instant::now());
-                    }
                 } else {
                     // A shard with items missing: it can never be committed as sent.
                     self.stats.rejected_messages += 1;
@@ -316,11 +347,7 @@ impl Pool {
             st.pending.len() as u64 + st.layout.shards_before(horizon).saturating_sub(st.next_new)
         };
         let active = self.active();
-        let mut busy = self
-            .slots
-            .iter()
-            .filter(|s| !s.outstanding.is_empty())
-            .count();
+        let mut busy = self.busy();
         for i in 0..self.slots.len() {
             while self.slots[i].ready
                 && self.slots[i].outstanding.len() < self.opts.inflight
@@ -402,8 +429,8 @@ impl Pool {
                 if slot.outstanding.is_empty() {
                     let now = Instant::now();
                     slot.last_progress = now;
-                    st.idle_us[i] += slot.end_idle(now);
                     busy += 1;
+                    st.idle.tick(now, busy);
                 }
                 slot.outstanding.push((h.shard, attempt));
                 let sent = if path.is_empty() {

@@ -304,7 +304,6 @@ impl Pool {
             outstanding: Vec::new(),
             misbehaved: false,
             last_progress: now,
-            idle_since: None,
             self_exits: 0,
         })
     }

@@ -28,8 +28,6 @@ pub(super) struct Slot {
     /// Last dispatch to it or result from it: a worker that heartbeats but makes no progress
     /// on its shards for `10 × hang_timeout` is treated as hung too.
     pub(super) last_progress: Instant,
-    /// Since when it has had no shard in a run (for [`crate::exec::ExecStats::worker_idle_us`]).
-    pub(super) idle_since: Option<Instant>,
     /// Incarnations of this slot in a row that exited by themselves with a failure (a non-zero
     /// exit code, not a signal) without finishing a shard: carried over by a restart, reset by
     /// a finished shard.
@@ -65,13 +63,6 @@ impl Slot {
             );
         }
         Ok(())
-    }
-
-    /// Ends the slot's idle spell, if it is in one, at `now`; returns its length in µs.
-    pub(super) fn end_idle(&mut self, now: Instant) -> u64 {
-        self.idle_since
-            .take()
-            .map_or(0, |t| (now - t).as_micros() as u64)
     }
 
     pub(super) fn send_order(

@@ -74,7 +74,8 @@ pub struct PoolArgs {
     #[arg(long, conflicts_with = "in_process")]
     pub oversubscribe: bool,
     /// Threads that render camera images, when the configuration records them (default: one a
-    /// worker; in-process, one a core). The file is the same for any count.
+    /// worker; in-process, one a core; never more than the cores). The file is the same for
+    /// any count.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub render_threads: Option<u32>,
 }
