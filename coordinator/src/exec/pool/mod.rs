@@ -48,8 +48,8 @@ pub struct PoolOptions {
     /// Workers given shards at once; the others stand by as spares and take the place of one
     /// that dies, hangs or is being restarted. Default: every worker, at most the cores this
     /// process may use (`available_parallelism`, which follows the CPU affinity and a cgroup's
-    /// quota): more workers than cores only time-share them, and measured 0.92–1.01× the
-    /// pool's rate at one worker a core (docs/generation-speed.md, stop 39).
+    /// quota): more workers than cores only time-share them, and measured 0.95–1.02× the
+    /// pool's rate at one worker a core (docs/generation-speed.md, "Stop 39").
     pub active: usize,
     /// Threads for camera images in the coordinator (default: one a worker).
     pub render_threads: Option<usize>,
