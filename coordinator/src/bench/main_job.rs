@@ -96,7 +96,7 @@ pub fn generate(
     let (mut env_steal, mut in_steal) = (Vec::new(), Vec::new());
     let mut pool_steal = vec![Vec::new(); n_w];
     let mut transitions = 0;
-    for _ in 0..args.repeats {
+    for rep_i in 0..args.repeats as usize {
         let t = Instant::now();
         let ((steps, _), st_env) = steal_during(|| run_env(&mut env, &inits, false));
         let e = steps as f64 / t.elapsed().as_secs_f64();
@@ -111,8 +111,11 @@ pub fn generate(
         eff.push(r / e);
         in_steal.push(st_in);
         pb.inc(1);
-        for (k, &w) in args.workers.iter().enumerate() {
-            let (s, n, st) = on_pool(&cfg, w, false)?;
+        // The pool sides in turn, each repeat starting one further along, so the drift within
+        // a repeat does not favour the first.
+        for j in 0..n_w {
+            let k = (rep_i + j) % n_w;
+            let (s, n, st) = on_pool(&cfg, args.workers[k], false)?;
             pool_rate[k].push(n as f64 / s);
             pool_s[k].push(s);
             pool_ratio[k].push(n as f64 / s / r);
