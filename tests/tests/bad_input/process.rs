@@ -108,43 +108,34 @@ fn worker_exiting_by_itself_mid_run_fails_the_run_instead_of_restarting_forever(
 // ---------------------------------------------------------------------------------------------
 // Command-line values
 
-#[test]
-fn flag_workers_zero() {
-    let dir = TempDir::new("bi-flag-workers");
+/// `vfaug generate` of a tiny job with the flags `bad`: a usage error (exit 2) whose message
+/// holds `expect`, and nothing written.
+fn generate_flag_fails(name: &str, bad: &[&str], expect: &[&str]) {
+    let dir = TempDir::new(name);
     let cfg = config(&dir, "c.toml", TINY);
     let out = dir.join("out");
-    let o = run(&[
-        "generate",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&out),
-        "--workers",
-        "0",
-        "-q",
-    ]);
-    fails(&o, 2, &["--workers must be at least 1"]);
+    let mut args = vec!["generate", "--config", s(&cfg), "--out", s(&out), "-q"];
+    args.extend_from_slice(bad);
+    fails(&run(&args), 2, expect);
     assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
 }
 
 #[test]
+fn flag_workers_zero() {
+    generate_flag_fails(
+        "bi-flag-workers",
+        &["--workers", "0"],
+        &["--workers must be at least 1"],
+    );
+}
+
+#[test]
 fn flag_render_threads_zero() {
-    let dir = TempDir::new("bi-flag-render-threads");
-    let cfg = config(&dir, "c.toml", TINY);
-    let out = dir.join("out");
-    let o = run(&[
-        "generate",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&out),
-        "--in-process",
-        "--render-threads",
-        "0",
-        "-q",
-    ]);
-    fails(&o, 2, &["'--render-threads <N>'", "0 is not in 1..=1024"]);
-    assert!(tree(&out).is_empty(), "nothing written: {:?}", tree(&out));
+    generate_flag_fails(
+        "bi-flag-render-threads",
+        &["--in-process", "--render-threads", "0"],
+        &["'--render-threads <N>'", "0 is not in 1..=1024"],
+    );
 }
 
 #[test]
