@@ -248,6 +248,8 @@ pub(crate) fn write_dataset(
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
     let mut w = crate::dataset::mcap::DatasetWriter::for_run(path, cfg, seed)?;
+    // Written after the arm's episodes are made: every core renders its images, as in `merge`.
+    w.set_render_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
     for e in eps {
         w.write(e)?;
     }
