@@ -339,7 +339,7 @@ impl Pool {
     /// Sends shards to workers with room: redispatches first, then new shards within `window`
     /// shards of the merge front whose first item is before `horizon` (items from the job's
     /// start). At most [`Pool::active`] workers hold shards at once, the first ready ones in slot
-    /// order, so the spares stay idle until one of them is lost.
+    /// order, so the spares stay idle until an active worker is lost.
     fn dispatch(&mut self, st: &mut JobState<'_>, window: u64, horizon: u64) -> crate::Result<()> {
         // Shards still to send: at the end of a job, one queued behind a busy worker's shard
         // would wait there while another worker runs dry.
