@@ -168,6 +168,11 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
     for key in ["pool_2_ratio", "parallel_2_ratio"] {
         assert!(pool[key].as_f64().expect(key) > 0.0, "{key}: {pool}");
     }
+    // With one repeat, the pool's share of the ceiling run by run is the ratio of the medians.
+    let of = pool["pool_2_of_ceiling"].as_f64().expect("of ceiling");
+    let want =
+        pool["pool_2_ratio"].as_f64().expect("r") / pool["parallel_2_ratio"].as_f64().expect("r");
+    assert!((of - want).abs() < 1e-9 * want, "{of} vs {want}: {pool}");
     // The coordinator does part of the work (the file), the workers the rest: its CPU time a
     // transition is above zero and below the in-process job's, which does all of it.
     let (coord, whole) = (

@@ -276,11 +276,28 @@ pub fn pool(
     for (k, &w) in multi.iter().enumerate() {
         let (r, q) = (median(&ceilings[k]), median(&ceiling_ratios[k]));
         let st = median(&ceiling_steal[k]);
+        // The pool (as it runs by default) against the ceiling, run by run: how much of what
+        // this machine gave n jobs at that moment the pool got.
+        let of_ceiling = sides.iter().position(|&s| s == (w, false)).map(|i| {
+            let paired: Vec<f64> = pools[i]
+                .rates
+                .iter()
+                .zip(&ceilings[k])
+                .map(|(a, b)| a / b)
+                .collect();
+            median(&paired)
+        });
+        let vs = of_ceiling.map_or(String::new(), |p| {
+            format!("; pool({w}) got {p:.3} of it run by run")
+        });
         rep.line(format!(
             "  {w} in-process jobs at once (the machine's ceiling for pool({w})): {r:.0} \
-             transitions/s = {q:.3} of one (median); the hypervisor kept {}",
+             transitions/s = {q:.3} of one (median){vs}; the hypervisor kept {}",
             percent(st)
         ));
+        if let Some(p) = of_ceiling {
+            report.insert(format!("pool_{w}_of_ceiling"), finite(p));
+        }
         report.insert(format!("parallel_{w}_transitions_per_s"), json!(r));
         report.insert(format!("parallel_{w}_ratio"), json!(q));
         report.insert(format!("parallel_{w}_steal_share"), finite(st));
