@@ -122,7 +122,7 @@ pub fn pool(
     // The pool sides: (workers, every one taking shards). A count above the cores is measured
     // as the pool runs it (one worker a core takes shards, the rest stand by) and with
     // `--oversubscribe`, all of them time-sharing the cores.
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = crate::util::cpu::cores();
     let sides: Vec<(usize, bool)> = args
         .workers
         .iter()

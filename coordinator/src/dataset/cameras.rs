@@ -81,7 +81,7 @@ impl Cameras {
     /// Renders on `n` threads: at least one, at most the machine's cores (a pool may run up to 8
     /// workers a core; more render threads than cores would only take turns).
     pub(crate) fn set_threads(&mut self, n: usize) {
-        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let cores = crate::util::cpu::cores();
         self.threads = n.clamp(1, cores);
     }
 
@@ -280,7 +280,7 @@ mod tests {
             }
         }
         // More threads than cores asked for (a pool of 8 workers a core) take turns no more.
-        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let cores = crate::util::cpu::cores();
         assert_eq!(small.threads, 300.min(cores));
     }
 

@@ -30,7 +30,7 @@ impl Placement {
         if self.in_process {
             return Ok(());
         }
-        let n = self.workers.unwrap_or_else(default_workers);
+        let n = self.workers.unwrap_or_else(crate::util::cpu::cores);
         check_pool_workers(cfg, n)
     }
 
@@ -38,10 +38,10 @@ impl Placement {
     /// in-process.
     pub fn executor(&self, cfg: &Config) -> crate::Result<Box<dyn Executor>> {
         if self.in_process {
-            let threads = self.render_threads.unwrap_or_else(default_workers);
+            let threads = self.render_threads.unwrap_or_else(crate::util::cpu::cores);
             return Ok(Box::new(InProcess::default().with_render_threads(threads)));
         }
-        let n = self.workers.unwrap_or_else(default_workers);
+        let n = self.workers.unwrap_or_else(crate::util::cpu::cores);
         check_pool_workers(cfg, n)?;
         let mut opts = crate::exec::pool::PoolOptions::new(n);
         if self.oversubscribe {
@@ -50,11 +50,6 @@ impl Placement {
         opts.render_threads = self.render_threads;
         Ok(Box::new(crate::exec::pool::Pool::start(cfg, opts)?))
     }
-}
-
-/// One worker per core.
-fn default_workers() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// [`check_workers`] and [`pool::limits::check_shm`] for a pool of `n` workers with the default

@@ -339,9 +339,7 @@ impl Daemon {
 
 /// The `vfaug serve` command.
 pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
-    let workers = args
-        .workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let workers = args.workers.unwrap_or_else(crate::util::cpu::cores);
     crate::exec::check_pool_workers(&vfaug_protocol::Config::default(), workers)?;
     crate::ensure_usage!(args.unit_items >= 1, "--unit-items must be at least 1");
     let dir = state_dir(args.state_dir.as_deref())?;

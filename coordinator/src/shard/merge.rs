@@ -49,7 +49,7 @@ pub fn merge_into(
         &cfg,
     )?;
     // Merging is the one job on its node: the images (if any) render on all of its cores.
-    w.set_render_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+    w.set_render_threads(crate::util::cpu::cores());
     let mut walks: Vec<PhaseWalk> = Vec::new();
     let mut computed = 0;
     let mut exec: Option<Box<dyn Executor>> = None;

@@ -437,11 +437,7 @@ pub fn with_action_horizon(dir: &Path, h: usize, out: &Path) -> crate::Result<()
 
 /// Trainings run at once: one per core (each is single-threaded).
 pub fn train_threads(jobs: usize) -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(jobs)
-        .max(1)
+    crate::util::cpu::cores().min(jobs).max(1)
 }
 
 /// Runs `f` on every item, [`train_threads`] at once, and returns the results in item order.

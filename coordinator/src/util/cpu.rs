@@ -7,6 +7,12 @@
 //! 4.6 CPU-s of a 12 s run; the in-process job 0.8 s; two busy workers 0.6 s), so the benches
 //! report it beside their ratios and leave the ratios as measured.
 
+/// The cores this process may use (`available_parallelism`: the CPU affinity and a cgroup's
+/// quota), at least one: one worker, training or render thread a core is the default everywhere.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// Cumulative CPU time of all CPUs, in the kernel's clock ticks (`USER_HZ`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct CpuTimes {

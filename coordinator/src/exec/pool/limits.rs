@@ -18,7 +18,7 @@ pub const WORKERS_PER_CORE: usize = 8;
 /// and what the available memory holds at [`WORKER_RSS_BYTES`] plus the pool's shared memory a
 /// worker.
 pub fn worker_bound(cfg: &Config, shard_size: usize, result_buffer: usize) -> (usize, String) {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = crate::util::cpu::cores();
     let by_cores = cores * WORKERS_PER_CORE;
     let shm =
         vfaug_worker::ipc::PoolSizes::new(cfg, 1, shard_size, result_buffer).shm_bytes_per_worker();

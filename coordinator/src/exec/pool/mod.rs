@@ -83,7 +83,7 @@ impl PoolOptions {
             workers,
             shard_size: 2,
             inflight: 2,
-            active: workers.min(std::thread::available_parallelism().map_or(1, |n| n.get())),
+            active: workers.min(crate::util::cpu::cores()),
             render_threads: None,
             hang_timeout: std::env::var("VFAUG_HANG_TIMEOUT_MS")
                 .ok()

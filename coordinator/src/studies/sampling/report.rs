@@ -249,7 +249,7 @@ pub(crate) fn write_dataset(
     }
     let mut w = crate::dataset::mcap::DatasetWriter::for_run(path, cfg, seed)?;
     // Written after the arm's episodes are made: every core renders its images, as in `merge`.
-    w.set_render_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+    w.set_render_threads(crate::util::cpu::cores());
     for e in eps {
         w.write(e)?;
     }
