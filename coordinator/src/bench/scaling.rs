@@ -85,6 +85,13 @@ fn parallel_in_process(cfg: &vfaug_protocol::Config, n: usize) -> crate::Result<
     Ok((total as f64 / wall, steal))
 }
 
+/// The median over repeats of `a[i] / b[i]`: two sides compared run by run, within a repeat,
+/// where the machine's drift is smaller than between repeats.
+fn paired_median(a: &[f64], b: &[f64]) -> f64 {
+    let ratios: Vec<f64> = a.iter().zip(b).map(|(x, y)| x / y).collect();
+    crate::util::stats::median(&ratios)
+}
+
 /// One pool side's measurements, a value a repeat.
 #[derive(Default)]
 struct PoolSide {
@@ -220,13 +227,7 @@ pub fn pool(
     for (side, &(w, all)) in pools.iter().zip(&sides) {
         let mut vs = String::new();
         if let Some(c) = at_cores.filter(|_| w > cores) {
-            let paired: Vec<f64> = side
-                .rates
-                .iter()
-                .zip(&pools[c].rates)
-                .map(|(a, b)| a / b)
-                .collect();
-            let p = median(&paired);
+            let p = paired_median(&side.rates, &pools[c].rates);
             let key = if all { "oversubscribed_" } else { "" };
             report.insert(format!("pool_{w}_{key}vs_pool_{cores}"), finite(p));
             vs = format!(", {p:.3} of pool({cores}) run by run");
@@ -278,15 +279,10 @@ pub fn pool(
         let st = median(&ceiling_steal[k]);
         // The pool (as it runs by default) against the ceiling, run by run: how much of what
         // this machine gave n jobs at that moment the pool got.
-        let of_ceiling = sides.iter().position(|&s| s == (w, false)).map(|i| {
-            let paired: Vec<f64> = pools[i]
-                .rates
-                .iter()
-                .zip(&ceilings[k])
-                .map(|(a, b)| a / b)
-                .collect();
-            median(&paired)
-        });
+        let of_ceiling = sides
+            .iter()
+            .position(|&s| s == (w, false))
+            .map(|i| paired_median(&pools[i].rates, &ceilings[k]));
         let vs = of_ceiling.map_or(String::new(), |p| {
             format!("; pool({w}) got {p:.3} of it run by run")
         });
