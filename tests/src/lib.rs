@@ -78,7 +78,7 @@ impl Drop for TempDir {
     }
 }
 
-pub use vfaug_worker::procs::{alive, children_named};
+pub use vfaug_worker::procs::{alive, children_named, cpu_ticks};
 
 /// Sends a signal with the `kill` command.
 pub fn signal(pid: u32, sig: &str) {

@@ -8,8 +8,8 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 use vfaug_protocol::{Domain, Rng};
 use vfaug_tests::{
-    TempDir, alive, bin, children_named, generate_args, last_json, run_files, signal, stderr,
-    wait_for_workers, write_config,
+    TempDir, alive, bin, children_named, cpu_ticks, generate_args, last_json, run_files, signal,
+    stderr, wait_for_workers, write_config,
 };
 
 /// Big enough that faults land mid-run: 24 demos + 96 rollouts.
@@ -223,15 +223,6 @@ fn clock_ticks() -> u64 {
         .ok()
         .and_then(|o| String::from_utf8_lossy(&o.stdout).trim().parse().ok())
         .unwrap_or(100)
-}
-
-/// CPU time of process `pid` so far, in clock ticks (`/proc/PID/stat`'s utime + stime).
-fn cpu_ticks(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The fields after the command name, which is in parentheses and may hold spaces.
-    let rest = stat.get(stat.rfind(')')? + 2..)?;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
 }
 
 /// More workers than cores: one a core takes shards and the others stand by. When the active

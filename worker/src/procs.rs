@@ -1,5 +1,5 @@
 //! Process inspection through /proc (Linux): the worker children of a coordinator, whether a
-//! process is alive, its resident memory, and signals. Used by the stress command and the
+//! process is alive, its resident memory and CPU time, and signals. Used by the stress command and the
 //! fault-injection tests, which act on real worker processes.
 
 /// Live (non-zombie) processes named `name` whose parent is `parent`, sorted.
@@ -38,11 +38,25 @@ pub fn alive(pid: u32) -> bool {
         .unwrap_or(false)
 }
 
-/// The parent of a process, from /proc/PID/stat.
-pub fn parent_of(pid: u32) -> Option<u32> {
+/// /proc/PID/stat after the command name (which is in parentheses and may hold spaces): the
+/// state, the parent, ... separated by single spaces.
+fn stat_after_comm(pid: u32) -> Option<String> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     let close = stat.rfind(')')?;
-    stat[close + 2..].split(' ').nth(1)?.parse().ok()
+    stat.get(close + 2..).map(str::to_owned)
+}
+
+/// The parent of a process, from /proc/PID/stat.
+pub fn parent_of(pid: u32) -> Option<u32> {
+    stat_after_comm(pid)?.split(' ').nth(1)?.parse().ok()
+}
+
+/// CPU time a process has used so far (user + system), in clock ticks (`getconf CLK_TCK`),
+/// from /proc/PID/stat.
+pub fn cpu_ticks(pid: u32) -> Option<u64> {
+    let rest = stat_after_comm(pid)?;
+    let mut f = rest.split(' ').skip(11);
+    Some(f.next()?.parse::<u64>().ok()? + f.next()?.parse::<u64>().ok()?)
 }
 
 /// Resident memory of a process (kB), from `VmRSS` in /proc/PID/status.
