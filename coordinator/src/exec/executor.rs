@@ -73,8 +73,8 @@ pub struct ExecStats {
     pub stale_messages: u64,
     /// Wall time inside the executor's runs, µs.
     pub run_us: u64,
-    /// Worker time without a shard during those runs, summed over the active workers (the
-    /// least idle ones of each run when some stand by as spares), µs: what the pool loses to
+    /// Active workers' time without a shard during those runs, µs: the integral of the active
+    /// workers not holding one (spares standing by are not counted), what the pool loses to
     /// dispatch latency and a job's start and tail (0 in-process).
     pub worker_idle_us: u64,
 }
