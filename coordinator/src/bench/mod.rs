@@ -325,8 +325,10 @@ pub(crate) struct TimedRun {
     /// a run beside others in one process (`scaling`'s ceiling) has theirs in it too.
     pub own_cpu: f64,
     /// CPU time of the thread that ran the job (s; NaN where unknown): on a pool, the
-    /// coordinator's loop without its camera render threads.
+    /// coordinator's loop without its camera render threads or its writer thread.
     pub main_cpu: f64,
+    /// CPU time of the dataset's writer thread (s; NaN where it had none, in-process).
+    pub writer_cpu: f64,
 }
 
 impl TimedRun {
@@ -342,6 +344,11 @@ impl TimedRun {
     /// The job thread's CPU time a transition, µs.
     fn main_cpu_us_per_transition(&self) -> f64 {
         1e6 * self.main_cpu / self.transitions.max(1) as f64
+    }
+
+    /// The writer thread's CPU time a transition, µs (NaN without one).
+    fn writer_cpu_us_per_transition(&self) -> f64 {
+        1e6 * self.writer_cpu / self.transitions.max(1) as f64
     }
 }
 
@@ -380,6 +387,7 @@ pub(crate) fn timed_main_job(
         steal,
         own_cpu,
         main_cpu,
+        writer_cpu: g.built.counts.writer_thread_cpu_s.unwrap_or(f64::NAN),
     })
 }
 

@@ -107,10 +107,12 @@ struct PoolSide {
     steal: Vec<f64>,
     /// The coordinator's CPU time a transition, all its threads.
     coord_us: Vec<f64>,
-    /// Of it, its loop's thread: the part that does not grow with the workers (camera images
-    /// render on as many threads as there are workers), which bounds the workers one
-    /// coordinator can feed (it writes the whole file).
+    /// Of it, its loop's thread (it merges the results and encodes the messages) and its
+    /// dataset writer's thread (compression, checksums, the file): the parts that do not grow
+    /// with the workers (camera images render on as many threads as there are workers). The
+    /// busier of the two bounds the workers one coordinator can feed.
     loop_us: Vec<f64>,
+    writer_us: Vec<f64>,
 }
 
 /// The `vfaug bench pool` command.
@@ -176,6 +178,7 @@ pub fn pool(
             rates[k] = (run.rate(), run.steal);
             side.coord_us.push(run.own_cpu_us_per_transition());
             side.loop_us.push(run.main_cpu_us_per_transition());
+            side.writer_us.push(run.writer_cpu_us_per_transition());
             drop(p);
             pb.inc(1);
         }
@@ -236,6 +239,9 @@ pub fn pool(
         let (i, b) = (median(&side.idle), median(&side.between));
         let st = median(&side.steal);
         let (cu, lu) = (median(&side.coord_us), median(&side.loop_us));
+        let wu = median(&side.writer_us);
+        // `max` passes over a NaN: without a writer thread the loop's is the bound.
+        let feeds = in_cpu / lu.max(wu);
         let (name, key) = match (all, w > cores) {
             (true, _) => (
                 format!("pool({w}), all taking shards"),
@@ -248,13 +254,12 @@ pub fn pool(
             "  {name}: {r:.0} transitions/s, {q:.3} of in-process(1) (median){vs}; active workers \
              without a shard {:.1} % of their time, {:.1} % of the wall time between the phases; \
              the hypervisor kept {} of the CPU time asked for; the coordinator {cu:.1} µs of CPU \
-             a transition, {lu:.1} of it on its loop's thread, against the in-process job's \
-             {in_cpu:.1} (one coordinator's loop keeps up with about {:.0} workers, given cores \
-             for them and any render threads)",
+             a transition, {lu:.1} of it on its loop's thread and {wu:.1} on its writer's, \
+             against the in-process job's {in_cpu:.1} (one coordinator keeps up with about \
+             {feeds:.0} workers, given cores for them, its two threads and any render threads)",
             100.0 * i,
             100.0 * b,
             percent(st),
-            in_cpu / lu
         ));
         report.insert(format!("{key}_transitions_per_s"), json!(r));
         report.insert(format!("{key}_ratio"), json!(q));
@@ -268,8 +273,12 @@ pub fn pool(
             finite(lu),
         );
         report.insert(
+            format!("{key}_coordinator_writer_cpu_us_per_transition"),
+            finite(wu),
+        );
+        report.insert(
             format!("{key}_workers_one_coordinator_feeds"),
-            finite(in_cpu / lu),
+            finite(feeds),
         );
         report.insert(format!("{key}_worker_idle_share"), json!(i));
         report.insert(format!("{key}_between_phases_share"), json!(b));

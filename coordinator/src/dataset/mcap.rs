@@ -92,6 +92,61 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A writer on its own thread writes the bytes the inline one writes: the same mcap calls
+    /// in the same order, over many chunks, with batches sent mid-episode as well as at its end.
+    #[test]
+    fn piped_writer_writes_the_inline_writers_bytes() {
+        let dir = std::env::temp_dir().join(format!("vfaug-mcap-pipe-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let prov = Provenance {
+            seed: 3,
+            config_toml: "[run]\nseed = 3\n".into(),
+        };
+        let mut cfg = Config::default();
+        cfg.dataset.scene = true;
+        let eps: Vec<Episode> = (0..30u32)
+            .map(|i| {
+                let mut e = ep(Source::Field, u64::from(i), i, 300);
+                for (t, o) in e.obs.iter_mut().enumerate() {
+                    for (j, v) in o.iter_mut().enumerate() {
+                        *v = ((i as usize * 7919 + t * 31 + j) as f32).sin();
+                    }
+                }
+                e
+            })
+            .collect();
+        let mut shas = Vec::new();
+        let mut bytes = Vec::new();
+        for (name, batch) in [
+            ("inline", None),
+            ("piped", Some(1 << 20)),
+            ("small", Some(999)),
+        ] {
+            let path = dir.join(format!("{name}.mcap"));
+            let mut w = DatasetWriter::create(&path, prov.clone(), &cfg).expect("create");
+            if let Some(b) = batch {
+                w.pipe(b).expect("pipe");
+            }
+            w.write_all(&eps).expect("write");
+            let c = w.finish().expect("finish");
+            assert_eq!(c.writer_thread_cpu_s.is_some(), batch.is_some(), "{name}");
+            assert_eq!(
+                c.sha256,
+                crate::util::hash::sha256_file(&path).expect("hash")
+            );
+            assert_eq!(read_dataset(&path).expect("read").episodes, eps, "{name}");
+            shas.push(c.sha256);
+            bytes.push(std::fs::metadata(&path).expect("meta").len());
+        }
+        assert!(
+            bytes[0] > 2 << 20,
+            "{} bytes: want several chunks",
+            bytes[0]
+        );
+        assert!(shas.iter().all(|s| *s == shas[0]), "{shas:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn schema_names_every_field() {
         let s = step_schema();

@@ -8,6 +8,7 @@ pub mod figure;
 pub mod foxglove;
 pub mod inspect;
 pub mod mcap;
+mod pipe;
 pub mod reader;
 pub mod schema;
 pub mod stream;

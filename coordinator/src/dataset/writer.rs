@@ -5,6 +5,7 @@ use crate::Context;
 use crate::dataset::cameras::{Cameras, ImageMessage};
 use crate::dataset::cdr::Cdr;
 use crate::dataset::foxglove;
+use crate::dataset::pipe::Sink;
 use crate::dataset::schema::*;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
@@ -36,6 +37,8 @@ pub struct DatasetCounts {
     pub transitions: u64,
     /// SHA-256 of the finished file (hex), hashed as it was written; empty until `finish`.
     pub sha256: String,
+    /// CPU time of the writer's own thread (s), when it had one ([`DatasetWriter::use_executor`]).
+    pub writer_thread_cpu_s: Option<f64>,
 }
 
 impl DatasetCounts {
@@ -48,7 +51,7 @@ impl DatasetCounts {
 /// Streams episodes into an MCAP file under a temporary name; `finish` renames it into place.
 pub struct DatasetWriter {
     /// `None` once finished; dropping an unfinished writer removes the temporary file.
-    w: Option<Writer<Latched>>,
+    w: Option<Sink<Latched>>,
     /// The first I/O error of the file under `w`, which mcap never sees (see [`Latched`]).
     failure: Failure,
     /// Set once the data section's chunks are written: [`Latched`] stops hashing there.
@@ -151,7 +154,7 @@ impl DatasetWriter {
         let cameras = Arc::new(Cameras::add_channels(&mut w, cfg)?);
         let me = Self {
             _signals: crate::util::signal::Region::enter(),
-            w: Some(w),
+            w: Some(Sink::inline(w)),
             failure,
             tap_off,
             tmp,
@@ -193,7 +196,7 @@ impl DatasetWriter {
         self.w
             .as_mut()
             .context("the dataset writer is finished")?
-            .write_to_known_channel(&header, data)
+            .write(&header, data)
             .with_context(|| format!("writing the dataset {}", self.path.display()))?;
         self.check_io()
     }
@@ -225,6 +228,12 @@ impl DatasetWriter {
         cams.render_each(steps, stamp, |t, images| {
             self.write_step(ep, index, t, stamp(t), images, &mut c)
         })?;
+        self.w
+            .as_mut()
+            .context("the dataset writer is finished")?
+            .end_episode()
+            .with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        self.check_io()?;
         self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
         self.counts.by_source[ep.id.source as usize] += 1;
         self.counts.transitions += ep.actions.len() as u64;
@@ -260,6 +269,33 @@ impl DatasetWriter {
             self.msg(ch, ts, &bytes)?;
         }
         Ok(())
+    }
+
+    /// Sets the writer up for a run on `exec`: the camera images render on its render threads,
+    /// and the file is written on a thread of its own where `exec` asks for one (a pool, whose
+    /// loop thread merges the workers' results). The file is the same either way.
+    pub fn use_executor(&mut self, exec: &dyn crate::exec::Executor) -> crate::Result<()> {
+        self.set_render_threads(exec.render_threads());
+        if exec.writer_thread() {
+            self.write_on_own_thread()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the file on a thread of its own from here on (compression, checksums and the
+    /// writes beside the caller's encoding); the file is the same.
+    pub fn write_on_own_thread(&mut self) -> crate::Result<()> {
+        self.pipe(crate::dataset::pipe::BATCH_BYTES)
+    }
+
+    /// Moves the file's writing to a thread of its own, the messages handed over an episode at
+    /// a time (or `batch_bytes` at a time within one).
+    pub(crate) fn pipe(&mut self, batch_bytes: usize) -> crate::Result<()> {
+        self.w
+            .as_mut()
+            .context("the dataset writer is finished")?
+            .pipe(batch_bytes)
+            .context("starting the dataset writer thread")
     }
 
     /// Renders the camera images on `n` threads (default 1): a run's worker count, so a pool
@@ -328,20 +364,23 @@ impl DatasetWriter {
         if r.is_err() {
             let _ = std::fs::remove_file(&self.tmp);
         }
-        let sha = r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        let (sha, cpu) =
+            r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
         Ok(DatasetCounts {
             sha256: sha,
+            writer_thread_cpu_s: cpu,
             ..self.counts.clone()
         })
     }
 
     /// Writes the metadata and the summary, orders the summary, renames the file into place and
-    /// returns its SHA-256.
+    /// returns its SHA-256 and the writer thread's CPU time.
     fn finish_file(
         &self,
-        mut w: Writer<Latched>,
+        sink: Sink<Latched>,
         metadata: BTreeMap<String, String>,
-    ) -> crate::Result<String> {
+    ) -> crate::Result<(String, Option<f64>)> {
+        let (mut w, cpu) = sink.into_writer()?;
         // The last chunk; everything after it (metadata, summary, footer) is hashed from the file
         // once the summary is in its final order.
         w.flush()?;
@@ -370,7 +409,7 @@ impl DatasetWriter {
         };
         std::fs::rename(&self.tmp, &self.path)
             .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
-        Ok(sha)
+        Ok((sha, cpu))
     }
 }
 

@@ -124,6 +124,14 @@ pub trait Executor {
     fn render_threads(&self) -> usize {
         self.workers().max(1)
     }
+
+    /// Whether a dataset written from this executor's results is written on a thread of its
+    /// own (the file is the same either way): by default where there are workers, so the
+    /// coordinator's loop only merges and encodes. In-process writes inline, on its one thread:
+    /// the one-core reference the pool's scaling is measured against.
+    fn writer_thread(&self) -> bool {
+        self.workers() > 0
+    }
 }
 
 /// Runs items in this process, one after another. It keeps the demonstrations' states at

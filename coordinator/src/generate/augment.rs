@@ -67,7 +67,7 @@ pub fn augment_cmd(
     let pb = progress::bar(len, "rollouts", args.common.quiet);
     let t0 = Instant::now();
     let mut w = DatasetWriter::for_run(&args.out, &cfg, seed)?;
-    w.set_render_threads(exec.render_threads());
+    w.use_executor(exec.as_ref())?;
     let per_attempt = matches!(target, Target::Attempts(_));
     let (stats, es) = stream_rollouts(
         &cfg,

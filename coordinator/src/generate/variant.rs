@@ -47,7 +47,7 @@ pub fn build_variant(
     // instead, they held the coordinator off dispatching for 0.1 s of a 2.5 s pool run while
     // its workers ran dry (docs/generation-speed.md, "Stop 35").
     let mut w = DatasetWriter::for_run(path, cfg, seed)?;
-    w.set_render_threads(exec.render_threads());
+    w.use_executor(exec)?;
     let (set, mut es, _) = build_demo_set(
         cfg,
         exec,

@@ -256,7 +256,7 @@ impl Daemon {
             },
             &cfg,
         )?;
-        w.set_render_threads(crate::exec::Executor::render_threads(&*exec));
+        w.use_executor(&*exec)?;
         let specs = phases(&cfg, variant);
         let mut walks: Vec<PhaseWalk> = Vec::new();
         let mut rounds = None;

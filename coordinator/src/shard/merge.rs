@@ -48,8 +48,12 @@ pub fn merge_into(
         },
         &cfg,
     )?;
-    // Merging is the one job on its node: the images (if any) render on all of its cores.
+    // Merging is the one job on its node: the images (if any) render on all of its cores, and
+    // the file is written beside the reading of the shards.
     w.set_render_threads(crate::util::cpu::cores());
+    if crate::util::cpu::cores() > 1 {
+        w.write_on_own_thread()?;
+    }
     let mut walks: Vec<PhaseWalk> = Vec::new();
     let mut computed = 0;
     let mut exec: Option<Box<dyn Executor>> = None;

@@ -299,7 +299,20 @@ fn full_disk_before_generate() {
 /// ulimit -f 64; exec ...'`), and the error is the EFBIG "File too large".
 #[test]
 fn full_disk_during_generate() {
-    let dir = TempDir::new("bi-full");
+    fill_the_disk_during_generate("bi-full", &["--in-process"]);
+}
+
+/// [`full_disk_during_generate`] on a pool, whose dataset is written on the coordinator's writer
+/// thread: the error that thread meets is the run's, reported the same way, and the temporary
+/// goes too.
+#[test]
+fn full_disk_on_the_pools_writer_thread() {
+    fill_the_disk_during_generate("bi-full-pool", &["--workers", "2"]);
+}
+
+/// The body of the full-disk tests: `generate --force` on the executor `exec` names.
+fn fill_the_disk_during_generate(name: &str, exec: &[&str]) {
+    let dir = TempDir::new(name);
     // 2 demonstrations and up to 60 rollouts with the scene: seconds of rollouts streaming in
     // after the writer has started.
     let cfg = config(
@@ -317,7 +330,9 @@ fn full_disk_during_generate() {
     )
     .expect("w");
     let before = tree(&dir.0);
-    let args = force_generate(&cfg, &out);
+    let mut args = force_generate(&cfg, &out).to_vec();
+    args.retain(|a| *a != "--in-process");
+    args.extend_from_slice(exec);
     let (o, reason) = if mount.is_some() {
         let child = Command::new(bin("vfaug"))
             .args(args)
