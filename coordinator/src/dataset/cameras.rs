@@ -11,11 +11,11 @@
 //! coordinator at about 8 workers (`docs/generation-speed.md`, "Stop 38").
 
 use crate::Context;
+use crate::dataset::chunks::McapOut;
 use crate::dataset::foxglove;
 use crate::dataset::schema::{camera_frame, camera_topic};
-use mcap::Writer;
 use std::collections::BTreeMap;
-use std::io::{Seek, Write};
+use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use vfaug_protocol::layout::OBS_DIM;
 use vfaug_protocol::{CameraConfig, Config, Observation, TaskConfig};
@@ -43,10 +43,10 @@ pub(crate) type ImageMessage = (u16, Vec<u8>);
 
 impl Cameras {
     /// Adds the image schema and channels to `w` when `cfg.dataset.cameras` asks for them.
-    pub(crate) fn add_channels<W: Write + Seek>(
-        w: &mut Writer<W>,
+    pub(crate) fn add_channels<W: Write>(
+        w: &mut McapOut<W>,
         cfg: &Config,
-    ) -> mcap::McapResult<Self> {
+    ) -> std::io::Result<Self> {
         let mut channels = Vec::new();
         if cfg.dataset.cameras.enabled {
             let none = BTreeMap::new();
@@ -207,7 +207,7 @@ mod tests {
         let mut cfg = Config::default();
         cfg.dataset.cameras.enabled = true;
         (cfg.dataset.cameras.width, cfg.dataset.cameras.height) = (16, 12);
-        let mut w = Writer::new(std::io::Cursor::new(Vec::new())).expect("writer");
+        let mut w = McapOut::new(Vec::new(), "", "", 0).expect("writer");
         let mut c = Cameras::add_channels(&mut w, &cfg).expect("channels");
         c.set_threads(threads);
         c

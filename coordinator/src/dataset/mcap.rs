@@ -92,8 +92,9 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// A writer on its own thread writes the bytes the inline one writes: the same mcap calls
-    /// in the same order, over many chunks, with batches sent mid-episode as well as at its end.
+    /// A writer on its own thread writes the bytes the inline one writes: the same calls in
+    /// the same order, over many chunks, with batches sent mid-episode as well as at its end,
+    /// and chunks compressed on threads or on the writer's.
     #[test]
     fn piped_writer_writes_the_inline_writers_bytes() {
         let dir = std::env::temp_dir().join(format!("vfaug-mcap-pipe-{}", std::process::id()));
@@ -117,15 +118,17 @@ mod tests {
             .collect();
         let mut shas = Vec::new();
         let mut bytes = Vec::new();
-        for (name, batch) in [
+        // (name, batch bytes and compression threads when piped)
+        let ways = [
             ("inline", None),
-            ("piped", Some(1 << 20)),
-            ("small", Some(999)),
-        ] {
+            ("piped", Some((1 << 20, 2))),
+            ("small", Some((999, 0))),
+        ];
+        for (name, batch) in ways {
             let path = dir.join(format!("{name}.mcap"));
             let mut w = DatasetWriter::create(&path, prov.clone(), &cfg).expect("create");
-            if let Some(b) = batch {
-                w.pipe(b).expect("pipe");
+            if let Some((b, threads)) = batch {
+                w.pipe(b, threads).expect("pipe");
             }
             w.write_all(&eps).expect("write");
             let c = w.finish().expect("finish");

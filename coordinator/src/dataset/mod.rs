@@ -3,6 +3,7 @@
 
 pub(crate) mod cameras;
 pub mod cdr;
+mod chunks;
 pub mod export;
 pub mod figure;
 pub mod foxglove;

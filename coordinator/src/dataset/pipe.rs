@@ -5,14 +5,15 @@
 //! workers (8 with cameras). About half of its time is the writer's: LZ4, its content checksum,
 //! the chunk CRC, the file's SHA-256 and the writes themselves. Piped, the loop encodes the
 //! messages and hands them over an episode at a time; the writer thread makes the same calls on
-//! the mcap writer in the same order, so the file's bytes do not change.
+//! the MCAP writer in the same order, so the file's bytes do not change, and that writer
+//! compresses the chunks on threads of their own (`chunks`).
 //!
 //! In-process stays inline: it is the one-core reference the pool's scaling is measured against.
 
 use crate::Context;
-use mcap::Writer;
+use crate::dataset::chunks::McapOut;
 use mcap::records::MessageHeader;
-use std::io::{Seek, Write};
+use std::io::Write;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
@@ -33,18 +34,18 @@ struct Batch {
 
 /// What the writer thread returns: the writer (to finish the file on the caller's thread) and the
 /// thread's CPU time (s).
-type Joined<W> = mcap::McapResult<(Writer<W>, Option<f64>)>;
+type Joined<W> = std::io::Result<(McapOut<W>, Option<f64>)>;
 
 /// The mcap writer, inline or piped to a thread.
-pub(crate) struct Sink<W: Write + Seek + Send + 'static> {
+pub(crate) struct Sink<W: Write + Send + 'static> {
     /// The writer while it is inline.
-    inline: Option<Writer<W>>,
+    inline: Option<McapOut<W>>,
     /// The writer thread, once piped.
     piped: Option<Pipe<W>>,
 }
 
 /// The writer thread and the batch being filled for it.
-struct Pipe<W: Write + Seek + Send + 'static> {
+struct Pipe<W: Write + Send + 'static> {
     /// `None` once closed.
     tx: Option<SyncSender<Batch>>,
     /// `None` once joined.
@@ -54,13 +55,18 @@ struct Pipe<W: Write + Seek + Send + 'static> {
     batch_bytes: usize,
 }
 
-impl<W: Write + Seek + Send + 'static> Sink<W> {
+impl<W: Write + Send + 'static> Sink<W> {
     /// A sink that writes on the caller's thread.
-    pub(crate) fn inline(w: Writer<W>) -> Self {
+    pub(crate) fn inline(w: McapOut<W>) -> Self {
         Self {
             inline: Some(w),
             piped: None,
         }
+    }
+
+    /// The writer while it is inline.
+    pub(crate) fn writer_mut(&mut self) -> Option<&mut McapOut<W>> {
+        self.inline.as_mut()
     }
 
     /// Moves the writer to a thread of its own (a no-op when it is there already), sending it
@@ -107,7 +113,7 @@ impl<W: Write + Seek + Send + 'static> Sink<W> {
     }
 
     /// Everything written; returns the writer and, piped, the writer thread's CPU time (s).
-    pub(crate) fn into_writer(mut self) -> crate::Result<(Writer<W>, Option<f64>)> {
+    pub(crate) fn into_writer(mut self) -> crate::Result<(McapOut<W>, Option<f64>)> {
         if let Some(w) = self.inline.take() {
             return Ok((w, None));
         }
@@ -117,7 +123,7 @@ impl<W: Write + Seek + Send + 'static> Sink<W> {
     }
 }
 
-impl<W: Write + Seek + Send + 'static> Pipe<W> {
+impl<W: Write + Send + 'static> Pipe<W> {
     fn send(&mut self) -> crate::Result<()> {
         if self.batch.msgs.is_empty() {
             return Ok(());
@@ -133,7 +139,7 @@ impl<W: Write + Seek + Send + 'static> Pipe<W> {
 
     /// Closes the channel and waits for the thread: its writer and CPU time, `None` when joined
     /// already.
-    fn join(&mut self) -> crate::Result<Option<(Writer<W>, Option<f64>)>> {
+    fn join(&mut self) -> crate::Result<Option<(McapOut<W>, Option<f64>)>> {
         drop(self.tx.take());
         let Some(t) = self.thread.take() else {
             return Ok(None);
@@ -145,7 +151,7 @@ impl<W: Write + Seek + Send + 'static> Pipe<W> {
     }
 }
 
-impl<W: Write + Seek + Send + 'static> Drop for Pipe<W> {
+impl<W: Write + Send + 'static> Drop for Pipe<W> {
     fn drop(&mut self) {
         // Unfinished (an error upstream): the thread drops its writer before the dataset's owner
         // removes the temporary file.
@@ -154,7 +160,7 @@ impl<W: Write + Seek + Send + 'static> Drop for Pipe<W> {
 }
 
 /// The writer thread: the messages in the order sent, then the writer back.
-fn drain<W: Write + Seek>(mut w: Writer<W>, rx: Receiver<Batch>) -> Joined<W> {
+fn drain<W: Write>(mut w: McapOut<W>, rx: Receiver<Batch>) -> Joined<W> {
     for b in rx {
         let mut start = 0;
         for (header, end) in &b.msgs {

@@ -4,11 +4,11 @@
 use crate::Context;
 use crate::dataset::cameras::{Cameras, ImageMessage};
 use crate::dataset::cdr::Cdr;
+use crate::dataset::chunks::McapOut;
 use crate::dataset::foxglove;
 use crate::dataset::pipe::Sink;
 use crate::dataset::schema::*;
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions, Writer};
+use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -112,17 +112,16 @@ impl DatasetWriter {
             .truncate(true)
             .open(&tmp)
             .with_context(|| format!("creating {}", tmp.display()))?;
-        // No seeking: every chunk is written once, in order, so the file can be hashed as it is
-        // written instead of read back (the bytes are the same as with seeking).
-        let opts = WriteOptions::new()
-            .disable_seeking(true)
-            .compression(Some(Compression::Lz4))
-            .profile("vfaug")
-            .library(format!("vfaug {}", env!("CARGO_PKG_VERSION")));
+        // Every chunk is written once, in order, so the file is hashed as it is written instead
+        // of read back.
         let failure = Failure::default();
         let tap_off = Arc::new(AtomicBool::new(false));
-        let mut w =
-            Writer::with_options(Latched::new(BufWriter::new(file), &failure, &tap_off), opts)?;
+        let mut w = McapOut::new(
+            Latched::new(BufWriter::new(file), &failure, &tap_off),
+            "vfaug",
+            &format!("vfaug {}", env!("CARGO_PKG_VERSION")),
+            0,
+        )?;
         let step_schema =
             w.add_schema("vfaug_msgs/msg/Step", "ros2msg", step_schema().as_bytes())?;
         let ep_schema = w.add_schema(
@@ -272,29 +271,35 @@ impl DatasetWriter {
     }
 
     /// Sets the writer up for a run on `exec`: the camera images render on its render threads,
-    /// and the file is written on a thread of its own where `exec` asks for one (a pool, whose
-    /// loop thread merges the workers' results). The file is the same either way.
+    /// and where `exec` asks for it (a pool, whose loop thread merges the workers' results) the
+    /// file is written on a thread of its own with its chunks compressed on others, one for
+    /// every four workers or render threads. The file is the same either way.
     pub fn use_executor(&mut self, exec: &dyn crate::exec::Executor) -> crate::Result<()> {
         self.set_render_threads(exec.render_threads());
         if exec.writer_thread() {
-            self.write_on_own_thread()?;
+            let feeders = exec.render_threads().max(exec.active_workers());
+            self.write_on_own_thread(feeders.div_ceil(4))?;
         }
         Ok(())
     }
 
-    /// Writes the file on a thread of its own from here on (compression, checksums and the
-    /// writes beside the caller's encoding); the file is the same.
-    pub fn write_on_own_thread(&mut self) -> crate::Result<()> {
-        self.pipe(crate::dataset::pipe::BATCH_BYTES)
+    /// From here on, writes the file on a thread of its own (the records, checksums and the
+    /// writes, beside the caller's encoding) and compresses its chunks on `compressors`
+    /// threads more (at least one); the file is the same.
+    pub fn write_on_own_thread(&mut self, compressors: usize) -> crate::Result<()> {
+        self.pipe(crate::dataset::pipe::BATCH_BYTES, compressors.max(1))
     }
 
     /// Moves the file's writing to a thread of its own, the messages handed over an episode at
-    /// a time (or `batch_bytes` at a time within one).
-    pub(crate) fn pipe(&mut self, batch_bytes: usize) -> crate::Result<()> {
-        self.w
-            .as_mut()
-            .context("the dataset writer is finished")?
-            .pipe(batch_bytes)
+    /// a time (or `batch_bytes` at a time within one), with chunks compressed on `compressors`
+    /// threads (0: on the writer's).
+    pub(crate) fn pipe(&mut self, batch_bytes: usize, compressors: usize) -> crate::Result<()> {
+        let sink = self.w.as_mut().context("the dataset writer is finished")?;
+        if let Some(w) = sink.writer_mut() {
+            w.compress_on(compressors)
+                .context("starting the chunk compression threads")?;
+        }
+        sink.pipe(batch_bytes)
             .context("starting the dataset writer thread")
     }
 
@@ -385,28 +390,19 @@ impl DatasetWriter {
         // once the summary is in its final order.
         w.flush()?;
         self.tap_off.store(true, Ordering::Relaxed);
-        w.write_metadata(&Metadata {
-            name: "vfaug".into(),
-            metadata,
-        })?;
-        w.finish()?;
+        w.write_metadata("vfaug", &metadata)?;
+        let latched = w.finish()?;
         if let Some(e) = self.failure.take() {
             return Err(e.into());
         }
-        let latched = w.into_inner();
         let (hasher, hashed) = (latched.hasher, latched.hashed);
         let file = latched
             .inner
             .into_inner()
             .map_err(|e| e.into_error())
             .context("flushing")?;
-        canonicalize_summary(&file).context("ordering the summary")?;
         file.sync_all().context("syncing")?;
-        let sha = match hasher {
-            Some(h) => hash_rest(h, &file, hashed).context("hashing the summary")?,
-            // A seek back into hashed bytes (not expected without seeking): read it all back.
-            None => crate::util::hash::sha256_file(&self.tmp)?,
-        };
+        let sha = hash_rest(hasher, &file, hashed).context("hashing the summary")?;
         std::fs::rename(&self.tmp, &self.path)
             .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
         Ok((sha, cpu))
@@ -442,25 +438,19 @@ impl Failure {
 }
 
 /// The file under the MCAP writer: its first error is latched into a [`Failure`] and every
-/// later write is discarded, so mcap itself never sees an error.
+/// later write is discarded, so the writer finishes into nothing and its owner reports the
+/// first error, naming the file (the temporary is removed).
 ///
-/// Why: mcap 0.24 loses its inner writer when the start of a chunk fails (`start_chunk` takes it
-/// out and returns the error before putting it back), and its `Drop` then panics with "self.writer
-/// should never be None". A disk that fills at the dataset's first bytes crashed `generate` that
-/// way instead of naming the file. After a failure, seeks are tracked, not done, so mcap's offset
-/// arithmetic stays consistent while it finishes into nothing; the temporary is removed anyway.
+/// Why: a disk that fills at the dataset's first bytes crashed `generate` in mcap 0.24's writer
+/// (`full_disk_at_the_first_bytes_of_the_dataset`); one error, reported once, at the file.
 ///
 /// It also hashes the bytes as they pass, up to the end of the data section's chunks (until
 /// `tap_off` is set), so the finished file is not read back to be hashed.
 struct Latched {
     inner: BufWriter<File>,
     failure: Failure,
-    /// Logical position and end, kept once the file has failed.
-    pos: u64,
-    end: u64,
-    /// SHA-256 of bytes `0..hashed`; `None` once a seek made the written bytes differ from the
-    /// bytes hashed.
-    hasher: Option<sha2::Sha256>,
+    /// SHA-256 of the bytes `0..hashed`.
+    hasher: sha2::Sha256,
     hashed: u64,
     tap_off: Arc<AtomicBool>,
 }
@@ -470,34 +460,14 @@ impl Latched {
         Self {
             inner,
             failure: failure.clone(),
-            pos: 0,
-            end: 0,
-            hasher: Some(sha2::Digest::new()),
+            hasher: sha2::Digest::new(),
             hashed: 0,
             tap_off: tap_off.clone(),
         }
     }
 
-    /// Hashes `buf`, just written at `self.pos`, while the tap is on.
-    fn tap(&mut self, buf: &[u8]) {
-        if self.tap_off.load(Ordering::Relaxed) {
-            return;
-        }
-        match &mut self.hasher {
-            Some(h) if self.pos == self.hashed => {
-                sha2::Digest::update(h, buf);
-                self.hashed += buf.len() as u64;
-            }
-            _ => self.hasher = None,
-        }
-    }
-
     fn failed(&self) -> bool {
         self.failure.is_set()
-    }
-
-    fn latch(&mut self, e: std::io::Error) {
-        self.failure.set(e);
     }
 }
 
@@ -506,17 +476,16 @@ impl std::io::Write for Latched {
         if !self.failed() {
             match self.inner.write(buf) {
                 Ok(n) => {
-                    self.tap(&buf[..n]);
-                    self.pos += n as u64;
-                    self.end = self.end.max(self.pos);
+                    if !self.tap_off.load(Ordering::Relaxed) {
+                        sha2::Digest::update(&mut self.hasher, &buf[..n]);
+                        self.hashed += n as u64;
+                    }
                     return Ok(n);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Err(e),
-                Err(e) => self.latch(e),
+                Err(e) => self.failure.set(e),
             }
         }
-        self.pos += buf.len() as u64;
-        self.end = self.end.max(self.pos);
         Ok(buf.len())
     }
 
@@ -524,30 +493,9 @@ impl std::io::Write for Latched {
         if !self.failed()
             && let Err(e) = self.inner.flush()
         {
-            self.latch(e);
+            self.failure.set(e);
         }
         Ok(())
-    }
-}
-
-impl std::io::Seek for Latched {
-    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
-        if !self.failed() {
-            match self.inner.seek(to) {
-                Ok(p) => {
-                    self.pos = p;
-                    return Ok(p);
-                }
-                Err(e) => self.latch(e),
-            }
-        }
-        let base = |b: u64, d: i64| b.checked_add_signed(d).unwrap_or(0);
-        self.pos = match to {
-            std::io::SeekFrom::Start(p) => p,
-            std::io::SeekFrom::Current(d) => base(self.pos, d),
-            std::io::SeekFrom::End(d) => base(self.end, d),
-        };
-        Ok(self.pos)
     }
 }
 
@@ -565,9 +513,11 @@ fn hash_rest(mut h: sha2::Sha256, file: &File, from: u64) -> std::io::Result<Str
 ///
 /// mcap 0.24 writes the summary's repeated schemas and channels in `HashMap` order, which changes
 /// from run to run; readers need them (Python's `mcap` looks channels up in the summary), so
-/// instead of leaving them out we put them in id order. Records only move within their group,
-/// so every offset stays valid; only the summary CRC changes.
-fn canonicalize_summary(file: &File) -> crate::Result<()> {
+/// the dataset has them in id order (`chunks::McapOut` writes them so). Records only move within
+/// their group, so every offset stays valid; only the summary CRC changes. What the datasets
+/// written through the crate were given, and now the tests' way to compare its files with ours.
+#[cfg(test)]
+pub(crate) fn canonicalize_summary(file: &File) -> crate::Result<()> {
     use std::os::unix::fs::FileExt;
     const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
     const MAGIC_LEN: u64 = 8;

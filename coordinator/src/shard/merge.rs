@@ -49,10 +49,11 @@ pub fn merge_into(
         &cfg,
     )?;
     // Merging is the one job on its node: the images (if any) render on all of its cores, and
-    // the file is written beside the reading of the shards.
-    w.set_render_threads(crate::util::cpu::cores());
-    if crate::util::cpu::cores() > 1 {
-        w.write_on_own_thread()?;
+    // the file is written and its chunks compressed beside the reading of the shards.
+    let cores = crate::util::cpu::cores();
+    w.set_render_threads(cores);
+    if cores > 1 {
+        w.write_on_own_thread(cores.div_ceil(4))?;
     }
     let mut walks: Vec<PhaseWalk> = Vec::new();
     let mut computed = 0;

@@ -1,0 +1,776 @@
+//! Our MCAP writer: the bytes of the mcap crate's `Writer` (0.24, with the options the dataset
+//! writes: LZ4 chunks of 768 KiB without seeking, message and chunk indexes, statistics, the
+//! summary repeated, every CRC), with the chunks compressed on threads of their own.
+//!
+//! Why: one coordinator writes the whole file, and compressing it on one thread bounded the
+//! workers it can feed (about 30 without cameras, 9 with them: the images' LZ4). Each chunk is
+//! its own LZ4 frame, so chunks compress independently; they are written in order as they come
+//! back. The bytes do not change, checked against the crate (`tests`): an LZ4 frame's bytes
+//! depend on how its input was split into writes, so a chunk records the writes the crate makes
+//! into its compressor (record by record, field by field) and replays them.
+
+use mcap::records::{MessageHeader, op};
+use std::collections::BTreeMap;
+use std::io::{self, Write};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+/// The crate's chunk size: a chunk closes before a message once its records exceed it.
+const CHUNK_SIZE: usize = 768 * 1024;
+
+/// Little-endian record fields, as the crate serializes them.
+#[derive(Default)]
+struct Fields(Vec<u8>);
+
+impl Fields {
+    fn u16(&mut self, v: u16) -> &mut Self {
+        self.0.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+    fn u32(&mut self, v: u32) -> &mut Self {
+        self.0.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+    fn u64(&mut self, v: u64) -> &mut Self {
+        self.0.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+    fn str(&mut self, s: &str) -> &mut Self {
+        self.u32(s.len() as u32);
+        self.0.extend_from_slice(s.as_bytes());
+        self
+    }
+    fn string_map(&mut self, m: &BTreeMap<String, String>) -> &mut Self {
+        self.u32(m.iter().map(|(k, v)| 8 + k.len() + v.len()).sum::<usize>() as u32);
+        for (k, v) in m {
+            self.str(k).str(v);
+        }
+        self
+    }
+    fn int_map(&mut self, m: &BTreeMap<u16, u64>) -> &mut Self {
+        self.u32((m.len() * 10) as u32);
+        for (k, v) in m {
+            self.u16(*k).u64(*v);
+        }
+        self
+    }
+}
+
+/// The open chunk: its records uncompressed and the writes they were made in.
+#[derive(Default)]
+struct Open {
+    bytes: Vec<u8>,
+    /// The length of each write the crate makes into its compressor, in order.
+    writes: Vec<u32>,
+    /// The chunk's first and last message time.
+    bounds: Option<(u64, u64)>,
+    /// Per channel: each message's time and offset in the chunk.
+    indexes: BTreeMap<u16, Vec<(u64, u64)>>,
+}
+
+impl Open {
+    fn put(&mut self, b: &[u8]) {
+        // An empty write never reaches the compressor.
+        if !b.is_empty() {
+            self.bytes.extend_from_slice(b);
+            self.writes.push(b.len() as u32);
+        }
+    }
+
+    /// A record as the crate writes it into a chunk: its opcode and length, then `parts`.
+    fn record(&mut self, opcode: u8, parts: &[&[u8]]) {
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        self.put(&[opcode]);
+        self.put(&(len as u64).to_le_bytes());
+        for p in parts {
+            self.put(p);
+        }
+    }
+}
+
+/// A chunk compressed.
+struct Packed {
+    bounds: Option<(u64, u64)>,
+    indexes: BTreeMap<u16, Vec<(u64, u64)>>,
+    uncompressed_size: u64,
+    uncompressed_crc: u32,
+    data: Vec<u8>,
+}
+
+/// Compresses a chunk: an LZ4 frame as the crate makes it (default level and blocks, no block
+/// checksum), fed in the crate's writes.
+fn pack(open: Open) -> io::Result<Packed> {
+    let mut enc = lz4::EncoderBuilder::new()
+        .level(0)
+        .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
+        .build(Vec::with_capacity(open.bytes.len() / 2))?;
+    let mut at = 0;
+    for &n in &open.writes {
+        let end = at + n as usize;
+        enc.write_all(&open.bytes[at..end])?;
+        at = end;
+    }
+    let (data, r) = enc.finish();
+    r?;
+    Ok(Packed {
+        bounds: open.bounds,
+        indexes: open.indexes,
+        uncompressed_size: open.bytes.len() as u64,
+        uncompressed_crc: crc32fast::hash(&open.bytes),
+        data,
+    })
+}
+
+/// The threads that compress chunks, and the chunks sent to them not yet written.
+struct Packers {
+    jobs: Option<Sender<(u64, Open)>>,
+    done: Receiver<(u64, io::Result<Packed>)>,
+    threads: Vec<JoinHandle<()>>,
+    /// Chunks sent, and of them the next to write.
+    sent: u64,
+    next: u64,
+    /// Chunks back before their turn.
+    early: BTreeMap<u64, io::Result<Packed>>,
+}
+
+impl Packers {
+    fn start(n: usize) -> io::Result<Self> {
+        let (jobs, rx) = channel::<(u64, Open)>();
+        let (tx, done) = channel();
+        let rx = Arc::new(Mutex::new(rx));
+        let mut threads = Vec::with_capacity(n);
+        for _ in 0..n {
+            let (rx, tx) = (Arc::clone(&rx), tx.clone());
+            threads.push(std::thread::Builder::new().name("vfaug-lz4".into()).spawn(
+                move || {
+                    loop {
+                        // The lock is held only while waiting for a job, not compressing it.
+                        let job = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
+                        let Ok((id, open)) = job else { return };
+                        if tx.send((id, pack(open))).is_err() {
+                            return;
+                        }
+                    }
+                },
+            )?);
+        }
+        Ok(Self {
+            jobs: Some(jobs),
+            done,
+            threads,
+            sent: 0,
+            next: 0,
+            early: BTreeMap::new(),
+        })
+    }
+
+    fn send(&mut self, open: Open) -> io::Result<()> {
+        let gone = || io::Error::other("the chunk compression threads are gone");
+        let jobs = self.jobs.as_ref().ok_or_else(gone)?;
+        jobs.send((self.sent, open)).map_err(|_| gone())?;
+        self.sent += 1;
+        Ok(())
+    }
+
+    /// The next chunk in order: waits for it if `wait`, else only if it is back already.
+    fn next(&mut self, wait: bool) -> io::Result<Option<Packed>> {
+        if self.next == self.sent {
+            return Ok(None);
+        }
+        loop {
+            if let Some(r) = self.early.remove(&self.next) {
+                self.next += 1;
+                return r.map(Some);
+            }
+            let got = if wait {
+                self.done.recv().ok()
+            } else {
+                match self.done.try_recv() {
+                    Ok(g) => Some(g),
+                    Err(std::sync::mpsc::TryRecvError::Empty) => return Ok(None),
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => None,
+                }
+            };
+            let (id, r) = got.ok_or_else(|| io::Error::other("a chunk compression thread died"))?;
+            self.early.insert(id, r);
+        }
+    }
+
+    fn in_flight(&self) -> usize {
+        (self.sent - self.next) as usize
+    }
+}
+
+impl Drop for Packers {
+    fn drop(&mut self) {
+        drop(self.jobs.take());
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A schema or channel as added, to give content added twice its first id (as the crate does).
+#[derive(PartialEq)]
+struct Schema {
+    name: String,
+    encoding: String,
+    data: Vec<u8>,
+}
+
+#[derive(PartialEq)]
+struct Channel {
+    schema_id: u16,
+    topic: String,
+    encoding: String,
+    metadata: BTreeMap<String, String>,
+}
+
+/// One chunk's entry in the summary.
+struct ChunkIndex {
+    bounds: (u64, u64),
+    start: u64,
+    length: u64,
+    index_offsets: BTreeMap<u16, u64>,
+    index_length: u64,
+    compressed_size: u64,
+    uncompressed_size: u64,
+}
+
+/// An MCAP file written as the mcap crate writes it, its chunks compressed on threads.
+pub(crate) struct McapOut<W: Write> {
+    out: W,
+    /// Bytes written, and the CRC of the data section so far.
+    pos: u64,
+    crc: crc32fast::Hasher,
+    schemas: Vec<Schema>,
+    channels: Vec<Channel>,
+    open: Open,
+    /// `None`: chunks compress on the caller's thread.
+    packers: Option<Packers>,
+    /// Chunks sent to the threads at most, before the writer waits for the oldest.
+    most_in_flight: usize,
+    chunks: Vec<ChunkIndex>,
+    bounds: Option<(u64, u64)>,
+    counts: BTreeMap<u16, u64>,
+    metadata: Vec<(u64, u64, String)>,
+}
+
+fn widen(b: Option<(u64, u64)>, t: u64) -> Option<(u64, u64)> {
+    Some(b.map_or((t, t), |(s, e)| (s.min(t), e.max(t))))
+}
+
+impl<W: Write> McapOut<W> {
+    /// Starts a file on `out` (magic and header record) whose chunks compress on `threads`
+    /// threads (0: on the caller's).
+    pub(crate) fn new(
+        mut out: W,
+        profile: &str,
+        library: &str,
+        threads: usize,
+    ) -> io::Result<Self> {
+        let mut crc = crc32fast::Hasher::new();
+        let mut head = mcap::MAGIC.to_vec();
+        let mut h = Fields::default();
+        h.str(profile).str(library);
+        head.push(op::HEADER);
+        head.extend_from_slice(&(h.0.len() as u64).to_le_bytes());
+        head.extend_from_slice(&h.0);
+        out.write_all(&head)?;
+        crc.update(&head);
+        let packers = if threads > 0 {
+            Some(Packers::start(threads)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            out,
+            pos: head.len() as u64,
+            crc,
+            schemas: Vec::new(),
+            channels: Vec::new(),
+            open: Open::default(),
+            packers,
+            most_in_flight: 2 * threads,
+            chunks: Vec::new(),
+            bounds: None,
+            counts: BTreeMap::new(),
+            metadata: Vec::new(),
+        })
+    }
+
+    /// Compresses the chunks from here on on `threads` threads (0: on the caller's); the bytes
+    /// are the same.
+    pub(crate) fn compress_on(&mut self, threads: usize) -> io::Result<()> {
+        // Chunks sent to threads before are written first; the open chunk stays open (the
+        // setup records share the first chunk with the first messages).
+        while self.write_next(true)? {}
+        self.packers = if threads > 0 {
+            Some(Packers::start(threads)?)
+        } else {
+            None
+        };
+        self.most_in_flight = 2 * threads;
+        Ok(())
+    }
+
+    /// Adds a schema (written into the open chunk) and returns its id; the same content again
+    /// gets the same id.
+    pub(crate) fn add_schema(
+        &mut self,
+        name: &str,
+        encoding: &str,
+        data: &[u8],
+    ) -> io::Result<u16> {
+        let s = Schema {
+            name: name.into(),
+            encoding: encoding.into(),
+            data: data.into(),
+        };
+        if let Some(i) = self.schemas.iter().position(|x| *x == s) {
+            return Ok(i as u16 + 1);
+        }
+        let id = u16::try_from(self.schemas.len() + 1)
+            .map_err(|_| io::Error::other("too many schemas"))?;
+        let mut h = Fields::default();
+        h.u16(id).str(name).str(encoding);
+        let len = (data.len() as u32).to_le_bytes();
+        self.open.record(op::SCHEMA, &[&h.0, &len, data]);
+        self.schemas.push(s);
+        Ok(id)
+    }
+
+    /// Adds a channel (written into the open chunk) and returns its id; the same content again
+    /// gets the same id.
+    pub(crate) fn add_channel(
+        &mut self,
+        schema_id: u16,
+        topic: &str,
+        encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> io::Result<u16> {
+        let c = Channel {
+            schema_id,
+            topic: topic.into(),
+            encoding: encoding.into(),
+            metadata: metadata.clone(),
+        };
+        if let Some(i) = self.channels.iter().position(|x| *x == c) {
+            return Ok(i as u16 + 1);
+        }
+        if schema_id != 0 && usize::from(schema_id) > self.schemas.len() {
+            return Err(io::Error::other(format!(
+                "channel {topic}: no schema {schema_id}"
+            )));
+        }
+        let id = u16::try_from(self.channels.len() + 1)
+            .map_err(|_| io::Error::other("too many channels"))?;
+        let mut r = Fields::default();
+        r.u16(id)
+            .u16(schema_id)
+            .str(topic)
+            .str(encoding)
+            .string_map(metadata);
+        self.open.record(op::CHANNEL, &[&r.0]);
+        self.channels.push(c);
+        Ok(id)
+    }
+
+    /// Writes a message to a channel added before.
+    pub(crate) fn write_to_known_channel(
+        &mut self,
+        header: &MessageHeader,
+        data: &[u8],
+    ) -> io::Result<()> {
+        let ch = header.channel_id;
+        if ch == 0 || usize::from(ch) > self.channels.len() {
+            return Err(io::Error::other(format!("no channel {ch}")));
+        }
+        let t = header.log_time;
+        self.bounds = widen(self.bounds, t);
+        *self.counts.entry(ch).or_insert(0) += 1;
+        if self.open.bytes.len() > CHUNK_SIZE {
+            self.close_chunk()?;
+        }
+        let o = &mut self.open;
+        o.bounds = widen(o.bounds, t);
+        let at = o.bytes.len() as u64;
+        o.indexes.entry(ch).or_default().push((t, at));
+        o.put(&[op::MESSAGE]);
+        o.put(&(22 + data.len() as u64).to_le_bytes());
+        o.put(&ch.to_le_bytes());
+        o.put(&header.sequence.to_le_bytes());
+        o.put(&t.to_le_bytes());
+        o.put(&header.publish_time.to_le_bytes());
+        o.put(data);
+        Ok(())
+    }
+
+    fn put(&mut self, b: &[u8]) -> io::Result<()> {
+        self.out.write_all(b)?;
+        self.crc.update(b);
+        self.pos += b.len() as u64;
+        Ok(())
+    }
+
+    /// Closes the open chunk, if any: compresses it here or sends it to the threads, and
+    /// writes the chunks that are back in their turn.
+    fn close_chunk(&mut self) -> io::Result<()> {
+        if self.open.bytes.is_empty() {
+            return Ok(());
+        }
+        let open = std::mem::take(&mut self.open);
+        let Some(p) = &mut self.packers else {
+            return self.emit(pack(open)?);
+        };
+        p.send(open)?;
+        let wait_for = p.in_flight().saturating_sub(self.most_in_flight);
+        for _ in 0..wait_for {
+            self.write_next(true)?;
+        }
+        while self.write_next(false)? {}
+        Ok(())
+    }
+
+    /// Writes the next chunk back from the threads (waiting for it if `wait`); whether one was.
+    fn write_next(&mut self, wait: bool) -> io::Result<bool> {
+        let Some(p) = &mut self.packers else {
+            return Ok(false);
+        };
+        match p.next(wait)? {
+            Some(packed) => self.emit(packed).map(|()| true),
+            None => Ok(false),
+        }
+    }
+
+    /// Closes the open chunk and writes every chunk still out.
+    fn close_all(&mut self) -> io::Result<()> {
+        self.close_chunk()?;
+        while self.write_next(true)? {}
+        Ok(())
+    }
+
+    /// Writes a compressed chunk and its message indexes.
+    fn emit(&mut self, p: Packed) -> io::Result<()> {
+        let start = self.pos;
+        let bounds = p.bounds.unwrap_or((0, 0));
+        let mut h = Fields::default();
+        h.u64(bounds.0)
+            .u64(bounds.1)
+            .u64(p.uncompressed_size)
+            .u32(p.uncompressed_crc)
+            .str("lz4")
+            .u64(p.data.len() as u64);
+        let mut head = vec![op::CHUNK];
+        head.extend_from_slice(&((h.0.len() + p.data.len()) as u64).to_le_bytes());
+        head.extend_from_slice(&h.0);
+        self.put(&head)?;
+        self.put(&p.data)?;
+        let length = self.pos - start;
+        let indexes_at = self.pos;
+        let mut index_offsets = BTreeMap::new();
+        for (ch, entries) in &p.indexes {
+            index_offsets.insert(*ch, self.pos);
+            let mut r = Fields::default();
+            r.u16(*ch).u32((entries.len() * 16) as u32);
+            for (t, at) in entries {
+                r.u64(*t).u64(*at);
+            }
+            self.record(op::MESSAGE_INDEX, &r.0)?;
+        }
+        self.chunks.push(ChunkIndex {
+            bounds,
+            start,
+            length,
+            index_offsets,
+            index_length: self.pos - indexes_at,
+            compressed_size: p.data.len() as u64,
+            uncompressed_size: p.uncompressed_size,
+        });
+        Ok(())
+    }
+
+    /// A record outside the chunks: opcode, length, body.
+    fn record(&mut self, opcode: u8, body: &[u8]) -> io::Result<()> {
+        self.put(&[opcode])?;
+        self.put(&(body.len() as u64).to_le_bytes())?;
+        self.put(body)
+    }
+
+    /// Closes the open chunk and writes every chunk out, then flushes the writer.
+    pub(crate) fn flush(&mut self) -> io::Result<()> {
+        self.close_all()?;
+        self.out.flush()
+    }
+
+    /// Writes a metadata record (after closing the open chunk).
+    pub(crate) fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> io::Result<()> {
+        self.close_all()?;
+        let offset = self.pos;
+        let mut r = Fields::default();
+        r.str(name).string_map(metadata);
+        self.record(op::METADATA, &r.0)?;
+        self.metadata.push((offset, self.pos - offset, name.into()));
+        Ok(())
+    }
+
+    /// Ends the data section and writes the summary (schemas and channels in id order,
+    /// statistics, chunk and metadata indexes, their offsets) and the footer; returns the
+    /// writer.
+    pub(crate) fn finish(mut self) -> io::Result<W> {
+        self.close_all()?;
+        let data_crc = self.crc.clone().finalize();
+        self.record(op::DATA_END, &data_crc.to_le_bytes())?;
+        let mut s = Summary {
+            start: self.pos,
+            bytes: Vec::new(),
+            offsets: Vec::new(),
+            group_start: 0,
+        };
+        for (i, x) in self.schemas.iter().enumerate() {
+            let mut r = Fields::default();
+            r.u16(i as u16 + 1).str(&x.name).str(&x.encoding);
+            r.u32(x.data.len() as u32);
+            r.0.extend_from_slice(&x.data);
+            s.record(op::SCHEMA, &r.0);
+        }
+        s.group(op::SCHEMA);
+        for (i, c) in self.channels.iter().enumerate() {
+            let mut r = Fields::default();
+            r.u16(i as u16 + 1)
+                .u16(c.schema_id)
+                .str(&c.topic)
+                .str(&c.encoding)
+                .string_map(&c.metadata);
+            s.record(op::CHANNEL, &r.0);
+        }
+        s.group(op::CHANNEL);
+        let bounds = self.bounds.unwrap_or((0, 0));
+        let mut r = Fields::default();
+        r.u64(self.counts.values().sum())
+            .u16(self.schemas.len() as u16)
+            .u32(self.channels.len() as u32)
+            .u32(0)
+            .u32(self.metadata.len() as u32)
+            .u32(self.chunks.len() as u32)
+            .u64(bounds.0)
+            .u64(bounds.1)
+            .int_map(&self.counts);
+        s.record(op::STATISTICS, &r.0);
+        s.group(op::STATISTICS);
+        for c in &self.chunks {
+            let mut r = Fields::default();
+            r.u64(c.bounds.0)
+                .u64(c.bounds.1)
+                .u64(c.start)
+                .u64(c.length)
+                .int_map(&c.index_offsets)
+                .u64(c.index_length)
+                .str("lz4")
+                .u64(c.compressed_size)
+                .u64(c.uncompressed_size);
+            s.record(op::CHUNK_INDEX, &r.0);
+        }
+        s.group(op::CHUNK_INDEX);
+        for (offset, length, name) in &self.metadata {
+            let mut r = Fields::default();
+            r.u64(*offset).u64(*length).str(name);
+            s.record(op::METADATA_INDEX, &r.0);
+        }
+        s.group(op::METADATA_INDEX);
+        let offsets_start = s.start + s.bytes.len() as u64;
+        let summary_start = if s.bytes.is_empty() { 0 } else { s.start };
+        for (group, start, len) in std::mem::take(&mut s.offsets) {
+            let mut r = Fields::default();
+            r.0.push(group);
+            r.u64(start).u64(len);
+            s.record(op::SUMMARY_OFFSET, &r.0);
+        }
+        let mut tail = s.bytes;
+        tail.push(op::FOOTER);
+        tail.extend_from_slice(&20u64.to_le_bytes());
+        tail.extend_from_slice(&summary_start.to_le_bytes());
+        tail.extend_from_slice(&offsets_start.to_le_bytes());
+        let crc = crc32fast::hash(&tail);
+        tail.extend_from_slice(&crc.to_le_bytes());
+        tail.extend_from_slice(mcap::MAGIC);
+        self.out.write_all(&tail)?;
+        self.out.flush()?;
+        drop(self.packers.take());
+        Ok(self.out)
+    }
+}
+
+/// The summary section being built: its bytes, where it starts in the file, and the groups
+/// of records written (opcode, start, length) for the summary offsets.
+struct Summary {
+    start: u64,
+    bytes: Vec<u8>,
+    offsets: Vec<(u8, u64, u64)>,
+    group_start: usize,
+}
+
+impl Summary {
+    fn record(&mut self, opcode: u8, body: &[u8]) {
+        self.bytes.push(opcode);
+        self.bytes
+            .extend_from_slice(&(body.len() as u64).to_le_bytes());
+        self.bytes.extend_from_slice(body);
+    }
+
+    /// Ends the group of `opcode` records written since the last: an offset record for it if
+    /// it holds any (the crate leaves empty groups out).
+    fn group(&mut self, opcode: u8) {
+        let len = self.bytes.len() - self.group_start;
+        if len > 0 {
+            self.offsets
+                .push((opcode, self.start + self.group_start as u64, len as u64));
+        }
+        self.group_start = self.bytes.len();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Writes the same file through the mcap crate and through [`McapOut`] with `threads`
+    /// compression threads (started after the schemas and channels if `late`, as the dataset
+    /// writer starts them): schemas (one added twice), channels, messages of varied sizes over
+    /// many chunks (some larger than an LZ4 block), a flush mid-file, a metadata record.
+    fn both(threads: usize, late: bool, messages: usize) -> (Vec<u8>, Vec<u8>) {
+        let opts = mcap::WriteOptions::new()
+            .disable_seeking(true)
+            .compression(Some(mcap::Compression::Lz4))
+            .profile("p")
+            .library("lib 1");
+        let mut theirs =
+            mcap::Writer::with_options(std::io::Cursor::new(Vec::new()), opts).expect("crate");
+        let early = if late { 0 } else { threads };
+        let mut ours = McapOut::new(Vec::new(), "p", "lib 1", early).expect("ours");
+        let mut meta = BTreeMap::new();
+        meta.insert("k".to_string(), "v".to_string());
+        let none = BTreeMap::new();
+        let s1 = theirs.add_schema("a/A", "ros2msg", b"int32 x").expect("s");
+        assert_eq!(
+            ours.add_schema("a/A", "ros2msg", b"int32 x").expect("s"),
+            s1
+        );
+        let s2 = theirs.add_schema("b/B", "ros2msg", b"").expect("s");
+        assert_eq!(ours.add_schema("b/B", "ros2msg", b"").expect("s"), s2);
+        assert_eq!(
+            ours.add_schema("a/A", "ros2msg", b"int32 x").expect("s"),
+            s1
+        );
+        let mut chans = Vec::new();
+        for (i, (s, topic)) in [(s1, "/a"), (s2, "/b"), (s1, "/c")].into_iter().enumerate() {
+            let m = if i == 1 { &meta } else { &none };
+            let c = theirs.add_channel(s, topic, "cdr", m).expect("c");
+            assert_eq!(ours.add_channel(s, topic, "cdr", m).expect("c"), c);
+            chans.push(c);
+        }
+        if late {
+            ours.compress_on(threads).expect("threads");
+        }
+        let mut x = 0x9e37_79b9u32;
+        for i in 0..messages {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            // Mostly small records, some of 70 kB (past an LZ4 block), some empty.
+            let n = match x % 50 {
+                0 => 70_000,
+                1 => 0,
+                k => 20 + 9 * k as usize,
+            };
+            // Half-random bytes: LZ4 finds some matches, and the file runs to many chunks.
+            let mut y = x | 1;
+            let data: Vec<u8> = (0..n)
+                .map(|j| {
+                    y ^= y << 13;
+                    y ^= y >> 17;
+                    y ^= y << 5;
+                    if j % 2 == 0 {
+                        (y % 251) as u8
+                    } else {
+                        (j % 13) as u8
+                    }
+                })
+                .collect();
+            let h = MessageHeader {
+                channel_id: chans[i % 3],
+                sequence: i as u32,
+                log_time: 1_000 * i as u64 + u64::from(x % 3),
+                publish_time: 7 * i as u64,
+            };
+            theirs.write_to_known_channel(&h, &data).expect("m");
+            ours.write_to_known_channel(&h, &data).expect("m");
+            if i == messages / 3 {
+                theirs.flush().expect("f");
+                ours.flush().expect("f");
+            }
+        }
+        let m = mcap::records::Metadata {
+            name: "vfaug".into(),
+            metadata: meta.clone(),
+        };
+        theirs.write_metadata(&m).expect("meta");
+        ours.write_metadata("vfaug", &meta).expect("meta");
+        theirs.finish().expect("finish");
+        let theirs = theirs.into_inner().into_inner();
+        let ours = ours.finish().expect("finish");
+        (theirs, ours)
+    }
+
+    /// The summary's schemas and channels in id order: the crate writes them in `HashMap`
+    /// order, which `writer::canonicalize_summary` sorts afterwards.
+    fn canonical(bytes: Vec<u8>) -> Vec<u8> {
+        let dir = std::env::temp_dir().join(format!(
+            "vfaug-chunks-{}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        ));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let p = dir.join("f.mcap");
+        std::fs::write(&p, bytes).expect("w");
+        let f = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&p)
+            .expect("open");
+        crate::dataset::writer::canonicalize_summary(&f).expect("canonical");
+        let out = std::fs::read(&p).expect("r");
+        let _ = std::fs::remove_dir_all(&dir);
+        out
+    }
+
+    /// Also the regression of a first version: threads started after the setup records closed
+    /// the chunk that held them, and the pool's datasets differed from in-process.
+    #[test]
+    fn the_crates_bytes_on_one_thread_and_on_several() {
+        for (threads, late) in [(0, false), (1, false), (3, false), (2, true)] {
+            let (theirs, ours) = both(threads, late, 6_000);
+            assert!(
+                theirs.len() > 3 << 20,
+                "{} bytes: want many chunks",
+                theirs.len()
+            );
+            let theirs = canonical(theirs);
+            assert_eq!(theirs.len(), ours.len(), "{threads} threads");
+            let first = theirs.iter().zip(&ours).position(|(a, b)| a != b);
+            assert_eq!(first, None, "{threads} threads: first difference");
+            assert_eq!(canonical(ours.clone()), ours, "ours is in canonical order");
+        }
+    }
+
+    #[test]
+    fn an_empty_file_is_the_crates_too() {
+        let (theirs, ours) = both(2, true, 0);
+        assert_eq!(canonical(theirs), ours);
+    }
+}
