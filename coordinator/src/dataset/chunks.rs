@@ -62,7 +62,7 @@ impl Fields {
 struct Open {
     bytes: Vec<u8>,
     /// The length of each write the crate makes into its compressor, in order.
-    writes: Vec<u32>,
+    writes: Vec<usize>,
     /// The chunk's first and last message time.
     bounds: Option<(u64, u64)>,
     /// Per channel: each message's time and offset in the chunk.
@@ -74,7 +74,7 @@ impl Open {
         // An empty write never reaches the compressor.
         if !b.is_empty() {
             self.bytes.extend_from_slice(b);
-            self.writes.push(b.len() as u32);
+            self.writes.push(b.len());
         }
     }
 
@@ -107,7 +107,7 @@ fn pack(open: Open) -> io::Result<Packed> {
         .build(Vec::with_capacity(open.bytes.len() / 2))?;
     let mut at = 0;
     for &n in &open.writes {
-        let end = at + n as usize;
+        let end = at + n;
         enc.write_all(&open.bytes[at..end])?;
         at = end;
     }
@@ -148,7 +148,12 @@ impl Packers {
                         // The lock is held only while waiting for a job, not compressing it.
                         let job = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
                         let Ok((id, open)) = job else { return };
-                        if tx.send((id, pack(open))).is_err() {
+                        // A panic would leave its chunk's turn unanswered and the writer
+                        // waiting: it comes back as that chunk's error instead.
+                        let packed = std::panic::catch_unwind(|| pack(open)).unwrap_or_else(|_| {
+                            Err(io::Error::other("compressing a chunk panicked"))
+                        });
+                        if tx.send((id, packed)).is_err() {
                             return;
                         }
                     }
@@ -498,7 +503,9 @@ impl<W: Write> McapOut<W> {
         self.put(body)
     }
 
-    /// Closes the open chunk and writes every chunk out, then flushes the writer.
+    /// Closes the open chunk and writes every chunk out, then flushes the writer (what the
+    /// crate's `flush` does; the tests compare files with a flush mid-way).
+    #[cfg(test)]
     pub(crate) fn flush(&mut self) -> io::Result<()> {
         self.close_all()?;
         self.out.flush()
@@ -641,8 +648,9 @@ mod tests {
 
     /// Writes the same file through the mcap crate and through [`McapOut`] with `threads`
     /// compression threads (started after the schemas and channels if `late`, as the dataset
-    /// writer starts them): schemas (one added twice), channels, messages of varied sizes over
-    /// many chunks (some larger than an LZ4 block), a flush mid-file, a metadata record.
+    /// writer starts them): schemas (one added twice), channels (one without a schema, one
+    /// without messages), messages of varied sizes over many chunks (some larger than an LZ4
+    /// block, one larger than a chunk), a flush mid-file, two metadata records.
     fn both(threads: usize, late: bool, messages: usize) -> (Vec<u8>, Vec<u8>) {
         let opts = mcap::WriteOptions::new()
             .disable_seeking(true)
@@ -668,7 +676,15 @@ mod tests {
             s1
         );
         let mut chans = Vec::new();
-        for (i, (s, topic)) in [(s1, "/a"), (s2, "/b"), (s1, "/c")].into_iter().enumerate() {
+        // The last two: without a schema, and without messages.
+        let topics = [
+            (s1, "/a"),
+            (s2, "/b"),
+            (s1, "/c"),
+            (0, "/raw"),
+            (s2, "/quiet"),
+        ];
+        for (i, (s, topic)) in topics.into_iter().enumerate() {
             let m = if i == 1 { &meta } else { &none };
             let c = theirs.add_channel(s, topic, "cdr", m).expect("c");
             assert_eq!(ours.add_channel(s, topic, "cdr", m).expect("c"), c);
@@ -682,10 +698,13 @@ mod tests {
             x ^= x << 13;
             x ^= x >> 17;
             x ^= x << 5;
-            // Mostly small records, some of 70 kB (past an LZ4 block), some empty.
+            // Mostly small records, some of 70 kB (past an LZ4 block), some empty, a few of
+            // 200 kB, and one larger than a chunk.
             let n = match x % 50 {
+                _ if i == messages / 2 => 900_000,
                 0 => 70_000,
                 1 => 0,
+                2 if i % 7 == 0 => 200_000,
                 k => 20 + 9 * k as usize,
             };
             // Half-random bytes: LZ4 finds some matches, and the file runs to many chunks.
@@ -703,7 +722,7 @@ mod tests {
                 })
                 .collect();
             let h = MessageHeader {
-                channel_id: chans[i % 3],
+                channel_id: chans[i % 4],
                 sequence: i as u32,
                 log_time: 1_000 * i as u64 + u64::from(x % 3),
                 publish_time: 7 * i as u64,
@@ -721,6 +740,13 @@ mod tests {
         };
         theirs.write_metadata(&m).expect("meta");
         ours.write_metadata("vfaug", &meta).expect("meta");
+        let m2 = mcap::records::Metadata {
+            name: "second".into(),
+            metadata: BTreeMap::new(),
+        };
+        theirs.write_metadata(&m2).expect("meta");
+        ours.write_metadata("second", &BTreeMap::new())
+            .expect("meta");
         theirs.finish().expect("finish");
         let theirs = theirs.into_inner().into_inner();
         let ours = ours.finish().expect("finish");

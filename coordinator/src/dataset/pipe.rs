@@ -14,6 +14,8 @@ use crate::Context;
 use crate::dataset::chunks::McapOut;
 use mcap::records::MessageHeader;
 use std::io::Write;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
@@ -53,6 +55,9 @@ struct Pipe<W: Write + Send + 'static> {
     batch: Batch,
     /// A batch goes mid-episode once it holds this many bytes.
     batch_bytes: usize,
+    /// Set when the file is abandoned (an error, an interrupt): the thread stops at the next
+    /// batch instead of writing the queued ones.
+    cancel: Arc<AtomicBool>,
 }
 
 impl<W: Write + Send + 'static> Sink<W> {
@@ -76,16 +81,19 @@ impl<W: Write + Send + 'static> Sink<W> {
             return Ok(());
         };
         let (tx, rx) = sync_channel(IN_FLIGHT);
+        let cancel = Arc::new(AtomicBool::new(false));
+        let stop = Arc::clone(&cancel);
         // On a failed spawn the writer is gone with the closure: the dataset fails, and its
         // owner removes the temporary.
         let thread = std::thread::Builder::new()
             .name("vfaug-writer".into())
-            .spawn(move || drain(w, rx))?;
+            .spawn(move || drain(w, rx, &stop))?;
         self.piped = Some(Pipe {
             tx: Some(tx),
             thread: Some(thread),
             batch: Batch::default(),
             batch_bytes,
+            cancel,
         });
         Ok(())
     }
@@ -154,14 +162,18 @@ impl<W: Write + Send + 'static> Pipe<W> {
 impl<W: Write + Send + 'static> Drop for Pipe<W> {
     fn drop(&mut self) {
         // Unfinished (an error upstream): the thread drops its writer before the dataset's owner
-        // removes the temporary file.
+        // removes the temporary file, without writing what is still queued.
+        self.cancel.store(true, Ordering::Relaxed);
         let _ = self.join();
     }
 }
 
 /// The writer thread: the messages in the order sent, then the writer back.
-fn drain<W: Write>(mut w: McapOut<W>, rx: Receiver<Batch>) -> Joined<W> {
+fn drain<W: Write>(mut w: McapOut<W>, rx: Receiver<Batch>, cancel: &AtomicBool) -> Joined<W> {
     for b in rx {
+        if cancel.load(Ordering::Relaxed) {
+            break;
+        }
         let mut start = 0;
         for (header, end) in &b.msgs {
             w.write_to_known_channel(header, &b.bytes[start..*end])?;

@@ -37,7 +37,8 @@ pub struct DatasetCounts {
     pub transitions: u64,
     /// SHA-256 of the finished file (hex), hashed as it was written; empty until `finish`.
     pub sha256: String,
-    /// CPU time of the writer's own thread (s), when it had one ([`DatasetWriter::use_executor`]).
+    /// CPU time of the writer's own thread (s), when it had one ([`DatasetWriter::use_executor`]):
+    /// a measurement, not part of what the dataset is (compare counts without it).
     pub writer_thread_cpu_s: Option<f64>,
 }
 
@@ -52,10 +53,9 @@ impl DatasetCounts {
 pub struct DatasetWriter {
     /// `None` once finished; dropping an unfinished writer removes the temporary file.
     w: Option<Sink<Latched>>,
-    /// The first I/O error of the file under `w`, which mcap never sees (see [`Latched`]).
+    /// The first I/O error of the file under `w`, which the MCAP writer never sees (see
+    /// [`Latched`]).
     failure: Failure,
-    /// Set once the data section's chunks are written: [`Latched`] stops hashing there.
-    tap_off: Arc<AtomicBool>,
     tmp: PathBuf,
     path: PathBuf,
     episode_ch: u16,
@@ -104,20 +104,17 @@ impl DatasetWriter {
     /// what `cfg.dataset` asks for (scene, cameras) with the geometry of `cfg.task`.
     pub fn create(path: &Path, prov: Provenance, cfg: &Config) -> crate::Result<Self> {
         let tmp = vfaug_protocol::episodes::temp_path(path);
-        // Read access too: the summary is reordered in place at the end.
         let file = std::fs::OpenOptions::new()
-            .read(true)
             .write(true)
             .create(true)
             .truncate(true)
             .open(&tmp)
             .with_context(|| format!("creating {}", tmp.display()))?;
-        // Every chunk is written once, in order, so the file is hashed as it is written instead
+        // Every byte is written once, in order, so the file is hashed as it is written instead
         // of read back.
         let failure = Failure::default();
-        let tap_off = Arc::new(AtomicBool::new(false));
         let mut w = McapOut::new(
-            Latched::new(BufWriter::new(file), &failure, &tap_off),
+            Latched::new(BufWriter::new(file), &failure),
             "vfaug",
             &format!("vfaug {}", env!("CARGO_PKG_VERSION")),
             0,
@@ -155,7 +152,6 @@ impl DatasetWriter {
             _signals: crate::util::signal::Region::enter(),
             w: Some(Sink::inline(w)),
             failure,
-            tap_off,
             tmp,
             path: path.to_path_buf(),
             episode_ch,
@@ -378,31 +374,26 @@ impl DatasetWriter {
         })
     }
 
-    /// Writes the metadata and the summary, orders the summary, renames the file into place and
-    /// returns its SHA-256 and the writer thread's CPU time.
+    /// Writes the metadata and the summary, renames the file into place and returns its SHA-256
+    /// and the writer thread's CPU time.
     fn finish_file(
         &self,
         sink: Sink<Latched>,
         metadata: BTreeMap<String, String>,
     ) -> crate::Result<(String, Option<f64>)> {
         let (mut w, cpu) = sink.into_writer()?;
-        // The last chunk; everything after it (metadata, summary, footer) is hashed from the file
-        // once the summary is in its final order.
-        w.flush()?;
-        self.tap_off.store(true, Ordering::Relaxed);
         w.write_metadata("vfaug", &metadata)?;
         let latched = w.finish()?;
         if let Some(e) = self.failure.take() {
             return Err(e.into());
         }
-        let (hasher, hashed) = (latched.hasher, latched.hashed);
+        let sha = crate::util::hash::hex(&sha2::Digest::finalize(latched.hasher));
         let file = latched
             .inner
             .into_inner()
             .map_err(|e| e.into_error())
             .context("flushing")?;
         file.sync_all().context("syncing")?;
-        let sha = hash_rest(hasher, &file, hashed).context("hashing the summary")?;
         std::fs::rename(&self.tmp, &self.path)
             .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
         Ok((sha, cpu))
@@ -412,28 +403,37 @@ impl DatasetWriter {
 impl Drop for DatasetWriter {
     fn drop(&mut self) {
         // Unfinished (an error or an interrupt): nothing may remain, not even the temporary.
-        if self.w.take().is_some() {
+        if let Some(w) = self.w.take() {
+            // The writer thread, if any, ends first.
+            drop(w);
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
 }
 
-/// The first I/O error under an MCAP writer, shared between the writer's sink and its owner.
+/// The first I/O error under an MCAP writer, shared between the writer's sink (maybe on the
+/// writer thread) and its owner. Once set it stays set, after its error has been taken, so the
+/// file takes no more writes.
 #[derive(Debug, Default, Clone)]
-struct Failure(Arc<Mutex<Option<std::io::Error>>>);
+struct Failure {
+    error: Arc<Mutex<Option<std::io::Error>>>,
+    failed: Arc<AtomicBool>,
+}
 
 impl Failure {
     fn set(&self, e: std::io::Error) {
-        let mut g = self.0.lock().unwrap_or_else(|p| p.into_inner());
-        g.get_or_insert(e);
+        let mut g = self.error.lock().unwrap_or_else(|p| p.into_inner());
+        if !self.failed.swap(true, Ordering::Relaxed) {
+            *g = Some(e);
+        }
     }
 
     fn is_set(&self) -> bool {
-        self.0.lock().unwrap_or_else(|p| p.into_inner()).is_some()
+        self.failed.load(Ordering::Relaxed)
     }
 
     fn take(&self) -> Option<std::io::Error> {
-        self.0.lock().unwrap_or_else(|p| p.into_inner()).take()
+        self.error.lock().unwrap_or_else(|p| p.into_inner()).take()
     }
 }
 
@@ -444,25 +444,20 @@ impl Failure {
 /// Why: a disk that fills at the dataset's first bytes crashed `generate` in mcap 0.24's writer
 /// (`full_disk_at_the_first_bytes_of_the_dataset`); one error, reported once, at the file.
 ///
-/// It also hashes the bytes as they pass, up to the end of the data section's chunks (until
-/// `tap_off` is set), so the finished file is not read back to be hashed.
+/// It also hashes the bytes as they pass (nothing seeks or rewrites), so the finished file is
+/// not read back to be hashed.
 struct Latched {
     inner: BufWriter<File>,
     failure: Failure,
-    /// SHA-256 of the bytes `0..hashed`.
     hasher: sha2::Sha256,
-    hashed: u64,
-    tap_off: Arc<AtomicBool>,
 }
 
 impl Latched {
-    fn new(inner: BufWriter<File>, failure: &Failure, tap_off: &Arc<AtomicBool>) -> Self {
+    fn new(inner: BufWriter<File>, failure: &Failure) -> Self {
         Self {
             inner,
             failure: failure.clone(),
             hasher: sha2::Digest::new(),
-            hashed: 0,
-            tap_off: tap_off.clone(),
         }
     }
 
@@ -476,10 +471,7 @@ impl std::io::Write for Latched {
         if !self.failed() {
             match self.inner.write(buf) {
                 Ok(n) => {
-                    if !self.tap_off.load(Ordering::Relaxed) {
-                        sha2::Digest::update(&mut self.hasher, &buf[..n]);
-                        self.hashed += n as u64;
-                    }
+                    sha2::Digest::update(&mut self.hasher, &buf[..n]);
                     return Ok(n);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Err(e),
@@ -497,16 +489,6 @@ impl std::io::Write for Latched {
         }
         Ok(())
     }
-}
-
-/// Finishes `h`, the SHA-256 of `file`'s first `from` bytes, with the rest of the file.
-fn hash_rest(mut h: sha2::Sha256, file: &File, from: u64) -> std::io::Result<String> {
-    use std::os::unix::fs::FileExt;
-    let len = file.metadata()?.len();
-    let mut rest = vec![0u8; len.saturating_sub(from) as usize];
-    file.read_exact_at(&mut rest, from)?;
-    sha2::Digest::update(&mut h, &rest);
-    Ok(crate::util::hash::hex(&sha2::Digest::finalize(h)))
 }
 
 /// Sorts the schema and channel records of the summary section by id and fixes the footer CRC.
