@@ -165,7 +165,7 @@ pub fn pool(
             let (side, (w, all)) = (&mut pools[k], sides[k]);
             let mut opts = crate::exec::pool::PoolOptions::new(w);
             if all {
-                opts.active = w;
+                opts.oversubscribe();
             }
             let mut p = crate::exec::pool::Pool::start(&cfg, opts)?;
             // Throughput, not start-up: `start` returns with the first worker ready, and a run

@@ -45,7 +45,7 @@ impl Placement {
         check_pool_workers(cfg, n)?;
         let mut opts = crate::exec::pool::PoolOptions::new(n);
         if self.oversubscribe {
-            opts.active = n;
+            opts.oversubscribe();
         }
         opts.render_threads = self.render_threads;
         Ok(Box::new(crate::exec::pool::Pool::start(cfg, opts)?))

@@ -113,7 +113,7 @@ fn pool_round(ctx: &Ctx<'_>, round: u64, slow: bool) -> crate::Result<Round> {
     let seen = Arc::new(std::sync::Mutex::new(Vec::<u32>::new()));
     let mut opts = PoolOptions::new(ctx.workers);
     // Many workers on few cores is the point: every one takes shards, none stands by.
-    opts.active = ctx.workers;
+    opts.oversubscribe();
     opts.shard_size = 1;
     opts.hang_timeout = ctx.hang_timeout;
     opts.start_timeout = (ctx.hang_timeout * 3).max(Duration::from_secs(3));

@@ -395,7 +395,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     let mut pool_opts = crate::exec::pool::PoolOptions::new(workers);
     pool_opts.handle_signals = false;
     if args.oversubscribe {
-        pool_opts.active = workers;
+        pool_opts.oversubscribe();
     }
     eprintln!(
         "vfaug serve: {} (pid {}), {workers} workers ({} taking shards at once), units of {} \

@@ -99,6 +99,12 @@ impl PoolOptions {
             replay_starts: false,
         }
     }
+
+    /// Every worker takes shards (`--oversubscribe`): more workers than cores time-share them
+    /// instead of standing by as spares.
+    pub fn oversubscribe(&mut self) {
+        self.active = self.workers;
+    }
 }
 
 /// The worker pool.
