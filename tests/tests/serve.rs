@@ -19,7 +19,7 @@ use vfaug_tests::path_str as s;
 fn start_daemon(state: &Path) -> Child {
     Command::new(bin("vfaug"))
         .args(["serve", "--state-dir", s(state), "--workers", "2"])
-        .args(["--unit-items", "4"])
+        .args(["--unit-items", "4", "--render-threads", "1"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

@@ -58,6 +58,8 @@ pub struct ServeOptions {
     /// Every worker takes shards, even beyond the cores (else one a core does, the rest stand
     /// by as spares).
     pub oversubscribe: bool,
+    /// Threads that render camera images (default: one a worker).
+    pub render_threads: Option<usize>,
     /// The owner's group may use the daemon too: state dir 0750 and socket 0660 (else 0700 and
     /// 0600, the owner only).
     pub group_access: bool,
@@ -394,6 +396,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     let listener_thread = std::thread::spawn(move || dl.listen(listener));
     let mut pool_opts = crate::exec::pool::PoolOptions::new(workers);
     pool_opts.handle_signals = false;
+    pool_opts.render_threads = args.render_threads;
     if args.oversubscribe {
         pool_opts.oversubscribe();
     }

@@ -139,6 +139,15 @@ fn flag_render_threads_zero() {
 }
 
 #[test]
+fn flag_serve_render_threads_zero() {
+    let dir = TempDir::new("bi-flag-serve-render-threads");
+    let state = dir.join("state");
+    let o = run(&["serve", "--state-dir", s(&state), "--render-threads", "0"]);
+    fails(&o, 2, &["'--render-threads <N>'", "0 is not in 1..=1024"]);
+    assert!(!state.exists(), "no state directory made");
+}
+
+#[test]
 fn flag_eval_episodes_zero() {
     let o = run(&[
         "eval",
