@@ -170,6 +170,12 @@ impl DatasetWriter {
         Ok(me)
     }
 
+    /// A write's outcome as this dataset's: its error, else the file's first write error.
+    fn check(&self, r: crate::Result<()>) -> crate::Result<()> {
+        r.with_context(|| format!("writing the dataset {}", self.path.display()))?;
+        self.check_io()
+    }
+
     /// The first write error of the file, if one happened, as the error of this dataset.
     fn check_io(&self) -> crate::Result<()> {
         match self.failure.take() {
@@ -180,6 +186,11 @@ impl DatasetWriter {
         }
     }
 
+    /// The MCAP sink, until `finish`.
+    fn sink(&mut self) -> crate::Result<&mut Sink<Latched>> {
+        self.w.as_mut().context("the dataset writer is finished")
+    }
+
     fn msg(&mut self, channel: u16, t: u64, data: &[u8]) -> crate::Result<()> {
         let header = MessageHeader {
             channel_id: channel,
@@ -188,12 +199,8 @@ impl DatasetWriter {
             publish_time: t,
         };
         self.seq = self.seq.wrapping_add(1);
-        self.w
-            .as_mut()
-            .context("the dataset writer is finished")?
-            .write(&header, data)
-            .with_context(|| format!("writing the dataset {}", self.path.display()))?;
-        self.check_io()
+        let r = self.sink()?.write(&header, data);
+        self.check(r)
     }
 
     /// Appends episodes in the order given.
@@ -223,12 +230,8 @@ impl DatasetWriter {
         cams.render_each(steps, stamp, |t, images| {
             self.write_step(ep, index, t, stamp(t), images, &mut c)
         })?;
-        self.w
-            .as_mut()
-            .context("the dataset writer is finished")?
-            .end_episode()
-            .with_context(|| format!("writing the dataset {}", self.path.display()))?;
-        self.check_io()?;
+        let r = self.sink()?.end_episode();
+        self.check(r)?;
         self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
         self.counts.by_source[ep.id.source as usize] += 1;
         self.counts.transitions += ep.actions.len() as u64;
@@ -268,29 +271,32 @@ impl DatasetWriter {
 
     /// Sets the writer up for a run on `exec`: the camera images render on its render threads,
     /// and where `exec` asks for it (a pool, whose loop thread merges the workers' results) the
-    /// file is written on a thread of its own with its chunks compressed on others, one for
-    /// every four workers or render threads. The file is the same either way.
+    /// file is written on threads of its own. The file is the same either way.
     pub fn use_executor(&mut self, exec: &dyn crate::exec::Executor) -> crate::Result<()> {
-        self.set_render_threads(exec.render_threads());
+        let render = exec.render_threads();
+        self.set_render_threads(render);
         if exec.writer_thread() {
-            let feeders = exec.render_threads().max(exec.active_workers());
-            self.write_on_own_thread(feeders.div_ceil(4))?;
+            self.write_on_own_thread(render.max(exec.active_workers()))?;
         }
         Ok(())
     }
 
     /// From here on, writes the file on a thread of its own (the records, checksums and the
-    /// writes, beside the caller's encoding) and compresses its chunks on `compressors`
-    /// threads more (at least one); the file is the same.
-    pub fn write_on_own_thread(&mut self, compressors: usize) -> crate::Result<()> {
-        self.pipe(crate::dataset::pipe::BATCH_BYTES, compressors.max(1))
+    /// writes, beside the caller's encoding) and compresses its chunks on one thread more for
+    /// every four of the `feeders` (workers or render threads) producing its messages; the
+    /// file is the same.
+    pub fn write_on_own_thread(&mut self, feeders: usize) -> crate::Result<()> {
+        self.pipe(
+            crate::dataset::pipe::BATCH_BYTES,
+            feeders.div_ceil(4).max(1),
+        )
     }
 
     /// Moves the file's writing to a thread of its own, the messages handed over an episode at
     /// a time (or `batch_bytes` at a time within one), with chunks compressed on `compressors`
     /// threads (0: on the writer's).
     pub(crate) fn pipe(&mut self, batch_bytes: usize, compressors: usize) -> crate::Result<()> {
-        let sink = self.w.as_mut().context("the dataset writer is finished")?;
+        let sink = self.sink()?;
         if let Some(w) = sink.writer_mut() {
             w.compress_on(compressors)
                 .context("starting the chunk compression threads")?;

@@ -53,7 +53,7 @@ pub fn merge_into(
     let cores = crate::util::cpu::cores();
     w.set_render_threads(cores);
     if cores > 1 {
-        w.write_on_own_thread(cores.div_ceil(4))?;
+        w.write_on_own_thread(cores)?;
     }
     let mut walks: Vec<PhaseWalk> = Vec::new();
     let mut computed = 0;

@@ -330,9 +330,7 @@ fn fill_the_disk_during_generate(name: &str, exec: &[&str]) {
     )
     .expect("w");
     let before = tree(&dir.0);
-    let mut args = force_generate(&cfg, &out).to_vec();
-    args.retain(|a| *a != "--in-process");
-    args.extend_from_slice(exec);
+    let args = force_generate_on(&cfg, &out, exec);
     let (o, reason) = if mount.is_some() {
         let child = Command::new(bin("vfaug"))
             .args(args)
@@ -377,17 +375,27 @@ fn run_on_full_disk(mounted: bool, args: &[&str]) -> (Output, &'static str) {
 
 /// `generate --force` of `cfg` into `out`, in-process and quiet: the run the full-disk tests
 /// start over an earlier dataset.
-fn force_generate<'a>(cfg: &'a std::path::Path, out: &'a std::path::Path) -> [&'a str; 8] {
-    [
+fn force_generate<'a>(cfg: &'a std::path::Path, out: &'a std::path::Path) -> Vec<&'a str> {
+    force_generate_on(cfg, out, &["--in-process"])
+}
+
+/// [`force_generate`] on the executor the flags `exec` name.
+fn force_generate_on<'a>(
+    cfg: &'a std::path::Path,
+    out: &'a std::path::Path,
+    exec: &[&'a str],
+) -> Vec<&'a str> {
+    let mut args = vec![
         "generate",
         "--config",
         s(cfg),
         "--out",
         s(out),
         "--force",
-        "--in-process",
         "-q",
-    ]
+    ];
+    args.extend_from_slice(exec);
+    args
 }
 
 /// `vfaug args` with files limited to `blocks` × 512 bytes (`RLIMIT_FSIZE`; a write past it

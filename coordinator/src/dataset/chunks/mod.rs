@@ -59,20 +59,24 @@ impl Fields {
     }
 }
 
-/// A schema or channel as added, to give content added twice its first id (as the crate does).
-#[derive(PartialEq)]
-struct Schema {
-    name: String,
-    encoding: String,
-    data: Vec<u8>,
+/// A schema or channel as added: its content, to give content added twice its first id (as the
+/// crate does), and its record's body, written into the open chunk and again in the summary.
+struct Added<C> {
+    content: C,
+    body: Vec<u8>,
 }
 
-#[derive(PartialEq)]
-struct Channel {
-    schema_id: u16,
-    topic: String,
-    encoding: String,
-    metadata: BTreeMap<String, String>,
+/// A schema's name, encoding and data.
+type SchemaContent = (String, String, Vec<u8>);
+
+/// A channel's schema id, topic, message encoding and metadata.
+type ChannelContent = (u16, String, String, BTreeMap<String, String>);
+
+/// A record's opcode and length, the 9 bytes before its body.
+fn prefix(opcode: u8, len: usize) -> [u8; 9] {
+    let mut p = [opcode; 9];
+    p[1..].copy_from_slice(&(len as u64).to_le_bytes());
+    p
 }
 
 /// One chunk's entry in the summary.
@@ -92,8 +96,8 @@ pub(crate) struct McapOut<W: Write> {
     /// Bytes written, and the CRC of the data section so far.
     pos: u64,
     crc: crc32fast::Hasher,
-    schemas: Vec<Schema>,
-    channels: Vec<Channel>,
+    schemas: Vec<Added<SchemaContent>>,
+    channels: Vec<Added<ChannelContent>>,
     open: Open,
     /// `None`: chunks compress on the caller's thread.
     packers: Option<Packers>,
@@ -118,34 +122,30 @@ impl<W: Write> McapOut<W> {
         library: &str,
         threads: usize,
     ) -> io::Result<Self> {
-        let mut crc = crc32fast::Hasher::new();
-        let mut head = mcap::MAGIC.to_vec();
         let mut h = Fields::default();
         h.str(profile).str(library);
-        head.push(op::HEADER);
-        head.extend_from_slice(&(h.0.len() as u64).to_le_bytes());
+        let mut head = mcap::MAGIC.to_vec();
+        head.extend_from_slice(&prefix(op::HEADER, h.0.len()));
         head.extend_from_slice(&h.0);
         out.write_all(&head)?;
+        let mut crc = crc32fast::Hasher::new();
         crc.update(&head);
-        let packers = if threads > 0 {
-            Some(Packers::start(threads)?)
-        } else {
-            None
-        };
-        Ok(Self {
+        let mut me = Self {
             out,
             pos: head.len() as u64,
             crc,
             schemas: Vec::new(),
             channels: Vec::new(),
             open: Open::default(),
-            packers,
-            most_in_flight: 2 * threads,
+            packers: None,
+            most_in_flight: 0,
             chunks: Vec::new(),
             bounds: None,
             counts: BTreeMap::new(),
             metadata: Vec::new(),
-        })
+        };
+        me.compress_on(threads)?;
+        Ok(me)
     }
 
     /// Compresses the chunks from here on on `threads` threads (0: on the caller's); the bytes
@@ -171,12 +171,8 @@ impl<W: Write> McapOut<W> {
         encoding: &str,
         data: &[u8],
     ) -> io::Result<u16> {
-        let s = Schema {
-            name: name.into(),
-            encoding: encoding.into(),
-            data: data.into(),
-        };
-        if let Some(i) = self.schemas.iter().position(|x| *x == s) {
+        let content = (name.to_string(), encoding.to_string(), data.to_vec());
+        if let Some(i) = self.schemas.iter().position(|x| x.content == content) {
             return Ok(i as u16 + 1);
         }
         let id = u16::try_from(self.schemas.len() + 1)
@@ -184,8 +180,11 @@ impl<W: Write> McapOut<W> {
         let mut h = Fields::default();
         h.u16(id).str(name).str(encoding);
         let len = (data.len() as u32).to_le_bytes();
+        // Into the chunk in the crate's three writes: header fields, data length, data.
         self.open.record(op::SCHEMA, &[&h.0, &len, data]);
-        self.schemas.push(s);
+        h.0.extend_from_slice(&len);
+        h.0.extend_from_slice(data);
+        self.schemas.push(Added { content, body: h.0 });
         Ok(id)
     }
 
@@ -198,13 +197,13 @@ impl<W: Write> McapOut<W> {
         encoding: &str,
         metadata: &BTreeMap<String, String>,
     ) -> io::Result<u16> {
-        let c = Channel {
+        let content = (
             schema_id,
-            topic: topic.into(),
-            encoding: encoding.into(),
-            metadata: metadata.clone(),
-        };
-        if let Some(i) = self.channels.iter().position(|x| *x == c) {
+            topic.to_string(),
+            encoding.to_string(),
+            metadata.clone(),
+        );
+        if let Some(i) = self.channels.iter().position(|x| x.content == content) {
             return Ok(i as u16 + 1);
         }
         if schema_id != 0 && usize::from(schema_id) > self.schemas.len() {
@@ -221,7 +220,7 @@ impl<W: Write> McapOut<W> {
             .str(encoding)
             .string_map(metadata);
         self.open.record(op::CHANNEL, &[&r.0]);
-        self.channels.push(c);
+        self.channels.push(Added { content, body: r.0 });
         Ok(id)
     }
 
@@ -245,13 +244,15 @@ impl<W: Write> McapOut<W> {
         o.bounds = widen(o.bounds, t);
         let at = o.bytes.len() as u64;
         o.indexes.entry(ch).or_default().push((t, at));
-        o.put(&[op::MESSAGE]);
-        o.put(&(22 + data.len() as u64).to_le_bytes());
-        o.put(&ch.to_le_bytes());
-        o.put(&header.sequence.to_le_bytes());
-        o.put(&t.to_le_bytes());
-        o.put(&header.publish_time.to_le_bytes());
-        o.put(data);
+        // The header field by field, as the crate writes it.
+        let parts: [&[u8]; 5] = [
+            &ch.to_le_bytes(),
+            &header.sequence.to_le_bytes(),
+            &t.to_le_bytes(),
+            &header.publish_time.to_le_bytes(),
+            data,
+        ];
+        o.record(op::MESSAGE, &parts);
         Ok(())
     }
 
@@ -310,10 +311,8 @@ impl<W: Write> McapOut<W> {
             .u32(p.uncompressed_crc)
             .str("lz4")
             .u64(p.data.len() as u64);
-        let mut head = vec![op::CHUNK];
-        head.extend_from_slice(&((h.0.len() + p.data.len()) as u64).to_le_bytes());
-        head.extend_from_slice(&h.0);
-        self.put(&head)?;
+        self.put(&prefix(op::CHUNK, h.0.len() + p.data.len()))?;
+        self.put(&h.0)?;
         self.put(&p.data)?;
         let length = self.pos - start;
         let indexes_at = self.pos;
@@ -341,8 +340,7 @@ impl<W: Write> McapOut<W> {
 
     /// A record outside the chunks: opcode, length, body.
     fn record(&mut self, opcode: u8, body: &[u8]) -> io::Result<()> {
-        self.put(&[opcode])?;
-        self.put(&(body.len() as u64).to_le_bytes())?;
+        self.put(&prefix(opcode, body.len()))?;
         self.put(body)
     }
 
@@ -382,22 +380,12 @@ impl<W: Write> McapOut<W> {
             offsets: Vec::new(),
             group_start: 0,
         };
-        for (i, x) in self.schemas.iter().enumerate() {
-            let mut r = Fields::default();
-            r.u16(i as u16 + 1).str(&x.name).str(&x.encoding);
-            r.u32(x.data.len() as u32);
-            r.0.extend_from_slice(&x.data);
-            s.record(op::SCHEMA, &r.0);
+        for x in &self.schemas {
+            s.record(op::SCHEMA, &x.body);
         }
         s.group(op::SCHEMA);
-        for (i, c) in self.channels.iter().enumerate() {
-            let mut r = Fields::default();
-            r.u16(i as u16 + 1)
-                .u16(c.schema_id)
-                .str(&c.topic)
-                .str(&c.encoding)
-                .string_map(&c.metadata);
-            s.record(op::CHANNEL, &r.0);
+        for c in &self.channels {
+            s.record(op::CHANNEL, &c.body);
         }
         s.group(op::CHANNEL);
         let bounds = self.bounds.unwrap_or((0, 0));
@@ -442,8 +430,7 @@ impl<W: Write> McapOut<W> {
             s.record(op::SUMMARY_OFFSET, &r.0);
         }
         let mut tail = s.bytes;
-        tail.push(op::FOOTER);
-        tail.extend_from_slice(&20u64.to_le_bytes());
+        tail.extend_from_slice(&prefix(op::FOOTER, 20));
         tail.extend_from_slice(&summary_start.to_le_bytes());
         tail.extend_from_slice(&offsets_start.to_le_bytes());
         let crc = crc32fast::hash(&tail);
@@ -467,9 +454,7 @@ struct Summary {
 
 impl Summary {
     fn record(&mut self, opcode: u8, body: &[u8]) {
-        self.bytes.push(opcode);
-        self.bytes
-            .extend_from_slice(&(body.len() as u64).to_le_bytes());
+        self.bytes.extend_from_slice(&prefix(opcode, body.len()));
         self.bytes.extend_from_slice(body);
     }
 
