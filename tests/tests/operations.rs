@@ -184,6 +184,12 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
             .expect("in-process"),
     );
     assert!(0.0 < coord && coord < whole, "{coord} vs {whole}: {pool}");
+    // The simulation runs in the workers: their CPU time a transition, read from /proc around
+    // the run, is above zero there (null where /proc cannot be read).
+    match pool["pool_2_worker_cpu_us_per_transition"].as_f64() {
+        Some(w) => assert!(w > 0.0, "{w}: {pool}"),
+        None => assert!(!on_linux(), "worker CPU missing: {pool}"),
+    }
     // Of it, the loop's thread (what bounds the workers one coordinator feeds) is a part.
     let lp = pool["pool_2_coordinator_loop_cpu_us_per_transition"]
         .as_f64()

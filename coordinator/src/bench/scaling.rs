@@ -113,6 +113,9 @@ struct PoolSide {
     /// busier of the two bounds the workers one coordinator can feed.
     loop_us: Vec<f64>,
     writer_us: Vec<f64>,
+    /// The workers' CPU time a transition, all of them: beside the in-process job's, what
+    /// moving the simulation into processes of their own costs or saves.
+    worker_us: Vec<f64>,
 }
 
 /// The `vfaug bench pool` command.
@@ -171,7 +174,13 @@ pub fn pool(
             // Throughput, not start-up: `start` returns with the first worker ready, and a run
             // of a few seconds lost up to a fifth of pool(2) to the second one coming up.
             p.wait_all_ready()?;
+            let w0 = p.workers_cpu_seconds();
             let run = timed_main_job(&cfg, &mut p, 0)?;
+            let w1 = p.workers_cpu_seconds();
+            side.worker_us.push(match (w0, w1) {
+                (Some(a), Some(b)) => 1e6 * (b - a) / run.transitions.max(1) as f64,
+                _ => f64::NAN,
+            });
             let (e, w_us) = (run.exec, 1e6 * run.secs * p.active() as f64);
             side.idle.push(e.worker_idle_us as f64 / w_us);
             side.between.push(1.0 - e.run_us as f64 / (1e6 * run.secs));
@@ -240,6 +249,7 @@ pub fn pool(
         let st = median(&side.steal);
         let (cu, lu) = (median(&side.coord_us), median(&side.loop_us));
         let wu = median(&side.writer_us);
+        let ku = median(&side.worker_us);
         // `max` passes over a NaN: without a writer thread the loop's is the bound.
         let feeds = in_cpu / lu.max(wu);
         let (name, key) = match (all, w > cores) {
@@ -253,10 +263,11 @@ pub fn pool(
         rep.line(format!(
             "  {name}: {r:.0} transitions/s, {q:.3} of in-process(1) (median){vs}; active workers \
              without a shard {:.1} % of their time, {:.1} % of the wall time between the phases; \
-             the hypervisor kept {} of the CPU time asked for; the coordinator {cu:.1} µs of CPU \
-             a transition, {lu:.1} of it on its loop's thread and {wu:.1} on its writer's, \
-             against the in-process job's {in_cpu:.1} (one coordinator keeps up with about \
-             {feeds:.0} workers, given cores for them, its two threads and any render threads)",
+             the hypervisor kept {} of the CPU time asked for; the workers {ku:.1} µs of CPU a \
+             transition and the coordinator {cu:.1}, {lu:.1} of it on its loop's thread and \
+             {wu:.1} on its writer's, against the in-process job's {in_cpu:.1} (one coordinator \
+             keeps up with about {feeds:.0} workers, given cores for them, its two threads and \
+             any render threads)",
             100.0 * i,
             100.0 * b,
             percent(st),
@@ -276,6 +287,7 @@ pub fn pool(
             format!("{key}_coordinator_writer_cpu_us_per_transition"),
             finite(wu),
         );
+        report.insert(format!("{key}_worker_cpu_us_per_transition"), finite(ku));
         report.insert(
             format!("{key}_workers_one_coordinator_feeds"),
             finite(feeds),
