@@ -138,6 +138,16 @@ fn flag_render_threads_zero() {
     );
 }
 
+/// Commands that render no camera images do not take `--render-threads`: `eval` took it and
+/// did nothing with it, and so did `demos`, `merge` and `stress-policy`.
+#[test]
+fn flag_render_threads_where_nothing_renders() {
+    for cmd in ["eval", "demos", "merge", "stress-policy"] {
+        let o = run(&[cmd, "--render-threads", "2"]);
+        fails(&o, 2, &["unexpected argument '--render-threads'"]);
+    }
+}
+
 #[test]
 fn flag_serve_render_threads_zero() {
     let dir = TempDir::new("bi-flag-serve-render-threads");

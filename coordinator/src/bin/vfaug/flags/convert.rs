@@ -3,7 +3,7 @@
 use super::generate::*;
 use super::policy::*;
 use super::service::*;
-use super::{Common, PoolArgs};
+use super::{Common, PoolArgs, RenderArgs};
 use vfaug_coordinator as lib;
 
 impl From<Variant> for lib::generate::plan::Variant {
@@ -68,8 +68,16 @@ impl From<PoolArgs> for lib::exec::Placement {
             workers: a.workers,
             in_process: a.in_process,
             oversubscribe: a.oversubscribe,
-            render_threads: a.render_threads.map(|n| n as usize),
+            render_threads: None,
         }
+    }
+}
+
+/// Where a dataset-writing command runs, with its camera images' threads.
+fn placement(pool: PoolArgs, render: RenderArgs) -> lib::exec::Placement {
+    lib::exec::Placement {
+        render_threads: render.render_threads.map(|n| n as usize),
+        ..pool.into()
     }
 }
 
@@ -115,7 +123,7 @@ impl From<AugmentArgs> for lib::generate::augment::AugmentOptions {
             seed: a.seed,
             out: a.out,
             force: a.force,
-            pool: a.pool.into(),
+            pool: placement(a.pool, a.render),
             common: a.common.into(),
         }
     }
@@ -130,7 +138,7 @@ impl From<GenerateArgs> for lib::shard::GenerateOptions {
             force: a.force,
             shard_index: a.shard_index,
             shard_count: a.shard_count,
-            pool: a.pool.into(),
+            pool: placement(a.pool, a.render),
             common: a.common.into(),
         }
     }
@@ -279,7 +287,7 @@ impl From<ReproduceArgs> for lib::studies::ReproduceOptions {
             reuse_models: a.reuse_models,
             dp: a.dp.into(),
             seed: a.seed,
-            pool: a.pool.into(),
+            pool: placement(a.pool, a.render),
             common: a.common.into(),
         }
     }

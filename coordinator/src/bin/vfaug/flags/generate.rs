@@ -1,7 +1,7 @@
 //! Flags of the dataset commands: sim, demos, augment, generate, merge, verify, inspect,
 //! export, plot.
 
-use super::{Common, PoolArgs};
+use super::{Common, PoolArgs, RenderArgs};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -69,6 +69,9 @@ pub struct AugmentArgs {
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
+    /// Camera images.
+    #[command(flatten)]
+    pub render: RenderArgs,
     /// Shared options (`--config` overrides the configuration stored in the demo file).
     #[command(flatten)]
     pub common: Common,
@@ -111,6 +114,9 @@ pub struct GenerateArgs {
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
+    /// Camera images.
+    #[command(flatten)]
+    pub render: RenderArgs,
     /// Shared options.
     #[command(flatten)]
     pub common: Common,

@@ -73,6 +73,12 @@ pub struct PoolArgs {
     /// a core takes shards and the others stand by as spares for a lost one).
     #[arg(long, conflicts_with = "in_process")]
     pub oversubscribe: bool,
+}
+
+/// Camera images, on the commands that write a dataset (the others render none, and would
+/// take the flag without effect).
+#[derive(Debug, Args, Clone)]
+pub struct RenderArgs {
     /// Threads that render camera images, when the configuration records them (default: one a
     /// worker; in-process, one a core; never more than the cores). The file is the same for
     /// any count.

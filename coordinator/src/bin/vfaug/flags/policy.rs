@@ -1,6 +1,6 @@
 //! Flags of the policy commands: train, eval, reproduce, stress-policy, bench.
 
-use super::{Common, PoolArgs};
+use super::{Common, PoolArgs, RenderArgs};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -205,6 +205,9 @@ pub struct ReproduceArgs {
     /// Worker pool options.
     #[command(flatten)]
     pub pool: PoolArgs,
+    /// Camera images.
+    #[command(flatten)]
+    pub render: RenderArgs,
     /// Diffusion Policy choices.
     #[command(flatten)]
     pub dp: DpArgs,
