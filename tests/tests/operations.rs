@@ -165,7 +165,7 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
     ] {
         assert_share(&pool, key);
     }
-    for key in ["pool_2_ratio", "parallel_2_ratio"] {
+    for key in ["pool_2_ratio", "parallel_2_ratio", "spin_2_ratio"] {
         assert!(pool[key].as_f64().expect(key) > 0.0, "{key}: {pool}");
     }
     // With one repeat, the pool's share of the ceiling run by run is the ratio of the medians.

@@ -1,6 +1,7 @@
 //! `vfaug bench pool`: the main job's transitions/s in-process against the pool with 1, 2, 4
 //! workers (after the workers are up: throughput, not start-up), beside the machine's own
-//! ceiling (`n` in-process jobs at once), the hypervisor's share of each side's CPU time, the
+//! ceiling (`n` in-process jobs at once, and `n` threads of a loop that touches only
+//! registers), the hypervisor's share of each side's CPU time, the
 //! coordinator's CPU time a transition, and optionally the coordinator's peak memory.
 
 use super::{TimedRun, finite, percent, timed_main_job};
@@ -153,6 +154,7 @@ pub fn pool(
     let mut ceiling_ratios: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     let mut in_steal = Vec::new();
     let mut ceiling_steal: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
+    let mut spins: Vec<Vec<f64>> = vec![Vec::new(); multi.len()];
     // The in-process job's CPU time a transition: all of the work.
     let mut in_us = Vec::new();
     for rep_i in 0..args.repeats as usize {
@@ -192,8 +194,12 @@ pub fn pool(
             pb.inc(1);
         }
         let mut par = Vec::new();
-        for &w in &multi {
+        for (k, &w) in multi.iter().enumerate() {
             par.push(parallel_in_process(&cfg, w)?);
+            spins[k].push(crate::util::cpu::spin_ratio(
+                w,
+                crate::util::cpu::SPIN_SECONDS,
+            ));
             pb.inc(1);
         }
         let after = timed_main_job(&cfg, &mut crate::exec::InProcess::default(), 0)?;
@@ -307,11 +313,17 @@ pub fn pool(
         let vs = of_ceiling.map_or(String::new(), |p| {
             format!("; pool({w}) got {p:.3} of it run by run")
         });
+        let spin = median(&spins[k]);
+        let (lo, hi) = spins[k]
+            .iter()
+            .fold((f64::INFINITY, 0.0_f64), |(a, b), &x| (a.min(x), b.max(x)));
         rep.line(format!(
             "  {w} in-process jobs at once (the machine's ceiling for pool({w})): {r:.0} \
-             transitions/s = {q:.3} of one (median){vs}; the hypervisor kept {}",
+             transitions/s = {q:.3} of one (median){vs}; the hypervisor kept {}; {w} threads \
+             of a register-only loop got {spin:.3} of one (median, {lo:.3}–{hi:.3})",
             percent(st)
         ));
+        report.insert(format!("spin_{w}_ratio"), finite(spin));
         if let Some(p) = of_ceiling {
             report.insert(format!("pool_{w}_of_ceiling"), finite(p));
         }

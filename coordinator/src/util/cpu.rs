@@ -155,6 +155,45 @@ pub fn thread_seconds() -> Option<f64> {
     }
 }
 
+/// Seconds each side of [`spin_ratio`] runs.
+pub const SPIN_SECONDS: f64 = 0.3;
+
+/// A loop that touches only registers (a multiply-add and a xor-shift a step, each step
+/// depending on the last): no memory traffic, no shared state, nothing a program could do
+/// better. Returns its last value so that it is not optimised away.
+pub fn spin(iterations: u64, seed: u64) -> u64 {
+    let mut x = seed | 1;
+    for _ in 0..iterations {
+        x = x
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        x ^= x >> 29;
+    }
+    std::hint::black_box(x)
+}
+
+/// What `n` threads of [`spin`] at once get against one, in work a second: the parallelism
+/// this machine gives `n` jobs that share nothing at this moment. On a VM whose virtual cores
+/// land on hyperthreads of one physical core, or whose host is busy, it falls below `n`, from
+/// minute to minute, and no pool of `n` can beat it. One thread before and after the `n`, as
+/// `bench pool` brackets its pool runs: the machine's speed drifts within seconds.
+pub fn spin_ratio(n: usize, seconds: f64) -> f64 {
+    let rate = |k: usize, iterations: u64| {
+        let t = std::time::Instant::now();
+        std::thread::scope(|s| {
+            for i in 0..k {
+                s.spawn(move || spin(iterations, i as u64));
+            }
+        });
+        (k as u64 * iterations) as f64 / t.elapsed().as_secs_f64()
+    };
+    // The count that takes `seconds` on one thread, from a short run (a debug build is slower).
+    let iterations = ((rate(1, 1 << 20) * seconds) as u64).max(1 << 20);
+    let before = rate(1, iterations);
+    let many = rate(n, iterations);
+    many / (0.5 * (before + rate(1, iterations)))
+}
+
 fn rusage_seconds(who: libc::c_int) -> Option<f64> {
     // SAFETY: an all-zero `rusage` is a valid value of the plain C struct.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
@@ -167,6 +206,15 @@ fn rusage_seconds(who: libc::c_int) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spin_depends_on_every_step_and_its_ratio_is_a_rate() {
+        // Each step feeds the next: another count or seed gives another value.
+        assert_ne!(spin(1000, 1), spin(1001, 1));
+        assert_ne!(spin(1000, 1), spin(1000, 2));
+        let r = spin_ratio(2, 0.01);
+        assert!(r.is_finite() && r > 0.0, "{r}");
+    }
 
     const STAT: &str = "cpu  1616659 10 100641 814264 9385 3 2601 56002 7 0\n\
                         cpu0 808000 5 50000 407000 4000 1 1300 28000 0 0\n\
