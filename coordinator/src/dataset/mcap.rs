@@ -117,7 +117,7 @@ mod tests {
             })
             .collect();
         let mut shas = Vec::new();
-        let mut bytes = Vec::new();
+        let (mut bytes, mut counts) = (Vec::new(), Vec::new());
         // (name, batch bytes and compression threads when piped)
         let ways = [
             ("inline", None),
@@ -138,9 +138,12 @@ mod tests {
                 crate::util::hash::sha256_file(&path).expect("hash")
             );
             assert_eq!(read_dataset(&path).expect("read").episodes, eps, "{name}");
-            shas.push(c.sha256);
+            shas.push(c.sha256.clone());
             bytes.push(std::fs::metadata(&path).expect("meta").len());
+            counts.push(c);
         }
+        // The same file, so equal counts, whatever the writer thread's CPU time was.
+        assert!(counts.iter().all(|c| *c == counts[0]), "{counts:?}");
         assert!(
             bytes[0] > 2 << 20,
             "{} bytes: want several chunks",

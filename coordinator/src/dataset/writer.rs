@@ -28,8 +28,9 @@ pub struct Provenance {
     pub config_toml: String,
 }
 
-/// Counts of a written dataset.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// Counts of a written dataset. Two are equal when they describe the same file: the writer
+/// thread's CPU time is left out of `==`.
+#[derive(Debug, Clone, Default)]
 pub struct DatasetCounts {
     /// Episodes by source: demo, field, rnd.
     pub by_source: [u64; 3],
@@ -38,8 +39,21 @@ pub struct DatasetCounts {
     /// SHA-256 of the finished file (hex), hashed as it was written; empty until `finish`.
     pub sha256: String,
     /// CPU time of the writer's own thread (s), when it had one ([`DatasetWriter::use_executor`]):
-    /// a measurement, not part of what the dataset is (compare counts without it).
+    /// a measurement, not part of what the dataset is (`==` leaves it out).
     pub writer_thread_cpu_s: Option<f64>,
+}
+
+impl PartialEq for DatasetCounts {
+    fn eq(&self, o: &Self) -> bool {
+        // Every field but the CPU time, spelled out so that a new field is not left out here.
+        let Self {
+            by_source,
+            transitions,
+            sha256,
+            writer_thread_cpu_s: _,
+        } = self;
+        (by_source, transitions, sha256) == (&o.by_source, &o.transitions, &o.sha256)
+    }
 }
 
 impl DatasetCounts {
