@@ -4,7 +4,7 @@
 //! in canonical order and writes the file, and a loop that does all of it keeps up with about 17
 //! workers (8 with cameras). About half of its time is the writer's: LZ4, its content checksum,
 //! the chunk CRC, the file's SHA-256 and the writes themselves. Piped, the loop encodes the
-//! messages and hands them over an episode at a time; the writer thread makes the same calls on
+//! messages and hands them over a megabyte at a time; the writer thread makes the same calls on
 //! the MCAP writer in the same order, so the file's bytes do not change, and that writer
 //! compresses the chunks on threads of their own (`chunks`).
 //!
@@ -20,11 +20,13 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 /// Batches in flight to the writer thread: enough to ride out one slow chunk write, and a
-/// bound on the memory (a batch is an episode, or [`BATCH_BYTES`] of one with camera images).
+/// bound on the memory (a batch is about [`BATCH_BYTES`]).
 const IN_FLIGHT: usize = 4;
 
-/// A batch is sent once it holds this much, mid-episode (camera images run to megabytes).
-pub(crate) const BATCH_BYTES: usize = 4 << 20;
+/// A batch is sent once it holds this much. Sent an episode at a time (30–50 kB without
+/// cameras), the writer thread woke about 600 times in a 3 s run of the main job on 2 workers,
+/// each time taking a core from a worker (`perf record -e sched:sched_switch`).
+pub(crate) const BATCH_BYTES: usize = 1 << 20;
 
 /// Messages for the writer thread: their bytes back to back and, for each, its header and the
 /// end of its bytes.
@@ -75,7 +77,7 @@ impl<W: Write + Send + 'static> Sink<W> {
     }
 
     /// Moves the writer to a thread of its own (a no-op when it is there already), sending it
-    /// the messages an episode at a time, or `batch_bytes` at a time within one.
+    /// the messages `batch_bytes` at a time.
     pub(crate) fn pipe(&mut self, batch_bytes: usize) -> std::io::Result<()> {
         let Some(w) = self.inline.take() else {
             return Ok(());
@@ -110,14 +112,6 @@ impl<W: Write + Send + 'static> Sink<W> {
             p.send()?;
         }
         Ok(())
-    }
-
-    /// The end of an episode: piped, its messages go to the writer thread.
-    pub(crate) fn end_episode(&mut self) -> crate::Result<()> {
-        match &mut self.piped {
-            Some(p) => p.send(),
-            None => Ok(()),
-        }
     }
 
     /// Everything written; returns the writer and, piped, the writer thread's CPU time (s).

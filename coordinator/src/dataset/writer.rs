@@ -244,8 +244,6 @@ impl DatasetWriter {
         cams.render_each(steps, stamp, |t, images| {
             self.write_step(ep, index, t, stamp(t), images, &mut c)
         })?;
-        let r = self.sink()?.end_episode();
-        self.check(r)?;
         self.clock_ns = t0 + ep.actions.len() as u64 * self.dt_ns + GAP_NS;
         self.counts.by_source[ep.id.source as usize] += 1;
         self.counts.transitions += ep.actions.len() as u64;
@@ -306,8 +304,8 @@ impl DatasetWriter {
         )
     }
 
-    /// Moves the file's writing to a thread of its own, the messages handed over an episode at
-    /// a time (or `batch_bytes` at a time within one), with chunks compressed on `compressors`
+    /// Moves the file's writing to a thread of its own, the messages handed over `batch_bytes`
+    /// at a time, with chunks compressed on `compressors`
     /// threads (0: on the writer's).
     pub(crate) fn pipe(&mut self, batch_bytes: usize, compressors: usize) -> crate::Result<()> {
         let sink = self.sink()?;
