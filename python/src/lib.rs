@@ -418,7 +418,7 @@ impl VecEnv {
         let cores = (0..n)
             .map(|_| Core::new(cfg.clone(), seed, Perturbation::on(trigger)))
             .collect();
-        let cpus = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let cpus = vfaug_coordinator::util::cpu::cores();
         Ok(Self {
             cores,
             threads: threads.unwrap_or(cpus).clamp(1, n),

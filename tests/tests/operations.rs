@@ -438,3 +438,86 @@ fn vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else() {
         .collect();
     assert_eq!(rest, vec![live]);
 }
+
+/// A cgroup with a CPU quota, for the processes written to `procs`; removed on drop (once they
+/// have exited).
+struct QuotaGroup {
+    dir: std::path::PathBuf,
+    procs: std::path::PathBuf,
+}
+
+impl QuotaGroup {
+    /// `quota_us` of CPU time every `period_us`, under cgroup v1's `cpu` controller or v2's;
+    /// `None` where this process cannot make one (not root, no such controller, a v2 group
+    /// with processes of its own).
+    fn new(quota_us: u64, period_us: u64) -> Option<Self> {
+        let name = format!("vfaug-test-quota-{}", std::process::id());
+        let v1 = std::path::Path::new("/sys/fs/cgroup/cpu");
+        let v2 = std::path::Path::new("/sys/fs/cgroup");
+        let dir = if v1.join("cpu.cfs_quota_us").exists() {
+            let dir = v1.join(&name);
+            std::fs::create_dir(&dir).ok()?;
+            let g = Self {
+                procs: dir.join("cgroup.procs"),
+                dir: dir.clone(),
+            };
+            std::fs::write(dir.join("cpu.cfs_period_us"), period_us.to_string()).ok()?;
+            std::fs::write(dir.join("cpu.cfs_quota_us"), quota_us.to_string()).ok()?;
+            return Some(g);
+        } else if std::fs::read_to_string(v2.join("cgroup.controllers"))
+            .is_ok_and(|c| c.split_whitespace().any(|c| c == "cpu"))
+        {
+            let _ = std::fs::write(v2.join("cgroup.subtree_control"), "+cpu");
+            v2.join(&name)
+        } else {
+            return None;
+        };
+        std::fs::create_dir(&dir).ok()?;
+        let g = Self {
+            procs: dir.join("cgroup.procs"),
+            dir: dir.clone(),
+        };
+        std::fs::write(dir.join("cpu.max"), format!("{quota_us} {period_us}")).ok()?;
+        Some(g)
+    }
+}
+
+impl Drop for QuotaGroup {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir(&self.dir);
+    }
+}
+
+/// A cgroup quota of 1.5 CPUs is two cores: the pool gives shards to two workers. std's
+/// `available_parallelism` rounded it down to one, and the main job ran in 3.84–4.23 s where
+/// two workers took 2.72–2.91 s. Runs where a cgroup with a quota can be made; elsewhere it
+/// says so and passes.
+#[test]
+fn a_fractional_cpu_quota_rounds_up_to_the_next_core() {
+    let _pools = pools();
+    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        eprintln!("skipped: fewer than two CPUs");
+        return;
+    }
+    let Some(group) = QuotaGroup::new(150_000, 100_000) else {
+        eprintln!("skipped: no cgroup with a CPU quota can be made here");
+        return;
+    };
+    let dir = TempDir::new("ops-quota");
+    let cfg = write_config(&dir, "c.toml", SMALL);
+    let args = vfaug_tests::generate_args(&cfg, &dir.join("o"), "0", &["--workers", "2"]);
+    // The shell moves itself into the group, then becomes vfaug (its workers follow).
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "echo $$ > '{}' && exec \"$0\" \"$@\"",
+            group.procs.display()
+        ))
+        .arg(vfaug_tests::bin("vfaug"))
+        .args(&args)
+        .output()
+        .expect("sh");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = vfaug_tests::last_json(&o);
+    assert_eq!(j["active_workers"], 2, "{j}");
+}

@@ -7,10 +7,13 @@
 //! 4.6 CPU-s of a 12 s run; the in-process job 0.8 s; two busy workers 0.6 s), so the benches
 //! report it beside their ratios and leave the ratios as measured.
 
-/// The cores this process may use (`available_parallelism`: the CPU affinity and a cgroup's
-/// quota), at least one: one worker, training or render thread a core is the default everywhere.
+/// The cores this process may use, at least one: one worker, training or render thread a core
+/// is the default everywhere. The CPU affinity, and a cgroup's CPU quota rounded up
+/// (`num_cpus`): a Kubernetes limit of 1.5 CPUs is two cores here. std's
+/// `available_parallelism` rounds the quota down; under 1.5 CPUs the main job then ran one
+/// worker in 3.84–4.23 s where two took 2.72–2.91 s (stop 41).
 pub fn cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+    num_cpus::get().max(1)
 }
 
 /// Cumulative CPU time of all CPUs, in the kernel's clock ticks (`USER_HZ`).

@@ -47,8 +47,8 @@ pub struct PoolOptions {
     pub inflight: usize,
     /// Workers given shards at once; the others stand by as spares and take the place of one
     /// that dies, hangs or is being restarted. Default: every worker, at most the cores this
-    /// process may use (`available_parallelism`, which follows the CPU affinity and a cgroup's
-    /// quota): more workers than cores only time-share them, and measured 0.95–1.02× the
+    /// process may use (`util::cpu::cores`: the CPU affinity and a cgroup's quota, rounded
+    /// up): more workers than cores only time-share them, and measured 0.95–1.02× the
     /// pool's rate at one worker a core (docs/generation-speed.md, "Stop 39").
     pub active: usize,
     /// Threads for camera images in the coordinator (default: one a worker).
