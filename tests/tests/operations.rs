@@ -132,11 +132,14 @@ fn assert_share(j: &serde_json::Value, key: &str) {
 fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
     let _pools = pools();
     let dir = TempDir::new("ops-bench");
+    // Long enough that /proc/stat's 10 ms ticks see the interval: over a shorter one the share
+    // is unknown (null), as documented. With 2 episodes, on a fast spell, the environment's run
+    // of `bench generate` passed between two ticks and the test failed.
     let sim = vfaug_tests::run_ok(&[
         "bench",
         "sim",
         "--episodes",
-        "2",
+        "10",
         "--repeats",
         "1",
         "--json",
@@ -213,7 +216,7 @@ fn benches_report_the_cpu_time_the_hypervisor_kept_beside_their_ratios() {
         "--repeats",
         "1",
         "--sim-episodes",
-        "2",
+        "10",
         "--no-reference",
         "--json",
         "--quiet",
