@@ -467,10 +467,11 @@ impl QuotaGroup {
             std::fs::write(dir.join("cpu.cfs_period_us"), period_us.to_string()).ok()?;
             std::fs::write(dir.join("cpu.cfs_quota_us"), quota_us.to_string()).ok()?;
             return Some(g);
-        } else if std::fs::read_to_string(v2.join("cgroup.controllers"))
+        } else if std::fs::read_to_string(v2.join("cgroup.subtree_control"))
             .is_ok_and(|c| c.split_whitespace().any(|c| c == "cpu"))
         {
-            let _ = std::fs::write(v2.join("cgroup.subtree_control"), "+cpu");
+            // Only where the root already hands the `cpu` controller down: the test changes
+            // nothing of the machine's own groups.
             v2.join(&name)
         } else {
             return None;
@@ -509,17 +510,22 @@ fn a_fractional_cpu_quota_rounds_up_to_the_next_core() {
     let dir = TempDir::new("ops-quota");
     let cfg = write_config(&dir, "c.toml", SMALL);
     let args = vfaug_tests::generate_args(&cfg, &dir.join("o"), "0", &["--workers", "2"]);
-    // The shell moves itself into the group, then becomes vfaug (its workers follow).
+    // The shell moves itself into the group, then becomes vfaug (its workers follow); 77 when
+    // the kernel refuses the move (a container's cgroup rules), which is no failure of ours.
     let o = std::process::Command::new("sh")
         .arg("-c")
         .arg(format!(
-            "echo $$ > '{}' && exec \"$0\" \"$@\"",
+            "echo $$ > '{}' || exit 77; exec \"$0\" \"$@\"",
             group.procs.display()
         ))
         .arg(vfaug_tests::bin("vfaug"))
         .args(&args)
         .output()
         .expect("sh");
+    if o.status.code() == Some(77) {
+        eprintln!("skipped: this process may not move into a cgroup it made");
+        return;
+    }
     assert!(o.status.success(), "{}", stderr(&o));
     let j = vfaug_tests::last_json(&o);
     assert_eq!(j["active_workers"], 2, "{j}");
