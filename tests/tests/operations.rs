@@ -396,6 +396,10 @@ fn vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else() {
     {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    assert!(
+        t0.elapsed().as_secs() < 60,
+        "the run wrote no dataset temporary in 60 s"
+    );
     vfaug_tests::signal(pid, "KILL");
     let _ = child.wait();
     // Its workers notice the dead coordinator and exit.
@@ -454,9 +458,21 @@ impl QuotaGroup {
     /// `None` where this process cannot make one (not root, no such controller, a v2 group
     /// with processes of its own).
     fn new(quota_us: u64, period_us: u64) -> Option<Self> {
-        let name = format!("vfaug-test-quota-{}", std::process::id());
+        const PREFIX: &str = "vfaug-test-quota-";
+        let name = format!("{PREFIX}{}", std::process::id());
         let v1 = std::path::Path::new("/sys/fs/cgroup/cpu");
         let v2 = std::path::Path::new("/sys/fs/cgroup");
+        // Groups a killed test process left (empty once its processes are gone).
+        for base in [v1, v2] {
+            for e in std::fs::read_dir(base).into_iter().flatten().flatten() {
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.strip_prefix(PREFIX)
+                    .is_some_and(|pid| !std::path::Path::new(&format!("/proc/{pid}")).exists())
+                {
+                    let _ = std::fs::remove_dir(e.path());
+                }
+            }
+        }
         let dir = if v1.join("cpu.cfs_quota_us").exists() {
             let dir = v1.join(&name);
             std::fs::create_dir(&dir).ok()?;
@@ -488,14 +504,22 @@ impl QuotaGroup {
 
 impl Drop for QuotaGroup {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir(&self.dir);
+        // A group holding processes (workers still exiting) cannot be removed yet.
+        let t0 = std::time::Instant::now();
+        while let Err(e) = std::fs::remove_dir(&self.dir) {
+            if t0.elapsed().as_secs() >= 5 {
+                eprintln!("could not remove {}: {e}", self.dir.display());
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
     }
 }
 
 /// A cgroup quota of 1.5 CPUs is two cores: the pool gives shards to two workers. std's
 /// `available_parallelism` rounded it down to one, and the main job ran in 3.84–4.23 s where
-/// two workers took 2.72–2.91 s. Runs where a cgroup with a quota can be made; elsewhere it
-/// says so and passes.
+/// two workers took 2.72–2.91 s. A quota of half a CPU is one core (the quota is read, not
+/// ignored). Runs where a cgroup with a quota can be made; elsewhere it says so and passes.
 #[test]
 fn a_fractional_cpu_quota_rounds_up_to_the_next_core() {
     let _pools = pools();
@@ -503,9 +527,19 @@ fn a_fractional_cpu_quota_rounds_up_to_the_next_core() {
         eprintln!("skipped: fewer than two CPUs");
         return;
     }
-    let Some(group) = QuotaGroup::new(150_000, 100_000) else {
+    for (quota_us, active) in [(150_000, 2), (50_000, 1)] {
+        if !active_workers_under_quota(quota_us, active) {
+            return;
+        }
+    }
+}
+
+/// Runs a small `generate --workers 2` in a group of `quota_us` every 100 ms and asserts its
+/// active workers; `false` (said why) where no such group can be made.
+fn active_workers_under_quota(quota_us: u64, active: u64) -> bool {
+    let Some(group) = QuotaGroup::new(quota_us, 100_000) else {
         eprintln!("skipped: no cgroup with a CPU quota can be made here");
-        return;
+        return false;
     };
     let dir = TempDir::new("ops-quota");
     let cfg = write_config(&dir, "c.toml", SMALL);
@@ -524,9 +558,13 @@ fn a_fractional_cpu_quota_rounds_up_to_the_next_core() {
         .expect("sh");
     if o.status.code() == Some(77) {
         eprintln!("skipped: this process may not move into a cgroup it made");
-        return;
+        return false;
     }
     assert!(o.status.success(), "{}", stderr(&o));
     let j = vfaug_tests::last_json(&o);
-    assert_eq!(j["active_workers"], 2, "{j}");
+    assert_eq!(
+        j["active_workers"], active,
+        "quota {quota_us} µs / 100 ms: {j}"
+    );
+    true
 }

@@ -103,7 +103,7 @@ fn run_pool(
 fn same_sha256_in_process_and_with_1_2_4_workers() {
     let want = reference();
     let dir = TempDir::new("pool-counts");
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = vfaug_coordinator::util::cpu::cores();
     // With more workers than cores one a core takes shards (the rest are spares) unless
     // `--oversubscribe`: both, so 4 workers interleave on any machine.
     for (w, over) in [("1", false), ("2", false), ("4", false), ("4", true)] {

@@ -55,7 +55,7 @@ struct Pipe<W: Write + Send + 'static> {
     /// `None` once joined.
     thread: Option<JoinHandle<Joined<W>>>,
     batch: Batch,
-    /// A batch goes mid-episode once it holds this many bytes.
+    /// A batch is sent once it holds this many bytes.
     batch_bytes: usize,
     /// Set when the file is abandoned (an error, an interrupt): the thread stops at the next
     /// batch instead of writing the queued ones.

@@ -28,11 +28,13 @@ pub struct MergeOptions {
     pub quiet: bool,
 }
 
-/// Merges a complete set of shards into the dataset `path` (what `generate` writes there).
-/// `topup` supplies an executor should the shards hold too few successes.
+/// Merges a complete set of shards into the dataset `path` (what `generate` writes there),
+/// camera images (if any) rendered on `render_threads` (default: every core). `topup` supplies
+/// an executor should the shards hold too few successes.
 pub fn merge_into(
     shards: &[ShardDir],
     path: &Path,
+    render_threads: Option<usize>,
     topup: &mut dyn FnMut(&Config) -> crate::Result<Box<dyn Executor>>,
 ) -> crate::Result<(Generated, u64)> {
     let first = &shards[0];
@@ -51,7 +53,7 @@ pub fn merge_into(
     // Merging is the one job on its node: the images (if any) render on all of its cores, and
     // the file is written and its chunks compressed beside the reading of the shards.
     let cores = crate::util::cpu::cores();
-    w.set_render_threads(cores);
+    w.set_render_threads(render_threads.unwrap_or(cores));
     if cores > 1 {
         w.write_on_own_thread(cores)?;
     }
@@ -163,7 +165,8 @@ pub fn merge_cmd(
         .collect::<crate::Result<Vec<_>>>()?;
     let shards = check_set(shards)?;
     let pool = args.pool;
-    let (g, computed) = merge_into(&shards, &data_path, &mut |cfg| pool.executor(cfg))?;
+    let render = pool.render_threads;
+    let (g, computed) = merge_into(&shards, &data_path, render, &mut |cfg| pool.executor(cfg))?;
     let secs = t0.elapsed().as_secs_f64();
     let s = g.built.summary(
         &data_path,

@@ -8,12 +8,17 @@
 //! report it beside their ratios and leave the ratios as measured.
 
 /// The cores this process may use, at least one: one worker, training or render thread a core
-/// is the default everywhere. The CPU affinity, and a cgroup's CPU quota rounded up
-/// (`num_cpus`): a Kubernetes limit of 1.5 CPUs is two cores here. std's
-/// `available_parallelism` rounds the quota down; under 1.5 CPUs the main job then ran one
-/// worker in 3.84–4.23 s where two took 2.72–2.91 s (stop 41).
+/// is the default everywhere. The CPU affinity, and a cgroup's CPU quota rounded up: a
+/// Kubernetes limit of 1.5 CPUs is two cores here. std's `available_parallelism` takes the
+/// smallest quota of the process's group and its parents but rounds it down (under 1.5 CPUs
+/// the main job then ran one worker in 3.84–4.23 s where two took 2.72–2.91 s, stop 41);
+/// `num_cpus` rounds up but reads only the process's own group. So: `num_cpus`'s count, and
+/// never more than one above std's. A whole quota set on a parent group only, with more CPUs
+/// in the affinity, gets one worker more than it holds; they time-share (0.95–1.02× of one a
+/// core, stop 39).
 pub fn cores() -> usize {
-    num_cpus::get().max(1)
+    let floor = std::thread::available_parallelism().map_or(1, |n| n.get());
+    num_cpus::get().clamp(1, floor + 1)
 }
 
 /// Cumulative CPU time of all CPUs, in the kernel's clock ticks (`USER_HZ`).

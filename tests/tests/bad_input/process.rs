@@ -139,10 +139,11 @@ fn flag_render_threads_zero() {
 }
 
 /// Commands that render no camera images do not take `--render-threads`: `eval` took it and
-/// did nothing with it, and so did `demos`, `merge` and `stress-policy`.
+/// did nothing with it, and so did `demos` and `stress-policy` (`merge` ignored it too, and
+/// now renders on that many threads).
 #[test]
 fn flag_render_threads_where_nothing_renders() {
-    for cmd in ["eval", "demos", "merge", "stress-policy"] {
+    for cmd in ["eval", "demos", "stress-policy"] {
         let o = run(&[cmd, "--render-threads", "2"]);
         fails(&o, 2, &["unexpected argument '--render-threads'"]);
     }

@@ -150,7 +150,7 @@ impl From<MergeArgs> for lib::shard::merge::MergeOptions {
             shards: a.shards,
             out: a.out,
             force: a.force,
-            pool: a.pool.into(),
+            pool: placement(a.pool, a.render),
             quiet: a.quiet,
         }
     }

@@ -137,6 +137,9 @@ pub struct MergeArgs {
     /// Where items run should the shards hold too few successes (rarely needed).
     #[command(flatten)]
     pub pool: PoolArgs,
+    /// Camera images (default: every core; merging is the one job on its node).
+    #[command(flatten)]
+    pub render: RenderArgs,
     /// Print a JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,

@@ -75,8 +75,8 @@ pub struct PoolArgs {
     pub oversubscribe: bool,
 }
 
-/// Camera images, on the commands that write a dataset (the others render none, and would
-/// take the flag without effect).
+/// Camera images, on the commands that write a dataset (`eval`, `demos` and `stress-policy`
+/// render none, and would take the flag without effect).
 #[derive(Debug, Args, Clone)]
 pub struct RenderArgs {
     /// Threads that render camera images, when the configuration records them (default: one a
