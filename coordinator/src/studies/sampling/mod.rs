@@ -230,7 +230,8 @@ pub fn sampling_cmd(
         sizes.insert(arm.name(), n as u64);
         let eps: Vec<&Episode> = demos.iter().chain(r.iter().take(n)).collect();
         let path = out.join("datasets").join(arm.name()).join("dataset.mcap");
-        let sha = report::write_dataset(&arm_config(&base, arm), seed, &path, &eps)?;
+        let render = args.pool.render_threads;
+        let sha = report::write_dataset(&arm_config(&base, arm), seed, &path, &eps, render)?;
         let transitions_of: usize = eps.iter().map(|e| e.actions.len()).sum();
         rep.line(format!(
             "dataset {:<10} {} trajectories ({} demos + {} recoveries), {transitions_of} transitions",

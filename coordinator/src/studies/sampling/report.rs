@@ -237,19 +237,22 @@ pub(crate) fn untrained_ablation(
     })
 }
 
-/// Writes demos + recoveries as an MCAP dataset (for inspection; training reads memory).
+/// Writes demos + recoveries as an MCAP dataset (for inspection; training reads memory), the
+/// camera images (if any) on `render_threads` (`--render-threads`; default every core).
 pub(crate) fn write_dataset(
     cfg: &vfaug_protocol::Config,
     seed: u64,
     path: &Path,
     eps: &[&vfaug_protocol::episodes::Episode],
+    render_threads: Option<usize>,
 ) -> crate::Result<String> {
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
     let mut w = crate::dataset::mcap::DatasetWriter::for_run(path, cfg, seed)?;
-    // Written after the arm's episodes are made: every core renders its images, as in `merge`.
-    w.set_render_threads(crate::util::cpu::cores());
+    // Written after the arm's episodes are made: by default every core renders its images, as
+    // in `merge`.
+    w.set_render_threads(render_threads.unwrap_or_else(crate::util::cpu::cores));
     for e in eps {
         w.write(e)?;
     }
