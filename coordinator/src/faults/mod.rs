@@ -495,6 +495,18 @@ pub fn stress_cmd(
         last,
         if memory_bounded { "bounded" } else { "GROWING" }
     ));
+    // What leaked, round by round, whatever `--quiet` says: a leak seen once in a CI run
+    // of the suite could not be told apart afterwards (it printed only "LEAKS found").
+    for r in rounds
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| !(r.leaked_processes.is_empty() && r.leaked_files.is_empty()))
+    {
+        rep.line(format!(
+            "  round {} ({}): leaked processes {:?}, leaked files {:?}",
+            r.0, r.1.kind, r.1.leaked_processes, r.1.leaked_files
+        ));
+    }
     rep.json(&json!({
         "faults_injected": faults,
         "sigkill": by_kind(0),
