@@ -59,6 +59,13 @@ pub fn cpu_ticks(pid: u32) -> Option<u64> {
     Some(f.next()?.parse::<u64>().ok()? + f.next()?.parse::<u64>().ok()?)
 }
 
+/// [`cpu_ticks`] in seconds.
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    // SAFETY: `sysconf` reads a constant of the system.
+    let tck = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (tck > 0).then(|| cpu_ticks(pid).map(|t| t as f64 / tck as f64))?
+}
+
 /// Resident memory of a process (kB), from `VmRSS` in /proc/PID/status.
 pub fn rss_kb(pid: u32) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;

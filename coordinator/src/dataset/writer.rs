@@ -305,8 +305,7 @@ impl DatasetWriter {
     }
 
     /// Moves the file's writing to a thread of its own, the messages handed over `batch_bytes`
-    /// at a time, with chunks compressed on `compressors`
-    /// threads (0: on the writer's).
+    /// at a time, with chunks compressed on `compressors` threads (0: on the writer's).
     pub(crate) fn pipe(&mut self, batch_bytes: usize, compressors: usize) -> crate::Result<()> {
         let sink = self.sink()?;
         if let Some(w) = sink.writer_mut() {

@@ -497,15 +497,13 @@ pub fn stress_cmd(
     ));
     // What leaked, round by round, whatever `--quiet` says: a leak seen once in a CI run
     // of the suite could not be told apart afterwards (it printed only "LEAKS found").
-    for r in rounds
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| !(r.leaked_processes.is_empty() && r.leaked_files.is_empty()))
-    {
-        rep.line(format!(
-            "  round {} ({}): leaked processes {:?}, leaked files {:?}",
-            r.0, r.1.kind, r.1.leaked_processes, r.1.leaked_files
-        ));
+    for (i, r) in rounds.iter().enumerate() {
+        if !(r.leaked_processes.is_empty() && r.leaked_files.is_empty()) {
+            rep.line(format!(
+                "  round {i} ({}): leaked processes {:?}, leaked files {:?}",
+                r.kind, r.leaked_processes, r.leaked_files
+            ));
+        }
     }
     rep.json(&json!({
         "faults_injected": faults,

@@ -259,14 +259,10 @@ impl Pool {
     /// the kernel's clock-tick resolution); `None` where /proc cannot be read. Read twice
     /// around a run, it is what the workers spent on it, start-up left out.
     pub fn workers_cpu_seconds(&self) -> Option<f64> {
-        // SAFETY: `sysconf` reads a constant of the system.
-        let tck = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-        let ticks = self
-            .slots
+        self.slots
             .iter()
-            .map(|s| vfaug_worker::procs::cpu_ticks(s.child.id()))
-            .sum::<Option<u64>>()?;
-        (tck > 0).then(|| ticks as f64 / tck as f64)
+            .map(|s| vfaug_worker::procs::cpu_seconds(s.child.id()))
+            .sum()
     }
 
     /// Workers holding a shard.

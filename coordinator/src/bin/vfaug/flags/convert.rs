@@ -178,7 +178,7 @@ impl From<ServeArgs> for lib::serve::ServeOptions {
             workers: a.workers,
             unit_items: a.unit_items,
             oversubscribe: a.oversubscribe,
-            render_threads: a.render_threads.map(|n| n as usize),
+            render_threads: a.render.render_threads.map(|n| n as usize),
             group_access: a.group_access,
         }
     }

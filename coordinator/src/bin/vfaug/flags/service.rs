@@ -1,5 +1,6 @@
 //! Flags of the service and fault commands: serve, submit, status, cancel, stress.
 
+use super::RenderArgs;
 use super::generate::Variant;
 use clap::Args;
 use std::path::PathBuf;
@@ -20,10 +21,9 @@ pub struct ServeArgs {
     /// a core takes shards and the others stand by as spares for a lost one).
     #[arg(long)]
     pub oversubscribe: bool,
-    /// Threads that render camera images for jobs whose configuration records them (default:
-    /// one a worker; never more than the cores). A job's file is the same for any count.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
-    pub render_threads: Option<u32>,
+    /// Camera images, for jobs whose configuration records them.
+    #[command(flatten)]
+    pub render: RenderArgs,
     /// Let the owner's group use the daemon: state dir 0750 and socket 0660 (default: the owner
     /// only, 0700 and 0600).
     #[arg(long)]
