@@ -473,31 +473,34 @@ impl QuotaGroup {
                 }
             }
         }
-        let dir = if v1.join("cpu.cfs_quota_us").exists() {
-            let dir = v1.join(&name);
-            std::fs::create_dir(&dir).ok()?;
-            let g = Self {
-                procs: dir.join("cgroup.procs"),
-                dir: dir.clone(),
-            };
-            std::fs::write(dir.join("cpu.cfs_period_us"), period_us.to_string()).ok()?;
-            std::fs::write(dir.join("cpu.cfs_quota_us"), quota_us.to_string()).ok()?;
-            return Some(g);
+        // The group and what to write in it, by version.
+        let (dir, limits) = if v1.join("cpu.cfs_quota_us").exists() {
+            let limits = vec![
+                ("cpu.cfs_period_us", period_us.to_string()),
+                ("cpu.cfs_quota_us", quota_us.to_string()),
+            ];
+            (v1.join(&name), limits)
         } else if std::fs::read_to_string(v2.join("cgroup.subtree_control"))
             .is_ok_and(|c| c.split_whitespace().any(|c| c == "cpu"))
         {
             // Only where the root already hands the `cpu` controller down: the test changes
             // nothing of the machine's own groups.
-            v2.join(&name)
+            (
+                v2.join(&name),
+                vec![("cpu.max", format!("{quota_us} {period_us}"))],
+            )
         } else {
             return None;
         };
         std::fs::create_dir(&dir).ok()?;
+        // Made: dropped from here on, it is removed again.
         let g = Self {
             procs: dir.join("cgroup.procs"),
-            dir: dir.clone(),
+            dir,
         };
-        std::fs::write(dir.join("cpu.max"), format!("{quota_us} {period_us}")).ok()?;
+        for (file, value) in limits {
+            std::fs::write(g.dir.join(file), value).ok()?;
+        }
         Some(g)
     }
 }
