@@ -131,6 +131,28 @@ pub fn temporaries(dir: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// Waits (up to 60 s) until `out` holds the dataset's temporary (`.dataset.mcap.PID.tmp`),
+/// that is until the run's writer has started; false if it never appeared. A fault test that
+/// waits a fixed time instead outlives a fast run (0.5 s here once): its signal then hits
+/// nothing. Any entry of `out` is not enough either: the output check's write probe
+/// (`.vfaug-write-test.PID`) comes and goes before the pool starts.
+pub fn wait_for_dataset_temporary(out: &Path) -> bool {
+    let t0 = std::time::Instant::now();
+    loop {
+        let started = temporaries(out).iter().any(|t| {
+            t.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(".dataset.mcap."))
+        });
+        if started {
+            return true;
+        }
+        if t0.elapsed().as_secs() >= 60 {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 /// A path as `&str` for an argument list (the test directories are UTF-8).
 pub fn path_str(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")

@@ -384,20 +384,9 @@ fn vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else() {
         .expect("spawn");
     let pid = child.id();
     let needle = format!("vfaug_{pid}_");
-    // Until the writer has started (the pool's files exist long before). Any entry of `out`
-    // was not enough: the output check's write probe (`.vfaug-write-test.PID`, created and
-    // removed before the pool starts) was seen once on CI, the run was killed before it had a
-    // pool, and nothing was left to clean.
-    let t0 = std::time::Instant::now();
-    while !vfaug_tests::temporaries(&out).iter().any(|t| {
-        t.file_name()
-            .is_some_and(|n| n.to_string_lossy().starts_with(".dataset.mcap."))
-    }) && t0.elapsed().as_secs() < 60
-    {
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    // Until the writer has started (the pool's files exist long before).
     assert!(
-        t0.elapsed().as_secs() < 60,
+        vfaug_tests::wait_for_dataset_temporary(&out),
         "the run wrote no dataset temporary in 60 s"
     );
     vfaug_tests::signal(pid, "KILL");

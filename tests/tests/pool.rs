@@ -9,8 +9,9 @@ use std::time::{Duration, Instant};
 use vfaug_protocol::{Domain, Rng};
 use vfaug_tests::{
     TempDir, alive, bin, children_named, cpu_ticks, generate_args, last_json, run_files, signal,
-    stderr, wait_for_workers, write_config,
+    stderr, wait_for_dataset_temporary, wait_for_workers, write_config,
 };
+use vfaug_worker::procs::{self, Sig};
 
 /// Big enough that faults land mid-run: 24 demos + 96 rollouts.
 const CONFIG: &str = "[dataset]\ndemos = 24\nrollouts = 96\n";
@@ -66,6 +67,18 @@ fn assert_clean(j: &serde_json::Value, workers_seen: &[u32]) {
     for &pid in workers_seen {
         assert!(!alive(pid), "worker {pid} outlived its run");
     }
+}
+
+/// Returns once the run writing to `out` is under way: its writer has started (the dataset's
+/// temporary exists), and `pause` has passed since. Fixed waits (300-500 ms after the workers
+/// appeared) outlived a run of 0.5 s here, and the fault hit a finished run.
+fn under_way(out: &std::path::Path, pause: Duration) {
+    assert!(
+        wait_for_dataset_temporary(out),
+        "no dataset temporary in {}",
+        out.display()
+    );
+    std::thread::sleep(pause);
 }
 
 /// Runs `generate` on the pool, calling `during(coordinator pid, elapsed)` every 20 ms while
@@ -182,12 +195,35 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
         .collect();
     at.sort_unstable();
     let mut kills = 0;
+    // Each worker's CPU ticks at the last polls: a victim is one whose CPU time grew within
+    // the last 3 polls (60 ms), i.e. one computing an item that is then redispatched. A victim
+    // drawn from all workers was, on a fast CI run (0.7 s), 4 times one that was still starting
+    // or waiting between the phases, and nothing was redispatched.
+    let mut ticks: Vec<(u32, std::collections::VecDeque<u64>)> = Vec::new();
     // Every one of the 3 takes shards (on 2 cores one would stand by as a spare, and a kill of
     // it would redispatch nothing).
     let args = ["--workers", "3", "--oversubscribe"];
     let (j, seen) = run_pool(&dir, "k", &args, &[], |_, t, workers| {
-        if kills < at.len() && t.as_millis() as u64 >= at[kills] && !workers.is_empty() {
-            let victim = workers[(rng.unit() * workers.len() as f64) as usize % workers.len()];
+        ticks.retain(|(p, _)| workers.contains(p));
+        for &p in workers {
+            let now = cpu_ticks(p).unwrap_or(0);
+            match ticks.iter_mut().find(|(q, _)| *q == p) {
+                Some((_, h)) => {
+                    h.push_back(now);
+                    if h.len() > 4 {
+                        h.pop_front();
+                    }
+                }
+                None => ticks.push((p, [now].into())),
+            }
+        }
+        let busy: Vec<u32> = ticks
+            .iter()
+            .filter(|(_, h)| h.len() == 4 && h.back() > h.front())
+            .map(|(p, _)| *p)
+            .collect();
+        if kills < at.len() && t.as_millis() as u64 >= at[kills] && !busy.is_empty() {
+            let victim = busy[(rng.unit() * busy.len() as f64) as usize % busy.len()];
             signal(victim, "KILL");
             kills += 1;
         }
@@ -340,15 +376,22 @@ fn worker_stopped_and_continued_carries_on_instead_of_exiting() {
     let want = reference();
     let dir = TempDir::new("pool-cont");
     let mut cycles = 0;
+    // Six stops a poll, by kill(2) rather than a `kill` process each: stopped 10 ms, running
+    // 5 ms, so a cycle takes about 8 ms of the run's own time (with the poll's 20 ms) and the
+    // count follows the work, not the wall time. One 10 ms stop a poll gave only 18 cycles once
+    // the run took 0.5 s.
     let (j, seen) = run_pool(&dir, "cont", &["--workers", "2"], &[], |_, _, workers| {
-        for &w in workers {
-            signal(w, "STOP");
+        for _ in 0..6 {
+            for &w in workers {
+                procs::send(w, Sig::Stop);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+            for &w in workers {
+                procs::send(w, Sig::Cont);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+            cycles += 1;
         }
-        std::thread::sleep(Duration::from_millis(10));
-        for &w in workers {
-            signal(w, "CONT");
-        }
-        cycles += 1;
     });
     eprintln!("{cycles} stop/continue cycles; summary {j}");
     assert!(cycles >= 20, "the run ended before the faults ({cycles})");
@@ -398,6 +441,8 @@ fn malformed_results_are_rejected_counted_and_their_shards_redone() {
 
 #[test]
 fn concurrent_runs_and_leftover_workers_do_not_interfere() {
+    // A tenth of the in-process time, measured before the run starts (it takes a run).
+    let pause = reference_run().1.mul_f64(0.1);
     let want = reference();
     let dir = TempDir::new("pool-iso");
     // A victim run: its workers are stopped, then its coordinator killed — stale processes
@@ -407,7 +452,7 @@ fn concurrent_runs_and_leftover_workers_do_not_interfere() {
         .expect("spawn");
     let vpid = victim.id();
     let leftovers = wait_for_workers(vpid, 2);
-    std::thread::sleep(Duration::from_millis(300));
+    under_way(&dir.join("victim"), pause);
     for &p in &leftovers {
         signal(p, "STOP");
     }
@@ -447,6 +492,8 @@ fn concurrent_runs_and_leftover_workers_do_not_interfere() {
 
 #[test]
 fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
+    // A tenth of the in-process time, measured before the run starts (it takes a run).
+    let pause = reference_run().1.mul_f64(0.1);
     let dir = TempDir::new("pool-coord-kill");
     let mut child = generate_cmd(&dir, "out", &["--workers", "2"])
         .spawn()
@@ -454,7 +501,7 @@ fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
     let pid = child.id();
     let workers = wait_for_workers(pid, 2);
     assert_eq!(workers.len(), 2, "workers started");
-    std::thread::sleep(Duration::from_millis(400));
+    under_way(&dir.join("out"), pause);
     signal(pid, "KILL");
     let _ = child.wait();
     let t = Instant::now();
@@ -475,13 +522,15 @@ fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
 
 #[test]
 fn sigint_aborts_cleanly_without_a_half_file() {
+    // A tenth of the in-process time, measured before the run starts (it takes a run).
+    let pause = reference_run().1.mul_f64(0.1);
     let dir = TempDir::new("pool-sigint");
     let child = generate_cmd(&dir, "out", &["--workers", "2"])
         .spawn()
         .expect("spawn");
     let pid = child.id();
     let workers = wait_for_workers(pid, 2);
-    std::thread::sleep(Duration::from_millis(500));
+    under_way(&dir.join("out"), pause);
     signal(pid, "INT");
     let out = child.wait_with_output().expect("wait");
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
