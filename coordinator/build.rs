@@ -21,7 +21,17 @@ fn main() {
         .or_else(|| git(&["rev-parse", "--short=12", "HEAD"]))
         .unwrap_or_else(|| "unknown".into());
     // Rebuild when HEAD moves (a commit or a checkout), not on every change of the index.
-    if let Some(dir) = git(&["rev-parse", "--absolute-git-dir"]) {
+    let git_dir = git(&["rev-parse", "--absolute-git-dir"]);
+    if commit == "unknown" || git_dir.is_none() {
+        // A path that never exists makes cargo run this script on every build, so an
+        // "unknown" from a moment git failed does not stick: with only the env line above it
+        // did, and a release build said "commit unknown" until build.rs was touched.
+        println!(
+            "cargo:rerun-if-changed={}/.vfaug-commit-unknown",
+            env!("CARGO_MANIFEST_DIR")
+        );
+    }
+    if let Some(dir) = git_dir {
         println!("cargo:rerun-if-changed={dir}/HEAD");
         println!("cargo:rerun-if-changed={dir}/packed-refs");
         if let Some(r) = git(&["symbolic-ref", "-q", "HEAD"]) {
