@@ -1,10 +1,19 @@
 //! The statistics the reports use, each defined once: the median, nearest-rank quantiles, a
 //! rate and the Wilson score interval of a success rate.
 
-/// The median of a sample (mean of the middle two for even sizes); NaN when empty.
-pub fn median(xs: &[f64]) -> f64 {
-    let mut v = xs.to_vec();
+/// The sample's known values, sorted: a NaN is a measurement that could not be taken (a CPU
+/// counter this machine does not have), not a value. Sorted in, it sat at one end and shifted
+/// the median of the others by half a place.
+fn known_sorted(xs: &[f64]) -> Vec<f64> {
+    let mut v: Vec<f64> = xs.iter().copied().filter(|x| !x.is_nan()).collect();
     v.sort_by(f64::total_cmp);
+    v
+}
+
+/// The median of a sample's known values (mean of the middle two for even sizes; NaNs left
+/// out); NaN when none is known.
+pub fn median(xs: &[f64]) -> f64 {
+    let v = known_sorted(xs);
     let n = v.len();
     match n {
         0 => f64::NAN,
@@ -14,10 +23,9 @@ pub fn median(xs: &[f64]) -> f64 {
 }
 
 /// The p-quantile by nearest rank (the smallest value with at least a fraction p of the sample
-/// at or below it); NaN when empty.
+/// at or below it) of its known values; NaN when none is known.
 pub fn quantile(xs: &[f64], p: f64) -> f64 {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
+    let v = known_sorted(xs);
     if v.is_empty() {
         return f64::NAN;
     }
@@ -56,6 +64,16 @@ mod tests {
         assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
         assert!(median(&[]).is_nan());
+    }
+
+    #[test]
+    fn median_and_quantiles_leave_unknown_values_out() {
+        let nan = f64::NAN;
+        assert_eq!(median(&[3.0, nan, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[-nan, 4.0, 1.0]), 2.5);
+        assert!(median(&[nan, nan]).is_nan());
+        assert_eq!(quantile(&[nan, 5.0, 1.0], 1.0), 5.0);
+        assert!(quantile(&[nan], 0.5).is_nan());
     }
 
     #[test]
