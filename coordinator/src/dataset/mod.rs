@@ -8,6 +8,7 @@ pub mod export;
 pub mod figure;
 pub mod foxglove;
 pub mod inspect;
+mod latched;
 pub mod mcap;
 mod pipe;
 pub mod reader;

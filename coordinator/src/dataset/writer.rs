@@ -6,15 +6,13 @@ use crate::dataset::cameras::{Cameras, ImageMessage};
 use crate::dataset::cdr::Cdr;
 use crate::dataset::chunks::McapOut;
 use crate::dataset::foxglove;
+use crate::dataset::latched::{Failure, Latched};
 use crate::dataset::pipe::Sink;
 use crate::dataset::schema::*;
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use vfaug_protocol::episodes::{Episode, Source};
 use vfaug_protocol::layout::LAYOUT_VERSION;
 use vfaug_protocol::{Action, Config, Observation, TaskConfig};
@@ -128,7 +126,7 @@ impl DatasetWriter {
         // of read back.
         let failure = Failure::default();
         let mut w = McapOut::new(
-            Latched::new(BufWriter::new(file), &failure),
+            Latched::new(file, &failure),
             "vfaug",
             &format!("vfaug {}", env!("CARGO_PKG_VERSION")),
             0,
@@ -404,12 +402,7 @@ impl DatasetWriter {
         if let Some(e) = self.failure.take() {
             return Err(e.into());
         }
-        let sha = crate::util::hash::hex(&sha2::Digest::finalize(latched.hasher));
-        let file = latched
-            .inner
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .context("flushing")?;
+        let (file, sha) = latched.into_file().context("flushing")?;
         file.sync_all().context("syncing")?;
         std::fs::rename(&self.tmp, &self.path)
             .with_context(|| format!("renaming {} into place", self.tmp.display()))?;
@@ -428,86 +421,6 @@ impl Drop for DatasetWriter {
     }
 }
 
-/// The first I/O error under an MCAP writer, shared between the writer's sink (maybe on the
-/// writer thread) and its owner. Once set it stays set, after its error has been taken, so the
-/// file takes no more writes.
-#[derive(Debug, Default, Clone)]
-struct Failure {
-    error: Arc<Mutex<Option<std::io::Error>>>,
-    failed: Arc<AtomicBool>,
-}
-
-impl Failure {
-    fn set(&self, e: std::io::Error) {
-        let mut g = self.error.lock().unwrap_or_else(|p| p.into_inner());
-        if !self.failed.swap(true, Ordering::Relaxed) {
-            *g = Some(e);
-        }
-    }
-
-    fn is_set(&self) -> bool {
-        self.failed.load(Ordering::Relaxed)
-    }
-
-    fn take(&self) -> Option<std::io::Error> {
-        self.error.lock().unwrap_or_else(|p| p.into_inner()).take()
-    }
-}
-
-/// The file under the MCAP writer: its first error is latched into a [`Failure`] and every
-/// later write is discarded, so the writer finishes into nothing and its owner reports the
-/// first error, naming the file (the temporary is removed).
-///
-/// Why: a disk that fills at the dataset's first bytes crashed `generate` in mcap 0.24's writer
-/// (`full_disk_at_the_first_bytes_of_the_dataset`); one error, reported once, at the file.
-///
-/// It also hashes the bytes as they pass (nothing seeks or rewrites), so the finished file is
-/// not read back to be hashed.
-struct Latched {
-    inner: BufWriter<File>,
-    failure: Failure,
-    hasher: sha2::Sha256,
-}
-
-impl Latched {
-    fn new(inner: BufWriter<File>, failure: &Failure) -> Self {
-        Self {
-            inner,
-            failure: failure.clone(),
-            hasher: sha2::Digest::new(),
-        }
-    }
-
-    fn failed(&self) -> bool {
-        self.failure.is_set()
-    }
-}
-
-impl std::io::Write for Latched {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        if !self.failed() {
-            match self.inner.write(buf) {
-                Ok(n) => {
-                    sha2::Digest::update(&mut self.hasher, &buf[..n]);
-                    return Ok(n);
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Err(e),
-                Err(e) => self.failure.set(e),
-            }
-        }
-        Ok(buf.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        if !self.failed()
-            && let Err(e) = self.inner.flush()
-        {
-            self.failure.set(e);
-        }
-        Ok(())
-    }
-}
-
 /// Sorts the schema and channel records of the summary section by id and fixes the footer CRC.
 ///
 /// mcap 0.24 writes the summary's repeated schemas and channels in `HashMap` order, which changes
@@ -516,7 +429,7 @@ impl std::io::Write for Latched {
 /// their group, so every offset stays valid; only the summary CRC changes. What the datasets
 /// written through the crate were given, and now the tests' way to compare its files with ours.
 #[cfg(test)]
-pub(crate) fn canonicalize_summary(file: &File) -> crate::Result<()> {
+pub(crate) fn canonicalize_summary(file: &std::fs::File) -> crate::Result<()> {
     use std::os::unix::fs::FileExt;
     const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
     const MAGIC_LEN: u64 = 8;
