@@ -1,12 +1,24 @@
 //! Records the commit the binary was built from, for `vfaug --version`: `VFAUG_GIT_COMMIT` if
 //! set (a container build without `.git`), else `git rev-parse`, else "unknown".
 
+use std::path::PathBuf;
 use std::process::Command;
+
+/// The package's directory, as cargo gives it to this run of the script. Not `env!`: that is
+/// the directory the script was compiled in, and cargo reuses a compiled build script across
+/// checkouts that share a target directory (same package, same hash). A clone built into
+/// main's target and then deleted left its path in the script; git then ran in a missing
+/// directory, and main's `--version` said "commit unknown" (stops 41 and 42).
+fn manifest_dir() -> PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
 
 fn git(args: &[&str]) -> Option<String> {
     let out = Command::new("git")
         .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .current_dir(manifest_dir())
         .output()
         .ok()?;
     let s = String::from_utf8_lossy(&out.stdout).trim().to_string();
@@ -25,10 +37,10 @@ fn main() {
     if commit == "unknown" || git_dir.is_none() {
         // A path that never exists makes cargo run this script on every build, so an
         // "unknown" from a moment git failed does not stick: with only the env line above it
-        // did, and a release build said "commit unknown" until build.rs was touched.
+        // did, until build.rs was touched.
         println!(
-            "cargo:rerun-if-changed={}/.vfaug-commit-unknown",
-            env!("CARGO_MANIFEST_DIR")
+            "cargo:rerun-if-changed={}",
+            manifest_dir().join(".vfaug-commit-unknown").display()
         );
     }
     if let Some(dir) = git_dir {
