@@ -34,10 +34,16 @@ fn main() {
         .unwrap_or_else(|| "unknown".into());
     // Rebuild when HEAD moves (a commit or a checkout), not on every change of the index.
     let git_dir = git(&["rev-parse", "--absolute-git-dir"]);
-    if commit == "unknown" || git_dir.is_none() {
+    if commit == "unknown" {
         // A path that never exists makes cargo run this script on every build, so an
         // "unknown" from a moment git failed does not stick: with only the env line above it
-        // did, until build.rs was touched.
+        // did, until build.rs was touched. The price is a rebuild of this crate on every
+        // build while git cannot answer, so say so.
+        println!(
+            "cargo:warning=vfaug: the git commit is unknown (no git, or git refused {}); this \
+             crate rebuilds on every build until it is known or VFAUG_GIT_COMMIT is set",
+            manifest_dir().display()
+        );
         println!(
             "cargo:rerun-if-changed={}",
             manifest_dir().join(".vfaug-commit-unknown").display()

@@ -386,7 +386,7 @@ fn vfaug_clean_removes_what_a_sigkilled_run_left_and_nothing_else() {
     let needle = format!("vfaug_{pid}_");
     // Until the writer has started (the pool's files exist long before).
     assert!(
-        vfaug_tests::wait_for_dataset_temporary(&out),
+        vfaug_tests::wait_for_dataset_temporary(&out, pid),
         "the run wrote no dataset temporary in 60 s"
     );
     vfaug_tests::signal(pid, "KILL");

@@ -44,15 +44,18 @@ impl Failure {
 ///
 /// And it starts the kernel's writeback every [`WRITEBACK_EVERY`] bytes (`sync_file_range`,
 /// which does not wait for the disk), so the `fsync` at the end waits for the last few
-/// megabytes, not the whole file: on the default job's 20 MB that fsync took 4.5 ms, 0.45 % of a
-/// pool(2) run's wall time, with the run's own cores idle; on a dataset 100 times larger it
-/// would be seconds.
+/// megabytes, not the whole file: the kernel may hold a whole dataset as dirty pages (here for
+/// 600 s, up to 2.4 GB), and on the default job's 15 MB the final fsync took 4.5 ms without and
+/// 2.4 ms with; 150 MB written at a generator's pace, 20–26 ms without and 1 ms with. The call
+/// can still block while the device's request queue is full; it runs where the file is
+/// written (on a pool the writer thread, in-process the loop).
 pub(super) struct Latched {
     inner: BufWriter<File>,
     failure: Failure,
     hasher: sha2::Sha256,
-    /// Bytes taken so far, and the end of the last range whose writeback was started.
+    /// Bytes taken so far (on the file or in the buffer).
     taken: u64,
+    /// The end of the last range whose writeback was started.
     written_back: u64,
 }
 
@@ -135,5 +138,57 @@ impl std::io::Write for Latched {
             self.failure.set(e);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    /// Writes of every size (below and above the buffer's 8 KiB, which bypass it) start the
+    /// writeback in steps of at least [`WRITEBACK_EVERY`], never past the bytes on the file, and
+    /// the file and its hash are the bytes written.
+    #[test]
+    fn writeback_follows_the_bytes_on_the_file_and_changes_none() {
+        let dir = std::env::temp_dir().join(format!("vfaug-latched-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("f.bin");
+        let file = File::create(&path).expect("create");
+        let mut w = Latched::new(file, &Failure::default());
+        let mut all = Vec::new();
+        let mut starts = vec![0u64];
+        let mut rng = 1u64;
+        while all.len() < (4 * WRITEBACK_EVERY) as usize {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let n = [1usize, 100, 5000, 8191, 8192, 20000, 300_000][(rng >> 33) as usize % 7];
+            let chunk: Vec<u8> = (0..n).map(|i| (i as u64 ^ rng) as u8).collect();
+            w.write_all(&chunk).expect("write");
+            all.extend_from_slice(&chunk);
+            let on_file = std::fs::metadata(&path).expect("stat").len();
+            assert!(
+                w.written_back <= on_file,
+                "{} past {on_file}",
+                w.written_back
+            );
+            if w.written_back != *starts.last().expect("a start") {
+                starts.push(w.written_back);
+            }
+        }
+        assert!(
+            starts.len() >= 4,
+            "writeback started {} times",
+            starts.len() - 1
+        );
+        for pair in starts.windows(2) {
+            assert!(pair[1] >= pair[0] + WRITEBACK_EVERY, "{starts:?}");
+        }
+        let (file, sha) = w.into_file().expect("flush");
+        drop(file);
+        assert_eq!(std::fs::read(&path).expect("read"), all);
+        assert_eq!(sha, crate::util::hash::sha256_hex(&all));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
