@@ -131,6 +131,15 @@ pub fn temporaries(dir: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// Whether `out` holds a dataset's temporary (`.dataset.mcap.PID.tmp`): a run's writer has
+/// started there and not yet renamed its file into place.
+pub fn has_dataset_temporary(out: &Path) -> bool {
+    temporaries(out).iter().any(|t| {
+        t.file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with(".dataset.mcap."))
+    })
+}
+
 /// Waits (up to 60 s) until `out` holds the dataset's temporary (`.dataset.mcap.PID.tmp`) of
 /// the run `pid`, that is until its writer has started; false if it never appeared or the run
 /// ended first. A fault test that
@@ -140,11 +149,7 @@ pub fn temporaries(dir: &Path) -> Vec<PathBuf> {
 pub fn wait_for_dataset_temporary(out: &Path, pid: u32) -> bool {
     let t0 = std::time::Instant::now();
     loop {
-        let started = temporaries(out).iter().any(|t| {
-            t.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with(".dataset.mcap."))
-        });
-        if started {
+        if has_dataset_temporary(out) {
             return true;
         }
         if t0.elapsed().as_secs() >= 60 || !alive(pid) {

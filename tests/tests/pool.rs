@@ -225,13 +225,11 @@ fn worker_sigkill_at_random_moments_gives_the_same_dataset() {
             .filter(|(_, h)| h.len() == 4 && h.back() > h.front())
             .map(|(p, _)| *p)
             .collect();
-        let started = || {
-            vfaug_tests::temporaries(&out).iter().any(|t| {
-                t.file_name()
-                    .is_some_and(|n| n.to_string_lossy().starts_with(".dataset.mcap."))
-            })
-        };
-        if kills < at.len() && t.as_millis() as u64 >= at[kills] && !busy.is_empty() && started() {
+        if kills < at.len()
+            && t.as_millis() as u64 >= at[kills]
+            && !busy.is_empty()
+            && vfaug_tests::has_dataset_temporary(&out)
+        {
             let victim = busy[(rng.unit() * busy.len() as f64) as usize % busy.len()];
             if procs::send(victim, Sig::Kill) {
                 kills += 1;
