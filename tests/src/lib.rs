@@ -142,10 +142,9 @@ pub fn has_dataset_temporary(out: &Path) -> bool {
 
 /// Waits (up to 60 s) until `out` holds the dataset's temporary (`.dataset.mcap.PID.tmp`) of
 /// the run `pid`, that is until its writer has started; false if it never appeared or the run
-/// ended first. A fault test that
-/// waits a fixed time instead outlives a fast run (0.5 s here once): its signal then hits
-/// nothing. Any entry of `out` is not enough either: the output check's write probe
-/// (`.vfaug-write-test.PID`) comes and goes before the pool starts.
+/// ended first. A fault test that waits a fixed time instead outlives a fast run (0.5 s here
+/// once): its signal then hits nothing. Any entry of `out` is not enough either: the output
+/// check's write probe (`.vfaug-write-test.PID`) comes and goes before the pool starts.
 pub fn wait_for_dataset_temporary(out: &Path, pid: u32) -> bool {
     let t0 = std::time::Instant::now();
     loop {

@@ -69,8 +69,14 @@ fn assert_clean(j: &serde_json::Value, workers_seen: &[u32]) {
     }
 }
 
+/// The pause [`under_way`] takes after the writer has started: a tenth of the in-process
+/// reference's time. Called before the run is spawned, since the reference is itself a run.
+fn under_way_pause() -> Duration {
+    reference_run().1.mul_f64(0.1)
+}
+
 /// Returns once the run writing to `out` is under way: its writer has started (the dataset's
-/// temporary exists), and `pause` has passed since. Fixed waits (300-500 ms after the workers
+/// temporary exists), and `pause` (from [`under_way_pause`]) has passed since. Fixed waits (300-500 ms after the workers
 /// appeared) outlived a run of 0.5 s here, and the fault hit a finished run.
 fn under_way(out: &std::path::Path, pid: u32, pause: Duration) {
     assert!(
@@ -459,8 +465,7 @@ fn malformed_results_are_rejected_counted_and_their_shards_redone() {
 
 #[test]
 fn concurrent_runs_and_leftover_workers_do_not_interfere() {
-    // A tenth of the in-process time, measured before the run starts (it takes a run).
-    let pause = reference_run().1.mul_f64(0.1);
+    let pause = under_way_pause();
     let want = reference();
     let dir = TempDir::new("pool-iso");
     // A victim run: its workers are stopped, then its coordinator killed — stale processes
@@ -510,8 +515,7 @@ fn concurrent_runs_and_leftover_workers_do_not_interfere() {
 
 #[test]
 fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
-    // A tenth of the in-process time, measured before the run starts (it takes a run).
-    let pause = reference_run().1.mul_f64(0.1);
+    let pause = under_way_pause();
     let dir = TempDir::new("pool-coord-kill");
     let mut child = generate_cmd(&dir, "out", &["--workers", "2"])
         .spawn()
@@ -540,8 +544,7 @@ fn coordinator_sigkill_makes_workers_exit_and_leaves_no_final_file() {
 
 #[test]
 fn sigint_aborts_cleanly_without_a_half_file() {
-    // A tenth of the in-process time, measured before the run starts (it takes a run).
-    let pause = reference_run().1.mul_f64(0.1);
+    let pause = under_way_pause();
     let dir = TempDir::new("pool-sigint");
     let child = generate_cmd(&dir, "out", &["--workers", "2"])
         .spawn()
