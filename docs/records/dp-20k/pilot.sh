@@ -1,6 +1,6 @@
 #!/bin/bash
 # 20,000-step DP pilot at horizon 1: 3 seeds on Table I's "w/ aug" dataset (the defaults otherwise),
-# evaluated like docs/dp-ddim (Table I's episodes, eval seed 0) and on held-out ones (eval seed 7; run
+# evaluated like docs/records/dp-ddim (Table I's episodes, eval seed 0) and on held-out ones (eval seed 7; run
 # by hand after the sampling study, with the same command).
 cd /work/runs/s32/dp20k
 V=/work/runs/s32/bin/vfaug

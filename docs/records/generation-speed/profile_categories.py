@@ -4,7 +4,7 @@
     perf record -F 499 -g --call-graph dwarf,16384 -o perf.data \
         target/release/vfaug generate --in-process --out /tmp/g --quiet
     perf script -i perf.data -F comm,ip,sym > perf.txt
-    python3 docs/generation-speed/profile_categories.py perf.txt
+    python3 docs/records/generation-speed/profile_categories.py perf.txt
 
 Each sample is charged to the first category (in the order below) any frame of its stack
 matches, so replayed physics counts as replay, not as physics. Prints a Markdown table.

@@ -1,6 +1,6 @@
 #!/bin/bash
 # rel-yaw DP pilot: 3 seeds on Table I's "w/ aug" dataset, 10,000 steps, evaluated at action
-# horizon 1 like docs/dp-ah1 (100 episodes a trigger; held-out seed 7 and Table I's seed 0)
+# horizon 1 like docs/records/dp-ah1 (100 episodes a trigger; held-out seed 7 and Table I's seed 0)
 cd /work/runs/s31
 V=./vfaug-ry
 D=repro/datasets/w-aug/dataset.mcap

@@ -1,7 +1,7 @@
 #!/bin/bash
 # The cost of the physics: grasp quality, demonstration and rollout success and the
 # environment's speed against substeps x solver iterations x contact stiffness.
-#   docs/generation-speed/physics_sweep.sh OUT.jsonl [VFAUG]
+#   docs/records/generation-speed/physics_sweep.sh OUT.jsonl [VFAUG]
 # One JSON line per setting, appended as each finishes (a run can be resumed: settings already
 # in OUT are skipped). Needs a release build; takes about 15 min on 2 cores.
 set -euo pipefail

@@ -2,7 +2,7 @@
 # What this machine's 2 vCPUs give two copies of a loop against one (stop 37): a multiply chain
 # (latency-bound; unaffected by a shared core) and a 200 KB memcpy loop (load/store-bound; slowed
 # when the vCPUs share a physical core or its caches). Beside `vfaug bench pool`'s ceiling, this
-# tells the machine's part in pool(2) from vfaug's. Usage: docs/generation-speed/machine_probe.sh
+# tells the machine's part in pool(2) from vfaug's. Usage: docs/records/generation-speed/machine_probe.sh
 set -euo pipefail
 d=$(mktemp -d); trap 'rm -rf "$d"' EXIT
 here=$(dirname "$0")
