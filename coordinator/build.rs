@@ -8,7 +8,7 @@ use std::process::Command;
 /// the directory the script was compiled in, and cargo reuses a compiled build script across
 /// checkouts that share a target directory (same package, same hash). A clone built into
 /// main's target and then deleted left its path in the script; git then ran in a missing
-/// directory, and main's `--version` said "commit unknown" (stops 41 and 42).
+/// directory, and main's `--version` said "commit unknown" (seen on 2026-12-22 and 2026-12-24).
 fn manifest_dir() -> PathBuf {
     std::env::var_os("CARGO_MANIFEST_DIR")
         .map(PathBuf::from)

@@ -1,8 +1,7 @@
 //! MLP behaviour cloning: the last `obs_horizon` observations (1: the current one only) → one
 //! action; MSE, AdamW with a cosine schedule. A history of two lets the network tell "still
-//! descending" from "arrived and holding" at the grasp pose (DESIGN's stall lesson); the history
-//! is padded at the episode start by repeating the first observation, in training and at run
-//! time alike.
+//! descending" from "arrived and holding" at the grasp pose; the history is padded at the
+//! episode start by repeating the first observation, in training and at run time alike.
 
 use crate::{
     CHECKPOINT_VERSION, MinMax, PolicyError, Samples, TrainSpec, TrainStats, bad_checkpoint,

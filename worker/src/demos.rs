@@ -1,7 +1,7 @@
 //! Motion-planned demonstrations: keyframes for the cube-lifting task, the trajectory optimizer
 //! of [`crate::planner`], and execution in physics with a tracking controller.
 //!
-//! The executed states, not the plan, are the demonstration. The timing follows DESIGN.md: the
+//! The executed states, not the plan, are the demonstration. The timing (docs/protocol.md): the
 //! approach spans steps 0–`t_pregrasp` (passing the pre-grasp pose with speed, not stopping) and
 //! the gripper reaches the grasp pose at `t_grasp`, where the plan ends. What follows is the
 //! [`GraspLaw`], a function of the observation rather than of the clock: close (a constant

@@ -2,7 +2,7 @@
 //!
 //! Transcendentals go through `libm` rather than `f32::sin` & co., whose results may differ by
 //! platform; together with rapier's `enhanced-determinism` this keeps runs bit-identical across
-//! machines (DESIGN.md).
+//! machines (the golden state hash in `tests/tests/cli.rs`; ARCHITECTURE.md, Invariants).
 
 use rapier3d::math::{Rotation, Vector};
 

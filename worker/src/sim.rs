@@ -2,10 +2,11 @@
 //!
 //! The palm is a kinematic body driven in world frame (position + yaw). Its target is interpolated
 //! over every physics substep of a control step: setting it once per control step makes the palm
-//! jump and the fingers slide off the cube (DESIGN.md). The fingers are dynamic bodies on prismatic
+//! jump and the fingers slide off the cube. The fingers are dynamic bodies on prismatic
 //! impulse joints with force-limited position motors, so the squeeze, and with it the friction
-//! that holds the cube, is physical. Contact softness is stiffened and contact recycling is off,
-//! for the reasons measured in DESIGN.md.
+//! that holds the cube, is physical. Contact softness is stiffened (`task.contact_hz`: softer
+//! contacts let the cube slip and sink into the fingers, docs/generation-speed.md, "The cost of
+//! the physics") and contact recycling is off.
 //!
 //! Every episode builds a fresh world with its bodies inserted in a fixed order; runs are then
 //! bit-identical. [`CubeLiftEnv::snapshot`] clones the whole physics state so a rollout can start

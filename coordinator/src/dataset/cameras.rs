@@ -3,12 +3,12 @@
 //! A frame costs about 20 control steps of physics (`vfaug bench render`), so with cameras the
 //! rendering, not the simulation, sets a run's pace. It runs on as many threads as the run has
 //! workers (`DatasetWriter::set_render_threads`): rendered on the coordinator's one thread, a
-//! pool of any size ran at the in-process rate (stop 38: pool(2) 1.001 of in-process). The
+//! pool of any size ran at the in-process rate (2026-12-21: pool(2) 1.001 of in-process). The
 //! threads take steps one at a time and the writer's thread writes each step as soon as it and
 //! every step before it are rendered, in step order, so the file is the same for any thread
 //! count. Compressing and hashing the file (LZ4, its checksum, SHA-256: a tenth of the work
 //! in-process) stays on the writer's one thread, beside the rendering: with cameras it bounds one
-//! coordinator at about 8 workers (`docs/generation-speed.md`, "Stop 38").
+//! coordinator at about 8 workers (`docs/generation-speed.md`, "2026-12-21: datasets with cameras").
 
 use crate::Context;
 use crate::dataset::chunks::McapOut;

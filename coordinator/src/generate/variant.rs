@@ -45,7 +45,7 @@ pub fn build_variant(
     let pb = progress::bar(n_demos, "demos", quiet);
     // The demonstrations go into the file as they are merged. Written at the first rollout
     // instead, they held the coordinator off dispatching for 0.1 s of a 2.5 s pool run while
-    // its workers ran dry (docs/generation-speed.md, "Stop 35").
+    // its workers ran dry (docs/generation-speed.md, "2026-12-18: what was left besides the physics").
     let mut w = DatasetWriter::for_run(path, cfg, seed)?;
     w.use_executor(exec)?;
     let (set, mut es, _) = build_demo_set(

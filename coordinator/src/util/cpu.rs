@@ -1,7 +1,7 @@
 //! The machine's CPU time over an interval, read from Linux's `/proc/stat`: what the benches
 //! need to tell a slow or poorly scaling run of ours from a virtual machine whose hypervisor
 //! ran someone else on our CPUs ("steal" time). On the 2-vCPU machine this project ran on in
-//! stop 37 the hypervisor kept 4–18 % of the CPU time a main job asked for, moving from one run
+//! 2026-12-21 the hypervisor kept 4–18 % of the CPU time a main job asked for, moving from one run
 //! to the next. It is no exact correction of a rate: steal accrues mostly where a vCPU wakes
 //! from idle (a pool of one worker, whose coordinator sleeps and wakes at every message, lost
 //! 4.6 CPU-s of a 12 s run; the in-process job 0.8 s; two busy workers 0.6 s), so the benches
@@ -11,11 +11,11 @@
 /// is the default everywhere. The CPU affinity, and a cgroup's CPU quota rounded up: a
 /// Kubernetes limit of 1.5 CPUs is two cores here. std's `available_parallelism` takes the
 /// smallest quota of the process's group and its parents but rounds it down (under 1.5 CPUs
-/// the main job then ran one worker in 3.84–4.23 s where two took 2.72–2.91 s, stop 41);
+/// the main job then ran one worker in 3.84–4.23 s where two took 2.72–2.91 s, 2026-12-22);
 /// `num_cpus` rounds up but reads only the process's own group. So: `num_cpus`'s count, and
 /// never more than one above std's. A whole quota set on a parent group only, with more CPUs
 /// in the affinity, gets one worker more than it holds; they time-share (0.95–1.02× of one a
-/// core, stop 39).
+/// core, 2026-12-21).
 pub fn cores() -> usize {
     let floor = std::thread::available_parallelism().map_or(1, |n| n.get());
     num_cpus::get().clamp(1, floor + 1)

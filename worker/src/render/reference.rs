@@ -1,4 +1,4 @@
-//! The ray tests as they were before the renderer's fast path (stop 38): every ray rotated into
+//! The ray tests as they were before the renderer's fast path (2026-12-21): every ray rotated into
 //! every box's frame, no bounding test. With the renderer's own shading and slab test, it is what
 //! `the_fast_renderer_gives_the_reference_renderers_bytes` holds the fast path's frames to.
 

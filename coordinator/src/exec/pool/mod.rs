@@ -49,7 +49,7 @@ pub struct PoolOptions {
     /// that dies, hangs or is being restarted. Default: every worker, at most the cores this
     /// process may use (`util::cpu::cores`: the CPU affinity and a cgroup's quota, rounded
     /// up): more workers than cores only time-share them, and measured 0.95–1.02× the
-    /// pool's rate at one worker a core (docs/generation-speed.md, "Stop 39").
+    /// pool's rate at one worker a core (docs/generation-speed.md, "2026-12-21: more workers than cores").
     pub active: usize,
     /// Threads for camera images in the coordinator (default: one a worker).
     pub render_threads: Option<usize>,
