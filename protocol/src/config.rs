@@ -107,10 +107,11 @@ pub struct PlannerConfig {
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        // DESIGN's timing: the approach spans most of the first 60 steps and the grasp closes
-        // from step 74, so a re-placement at step 30 lands mid-approach and one at step 70 at
-        // the pre-grasp/contact. The gripper starts closing on arrival and the lift starts when
-        // the fingers hold the cube (about 5 steps later), not at a clock step.
+        // The demonstrations' timing (docs/protocol.md): the approach spans most of the first
+        // 60 steps and the grasp closes from step 74, so a re-placement at step 30 lands
+        // mid-approach and one at step 70 at the pre-grasp/contact. The gripper starts closing
+        // on arrival and the lift starts when the fingers hold the cube (about 5 steps later),
+        // not at a clock step.
         Self {
             t_pregrasp: 58,
             t_grasp: 74,
@@ -153,7 +154,9 @@ pub struct TaskConfig {
     pub solver_iterations: u32,
     /// Gravity magnitude (m/s², pointing −z).
     pub gravity: f32,
-    /// Contact natural frequency (Hz); see DESIGN.md on contact softness.
+    /// Contact natural frequency (Hz): the contact softness, lower is softer (at 120 the scripted
+    /// grasp slips and interpenetrates more than at 240: docs/generation-speed.md, "The cost of
+    /// the physics").
     pub contact_hz: f32,
     /// Contact damping ratio.
     pub contact_damping: f32,
@@ -531,9 +534,13 @@ impl Default for FieldConfig {
     }
 }
 
-/// Accumulates the first failed check, so validation code reads as a list of rules.
+/// Accumulates the first failed check, so validation code reads as a list of rules; it also
+/// records every rule it checks, which is where the configuration reference's accepted values
+/// come from (`Config::rules`), so the reference cannot drift from the validation.
+#[derive(Default)]
 struct Checker {
     err: Option<ConfigError>,
+    rules: Vec<(String, String)>,
 }
 
 impl Checker {
@@ -547,17 +554,20 @@ impl Checker {
         }
     }
 
+    /// A rule on `field`: recorded, and a failure with `value` unless `ok`.
+    fn rule(&mut self, field: &str, ok: bool, value: impl FnOnce() -> String, expected: String) {
+        if !ok {
+            self.fail(field, value(), expected.clone());
+        }
+        self.rules.push((field.to_string(), expected));
+    }
+
     /// `lo < v <= hi` (`lo` exclusive) or `lo <= v <= hi`, and finite.
     fn range(&mut self, field: &str, v: f32, lo: f32, hi: f32, lo_exclusive: bool) {
         let ok = v.is_finite() && if lo_exclusive { v > lo } else { v >= lo } && v <= hi;
-        if !ok {
-            let open = if lo_exclusive { "(" } else { "[" };
-            self.fail(
-                field,
-                format!("{v}"),
-                format!("a finite number in {open}{lo}, {hi}]"),
-            );
-        }
+        let open = if lo_exclusive { "(" } else { "[" };
+        let expected = format!("a finite number in {open}{lo}, {hi}]");
+        self.rule(field, ok, || format!("{v}"), expected);
     }
 
     fn positive(&mut self, field: &str, v: f32, hi: f32) {
@@ -565,9 +575,12 @@ impl Checker {
     }
 
     fn int_range(&mut self, field: &str, v: u32, lo: u32, hi: u32) {
-        if v < lo || v > hi {
-            self.fail(field, v.to_string(), format!("an integer in [{lo}, {hi}]"));
-        }
+        self.u64_range(field, v.into(), lo.into(), hi.into());
+    }
+
+    fn u64_range(&mut self, field: &str, v: u64, lo: u64, hi: u64) {
+        let expected = format!("an integer in [{lo}, {hi}]");
+        self.rule(field, (lo..=hi).contains(&v), || v.to_string(), expected);
     }
 }
 
@@ -627,7 +640,20 @@ impl Config {
 
     /// Checks every value against its accepted range; the first failure names its field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let mut c = Checker { err: None };
+        match self.check().err {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    /// Every rule [`Self::validate`] checks, as (dotted field, what it accepts), in checking
+    /// order; the numbers in a rule that depends on other fields are this configuration's.
+    pub fn rules(&self) -> Vec<(String, String)> {
+        self.check().rules
+    }
+
+    fn check(&self) -> Checker {
+        let mut c = Checker::default();
         let t = &self.task;
         c.int_range("task.horizon", t.horizon, 1, 100_000);
         c.range("task.control_hz", t.control_hz, 1.0, 1000.0, false);
@@ -689,36 +715,33 @@ impl Config {
             g.finger_size[2].max(0.0),
             false,
         );
-        if g.max_opening.is_finite() && cube.size.is_finite() && g.max_opening <= cube.size {
-            c.fail(
-                "task.gripper.max_opening",
-                format!("{}", g.max_opening),
-                format!("more than task.cube.size ({}) so the cube fits", cube.size),
-            );
-        }
+        c.rule(
+            "task.gripper.max_opening",
+            !(g.max_opening.is_finite() && cube.size.is_finite() && g.max_opening <= cube.size),
+            || format!("{}", g.max_opening),
+            format!("more than task.cube.size ({}) so the cube fits", cube.size),
+        );
 
         let w = &t.workspace;
         for (i, axis) in AXES.iter().enumerate() {
             let (lo, hi) = (w.min[i], w.max[i]);
             c.range(&format!("task.workspace.min[{i}]"), lo, -10.0, 10.0, false);
             c.range(&format!("task.workspace.max[{i}]"), hi, -10.0, 10.0, false);
-            if lo.is_finite() && hi.is_finite() && lo >= hi {
-                c.fail(
-                    &format!("task.workspace.max[{i}]"),
-                    format!("{hi}"),
-                    format!(
-                        "more than task.workspace.min[{i}] ({lo}): the workspace is empty along {axis}"
-                    ),
-                );
-            }
+            c.rule(
+                &format!("task.workspace.max[{i}]"),
+                !(lo.is_finite() && hi.is_finite() && lo >= hi),
+                || format!("{hi}"),
+                format!(
+                    "more than task.workspace.min[{i}] ({lo}): the workspace is empty along {axis}"
+                ),
+            );
             let h = w.home[i];
-            if !(h.is_finite() && h >= lo && h <= hi) {
-                c.fail(
-                    &format!("task.workspace.home[{i}]"),
-                    format!("{h}"),
-                    format!("a finite number inside the workspace [{lo}, {hi}]"),
-                );
-            }
+            c.rule(
+                &format!("task.workspace.home[{i}]"),
+                h.is_finite() && h >= lo && h <= hi,
+                || format!("{h}"),
+                format!("a finite number inside the workspace [{lo}, {hi}]"),
+            );
         }
         c.range(
             "task.workspace.yaw_limit_deg",
@@ -740,16 +763,15 @@ impl Config {
         for (i, axis) in AXES.iter().take(2).enumerate() {
             let lo = cube.area_center[i] - cube.area_half[i];
             let hi = cube.area_center[i] + cube.area_half[i];
-            if lo.is_finite() && hi.is_finite() && (lo < w.min[i] || hi > w.max[i]) {
-                c.fail(
-                    &format!("task.cube.area_half[{i}]"),
-                    format!("{}", cube.area_half[i]),
-                    format!(
-                        "a cube area [{lo}, {hi}] along {axis} inside the workspace [{}, {}]",
-                        w.min[i], w.max[i]
-                    ),
-                );
-            }
+            c.rule(
+                &format!("task.cube.area_half[{i}]"),
+                !(lo.is_finite() && hi.is_finite() && (lo < w.min[i] || hi > w.max[i])),
+                || format!("{}", cube.area_half[i]),
+                format!(
+                    "a cube area [{lo}, {hi}] along {axis} inside the workspace [{}, {}]",
+                    w.min[i], w.max[i]
+                ),
+            );
         }
         for (i, o) in t.obstacles.iter().enumerate() {
             for k in 0..3 {
@@ -775,28 +797,26 @@ impl Config {
         ];
         let mut prev = ("the start (step 0)", 0u32);
         for (name, v) in order {
-            if v <= prev.1 {
-                c.fail(
-                    name,
-                    v.to_string(),
-                    format!("a step after {} ({})", prev.0, prev.1),
-                );
-            }
+            c.rule(
+                name,
+                v > prev.1,
+                || v.to_string(),
+                format!("a step after {} ({})", prev.0, prev.1),
+            );
             prev = (name, v);
         }
         // Closing, lifting and holding take some 40 steps after the grasp pose is reached.
-        if p.t_grasp + p.hold_steps + 40 > t.horizon {
-            c.fail(
-                "planner.t_grasp",
-                p.t_grasp.to_string(),
-                format!(
-                    "t_grasp + hold_steps + 40 ({}) within task.horizon ({}): the grasp, lift \
-                     and hold must fit",
-                    p.t_grasp + p.hold_steps + 40,
-                    t.horizon
-                ),
-            );
-        }
+        let fit = p.t_grasp.saturating_add(p.hold_steps).saturating_add(40);
+        c.rule(
+            "planner.t_grasp",
+            fit <= t.horizon,
+            || p.t_grasp.to_string(),
+            format!(
+                "t_grasp + hold_steps + 40 ({fit}) within task.horizon ({}): the grasp, lift and \
+                 hold must fit",
+                t.horizon
+            ),
+        );
         c.positive("planner.pregrasp_above", p.pregrasp_above, 1.0);
         c.positive("planner.lift_above", p.lift_above, 1.0);
         c.range("planner.squeeze", p.squeeze, 0.0, cube.size, true);
@@ -812,16 +832,15 @@ impl Config {
 
         let f = &self.field;
         c.range("field.alpha", f.alpha, 0.0, 1000.0, true);
-        if f.alpha.is_finite() && f.alpha * t.control_dt() > 1.0 {
-            c.fail(
-                "field.alpha",
-                format!("{}", f.alpha),
-                format!(
-                    "at most task.control_hz ({}) so a step never overshoots",
-                    t.control_hz
-                ),
-            );
-        }
+        c.rule(
+            "field.alpha",
+            !(f.alpha.is_finite() && f.alpha * t.control_dt() > 1.0),
+            || format!("{}", f.alpha),
+            format!(
+                "at most task.control_hz ({}) so a step never overshoots",
+                t.control_hz
+            ),
+        );
         c.positive("field.yaw_scale", f.yaw_scale, 10.0);
         c.range("field.tube", f.tube, 0.0, 0.5, false);
         c.range("field.cone_slope", f.cone_slope, 0.0, 100.0, false);
@@ -854,9 +873,14 @@ impl Config {
         );
         c.int_range("field.max_steps", f.max_steps, 1, 100_000);
         c.int_range("field.hold_steps", f.hold_steps, 0, 10_000);
-        if f.object_latest != 0 {
-            c.int_range("field.object_latest", f.object_latest, 1, t.horizon);
-        }
+        let latest = format!("0 (the lift start) or an integer in [1, {}]", t.horizon);
+        let ok = f.object_latest == 0 || (1..=t.horizon).contains(&f.object_latest);
+        c.rule(
+            "field.object_latest",
+            ok,
+            || f.object_latest.to_string(),
+            latest,
+        );
         c.range(
             "field.object_late_share",
             f.object_late_share,
@@ -868,28 +892,12 @@ impl Config {
         c.range("field.on_policy.beta", f.on_policy.beta, 0.0, 1.0, false);
         c.int_range("field.on_policy.epochs", f.on_policy.epochs, 1, 10_000);
         let d = &self.dataset;
-        for (name, v) in [
-            ("dataset.demos", d.demos),
-            ("dataset.rnd_demos", d.rnd_demos),
-        ] {
-            if !(1..=1_000_000).contains(&v) {
-                c.fail(name, v.to_string(), "an integer in [1, 1000000]");
-            }
-        }
-        if d.rollouts > 10_000_000 {
-            c.fail(
-                "dataset.rollouts",
-                d.rollouts.to_string(),
-                "an integer in [0, 10000000]",
-            );
-        }
+        c.u64_range("dataset.demos", d.demos, 1, 1_000_000);
+        c.u64_range("dataset.rollouts", d.rollouts, 0, 10_000_000);
+        c.u64_range("dataset.rnd_demos", d.rnd_demos, 1, 1_000_000);
         c.int_range("dataset.cameras.width", d.cameras.width, 8, 1024);
         c.int_range("dataset.cameras.height", d.cameras.height, 8, 1024);
-
-        match c.err {
-            Some(e) => Err(e),
-            None => Ok(()),
-        }
+        c
     }
 }
 

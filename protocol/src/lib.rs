@@ -2,6 +2,7 @@
 //! deterministic random streams. This crate is a leaf: it depends on nothing of ours.
 
 pub mod config;
+pub mod config_reference;
 pub mod episodes;
 pub mod fuzz;
 pub mod layout;

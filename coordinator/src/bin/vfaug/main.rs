@@ -42,8 +42,13 @@ fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
             BenchCommand::Render(a) => lib::bench::render::render(&a.into(), rep),
             BenchCommand::Train(a) => lib::bench::train::train(&a.into(), rep),
         },
-        Command::DefaultConfig => {
-            print!("{}", Config::default().to_toml_string());
+        Command::DefaultConfig(a) => {
+            use vfaug_protocol::config_reference as reference;
+            match (a.commented, a.markdown) {
+                (true, _) => print!("{}", reference::commented_toml()),
+                (_, true) => print!("{}", reference::markdown()),
+                _ => print!("{}", Config::default().to_toml_string()),
+            }
             Ok(())
         }
         Command::Man => {

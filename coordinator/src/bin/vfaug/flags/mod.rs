@@ -55,7 +55,7 @@ pub struct Common {
     /// Print a JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
-    /// No progress bar.
+    /// No progress on stderr: no progress bar, no progress lines (the results are unchanged).
     #[arg(long, short)]
     pub quiet: bool,
 }
@@ -137,8 +137,9 @@ pub enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
-    /// Print the built-in default configuration as TOML.
-    DefaultConfig,
+    /// Print the built-in default configuration as TOML, a starting point for `--config`
+    /// (`--commented`: with every field's meaning, range and default).
+    DefaultConfig(DefaultConfigArgs),
     /// Remove what killed runs left behind: shared-memory and iceoryx2 files of runs whose
     /// coordinator is dead, and (in the given folders) temporaries of dead writers.
     Clean(CleanArgs),
@@ -187,7 +188,7 @@ impl Command {
             Command::Verify(a) => a.json,
             Command::Clean(a) => a.json,
             Command::Serve(_)
-            | Command::DefaultConfig
+            | Command::DefaultConfig(_)
             | Command::Completions { .. }
             | Command::Man
             | Command::Plot { .. } => false,
@@ -212,4 +213,16 @@ impl Command {
             },
         }
     }
+}
+
+/// `vfaug default-config`.
+#[derive(Debug, Args)]
+pub struct DefaultConfigArgs {
+    /// With every field's meaning, unit, accepted values and default as comments (the same
+    /// configuration: it parses to the built-in one).
+    #[arg(long, conflicts_with = "markdown")]
+    pub commented: bool,
+    /// The configuration reference as Markdown (docs/config.md).
+    #[arg(long)]
+    pub markdown: bool,
 }
