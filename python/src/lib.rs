@@ -601,6 +601,77 @@ fn cell_json(perturbation: &str, outcomes: Vec<Outcome>, horizon: u32) -> PyResu
     Ok(cell.json().to_string())
 }
 
+/// `vfaug eval --model DIR --json`'s cells (one JSON string a perturbation) for the checkpoint
+/// in `model`, a directory `vfaug train` wrote: the episodes run here, through the code
+/// `vfaug eval` runs (`job::Cache::controller`, `eval::eval_episode`, `Cell`), on `threads`
+/// threads with the GIL released, each taking the next episode index when it is free; an
+/// episode's outcome depends on its index only, so the cells equal `vfaug eval`'s.
+#[pyfunction]
+#[pyo3(signature = (model, perturbations, episodes, config=None, run_seed=None, threads=None))]
+fn evaluate_model(
+    py: Python<'_>,
+    model: &str,
+    perturbations: Vec<String>,
+    episodes: u64,
+    config: Option<&str>,
+    run_seed: Option<u64>,
+    threads: Option<usize>,
+) -> PyResult<Vec<String>> {
+    if episodes == 0 {
+        return Err(value_error("episodes must be at least 1"));
+    }
+    let cfg = load_config(config)?;
+    let seed = run_seed.unwrap_or(cfg.run.seed);
+    // Checked once here, with the reason (a missing directory, another layout), not per thread.
+    let spec = vfaug_coordinator::train::eval::controller_of(model).map_err(value_error)?;
+    let triggers = perturbations
+        .iter()
+        .map(|p| trigger_of(&cfg, Some(p)))
+        .collect::<PyResult<Vec<_>>>()?;
+    let threads = threads
+        .unwrap_or_else(vfaug_coordinator::util::cpu::cores)
+        .clamp(1, episodes as usize);
+    let run = |trigger: Trigger| -> PyResult<String> {
+        let pert = Perturbation::on(trigger);
+        let next = std::sync::atomic::AtomicU64::new(0);
+        let drain = || -> PyResult<Vec<(u64, EvalOutcome)>> {
+            let mut cache = vfaug_worker::job::Cache::default();
+            let ctrl = cache.controller(&spec).map_err(value_error)?;
+            let mut env = CubeLiftEnv::new(&cfg.task);
+            let mut out = Vec::new();
+            loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if i >= episodes {
+                    return Ok(out);
+                }
+                out.push((
+                    i,
+                    vfaug_worker::eval::eval_episode(&cfg, &mut env, &ctrl, seed, &pert, i),
+                ));
+            }
+        };
+        let mut rows = std::thread::scope(|s| -> PyResult<Vec<(u64, EvalOutcome)>> {
+            let handles: Vec<_> = (1..threads).map(|_| s.spawn(drain)).collect();
+            let mut rows = drain()?;
+            for h in handles {
+                rows.extend(
+                    h.join()
+                        .map_err(|_| value_error("an evaluation thread panicked"))??,
+                );
+            }
+            Ok(rows)
+        })?;
+        rows.sort_by_key(|r| r.0);
+        let mut cell = vfaug_coordinator::train::eval::Cell::new(trigger);
+        cell.horizon = cfg.task.horizon;
+        for (_, o) in &rows {
+            cell.add(o);
+        }
+        Ok(cell.json().to_string())
+    };
+    py.detach(|| triggers.iter().map(|&t| run(t)).collect())
+}
+
 /// A field of a flat vector: `(name, offset, length)`.
 type NamedSlice = (String, usize, usize);
 
@@ -623,6 +694,7 @@ fn _vfaug(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEnv>()?;
     m.add_class::<Outcome>()?;
     m.add_function(wrap_pyfunction!(cell_json, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_model, m)?)?;
     m.add_function(wrap_pyfunction!(layout, m)?)?;
     m.add("OBS_DIM", OBS_DIM)?;
     m.add("ACTION_DIM", ACTION_DIM)?;

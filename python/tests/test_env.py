@@ -23,8 +23,7 @@ def vfaug_eval(model, steps, triggers, episodes, seed=RUN_SEED):
     args = [VFAUG, "eval", "--model", model, "--episodes", str(episodes), "--seed", str(seed),
             "--json", "--per-episode", "--quiet", "--in-process"]
     args += ["--perturb-steps"] + ([",".join(str(s) for s in steps)] if steps else [])
-    if triggers:
-        args += ["--triggers", ",".join(triggers)]
+    args += ["--triggers"] + ([",".join(triggers)] if triggers else [])
     out = subprocess.run(args, check=True, capture_output=True, text=True).stdout
     # The table first, the JSON summary on the last line.
     return json.loads(out.strip().splitlines()[-1])["steps"]
@@ -83,6 +82,28 @@ def test_evaluate_with_an_expert_equals_vfaug_eval_json():
     for want, got in zip(cells, ours):
         want = {k: v for k, v in want.items() if k != "per_episode"}
         assert got == want
+
+
+def test_evaluate_a_checkpoint_directory_equals_vfaug_eval_json(tmp_path):
+    """A `vfaug train` checkpoint scored from Python: the cells `vfaug eval --model DIR` prints,
+    whatever the thread count."""
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[dataset]\ndemos = 3\nrollouts = 0\n")
+    data, model = tmp_path / "data", tmp_path / "mlp"
+    subprocess.run([VFAUG, "generate", "--variant", "wo-aug", "--config", str(cfg), "--out",
+                    str(data), "--in-process", "--quiet"], check=True, capture_output=True)
+    subprocess.run([VFAUG, "train", "--dataset", str(data / "dataset.mcap"), "--policy", "mlp",
+                    "--steps", "30", "--out", str(model), "--quiet"], check=True,
+                   capture_output=True)
+    cells = vfaug_eval(str(model), [30], ["grasp"], 6)
+    for threads in (1, 3):
+        ours = vfaug.evaluate(model, ["t=30", "grasp"], 6, run_seed=RUN_SEED, threads=threads)
+        assert len(ours) == len(cells) == 2
+        for want, got in zip(cells, ours):
+            want = {k: v for k, v in want.items() if k != "per_episode"}
+            assert got == want
+    with pytest.raises(ValueError, match="checkpoint directory"):
+        vfaug.evaluate(str(tmp_path / "absent"), ["grasp"], 2)
 
 
 class NumpyGrasp:

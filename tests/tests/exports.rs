@@ -122,12 +122,17 @@ fn robomimic_export_is_read_back_by_h5py_value_for_value() {
         std::fs::metadata(&out).ok().map(|m| m.len())
     );
     // Deterministic: a second export is the same file, byte for byte; `--out DIR` holds it as
-    // DIR/dataset.hdf5, and `--quiet` prints nothing but the JSON.
+    // DIR/dataset.hdf5. `--quiet` means what it means for every command (no progress), so the
+    // results on stdout are those of a run without it: the summary line, then the JSON.
     let again_dir = dir.join("again");
     let o = export(&f, "robomimic", &again_dir, &["--quiet"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let lines = String::from_utf8_lossy(&o.stdout).lines().count();
-    assert_eq!(lines, 1, "--quiet --json prints the JSON line only");
+    let out_text = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = out_text.lines().collect();
+    assert!(
+        lines.len() == 2 && lines[0].starts_with("export robomimic: 7 episodes"),
+        "--quiet --json prints the summary line and the JSON: {lines:?}"
+    );
     let again = again_dir.join("dataset.hdf5");
     assert!(
         std::fs::read(&out).ok() == std::fs::read(&again).ok(),

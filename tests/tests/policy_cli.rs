@@ -30,6 +30,10 @@ fn eval(model: &str, extra: &[&str]) -> serde_json::Value {
         "--json",
         "-q",
     ];
+    // The steps alone unless the test names its triggers (the default adds all three).
+    if !extra.contains(&"--triggers") {
+        args.push("--triggers");
+    }
     args.extend_from_slice(extra);
     let o = vfaug(&args);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -170,6 +174,42 @@ fn scripted_reference_succeeds_without_perturbation_and_eval_is_deterministic() 
     let a = eval("scripted", &["--workers", "2"]);
     assert_eq!(a[0]["success_rate"], 1.0, "{a}");
     assert_eq!(a, eval("scripted", &["--in-process"]));
+}
+
+/// `vfaug eval` with no cell flags ran t = 0, 30, 70 only, while the event triggers are the
+/// protocol's primary metric: the defaults a newcomer met were not the ones that matter.
+#[test]
+fn eval_defaults_to_the_fixed_steps_and_the_event_triggers() {
+    let cells = |extra: &[&str]| -> Vec<String> {
+        let mut args = vec![
+            "eval",
+            "--model",
+            "scripted",
+            "--episodes",
+            "2",
+            "--json",
+            "-q",
+        ];
+        args.extend_from_slice(extra);
+        let o = vfaug(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        last_json(&o)["steps"]
+            .as_array()
+            .expect("steps")
+            .iter()
+            .map(|c| c["trigger"].as_str().expect("trigger").to_string())
+            .collect()
+    };
+    assert_eq!(
+        cells(&[]),
+        ["t=0", "t=30", "t=70", "pre-grasp", "grasp", "closing"]
+    );
+    // The earlier default stays one flag away, and so do the triggers alone.
+    assert_eq!(cells(&["--triggers"]), ["t=0", "t=30", "t=70"]);
+    assert_eq!(
+        cells(&["--perturb-steps"]),
+        ["pre-grasp", "grasp", "closing"]
+    );
 }
 
 #[test]

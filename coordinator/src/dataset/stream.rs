@@ -37,6 +37,8 @@ pub struct StreamSummary {
 pub struct DatasetStream {
     path: PathBuf,
     metadata: BTreeMap<String, String>,
+    /// Advanced by each episode's transitions as it is handed on.
+    progress: Option<indicatif::ProgressBar>,
 }
 
 impl DatasetStream {
@@ -51,7 +53,20 @@ impl DatasetStream {
         Ok(Self {
             path: path.to_path_buf(),
             metadata,
+            progress: None,
         })
+    }
+
+    /// Shows the reads on a progress bar over the metadata's transition count, with rate and
+    /// ETA (hidden when `quiet` or stderr is not a terminal).
+    pub fn with_progress(mut self, what: &str, quiet: bool) -> Self {
+        let n = self
+            .metadata
+            .get("transitions")
+            .and_then(|t| t.parse().ok())
+            .unwrap_or(0);
+        self.progress = Some(crate::util::progress::bar(n, what, quiet));
+        self
     }
 
     /// The `vfaug` metadata record.
@@ -129,16 +144,28 @@ impl DatasetStream {
         &self,
         mut f: impl FnMut(usize, Episode) -> crate::Result<()>,
     ) -> crate::Result<StreamSummary> {
-        for_each_episode(&self.path, &self.metadata, false, |i, ep, _| f(i, ep))
+        let pb = self.progress.as_ref();
+        for_each_episode(&self.path, &self.metadata, false, |i, ep, _| {
+            let n = ep.actions.len() as u64;
+            f(i, ep)?;
+            pb.inspect(|pb| pb.inc(n));
+            Ok(())
+        })
     }
 
     /// [`Self::for_each_episode`] with the episode's camera images (one per step and camera
     /// topic, checked against the metadata's cameras).
     pub fn for_each_episode_with_images(
         &self,
-        f: impl FnMut(usize, Episode, &EpisodeImages) -> crate::Result<()>,
+        mut f: impl FnMut(usize, Episode, &EpisodeImages) -> crate::Result<()>,
     ) -> crate::Result<StreamSummary> {
-        for_each_episode(&self.path, &self.metadata, true, f)
+        let pb = self.progress.as_ref();
+        for_each_episode(&self.path, &self.metadata, true, |i, ep, images| {
+            let n = ep.actions.len() as u64;
+            f(i, ep, images)?;
+            pb.inspect(|pb| pb.inc(n));
+            Ok(())
+        })
     }
 }
 

@@ -74,46 +74,4 @@ pub enum Study {
     DpCurve,
 }
 
-/// A training budget: optimizer steps (the same for every dataset), or passes over the data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Budget {
-    Steps(usize),
-    Epochs(usize),
-}
-
-impl Budget {
-    /// `--epochs` if given, else `--steps`, else `default` steps.
-    pub(crate) fn of(epochs: Option<usize>, steps: Option<usize>, default: usize) -> Self {
-        match (epochs, steps) {
-            (Some(e), _) => Budget::Epochs(e),
-            (None, s) => Budget::Steps(s.unwrap_or(default)),
-        }
-    }
-
-    pub(crate) fn count(self) -> usize {
-        match self {
-            Budget::Steps(n) | Budget::Epochs(n) => n,
-        }
-    }
-
-    pub(crate) fn steps(self) -> Option<usize> {
-        match self {
-            Budget::Steps(n) => Some(n),
-            Budget::Epochs(_) => None,
-        }
-    }
-
-    pub(crate) fn epochs(self) -> usize {
-        match self {
-            Budget::Epochs(n) => n,
-            Budget::Steps(_) => 1,
-        }
-    }
-
-    pub(crate) fn json(self) -> serde_json::Value {
-        match self {
-            Budget::Steps(n) => serde_json::json!({"steps": n}),
-            Budget::Epochs(n) => serde_json::json!({"epochs": n}),
-        }
-    }
-}
+pub(crate) use crate::train::Budget;

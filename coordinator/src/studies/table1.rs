@@ -23,13 +23,6 @@ const PAPER: [(&str, [f64; 3]); 6] = [
     ("DP rnd", [1.0, 0.95, 0.9]),
 ];
 
-/// The Diffusion Policy's optimizer steps in Table I and the sampling study. 15,000: on the new
-/// physics and the `object` data, 5,000 left "rnd" at 0.82 at t = 0 and "w/ aug" at 0.75 under
-/// the pre-grasp trigger; 10,000 gave 0.96 and 0.86 (3 seeds each); 15,000 reaches the MLP's
-/// pre-grasp success (596/600, 6 seeds) but forgot the grasp recoveries in 3 of 6 seeds until
-/// `field.object_late_share` put half the re-placements at the closing gripper (`docs/policies.md`).
-pub const DP_STEPS: usize = 15_000;
-
 /// The `vfaug reproduce` command.
 pub fn table1_cmd(
     args: &ReproduceOptions,
@@ -55,8 +48,24 @@ pub fn table1_cmd(
     };
     // Every dataset gets the same optimizer steps (its passes over the data differ); epochs
     // only when asked for explicitly.
-    let mlp_budget = Budget::of(args.epochs, args.steps, if q { 150 } else { 10_000 });
-    let dp_budget = Budget::of(args.dp_epochs, args.dp_steps, if q { 40 } else { DP_STEPS });
+    let mlp_budget = Budget::of(
+        args.epochs,
+        args.steps,
+        if q {
+            150
+        } else {
+            PolicyClass::Mlp.default_steps()
+        },
+    );
+    let dp_budget = Budget::of(
+        args.dp_epochs,
+        args.dp_steps,
+        if q {
+            40
+        } else {
+            PolicyClass::Dp.default_steps()
+        },
+    );
     crate::ensure_usage!(
         mlp_budget.count() > 0 && dp_budget.count() > 0,
         "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"

@@ -34,11 +34,66 @@ impl PolicyClass {
         }
     }
 
-    /// Default training epochs.
-    pub fn default_epochs(self) -> usize {
+    /// Optimizer steps a class trains for when neither steps nor epochs are asked for: Table
+    /// I's budget (`vfaug reproduce`), which `vfaug train` uses too, so a newcomer's model is
+    /// trained as the published numbers were. The Diffusion Policy's 15,000: on the `object`
+    /// data, 5,000 left "rnd" at 0.82 at t = 0 and "w/ aug" at 0.75 under the pre-grasp
+    /// trigger; 10,000 gave 0.96 and 0.86 (3 seeds each); 15,000 reaches the MLP's pre-grasp
+    /// success (596/600, 6 seeds) (`docs/policies.md`).
+    pub fn default_steps(self) -> usize {
         match self {
-            Self::Mlp => 40,
-            Self::Dp => 15,
+            Self::Mlp => 10_000,
+            Self::Dp => 15_000,
+        }
+    }
+}
+
+/// A training budget: optimizer steps (the same for every dataset), or passes over the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Budget {
+    /// Optimizer steps in all.
+    Steps(usize),
+    /// Passes over the data.
+    Epochs(usize),
+}
+
+impl Budget {
+    /// `--epochs` if given, else `--steps`, else `default` steps.
+    pub fn of(epochs: Option<usize>, steps: Option<usize>, default: usize) -> Self {
+        match (epochs, steps) {
+            (Some(e), _) => Budget::Epochs(e),
+            (None, s) => Budget::Steps(s.unwrap_or(default)),
+        }
+    }
+
+    /// The steps or the passes.
+    pub fn count(self) -> usize {
+        match self {
+            Budget::Steps(n) | Budget::Epochs(n) => n,
+        }
+    }
+
+    /// The step budget, if it is one.
+    pub fn steps(self) -> Option<usize> {
+        match self {
+            Budget::Steps(n) => Some(n),
+            Budget::Epochs(_) => None,
+        }
+    }
+
+    /// The passes (1 for a step budget, which the schedule then ignores).
+    pub fn epochs(self) -> usize {
+        match self {
+            Budget::Epochs(n) => n,
+            Budget::Steps(_) => 1,
+        }
+    }
+
+    /// As recorded in results files.
+    pub fn json(self) -> serde_json::Value {
+        match self {
+            Budget::Steps(n) => serde_json::json!({"steps": n}),
+            Budget::Epochs(n) => serde_json::json!({"epochs": n}),
         }
     }
 }
@@ -52,9 +107,9 @@ pub struct TrainOptions {
     pub policy: crate::train::PolicyClass,
     /// Output directory (model.safetensors + policy.json).
     pub out: std::path::PathBuf,
-    /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
+    /// Passes over the data, instead of a step budget.
     pub epochs: Option<usize>,
-    /// Optimizer steps in all (instead of epochs).
+    /// Optimizer steps in all (default: [`PolicyClass::default_steps`], Table I's).
     pub steps: Option<usize>,
     /// Seed of initialisation and shuffling.
     pub seed: u64,
@@ -357,9 +412,10 @@ pub fn train_cmd(
     args: &TrainOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let epochs = args.epochs.unwrap_or(args.policy.default_epochs());
-    crate::ensure_usage!(epochs > 0, "--epochs must be at least 1");
+    crate::ensure_usage!(args.epochs != Some(0), "--epochs must be at least 1");
     crate::ensure_usage!(args.steps != Some(0), "--steps must be at least 1");
+    // Epochs only when asked for; otherwise Table I's step budget.
+    let budget = Budget::of(args.epochs, args.steps, args.policy.default_steps());
     crate::ensure!(
         args.obs_horizon.is_none_or(|h| (1..=16).contains(&h)),
         "--obs-horizon must be in 1..=16"
@@ -385,8 +441,8 @@ pub fn train_cmd(
         &args.out,
         TrainRequest {
             class: args.policy,
-            epochs,
-            steps: args.steps,
+            epochs: budget.epochs(),
+            steps: budget.steps(),
             seed: args.seed,
             obs_horizon: args.obs_horizon,
             dp: args.dp,

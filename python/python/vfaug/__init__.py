@@ -20,6 +20,7 @@ The physics, the episode draws, the re-placement and the success test are vfaug'
 from __future__ import annotations
 
 import json
+import os
 from typing import Any, Callable, Iterable, Optional, Sequence, Union
 
 import gymnasium as gym
@@ -245,7 +246,7 @@ def cell(perturbation: str, outcomes: Iterable[Any], horizon: int) -> dict:
     return json.loads(_vfaug.cell_json(perturbation, list(outcomes), horizon))
 
 
-Policy = Union[str, Callable[[np.ndarray], np.ndarray]]
+Policy = Union[str, "os.PathLike[str]", Callable[[np.ndarray], np.ndarray]]
 
 
 def evaluate(
@@ -263,12 +264,28 @@ def evaluate(
     perturbation with ``vfaug eval --json``'s fields (k/n over the really-perturbed episodes,
     the Wilson 95 % interval, phases, steps left).
 
-    ``policy``: a callable from observations ``[n, 17]`` to actions ``[n, 5]`` (float32), or
-    ``"field"`` / ``"scripted"`` for vfaug's experts. A callable with a ``reset(env_ids)``
-    method has it called with the environments that start a new episode, before it acts on
-    them (for policies with a history or an action queue)."""
+    ``policy``: a callable from observations ``[n, 17]`` to actions ``[n, 5]`` (float32),
+    ``"field"`` / ``"scripted"`` for vfaug's experts, or a checkpoint directory that ``vfaug
+    train`` wrote (a ``str`` or ``os.PathLike`` holding ``policy.json``): its episodes run in
+    Rust through ``vfaug eval --model DIR``'s code, on ``threads`` threads (default: the cores),
+    and the cells are that command's. A callable with a ``reset(env_ids)`` method has it called
+    with the environments that start a new episode, before it acts on them (for policies with a
+    history or an action queue)."""
     if episodes < 1:
         raise ValueError(f"episodes {episodes}: expected at least 1")
+    if isinstance(policy, os.PathLike) or (
+        isinstance(policy, str) and policy not in ("field", "scripted")
+    ):
+        path = os.fspath(policy)
+        if not os.path.isdir(path):
+            raise ValueError(
+                f"policy {path!r}: expected a checkpoint directory (vfaug train --out DIR), "
+                '"field", "scripted" or a callable'
+            )
+        rows = _vfaug.evaluate_model(
+            path, list(perturbations), episodes, config, run_seed, threads
+        )
+        return [json.loads(r) for r in rows]
     cells = []
     for pert in perturbations:
         n = min(num_envs, episodes)

@@ -60,7 +60,7 @@ pub struct ExportOptions {
     pub out: std::path::PathBuf,
     /// Replace the output directory if it exists.
     pub force: bool,
-    /// No summary line (the JSON summary is still printed with `--json`).
+    /// No progress bar.
     pub quiet: bool,
 }
 
@@ -111,7 +111,7 @@ pub fn export_cmd(
         export_file(args)?
     } else {
         let out = OutDir::create(&args.out, args.force)?;
-        let ds = DatasetStream::open(&args.dataset)?;
+        let ds = DatasetStream::open(&args.dataset)?.with_progress("transitions", args.quiet);
         let s = match args.format {
             Format::Robomimic => robomimic::write(&ds, &out.file(robomimic::FILE_NAME)?)?,
             Format::Zarr => zarr::write(&ds, &out)?,
@@ -128,16 +128,14 @@ pub fn export_cmd(
         }
     };
     let fmt = args.format.name();
-    if !args.quiet {
-        rep.line(format!(
-            "export {fmt}: {} episodes, {} frames -> {} ({} files, {} bytes)",
-            s.episodes,
-            s.frames,
-            args.out.display(),
-            s.files,
-            s.bytes
-        ));
-    }
+    rep.line(format!(
+        "export {fmt}: {} episodes, {} frames -> {} ({} files, {} bytes)",
+        s.episodes,
+        s.frames,
+        args.out.display(),
+        s.files,
+        s.bytes
+    ));
     rep.json(&serde_json::json!({
         "format": fmt,
         "dataset": args.dataset.display().to_string(),
@@ -163,7 +161,8 @@ fn export_file(args: &ExportOptions) -> crate::Result<ExportSummary> {
         robomimic::FILE_NAME
     );
     let out = OutDir::create_file(&args.out, args.force)?;
-    let w = robomimic::write(&DatasetStream::open(&args.dataset)?, out.path())?;
+    let ds = DatasetStream::open(&args.dataset)?.with_progress("transitions", args.quiet);
+    let w = robomimic::write(&ds, out.path())?;
     let bytes = std::fs::metadata(out.path())
         .with_context(|| format!("reading {}", out.path().display()))?
         .len();

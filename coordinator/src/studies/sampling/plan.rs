@@ -101,14 +101,22 @@ impl Plan {
                 vec![0, 100, 250, 500, 1000]
             },
             // Every arm trains the same optimizer steps; epochs only when asked for.
-            mlp_train: Budget::of(args.epochs, args.steps, if q { 40 } else { 10_000 }),
+            mlp_train: Budget::of(
+                args.epochs,
+                args.steps,
+                if q {
+                    40
+                } else {
+                    crate::train::PolicyClass::Mlp.default_steps()
+                },
+            ),
             dp_train: Budget::of(
                 args.dp_epochs,
                 args.dp_steps,
                 if q {
                     15
                 } else {
-                    crate::studies::table1::DP_STEPS
+                    crate::train::PolicyClass::Dp.default_steps()
                 },
             ),
             seeds,

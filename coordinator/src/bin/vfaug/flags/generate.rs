@@ -143,7 +143,7 @@ pub struct MergeArgs {
     /// Print a JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
-    /// No progress bar.
+    /// No progress on stderr: no progress bar, no progress lines (the results are unchanged).
     #[arg(long, short)]
     pub quiet: bool,
 }
@@ -213,7 +213,7 @@ pub struct ExportArgs {
     /// Print a JSON summary as the last line of stdout.
     #[arg(long)]
     pub json: bool,
-    /// No summary line.
+    /// No progress on stderr: no progress bar, no progress lines (the results are unchanged).
     #[arg(long, short)]
     pub quiet: bool,
 }

@@ -16,11 +16,12 @@ pub struct TrainArgs {
     /// Output directory (model.safetensors + policy.json).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Passes over the data (default: 40 for the MLP, 15 for the Diffusion Policy).
+    /// Passes over the data, instead of a step budget (each dataset then gets its own steps).
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Optimizer steps in all, instead of epochs: the budget arms of one comparison share
-    /// whatever their data size (the last pass over the data is cut short).
+    /// Optimizer steps in all: the budget arms of one comparison share whatever their data
+    /// size (the last pass over the data is cut short) [default: Table I's, 10000 for the MLP,
+    /// 15000 for the Diffusion Policy].
     #[arg(long, conflicts_with = "epochs")]
     pub steps: Option<usize>,
     /// Seed of initialisation and shuffling.
@@ -107,8 +108,15 @@ pub struct EvalArgs {
     #[arg(long, value_delimiter = ',', default_value = "0,30,70", num_args = 0..)]
     pub perturb_steps: Vec<u32>,
     /// Event triggers evaluated as well: `pre-grasp` (the end effector first within 2 cm of the
-    /// pre-grasp pose), `grasp` (of the grasp pose), `closing` (the fingers start closing).
-    #[arg(long, value_delimiter = ',')]
+    /// pre-grasp pose), `grasp` (of the grasp pose), `closing` (the fingers start closing); the
+    /// primary metric (docs/protocol.md). `--triggers` with no value: none, only the
+    /// `--perturb-steps`.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "pre-grasp,grasp,closing",
+        num_args = 0..
+    )]
     pub triggers: Vec<String>,
     /// Episodes per step.
     #[arg(long, default_value_t = 100)]

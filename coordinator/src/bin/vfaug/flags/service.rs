@@ -103,7 +103,7 @@ pub struct StressArgs {
     /// End with a JSON summary line (`faults_injected`, `redispatched`, `verified`, ...).
     #[arg(long)]
     pub json: bool,
-    /// Only the summary.
+    /// No progress on stderr: no progress bar, no progress lines (the results are unchanged).
     #[arg(short, long)]
     pub quiet: bool,
 }
