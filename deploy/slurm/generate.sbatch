@@ -6,7 +6,8 @@
 # (the array must be a contiguous range) and logs that it did.
 #SBATCH --job-name=vfaug-shard
 #SBATCH --cpus-per-task=2
-# A shard of the default dataset takes minutes; memory is the coordinator plus ~17 MiB a worker.
+# A shard of the default dataset takes seconds; memory is the coordinator plus ~17 MiB a worker
+# (deploy/README.md, "Sizing memory, /dev/shm and disk").
 #SBATCH --time=02:00:00
 #SBATCH --mem=2G
 # SIGTERM to vfaug (exec'd below, so it is the batch shell) 120 s before the time limit: it stops

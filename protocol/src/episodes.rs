@@ -148,11 +148,6 @@ fn put_id(b: &mut Vec<u8>, id: &EpisodeId) {
 }
 
 impl EpisodeSet {
-    /// Episodes of one source.
-    pub fn of_source(&self, source: Source) -> impl Iterator<Item = &Episode> {
-        self.episodes.iter().filter(move |e| e.id.source == source)
-    }
-
     /// Transitions (control steps) in all episodes.
     pub fn transitions(&self) -> usize {
         self.episodes.iter().map(|e| e.actions.len()).sum()

@@ -5,6 +5,16 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// Whether the binaries under test read the fault hooks (`VFAUG_TEST_*`): only test builds
+/// (debug assertions on) do, a release binary has none. A test of a hook returns early, saying
+/// so, under `cargo test --release`.
+pub fn has_test_hooks(test: &str) -> bool {
+    if !cfg!(debug_assertions) {
+        eprintln!("{test}: skipped, a release build has no VFAUG_TEST_* hooks");
+    }
+    cfg!(debug_assertions)
+}
+
 /// Path of a workspace binary in the same profile as this test (debug or release).
 pub fn bin(name: &str) -> PathBuf {
     let target = std::env::var_os("CARGO_TARGET_DIR")

@@ -427,6 +427,9 @@ fn worker_stopped_and_continued_carries_on_instead_of_exiting() {
 
 #[test]
 fn slow_consumer_loses_nothing() {
+    if !vfaug_tests::has_test_hooks("slow_consumer_loses_nothing") {
+        return;
+    }
     let want = reference();
     let dir = TempDir::new("pool-slow");
     let (j, seen) = run_pool(
@@ -448,6 +451,11 @@ fn slow_consumer_loses_nothing() {
 /// trusted: each such message is counted and dropped, the sender restarted, its shards redone.
 #[test]
 fn malformed_results_are_rejected_counted_and_their_shards_redone() {
+    if !vfaug_tests::has_test_hooks(
+        "malformed_results_are_rejected_counted_and_their_shards_redone",
+    ) {
+        return;
+    }
     let want = reference();
     let dir = TempDir::new("pool-corrupt");
     let (j, seen) = run_pool(
@@ -641,6 +649,7 @@ fn failed_episodes_arrive_as_failed_in_process_and_on_the_pool() {
                 "field",
                 "--perturb-steps",
                 "0",
+                "--triggers",
                 "--episodes",
                 "4",
             ])

@@ -58,7 +58,7 @@ pub enum WorkerError {
     #[error(transparent)]
     Item(#[from] crate::job::JobError),
     /// The test hook `VFAUG_TEST_EXIT_ON_SHARD`: a worker that exits by itself on every shard.
-    #[error("exiting on shard {0} (test hook VFAUG_TEST_EXIT_ON_SHARD)")]
+    #[error("exiting on shard {0} (the exit-on-shard test hook)")]
     TestExit(u64),
 }
 
@@ -118,6 +118,9 @@ struct TestHooks {
 }
 
 impl TestHooks {
+    /// In a test build (debug assertions on: `cargo build`, `cargo test`) only; a release
+    /// binary has no fault hooks and reads no `VFAUG_TEST_*` variable.
+    #[cfg(debug_assertions)]
     fn from_env() -> Self {
         let num = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<u64>().ok());
         Self {
@@ -125,6 +128,11 @@ impl TestHooks {
             corrupt_every: num("VFAUG_TEST_CORRUPT_EVERY").filter(|&n| n > 0),
             exit_on_shard: num("VFAUG_TEST_EXIT_ON_SHARD").is_some_and(|n| n != 0),
         }
+    }
+
+    #[cfg(not(debug_assertions))]
+    fn from_env() -> Self {
+        Self::default()
     }
 }
 

@@ -12,7 +12,8 @@
 //! *shard* (`generate --shard-index I --shard-count N`) is a directory with one part per phase
 //! and `manifest.json` (config hash, seed, variant, item ranges, counts, sha256 of every file).
 //! Every phase but the last is computed in full by every shard, because the last one depends
-//! on it (rollouts need all their reference demonstrations; ~30 % of the default run's work);
+//! on it (rollouts need all their reference demonstrations; 21,000 of the default run's 48,101
+//! transitions, ≈ 45 % of its work: deploy/README.md, "When sharding pays off");
 //! the last phase is cut into N contiguous ranges of a planned item count (the target plus a
 //! margin for the items that fail). `merge` checks the manifests, walks the parts in order and,
 //! should the planned range hold too few successes (a configuration with a low acceptance rate),

@@ -45,6 +45,9 @@ fn worker_binary_missing() {
 /// does not outlive it.
 #[test]
 fn worker_binary_of_another_wire_version() {
+    if !vfaug_tests::has_test_hooks("worker_binary_of_another_wire_version") {
+        return;
+    }
     let dir = TempDir::new("bi-wire");
     let t0 = Instant::now();
     let (o, pid, out) = generate_on_pool(&dir, "1", &[("VFAUG_TEST_WIRE_VERSION", "99")]);
@@ -87,6 +90,11 @@ fn worker_binary_of_another_wire_version() {
 /// in a row, with the worker's own message and the reason, and writes nothing.
 #[test]
 fn worker_exiting_by_itself_mid_run_fails_the_run_instead_of_restarting_forever() {
+    if !vfaug_tests::has_test_hooks(
+        "worker_exiting_by_itself_mid_run_fails_the_run_instead_of_restarting_forever",
+    ) {
+        return;
+    }
     let dir = TempDir::new("bi-selfexit");
     let t0 = Instant::now();
     let (o, _, out) = generate_on_pool(&dir, "2", &[("VFAUG_TEST_EXIT_ON_SHARD", "1")]);

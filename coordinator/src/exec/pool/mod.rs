@@ -69,15 +69,27 @@ pub struct PoolOptions {
     pub replay_starts: bool,
 }
 
+/// The slow-consumer hook `VFAUG_TEST_CONSUMER_DELAY_MS`, in a test build (debug assertions
+/// on) only: a release binary reads no `VFAUG_TEST_*` variable.
+#[cfg(debug_assertions)]
+fn test_consumer_delay() -> Option<Duration> {
+    std::env::var("VFAUG_TEST_CONSUMER_DELAY_MS")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .map(Duration::from_millis)
+}
+
+#[cfg(not(debug_assertions))]
+fn test_consumer_delay() -> Option<Duration> {
+    None
+}
+
 impl PoolOptions {
-    /// Defaults for `workers` processes. Environment overrides (for tests):
-    /// `VFAUG_TEST_CONSUMER_DELAY_MS` (a slow consumer), `VFAUG_HANG_TIMEOUT_MS`,
+    /// Defaults for `workers` processes. Environment overrides: `VFAUG_TEST_CONSUMER_DELAY_MS`
+    /// (a slow consumer; test builds only), `VFAUG_HANG_TIMEOUT_MS`,
     /// `VFAUG_START_TIMEOUT_MS`.
     pub fn new(workers: usize) -> Self {
-        let consumer_delay = std::env::var("VFAUG_TEST_CONSUMER_DELAY_MS")
-            .ok()
-            .and_then(|v| v.parse::<u64>().ok())
-            .map(Duration::from_millis);
+        let consumer_delay = test_consumer_delay();
         let workers = workers.max(1);
         Self {
             workers,
