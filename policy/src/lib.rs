@@ -15,13 +15,11 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 pub mod diffusion;
-pub mod features;
 pub mod mlp;
 
 pub use diffusion::{
     Denoiser, DenoiserKind, DpPolicy, DpSidecar, DpSpec, Snapshots, train_dp, train_dp_snapshots,
 };
-pub use features::RelYaw;
 pub use mlp::{Mlp, MlpPolicy, MlpSpec, Sidecar, train_mlp};
 
 /// Version of the checkpoint format (sidecar + tensor names).

@@ -28,12 +28,13 @@ pub struct BenchGenerateOptions {
     pub repeats: u32,
     /// Also measure the replaying reference (in-process and on the first worker count).
     pub reference: bool,
-    /// The reference's configuration (default: the measured one), e.g. the previous physics.
-    pub reference_config: Option<std::path::PathBuf>,
+    /// The reference's configuration file and its configuration (`--reference-config`, loaded
+    /// by the resolve step; default: the measured one), e.g. the previous physics.
+    pub reference_config: Option<(std::path::PathBuf, vfaug_protocol::Config)>,
     /// Scripted episodes of each environment-rate measurement.
     pub sim_episodes: u64,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// One run of the main job on `exec`: (seconds, transitions, steal share).
@@ -68,11 +69,8 @@ pub fn generate(
     args: &BenchGenerateOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
-    let ref_cfg = match &args.reference_config {
-        Some(p) => crate::util::load_config(Some(p.as_path()))?,
-        None => cfg.clone(),
-    };
+    let cfg = &args.run.cfg;
+    let ref_cfg = args.reference_config.as_ref().map_or(cfg, |(_, c)| c);
     crate::ensure!(
         args.repeats > 0 && args.sim_episodes > 0 && !args.workers.is_empty(),
         "--repeats, --sim-episodes and --workers must be ≥ 1"
@@ -80,7 +78,7 @@ pub fn generate(
     let inits = episode_inits(&cfg.task, args.sim_episodes);
     let mut env = CubeLiftEnv::new(&cfg.task);
     let sides = 2 + args.workers.len() as u64 + 2 * args.reference as u64;
-    let pb = progress::bar(args.repeats as u64 * sides, "runs", args.common.quiet);
+    let pb = progress::bar(args.repeats as u64 * sides, "runs", args.run.quiet);
     let mut env_rate = Vec::new();
     let (mut inproc, mut inproc_s, mut eff) = (Vec::new(), Vec::new(), Vec::new());
     let (mut replay, mut replay_s, mut speedup) = (Vec::new(), Vec::new(), Vec::new());
@@ -103,7 +101,7 @@ pub fn generate(
         env_rate.push(e);
         env_steal.push(st_env);
         pb.inc(1);
-        let (s, n, st_in) = main_job(&cfg, &mut InProcess::default())?;
+        let (s, n, st_in) = main_job(cfg, &mut InProcess::default())?;
         transitions = n;
         let r = n as f64 / s;
         inproc.push(r);
@@ -115,7 +113,7 @@ pub fn generate(
         // a repeat does not favour the first.
         for j in 0..n_w {
             let k = (rep_i + j) % n_w;
-            let (s, n, st) = on_pool(&cfg, args.workers[k], false)?;
+            let (s, n, st) = on_pool(cfg, args.workers[k], false)?;
             pool_rate[k].push(n as f64 / s);
             pool_s[k].push(s);
             pool_ratio[k].push(n as f64 / s / r);
@@ -123,12 +121,12 @@ pub fn generate(
             pb.inc(1);
         }
         if args.reference {
-            let (s, n, _) = main_job(&ref_cfg, &mut InProcess::replaying())?;
+            let (s, n, _) = main_job(ref_cfg, &mut InProcess::replaying())?;
             replay.push(n as f64 / s);
             replay_s.push(s);
             speedup.push(s / inproc_s[inproc_s.len() - 1]);
             pb.inc(1);
-            let (s, _, _) = on_pool(&ref_cfg, args.workers[0], true)?;
+            let (s, _, _) = on_pool(ref_cfg, args.workers[0], true)?;
             pool_replay_s.push(s);
             pool_speedup.push(s / pool_s[0][pool_s[0].len() - 1]);
             pb.inc(1);
@@ -186,7 +184,9 @@ pub fn generate(
              pool({w}) {:.1} s; the main job is {:.2}× faster in-process, {:.2}× on pool({w})",
             args.reference_config
                 .as_ref()
-                .map_or("the same configuration".into(), |p| p.display().to_string()),
+                .map_or("the same configuration".into(), |(p, _)| p
+                    .display()
+                    .to_string()),
             median(&replay_s),
             median(&replay),
             median(&pool_replay_s),
@@ -198,7 +198,7 @@ pub fn generate(
             json!(
                 args.reference_config
                     .as_ref()
-                    .map(|p| p.display().to_string())
+                    .map(|(p, _)| p.display().to_string())
             ),
         );
         out.insert("replay_in_process_seconds".into(), json!(median(&replay_s)));

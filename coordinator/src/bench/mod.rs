@@ -26,8 +26,8 @@ pub struct BenchFieldOptions {
     pub demos: u64,
     /// Measurements (the median is reported).
     pub repeats: u32,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Options of `vfaug bench plan`.
@@ -35,8 +35,8 @@ pub struct BenchFieldOptions {
 pub struct BenchPlanOptions {
     /// Demonstrations planned per start mode.
     pub count: u64,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Options of `vfaug bench sim`.
@@ -46,8 +46,8 @@ pub struct BenchSimOptions {
     pub episodes: u64,
     /// Measurements of each side (the median is reported).
     pub repeats: u32,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// One recorded episode: its start and, per control step, the palm substep targets and the
@@ -110,7 +110,7 @@ fn run_bare(env: &mut CubeLiftEnv, recs: &[Recorded]) -> u64 {
 
 /// The `vfaug bench sim` command.
 pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure!(
         args.episodes > 0 && args.repeats > 0,
         "--episodes and --repeats must be ≥ 1"
@@ -118,7 +118,7 @@ pub fn sim(args: &BenchSimOptions, rep: &mut dyn crate::util::report::Report) ->
     let inits = episode_inits(&cfg.task, args.episodes);
     let mut env = CubeLiftEnv::new(&cfg.task);
     let (_, recs) = run_env(&mut env, &inits, true);
-    let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
+    let pb = progress::bar(args.repeats as u64, "repeats", args.run.quiet);
     let (mut env_rates, mut bare_rates, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let meter = crate::util::cpu::CpuMeter::start();
     for _ in 0..args.repeats {
@@ -172,19 +172,19 @@ pub fn plan(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     use vfaug_worker::demos::{demo_initial_state, plan_grasp};
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure_usage!(args.count > 0, "--count must be at least 1");
-    let pb = progress::bar(2 * args.count, "plans", args.common.quiet);
+    let pb = progress::bar(2 * args.count, "plans", args.run.quiet);
     let mut report = serde_json::Map::new();
     for random_start in [false, true] {
         let mut ms = Vec::new();
         let mut iters = Vec::new();
         let mut failed = 0;
         for id in 0..args.count {
-            let init = demo_initial_state(&cfg, cfg.run.seed, id, random_start);
+            let init = demo_initial_state(cfg, cfg.run.seed, id, random_start);
             let start = init.start_waypoint();
             let t = Instant::now();
-            let r = plan_grasp(&cfg, start, init.cube_xy, init.cube_yaw);
+            let r = plan_grasp(cfg, start, init.cube_xy, init.cube_yaw);
             ms.push(t.elapsed().as_secs_f64() * 1e3);
             match r {
                 Ok((s, _)) => iters.push(s.iterations as f64),
@@ -226,7 +226,7 @@ pub fn field(
     use vfaug_worker::demos::generate_demo;
     use vfaug_worker::field::VelocityField;
     use vfaug_worker::rollout::rollout;
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure!(
         args.demos > 0 && args.repeats > 0,
         "--demos and --repeats must be ≥ 1"
@@ -234,10 +234,10 @@ pub fn field(
     let mut env = CubeLiftEnv::new(&cfg.task);
     let mut cases = Vec::new();
     for id in 0..args.demos {
-        let Ok(d) = generate_demo(&cfg, &mut env, cfg.run.seed, id, false).result else {
+        let Ok(d) = generate_demo(cfg, &mut env, cfg.run.seed, id, false).result else {
             continue;
         };
-        let r = rollout(&cfg, &mut env, &d, cfg.run.seed, 0);
+        let r = rollout(cfg, &mut env, &d, cfg.run.seed, 0);
         // Record the rollout's physics targets by replaying its actions.
         env.reset(&vfaug_worker::rollout::demo_init(&d));
         let start = r.start;
@@ -257,13 +257,13 @@ pub fn field(
         cases.push((d, obs, snap, targets, start.demo_step));
     }
     crate::ensure!(!cases.is_empty(), "no demonstration could be planned");
-    let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
+    let pb = progress::bar(args.repeats as u64, "repeats", args.run.quiet);
     let (mut field_ns, mut step_ns, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..args.repeats {
         let (mut calls, mut steps) = (0u64, 0u64);
         let t = Instant::now();
         for (d, obs, _, _, _) in &cases {
-            let f = VelocityField::new(d, &cfg);
+            let f = VelocityField::new(d, cfg);
             for o in obs {
                 std::hint::black_box(f.act(o));
                 calls += 1;

@@ -16,8 +16,8 @@ pub struct BenchRenderOptions {
     pub repeats: u32,
     /// Also write the scene and wrist frames of a grasp as PNG files into this directory.
     pub save_png: Option<std::path::PathBuf>,
-    /// Shared options (`[dataset.cameras]` sets the image size and depth).
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// The `vfaug bench render` command: the cost of the camera observations.
@@ -31,7 +31,7 @@ pub fn render(
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
     use vfaug_worker::render::{CameraId, render_camera};
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure!(
         args.episodes > 0 && args.repeats > 0,
         "--episodes and --repeats must be ≥ 1"
@@ -50,7 +50,7 @@ pub fn render(
         }
     }
     crate::ensure!(!states.is_empty(), "no states recorded");
-    let pb = progress::bar(args.repeats as u64, "repeats", args.common.quiet);
+    let pb = progress::bar(args.repeats as u64, "repeats", args.run.quiet);
     let (mut per_frame_us, mut per_step_ratio) = (Vec::new(), Vec::new());
     let mut checksum = 0u64;
     for _ in 0..args.repeats {

@@ -22,8 +22,8 @@ pub struct BenchPoolOptions {
     pub repeats: u32,
     /// Also measure the coordinator's peak RSS generating 700 and 7,000 trajectories.
     pub rss: bool,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Peak RSS of a `vfaug generate` subprocess producing `demos` + `rollouts` trajectories.
@@ -124,7 +124,7 @@ pub fn pool(
     args: &BenchPoolOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let mut cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let mut cfg = args.run.cfg.clone();
     cfg.dataset.demos = args.demos;
     cfg.dataset.rollouts = args.rollouts;
     cfg.validate()?;
@@ -146,7 +146,7 @@ pub fn pool(
     let pb = progress::bar(
         args.repeats as u64 * (2 + (sides.len() + multi.len()) as u64),
         "runs",
-        args.common.quiet,
+        args.run.quiet,
     );
     let mut in_proc = Vec::new();
     let mut pools: Vec<PoolSide> = sides.iter().map(|_| PoolSide::default()).collect();

@@ -16,8 +16,8 @@ pub struct BenchTrainOptions {
     pub policies: Vec<crate::train::PolicyClass>,
     /// Diffusion Policy: network and training choices.
     pub dp: crate::train::DpChoice,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// `vfaug bench train`: seconds per training epoch and per inference call of each policy class,
@@ -39,7 +39,7 @@ pub fn train(
         !args.policies.is_empty(),
         "--policies needs at least one class"
     );
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     let scratch = std::env::temp_dir().join(format!("vfaug-bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&scratch)?;
     let result = (|| -> crate::Result<()> {
@@ -48,12 +48,12 @@ pub fn train(
             None => {
                 let p = scratch.join("dataset.mcap");
                 crate::generate::variant::build_variant(
-                    &cfg,
+                    cfg,
                     &mut crate::exec::InProcess::default(),
                     cfg.run.seed,
                     crate::generate::plan::Variant::WAug,
                     &p,
-                    args.common.quiet,
+                    args.run.quiet,
                     &mut crate::util::report::Discard,
                 )?;
                 p
@@ -87,7 +87,7 @@ pub fn train(
                     lr: None,
                 },
                 None,
-                args.common.quiet,
+                args.run.quiet,
             )?;
             let policy = Policy::load(&dir, LAYOUT_VERSION)?;
             let mut times = Vec::with_capacity(args.calls);

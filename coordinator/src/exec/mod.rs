@@ -25,7 +25,9 @@ pub struct Placement {
 
 impl Placement {
     /// Refuses a worker count the machine cannot hold, or whose shared memory /dev/shm cannot,
-    /// before anything is written (the pool checks again when it starts).
+    /// before anything is written. The resolve step calls it once a run, with the run's
+    /// configuration (`merge`, whose configuration is the shards', once it has read them);
+    /// [`Placement::executor`] and the pool trust it.
     pub fn check(&self, cfg: &Config) -> crate::Result<()> {
         if self.in_process {
             return Ok(());
@@ -35,14 +37,13 @@ impl Placement {
     }
 
     /// The executor these options ask for: the pool (default: one worker per core), or
-    /// in-process.
+    /// in-process. The worker count was checked by [`Placement::check`].
     pub fn executor(&self, cfg: &Config) -> crate::Result<Box<dyn Executor>> {
         if self.in_process {
             let threads = self.render_threads.unwrap_or_else(crate::util::cpu::cores);
             return Ok(Box::new(InProcess::default().with_render_threads(threads)));
         }
         let n = self.workers.unwrap_or_else(crate::util::cpu::cores);
-        check_pool_workers(cfg, n)?;
         let mut opts = crate::exec::pool::PoolOptions::new(n);
         if self.oversubscribe {
             opts.oversubscribe();
@@ -53,7 +54,8 @@ impl Placement {
 }
 
 /// [`check_workers`] and [`pool::limits::check_shm`] for a pool of `n` workers with the default
-/// options.
+/// options: the one check of a worker count, made once before a pool starts
+/// ([`pool::Pool::start`] does not repeat it).
 pub fn check_pool_workers(cfg: &Config, n: usize) -> crate::Result<()> {
     let o = crate::exec::pool::PoolOptions::new(n);
     check_workers(cfg, n, o.shard_size, o.result_buffer)?;

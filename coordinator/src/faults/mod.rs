@@ -392,7 +392,7 @@ pub fn stress_cmd(
     let _cleanup = crate::util::output::RemoveDirOnDrop(dir.clone());
     let say = |s: String| {
         if !args.quiet {
-            eprintln!("{s}");
+            crate::note!("{s}");
         }
     };
     let t0 = Instant::now();

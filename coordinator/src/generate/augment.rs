@@ -1,35 +1,34 @@
 //! `vfaug augment`: velocity-field rollouts around the demonstrations of a demo file, streamed
 //! into a dataset.
 
-use crate::Context;
 use crate::dataset::mcap::DatasetWriter;
 use crate::exec::Target;
 use crate::generate::rollouts::stream_rollouts;
 use crate::util::{output, progress};
 use serde_json::json;
 use std::time::Instant;
-use vfaug_protocol::Config;
 use vfaug_protocol::episodes::EpisodeSet;
 
 /// Options of `vfaug augment`.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct AugmentOptions {
-    /// Demonstration file written by `vfaug demos`.
+    /// Demonstration file written by `vfaug demos` (its path, for messages).
     pub demos: std::path::PathBuf,
+    /// Its demonstrations, read by the resolve step (which also took the run's configuration
+    /// and seed from it unless `--config` and `--seed` override them).
+    pub demo_set: EpisodeSet,
     /// Rollouts attempted around each demonstration (failed ones are counted, not kept).
     pub per_demo: Option<u32>,
     /// Rollouts to keep in all, attempted in canonical order (demo i mod n, k = i / n).
     pub total: Option<u64>,
-    /// Run seed (default: the demo file's seed).
-    pub seed: Option<u64>,
     /// Output dataset file (demonstrations + kept rollouts).
     pub out: std::path::PathBuf,
     /// Replace the output file if it exists.
     pub force: bool,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
-    /// Shared options (`--config` overrides the configuration stored in the demo file).
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// The `vfaug augment` command.
@@ -37,13 +36,8 @@ pub fn augment_cmd(
     args: &AugmentOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let demos = EpisodeSet::read(&args.demos).context("reading --demos")?;
-    let cfg = match args.common.config.as_deref() {
-        Some(p) => Config::load(p)?,
-        None => Config::from_toml_str(&demos.config_toml, &args.demos.display().to_string())?,
-    };
+    let (demos, cfg, seed) = (&args.demo_set, &args.run.cfg, args.run.seed);
     output::check_writable(&args.out, args.force)?;
-    let seed = args.seed.unwrap_or(demos.seed);
     crate::ensure!(
         !demos.episodes.is_empty(),
         "{} holds no demonstrations",
@@ -59,18 +53,18 @@ pub fn augment_cmd(
         },
         _ => crate::bail_usage!("give exactly one of --per-demo K or --total M"),
     };
-    let mut exec = args.pool.executor(&cfg)?;
+    let mut exec = args.pool.executor(cfg)?;
     let len = match target {
         Target::Kept { n, .. } => n,
         t => t.max_items(),
     };
-    let pb = progress::bar(len, "rollouts", args.common.quiet);
+    let pb = progress::bar(len, "rollouts", args.run.quiet);
     let t0 = Instant::now();
-    let mut w = DatasetWriter::for_run(&args.out, &cfg, seed)?;
+    let mut w = DatasetWriter::for_run(&args.out, cfg, seed)?;
     w.use_executor(exec.as_ref())?;
     let per_attempt = matches!(target, Target::Attempts(_));
     let (stats, es) = stream_rollouts(
-        &cfg,
+        cfg,
         exec.as_mut(),
         &demos.episodes,
         &demos.episodes,

@@ -16,16 +16,14 @@ pub struct DemosOptions {
     pub count: u64,
     /// Start each demo from a pose uniform in the workspace (the "rnd" baseline).
     pub random_start: bool,
-    /// Run seed (default: the config's `run.seed`).
-    pub seed: Option<u64>,
     /// Output file.
     pub out: std::path::PathBuf,
     /// Replace the output file if it exists.
     pub force: bool,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Plans and executes demos of the run `seed` in id order on `exec`. `on_kept` sees each kept
@@ -66,15 +64,15 @@ pub fn build_demo_set(
 
 /// The `vfaug demos` command.
 pub fn cmd(args: &DemosOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure_usage!(args.count > 0, "--count must be at least 1");
     output::check_writable(&args.out, args.force)?;
-    let seed = args.seed.unwrap_or(cfg.run.seed);
-    let mut exec = args.pool.executor(&cfg)?;
-    let pb = progress::bar(args.count, "demos", args.common.quiet);
+    let seed = args.run.seed;
+    let mut exec = args.pool.executor(cfg)?;
+    let pb = progress::bar(args.count, "demos", args.run.quiet);
     let t0 = Instant::now();
     let (set, stats, plan_ms) = build_demo_set(
-        &cfg,
+        cfg,
         exec.as_mut(),
         seed,
         Target::Attempts(args.count),

@@ -198,7 +198,7 @@ pub fn on_policy_round(
     let ok = eps.iter().filter(|e| e.success).count();
     let steps: usize = eps.iter().map(|e| e.actions.len()).sum();
     if !quiet {
-        eprintln!(
+        crate::note!(
             "on-policy round {}: β {beta:.3}, {ok}/{} episodes lifted the cube, {steps} labelled states",
             r + 1,
             end - start

@@ -12,10 +12,8 @@ use vfaug_worker::{CubeLiftEnv, InitialState, ScriptedParams, run_scripted};
 pub struct SimOptions {
     /// Number of episodes.
     pub episodes: u64,
-    /// Run seed (default: the config's `run.seed`).
-    pub seed: Option<u64>,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// What a batch of scripted episodes measured.
@@ -77,10 +75,10 @@ pub fn run_episodes(
 
 /// The `vfaug sim` command.
 pub fn cmd(args: &SimOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
-    let seed = args.seed.unwrap_or(cfg.run.seed);
-    let pb = progress::bar(args.episodes, "episodes", args.common.quiet);
+    let seed = args.run.seed;
+    let pb = progress::bar(args.episodes, "episodes", args.run.quiet);
     let t0 = Instant::now();
     let s = run_episodes(&cfg.task, seed, args.episodes, || pb.inc(1));
     let secs = t0.elapsed().as_secs_f64();

@@ -145,14 +145,14 @@ impl Daemon {
             match listener.accept() {
                 Ok((stream, _)) => {
                     if let Err(e) = self.connection(stream) {
-                        eprintln!("vfaug serve: a client connection failed: {}", e.chain());
+                        crate::note!("vfaug serve: a client connection failed: {}", e.chain());
                     }
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     std::thread::sleep(Duration::from_millis(20))
                 }
                 Err(e) => {
-                    eprintln!("vfaug serve: accept failed: {e}");
+                    crate::note!("vfaug serve: accept failed: {e}");
                     std::thread::sleep(Duration::from_millis(200));
                 }
             }

@@ -133,7 +133,7 @@ impl Daemon {
 
     fn poll_stop(&self) -> bool {
         if crate::util::signal::requested() && !self.stop.swap(true, Ordering::SeqCst) {
-            eprintln!("vfaug serve: termination requested, draining");
+            crate::note!("vfaug serve: termination requested, draining");
         }
         self.stop.load(Ordering::SeqCst)
     }
@@ -237,6 +237,9 @@ impl Daemon {
         {
             // Another configuration: the workers load theirs at start, so start new ones.
             *pool = None;
+            // The job's configuration sizes the pool's shared memory (cameras): checked here,
+            // once a pool, as `--workers` was checked against the built-in one at start.
+            crate::exec::check_pool_workers(&cfg, pool_opts.workers)?;
             *pool = Some(WarmPool {
                 config_sha256: spec.config_sha256.clone(),
                 pool: crate::exec::pool::Pool::start(&cfg, pool_opts.clone())?,
@@ -400,7 +403,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     if args.oversubscribe {
         pool_opts.oversubscribe();
     }
-    eprintln!(
+    crate::note!(
         "vfaug serve: {} (pid {}), {workers} workers ({} taking shards at once), units of {} \
          items",
         sock.display(),
@@ -422,7 +425,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
                 continue;
             }
             let t0 = Instant::now();
-            eprintln!("vfaug serve: job {id} started");
+            crate::note!("vfaug serve: job {id} started");
             let end = d.run_job(&id, &mut pool, &pool_opts, args.unit_items);
             // The job's saved rollout starts are of no use to the next one: /dev/shm must not
             // fill up over a long-lived service.
@@ -430,13 +433,13 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
                 p.pool.clear_starts();
             }
             match end {
-                Ok(RunEnd::Done) => eprintln!(
+                Ok(RunEnd::Done) => crate::note!(
                     "vfaug serve: job {id} done in {:.1} s",
                     t0.elapsed().as_secs_f64()
                 ),
                 Ok(RunEnd::Cancelled) => d.finish_cancel(&id)?,
                 Ok(RunEnd::Drained) => {
-                    eprintln!(
+                    crate::note!(
                         "vfaug serve: job {id} stopped at a committed unit; resumes on restart"
                     );
                 }
@@ -444,7 +447,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
                     d.stop.store(true, Ordering::SeqCst);
                 }
                 Err(e) => {
-                    eprintln!("vfaug serve: job {id} failed: {}", e.chain());
+                    crate::note!("vfaug serve: job {id} failed: {}", e.chain());
                     // A broken pool is not reused.
                     pool = None;
                     let mut st = JobState::new("failed");
@@ -462,7 +465,7 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     drop(pool);
     let _ = listener_thread.join();
     let _ = std::fs::remove_file(&sock);
-    eprintln!("vfaug serve: stopped ({})", d.dir.display());
+    crate::note!("vfaug serve: stopped ({})", d.dir.display());
     result
 }
 
@@ -472,7 +475,7 @@ impl Daemon {
         let _ = std::fs::remove_dir_all(dir.join("units"));
         remove_stale_tmp(&dir.join("out"));
         self.set_state(id, &JobState::new("cancelled"))?;
-        eprintln!("vfaug serve: job {id} cancelled");
+        crate::note!("vfaug serve: job {id} cancelled");
         Ok(())
     }
 }

@@ -122,7 +122,7 @@ pub fn merge_into(
                 if exec.is_none() {
                     exec = Some(topup(&cfg)?);
                 }
-                eprintln!(
+                crate::note!(
                     "the shards' {} planned {} hold {} of {} successes: computing the rest here",
                     spec.planned_items(),
                     spec.name(),
@@ -166,7 +166,12 @@ pub fn merge_cmd(
     let shards = check_set(shards)?;
     let pool = args.pool;
     let render = pool.render_threads;
-    let (g, computed) = merge_into(&shards, &data_path, render, &mut |cfg| pool.executor(cfg))?;
+    // A pool only for a shortfall, checked then against the shards' configuration (the one
+    // check of `--workers` on this path: the resolve step has no configuration to check it by).
+    let (g, computed) = merge_into(&shards, &data_path, render, &mut |cfg| {
+        pool.check(cfg)?;
+        pool.executor(cfg)
+    })?;
     let secs = t0.elapsed().as_secs_f64();
     let s = g.built.summary(
         &data_path,

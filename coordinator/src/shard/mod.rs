@@ -47,8 +47,6 @@ use vfaug_protocol::episodes::{Episode, write_atomic};
 pub struct GenerateOptions {
     /// Which dataset.
     pub variant: crate::generate::plan::Variant,
-    /// Run seed (default: the config's `run.seed`).
-    pub seed: Option<u64>,
     /// Output directory (holds dataset.mcap and summary.json).
     pub out: std::path::PathBuf,
     /// Replace an existing dataset in the output directory.
@@ -61,8 +59,8 @@ pub struct GenerateOptions {
     pub shard_count: Option<u64>,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Generates one shard into `dir`: every phase but the last in full, the last phase's slice.
@@ -171,12 +169,11 @@ pub fn generate_cmd(
     // Without a region over the whole command a signal between the rename and the summary
     // killed the process and left a dataset without its summary.
     let _signals = crate::util::signal::Region::enter();
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
-    let seed = args.seed.unwrap_or(cfg.run.seed);
-    args.pool.check(&cfg)?;
+    let cfg = &args.run.cfg;
+    let seed = args.run.seed;
     let env = |k: &str| std::env::var(k).ok();
     if let Some(shard) = env::resolve(args.shard_index, args.shard_count, &env)? {
-        return generate_shard_cmd(args, &cfg, seed, &shard, rep);
+        return generate_shard_cmd(args, cfg, seed, &shard, rep);
     }
     let data_path = args.out.join("dataset.mcap");
     let new_dirs = crate::util::output::NewDirs::of(&args.out);
@@ -186,21 +183,21 @@ pub fn generate_cmd(
     crate::util::output::check_writable(&args.out.join("summary.json"), args.force)?;
     crate::util::output::check_space(
         &args.out,
-        crate::generate::plan::dataset_bytes_upper(&cfg, args.variant),
+        crate::generate::plan::dataset_bytes_upper(cfg, args.variant),
         "the dataset",
     )?;
-    let mut exec = args.pool.executor(&cfg)?;
+    let mut exec = args.pool.executor(cfg)?;
     let (workers, active) = (exec.workers(), exec.active_workers());
     let run_prefix = exec.run_prefix();
     let t0 = std::time::Instant::now();
     let meter = crate::util::cpu::CpuMeter::start();
     let g = crate::generate::variant::build_variant(
-        &cfg,
+        cfg,
         exec.as_mut(),
         seed,
         args.variant,
         &data_path,
-        args.common.quiet,
+        args.run.quiet,
         rep,
     )?;
     drop(exec);
@@ -259,9 +256,11 @@ pub fn generate_shard_cmd(
     shard: &Resolved,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    eprintln!(
+    crate::note!(
         "shard {} of {} (from {})",
-        shard.spec.index, shard.spec.count, shard.source
+        shard.spec.index,
+        shard.spec.count,
+        shard.source
     );
     let t0 = std::time::Instant::now();
     let mut exec = args.pool.executor(cfg)?;
@@ -274,7 +273,7 @@ pub fn generate_shard_cmd(
         shard,
         &args.out,
         args.force,
-        args.common.quiet,
+        args.run.quiet,
     )?;
     drop(exec);
     let secs = t0.elapsed().as_secs_f64();

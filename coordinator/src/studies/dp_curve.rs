@@ -72,7 +72,7 @@ pub fn dp_curve_cmd(
         .iter()
         .map(|f| ((total as f64 * f).round() as usize).max(1))
         .collect();
-    let seed = args.seed.unwrap_or(cfg.run.seed);
+    let seed = args.run.seed;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let t0 = Instant::now();
@@ -86,7 +86,7 @@ pub fn dp_curve_cmd(
         seed,
         Variant::WAug,
         &path,
-        args.common.quiet,
+        args.run.quiet,
         &mut crate::util::report::Discard,
     )?;
     let transitions = g.built.counts.transitions;
@@ -108,13 +108,7 @@ pub fn dp_curve_cmd(
             snapshots: at.clone(),
             lr: None,
         };
-        train_file(
-            &path,
-            &models.join(name),
-            req,
-            Some(multi),
-            args.common.quiet,
-        )
+        train_file(&path, &models.join(name), req, Some(multi), args.run.quiet)
     });
     rep.line(format!(
         "trained {} arms × {total} steps in {:.1} min on {} threads",
@@ -133,7 +127,7 @@ pub fn dp_curve_cmd(
             &spec,
             triggers,
             episodes,
-            args.common.quiet,
+            args.run.quiet,
         )
     };
     let mut results = Vec::new();

@@ -40,19 +40,17 @@ pub struct ReproduceOptions {
     /// Table I: keep the checkpoints an earlier run left in `out` where they were trained as
     /// this run would train them ([`crate::train::reuse`]).
     pub reuse_models: bool,
-    /// Seed (default: the config's `run.seed`).
-    pub seed: Option<u64>,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 impl ReproduceOptions {
     /// The configuration of `--config`, with the small datasets of `--quick` (20 demos, 50
     /// recoveries, 70 random-start demos).
     pub(crate) fn config(&self) -> crate::Result<vfaug_protocol::Config> {
-        let mut cfg = crate::util::load_config(self.common.config.as_deref())?;
+        let mut cfg = self.run.cfg.clone();
         if self.quick {
             cfg.dataset.demos = 20;
             cfg.dataset.rollouts = 50;

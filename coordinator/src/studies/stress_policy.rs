@@ -33,12 +33,10 @@ pub struct StressPolicyOptions {
     pub label: Option<String>,
     /// Output directory (results.json, heatmap.png).
     pub out: std::path::PathBuf,
-    /// Seed (default: the config's `run.seed`).
-    pub seed: Option<u64>,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Parses `START:END:STEP` (integers, END inclusive).
@@ -84,7 +82,7 @@ pub fn stress_policy_cmd(
     args: &StressPolicyOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     let steps = parse_steps(&args.steps)?;
     let radii = parse_radii(&args.radius)?;
     crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
@@ -100,13 +98,13 @@ pub fn stress_policy_cmd(
         );
     }
     let spec = controller_of(&args.model)?;
-    let seed = args.seed.unwrap_or(cfg.run.seed);
+    let seed = args.run.seed;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let mut exec = args.pool.executor(&cfg)?;
+    let mut exec = args.pool.executor(cfg)?;
     let t0 = Instant::now();
     let n_cells = (steps.len() * radii.len()) as u64;
-    let pb = progress::bar(n_cells * args.episodes, "episodes", args.common.quiet);
+    let pb = progress::bar(n_cells * args.episodes, "episodes", args.run.quiet);
     let mut grid: Vec<Vec<Cell>> = Vec::new();
     for &r in &radii {
         let mut row = Vec::new();
@@ -121,7 +119,7 @@ pub fn stress_policy_cmd(
             };
             let mut cell = Cell::new(Trigger::Step(t));
             let target = Target::Attempts(args.episodes);
-            cell.run(&cfg, exec.as_mut(), seed, &kind, target, &pb)?;
+            cell.run(cfg, exec.as_mut(), seed, &kind, target, &pb)?;
             row.push(cell);
         }
         grid.push(row);

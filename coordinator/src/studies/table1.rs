@@ -103,7 +103,7 @@ pub fn table1_cmd(
         .map(|&t| Trigger::Step(t))
         .chain(Trigger::EVENTS)
         .collect();
-    let seed = args.seed.unwrap_or(cfg.run.seed);
+    let seed = args.run.seed;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let t0 = Instant::now();
@@ -128,7 +128,7 @@ pub fn table1_cmd(
             seed,
             variant,
             &path,
-            args.common.quiet,
+            args.run.quiet,
             &mut crate::util::report::Discard,
         )?;
         rep.line(format!(
@@ -182,7 +182,7 @@ pub fn table1_cmd(
     let todo: Vec<usize> = (0..jobs.len()).filter(|&i| reports[i].is_none()).collect();
     let trained = run_parallel(&todo, |&i, multi| {
         let (_, path, _, model, req) = &jobs[i];
-        train_file(path, model, req.clone(), Some(multi), args.common.quiet)
+        train_file(path, model, req.clone(), Some(multi), args.run.quiet)
     });
     for (i, r) in todo.into_iter().zip(trained) {
         reports[i] = Some(r?);
@@ -236,7 +236,7 @@ pub fn table1_cmd(
             .sum::<u64>()
             * triggers.len() as u64,
         "episodes",
-        args.common.quiet,
+        args.run.quiet,
     );
     for (dataset, policy, row, spec, train_seed, trans, budget) in evals {
         let t_eval = Instant::now();

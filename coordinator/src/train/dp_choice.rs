@@ -17,13 +17,6 @@ pub struct DpChoice {
     /// Re-plan from the current observation alone when the cube jumps by this much more than
     /// the end effector in one step (m; 0: never). An inference setting, kept in the sidecar.
     pub replan_jump: f32,
-    /// The network also sees the cube's yaw relative to the end effector's
-    /// ([`vfaug_policy::RelYaw`], the cube's 4-fold symmetry).
-    pub rel_yaw: bool,
-    /// The network does not see `gripper_target`, the commanded finger opening (an input
-    /// ablation: it is the last action's grip, which a policy can copy instead of reading the
-    /// cube).
-    pub hide_gripper_target: bool,
 }
 
 impl Default for DpChoice {
@@ -39,8 +32,6 @@ impl Default for DpChoice {
             action_horizon: 1,
             history_jump: 0.1,
             replan_jump: 0.0,
-            rel_yaw: false,
-            hide_gripper_target: false,
         }
     }
 }
@@ -68,20 +59,12 @@ impl DpChoice {
 
     /// As recorded in results files.
     pub fn json(&self) -> serde_json::Value {
-        let mut j = serde_json::json!({
+        serde_json::json!({
             "denoiser": self.denoiser.name(),
             "action_horizon": self.action_horizon,
             "history_jump": self.history_jump,
             "replan_jump": self.replan_jump,
-        });
-        // Only when on, so the results of the default choice keep their fields.
-        if self.rel_yaw {
-            j["rel_yaw"] = true.into();
-        }
-        if self.hide_gripper_target {
-            j["hide_gripper_target"] = true.into();
-        }
-        j
+        })
     }
 
     /// The network of this choice for the task's observations and actions.
@@ -91,16 +74,6 @@ impl DpChoice {
             action_horizon: self.action_horizon,
             denoiser: self.denoiser,
             replan_jump: self.replan_jump,
-            rel_yaw: self.rel_yaw.then(|| vfaug_policy::RelYaw {
-                ee_cos_sin: obs_field("ee_yaw_cos_sin").start,
-                quat: obs_field("cube_quat").start,
-                order: 4,
-            }),
-            blind: if self.hide_gripper_target {
-                obs_field("gripper_target").collect()
-            } else {
-                Vec::new()
-            },
             ..DpSpec::new(OBS_DIM, ACTION_DIM)
         }
     }
@@ -155,34 +128,5 @@ mod tests {
             ..Default::default()
         };
         assert!(none.jump().is_none());
-    }
-
-    #[test]
-    fn hide_gripper_target_blinds_its_one_float_and_is_recorded() {
-        let on = DpChoice {
-            hide_gripper_target: true,
-            ..Default::default()
-        };
-        // Layout v2: gripper_target 16.
-        assert_eq!(on.spec(2).blind, vec![16]);
-        on.spec(2).validate().expect("inside the observation");
-        assert_eq!(on.json()["hide_gripper_target"], true);
-        let off = DpChoice::default();
-        assert!(off.spec(2).blind.is_empty() && off.json().get("hide_gripper_target").is_none());
-    }
-
-    #[test]
-    fn rel_yaw_reads_the_gripper_yaw_and_the_cube_quaternion() {
-        let on = DpChoice {
-            rel_yaw: true,
-            ..Default::default()
-        };
-        // Layout v2: ee_yaw_cos_sin 3..5, cube_quat 9..13.
-        let r = on.spec(2).rel_yaw.expect("on");
-        assert_eq!((r.ee_cos_sin, r.quat, r.order), (3, 9, 4));
-        on.spec(2).validate().expect("inside the observation");
-        assert_eq!(on.json()["rel_yaw"], true);
-        let off = DpChoice::default();
-        assert!(off.spec(2).rel_yaw.is_none() && off.json().get("rel_yaw").is_none());
     }
 }

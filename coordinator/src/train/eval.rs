@@ -24,8 +24,6 @@ pub struct EvalOptions {
     pub triggers: Vec<String>,
     /// Episodes per step.
     pub episodes: u64,
-    /// Seed (default: the config's `run.seed`).
-    pub seed: Option<u64>,
     /// List every episode's outcome in the JSON summary.
     pub per_episode: bool,
     /// Write the episodes' observations and actions into this directory ([`super::trace`]).
@@ -34,8 +32,8 @@ pub struct EvalOptions {
     pub action_horizon: Option<usize>,
     /// Worker pool options.
     pub pool: crate::exec::Placement,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// The statistics of one evaluation cell (controller × step).
@@ -307,7 +305,7 @@ pub fn eval_cmd(
     args: &EvalOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let cfg = crate::util::load_config(args.common.config.as_deref())?;
+    let cfg = &args.run.cfg;
     crate::ensure_usage!(args.episodes > 0, "--episodes must be at least 1");
     let steps = &args.perturb_steps;
     crate::ensure_usage!(
@@ -345,17 +343,17 @@ pub fn eval_cmd(
             args.model
         ),
     };
-    let seed = args.seed.unwrap_or(cfg.run.seed);
+    let seed = args.run.seed;
     let t0 = Instant::now();
     let (cells, workers) = if let Some(dir) = &args.trace {
         super::trace::check_dir(dir)?;
         let pb = progress::bar(
             triggers.len() as u64 * args.episodes,
             "episodes",
-            args.common.quiet,
+            args.run.quiet,
         );
         let traced = super::trace::evaluate_traced(
-            &cfg,
+            cfg,
             seed,
             &controller,
             &triggers,
@@ -377,15 +375,15 @@ pub fn eval_cmd(
             .collect();
         (cells, 0)
     } else {
-        let mut exec = args.pool.executor(&cfg)?;
+        let mut exec = args.pool.executor(cfg)?;
         let cells = evaluate(
-            &cfg,
+            cfg,
             exec.as_mut(),
             seed,
             &controller,
             &triggers,
             args.episodes,
-            args.common.quiet,
+            args.run.quiet,
         )?;
         (cells, exec.workers())
     };

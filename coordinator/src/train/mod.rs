@@ -123,8 +123,8 @@ pub struct TrainOptions {
     pub lr: Option<f64>,
     /// Replace an existing checkpoint.
     pub force: bool,
-    /// Shared options.
-    pub common: crate::util::Common,
+    /// The configuration, seed and progress mode, resolved once.
+    pub run: crate::util::Run,
 }
 
 /// Behaviour-cloning samples of every episode in a dataset.
@@ -450,7 +450,7 @@ pub fn train_cmd(
             lr: args.lr,
         },
         None,
-        args.common.quiet,
+        args.run.quiet,
     );
     let j = trained?;
     new_dirs.keep();

@@ -10,13 +10,32 @@ pub mod report;
 pub mod signal;
 pub mod stats;
 
-/// Options every command shares.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Common {
-    /// TOML configuration file (default: the built-in configuration).
-    pub config: Option<std::path::PathBuf>,
-    /// No progress bar.
+/// What a command starts from, resolved once from its flags by the binary's resolve step
+/// (`bin/vfaug/flags/resolve.rs`): the configuration loaded and validated, the run seed with its
+/// default applied, and whether progress goes to stderr. The library's commands read these and
+/// never resolve them again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// The configuration: `--config`, else a command's own source (the demo file of
+    /// `augment`), else the built-in one.
+    pub cfg: vfaug_protocol::Config,
+    /// The run seed: `--seed`, else the default of the configuration's source (`run.seed`,
+    /// or the seed a demo file was planned with).
+    pub seed: u64,
+    /// No progress on stderr (no bar, no progress lines).
     pub quiet: bool,
+}
+
+impl Default for Run {
+    /// The built-in configuration, its seed, progress shown.
+    fn default() -> Self {
+        let cfg = vfaug_protocol::Config::default();
+        Self {
+            seed: cfg.run.seed,
+            cfg,
+            quiet: false,
+        }
+    }
 }
 
 /// Loads the configuration file if one is given, else the built-in default.

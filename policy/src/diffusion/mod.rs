@@ -24,12 +24,11 @@ use crate::{
     CHECKPOINT_VERSION, HistoryJump, MinMax, PolicyError, SplitMix, TrainSpec, TrainStats,
     bad_checkpoint, gather, load_weights, read_sidecar, save_checkpoint, scalar, shuffle, to_vec,
 };
-use crate::{RelYaw, Samples, cosine_lr};
+use crate::{Samples, cosine_lr};
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 use std::path::Path;
 
 pub mod resmlp;
@@ -139,26 +138,10 @@ pub struct DpSpec {
     /// as at an episode's start. 0: never (the paper's receding horizon).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub replan_jump: f32,
-    /// Appends the object's yaw relative to the end effector's to every observation frame
-    /// ([`RelYaw`]); absent: the raw frames only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rel_yaw: Option<RelYaw>,
-    /// At inference, start DDIM from x_T = 0 instead of a draw from the episode's noise
-    /// stream: the deterministic sampler's centre, no sampling variance (a pilot, off by
-    /// default: docs/policies.md).
-    #[serde(default, skip_serializing_if = "is_false")]
-    pub zero_noise: bool,
-    /// Raw observation floats the network sees as 0 (an input ablation; empty: it sees them all).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub blind: Vec<usize>,
 }
 
 fn is_zero(v: &f32) -> bool {
     *v == 0.0
-}
-
-fn is_false(v: &bool) -> bool {
-    !*v
 }
 
 impl DpSpec {
@@ -182,9 +165,6 @@ impl DpSpec {
             ema_power: 0.75,
             ema_max_decay: 0.9999,
             replan_jump: 0.0,
-            rel_yaw: None,
-            zero_noise: false,
-            blind: Vec::new(),
         }
     }
 
@@ -261,46 +241,11 @@ impl DpSpec {
         if !(0.0..1.0).contains(&self.ema_max_decay) || self.ema_power <= 0.0 {
             return bad("ema_max_decay must be in [0, 1) and ema_power positive".into());
         }
-        if let Some(r) = &self.rel_yaw {
-            r.validate(self.obs_dim)?;
-        }
-        if let Some(d) = self.blind.iter().find(|&&d| d >= self.obs_dim) {
-            return bad(format!(
-                "blind field {d} outside the {}-float observation",
-                self.obs_dim
-            ));
-        }
         Ok(())
     }
 
     fn cond_dim(&self) -> usize {
-        self.step_embed + self.obs_horizon * self.frame_dim()
-    }
-
-    /// Floats of one observation frame as the network sees it: the raw observation and the
-    /// derived features.
-    pub fn frame_dim(&self) -> usize {
-        self.obs_dim + self.rel_yaw.map_or(0, |_| RelYaw::DIM)
-    }
-
-    /// `obs` (raw frames of `obs_dim` floats) as the network's frames: the blinded fields zeroed,
-    /// the features appended; borrowed when there is neither.
-    fn frames<'a>(&self, obs: &'a [f32]) -> Cow<'a, [f32]> {
-        let obs: Cow<'a, [f32]> = if self.blind.is_empty() {
-            Cow::Borrowed(obs)
-        } else {
-            let mut o = obs.to_vec();
-            for f in o.chunks_exact_mut(self.obs_dim) {
-                for &d in &self.blind {
-                    f[d] = 0.0;
-                }
-            }
-            Cow::Owned(o)
-        };
-        match &self.rel_yaw {
-            Some(r) => Cow::Owned(r.expand(&obs, self.obs_dim)),
-            None => obs,
-        }
+        self.step_embed + self.obs_horizon * self.obs_dim
     }
 }
 
@@ -441,7 +386,7 @@ struct Windows<'a> {
     rows: Vec<(usize, usize, usize)>,
     /// The `obs_horizon` observation rows of every sample ([`crate::mlp::history_rows`]).
     history: Vec<usize>,
-    /// Re-placements in the history, with the unnormalized frames they are built from.
+    /// Re-placements in the history, with the unnormalized observations they are built from.
     jump: Option<(&'a HistoryJump, &'a [f32], &'a MinMax)>,
 }
 
@@ -450,7 +395,7 @@ impl Windows<'_> {
     /// optimizer step `step`.
     fn batch(&self, idx: &[usize], seed: u64, step: usize) -> (Vec<f32>, Vec<f32>) {
         let s = self.spec;
-        let (to, tp, od, ad) = (s.obs_horizon, s.pred_horizon, s.frame_dim(), s.act_dim);
+        let (to, tp, od, ad) = (s.obs_horizon, s.pred_horizon, s.obs_dim, s.act_dim);
         let mut obs_rows = Vec::with_capacity(idx.len() * to);
         let mut chunk = vec![0f32; idx.len() * ad * tp];
         for (b, &i) in idx.iter().enumerate() {
@@ -481,9 +426,6 @@ impl Windows<'_> {
                     }
                     for &[dst, x, y] in &jump.relative {
                         row[dst] = other[x] - row[y];
-                    }
-                    if let Some(r) = &s.rel_yaw {
-                        r.refresh(&mut row, s.obs_dim);
                     }
                     norm.normalize(&mut row);
                     obs[k * od..(k + 1) * od].copy_from_slice(&row);
@@ -556,13 +498,11 @@ pub fn train_dp_snapshots(
     if let Some(j) = &train.history_jump {
         j.validate(spec.obs_dim)?;
     }
-    // The network's frames: the raw observations and the derived features.
-    let frames = spec.frames(&data.obs);
-    let obs_norm = MinMax::fit(&frames, spec.frame_dim());
+    let obs_norm = MinMax::fit(&data.obs, spec.obs_dim);
     let act_norm = MinMax::fit(&data.act, data.act_dim);
     let mut w = Windows {
         spec: &spec,
-        obs: frames.to_vec(),
+        obs: data.obs.clone(),
         act: data.act.clone(),
         rows: Vec::with_capacity(data.len()),
         history: crate::mlp::history_rows(data, spec.obs_horizon),
@@ -570,7 +510,7 @@ pub fn train_dp_snapshots(
             .history_jump
             .as_ref()
             .filter(|j| j.prob > 0.0 && spec.obs_horizon > 1)
-            .map(|j| (j, &*frames, &obs_norm)),
+            .map(|j| (j, &data.obs[..], &obs_norm)),
     };
     obs_norm.normalize(&mut w.obs);
     act_norm.normalize(&mut w.act);
@@ -597,7 +537,7 @@ pub fn train_dp_snapshots(
     let (total, epochs) = train.schedule(n);
     let warmup = (total / 20).min(500);
     let (ad, tp) = (spec.act_dim, spec.pred_horizon);
-    let cond_len = spec.obs_horizon * spec.frame_dim();
+    let cond_len = spec.obs_horizon * spec.obs_dim;
     let mut stats = TrainStats {
         samples: n,
         ..Default::default()
@@ -705,20 +645,13 @@ impl DpPolicy {
         let (ad, tp) = (s.act_dim, s.pred_horizon);
         let mut o = obs.to_vec();
         o.resize(s.obs_horizon * s.obs_dim, 0.0);
-        if let Cow::Owned(f) = s.frames(&o) {
-            o = f;
-        }
         self.sidecar.obs_norm.normalize(&mut o);
         let cond = Tensor::<2>::from_data(
-            TensorData::new(o, [1, s.obs_horizon * s.frame_dim()]),
+            TensorData::new(o, [1, s.obs_horizon * s.obs_dim]),
             &self.device,
         );
         let mut rng = SplitMix::new(noise_seed, 0xD1FF);
-        let mut x: Vec<f32> = if s.zero_noise {
-            vec![0.0; ad * tp]
-        } else {
-            (0..ad * tp).map(|_| rng.normal()).collect()
-        };
+        let mut x: Vec<f32> = (0..ad * tp).map(|_| rng.normal()).collect();
         let ts = ddim_timesteps(s.diffusion_steps, s.inference_steps);
         for (j, &t) in ts.iter().enumerate() {
             let emb = Tensor::<2>::from_data(
@@ -760,7 +693,7 @@ impl DpPolicy {
         let s = &sidecar.dp;
         s.validate()
             .map_err(|e| bad_checkpoint(dir, format!("policy.json: {e}")))?;
-        if sidecar.obs_norm.min.len() != s.frame_dim() || sidecar.act_norm.min.len() != s.act_dim {
+        if sidecar.obs_norm.min.len() != s.obs_dim || sidecar.act_norm.min.len() != s.act_dim {
             return Err(bad_checkpoint(
                 dir,
                 "normalization does not match the architecture".into(),

@@ -1,46 +1,49 @@
-//! The `vfaug` binary: glue. It parses the command line, turns the flags into the library's
-//! option types (`flags.rs`), runs the command, and maps errors to exit codes (2 for
-//! configuration and usage errors, 130 when interrupted, 1 for everything else).
+//! The `vfaug` binary: glue. It parses the command line, resolves the flags into the library's
+//! options once (`flags/resolve.rs`), runs the command, prints what it reports (results on
+//! stdout, progress notes on stderr), and maps errors to exit codes (2 for configuration and
+//! usage errors, 130 when interrupted, 1 for everything else).
 
 mod flags;
 
 use clap::Parser;
-use flags::{BenchCommand, Cli, Command, PlotCommand};
+use flags::{BenchCommand, Cli, Command, PlotCommand, Resolve};
 use vfaug_coordinator::util::report::Report;
 use vfaug_coordinator::{self as lib, generate, serve, shard, studies, train};
 use vfaug_protocol::Config;
 
 fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
     match command {
-        Command::Sim(a) => generate::sim::cmd(&a.into(), rep),
-        Command::Demos(a) => generate::demos::cmd(&a.into(), rep),
-        Command::Augment(a) => generate::augment::augment_cmd(&a.into(), rep),
-        Command::Generate(a) => shard::generate_cmd(&a.into(), rep),
-        Command::Merge(a) => shard::merge::merge_cmd(&a.into(), rep),
-        Command::Verify(a) => shard::verify::verify_cmd(&a.into(), rep),
-        Command::Clean(a) => lib::clean::clean_cmd(&a.into(), rep),
-        Command::Serve(a) => serve::serve_cmd(&a.into()),
-        Command::Submit(a) => serve::client::submit_cmd(&a.into(), rep),
-        Command::Status(a) => serve::client::status_cmd(&a.into(), rep),
-        Command::Cancel(a) => serve::client::cancel_cmd(&a.into(), rep),
-        Command::Inspect(a) => lib::dataset::inspect::inspect_cmd(&a.into(), rep),
-        Command::Export(a) => lib::dataset::export::export_cmd(&a.into(), rep),
-        Command::Train(a) => train::train_cmd(&a.into(), rep),
-        Command::Eval(a) => train::eval::eval_cmd(&a.into(), rep),
-        Command::Reproduce(a) => studies::reproduce_cmd(&a.into(), rep),
-        Command::Stress(a) => lib::faults::stress_cmd(&a.into(), rep),
-        Command::StressPolicy(a) => studies::stress_policy::stress_policy_cmd(&a.into(), rep),
+        Command::Sim(a) => generate::sim::cmd(&a.resolve()?, rep),
+        Command::Demos(a) => generate::demos::cmd(&a.resolve()?, rep),
+        Command::Augment(a) => generate::augment::augment_cmd(&a.resolve()?, rep),
+        Command::Generate(a) => shard::generate_cmd(&a.resolve()?, rep),
+        Command::Merge(a) => shard::merge::merge_cmd(&a.resolve()?, rep),
+        Command::Verify(a) => shard::verify::verify_cmd(&a.resolve()?, rep),
+        Command::Clean(a) => lib::clean::clean_cmd(&a.resolve()?, rep),
+        Command::Serve(a) => serve::serve_cmd(&a.resolve()?),
+        Command::Submit(a) => serve::client::submit_cmd(&a.resolve()?, rep),
+        Command::Status(a) => serve::client::status_cmd(&a.resolve()?, rep),
+        Command::Cancel(a) => serve::client::cancel_cmd(&a.resolve()?, rep),
+        Command::Inspect(a) => lib::dataset::inspect::inspect_cmd(&a.resolve()?, rep),
+        Command::Export(a) => lib::dataset::export::export_cmd(&a.resolve()?, rep),
+        Command::Train(a) => train::train_cmd(&a.resolve()?, rep),
+        Command::Eval(a) => train::eval::eval_cmd(&a.resolve()?, rep),
+        Command::Reproduce(a) => studies::reproduce_cmd(&a.resolve()?, rep),
+        Command::Stress(a) => lib::faults::stress_cmd(&a.resolve()?, rep),
+        Command::StressPolicy(a) => studies::stress_policy::stress_policy_cmd(&a.resolve()?, rep),
         Command::Plot { what } => match what {
-            PlotCommand::Trajectories(a) => lib::dataset::figure::trajectories_cmd(&a.into(), rep),
+            PlotCommand::Trajectories(a) => {
+                lib::dataset::figure::trajectories_cmd(&a.resolve()?, rep)
+            }
         },
         Command::Bench { what } => match what {
-            BenchCommand::Sim(a) => lib::bench::sim(&a.into(), rep),
-            BenchCommand::Plan(a) => lib::bench::plan(&a.into(), rep),
-            BenchCommand::Field(a) => lib::bench::field(&a.into(), rep),
-            BenchCommand::Pool(a) => lib::bench::scaling::pool(&a.into(), rep),
-            BenchCommand::Generate(a) => lib::bench::main_job::generate(&a.into(), rep),
-            BenchCommand::Render(a) => lib::bench::render::render(&a.into(), rep),
-            BenchCommand::Train(a) => lib::bench::train::train(&a.into(), rep),
+            BenchCommand::Sim(a) => lib::bench::sim(&a.resolve()?, rep),
+            BenchCommand::Plan(a) => lib::bench::plan(&a.resolve()?, rep),
+            BenchCommand::Field(a) => lib::bench::field(&a.resolve()?, rep),
+            BenchCommand::Pool(a) => lib::bench::scaling::pool(&a.resolve()?, rep),
+            BenchCommand::Generate(a) => lib::bench::main_job::generate(&a.resolve()?, rep),
+            BenchCommand::Render(a) => lib::bench::render::render(&a.resolve()?, rep),
+            BenchCommand::Train(a) => lib::bench::train::train(&a.resolve()?, rep),
         },
         Command::DefaultConfig(a) => {
             use vfaug_protocol::config_reference as reference;
@@ -121,6 +124,9 @@ fn main() {
     // for a signal (the pool, dataset writing, in-process items), SIGINT/SIGTERM end the
     // process as they would without a handler, instead of being swallowed.
     lib::util::signal::install();
+    // The library's progress notes (a shard's index, on-policy rounds, the service's job
+    // events) go to stderr.
+    lib::util::report::set_note_sink(|s| eprintln!("{s}"));
     let cli = Cli::parse();
     let mut out = Stdout {
         json: cli.command.json(),

@@ -203,9 +203,9 @@ fn random_tag() -> u64 {
 }
 
 impl Pool {
-    /// Starts `opts.workers` workers for configuration `cfg`.
+    /// Starts `opts.workers` workers for configuration `cfg`. The count was checked by the
+    /// caller, once ([`crate::exec::check_pool_workers`]).
     pub fn start(cfg: &Config, opts: PoolOptions) -> crate::Result<Self> {
-        limits::check_workers(cfg, opts.workers, opts.shard_size, opts.result_buffer)?;
         let signals = crate::util::signal::Region::enter();
         let worker_bin = worker_binary()?;
         clean_stale_runs();
@@ -214,7 +214,6 @@ impl Pool {
         let run_id = tag | 1;
         let toml = cfg.to_toml_string();
         let sizes = PoolSizes::new(cfg, opts.workers, opts.shard_size, opts.result_buffer);
-        limits::check_shm(&sizes)?;
         let ice_cfg = ipc::run_config(&prefix)?;
         let node = ipc::node(&ice_cfg, "coordinator")?;
         let coord_svc = ipc::coordinator_service(&node, &sizes, true)?;

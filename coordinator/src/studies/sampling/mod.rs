@@ -106,7 +106,7 @@ fn train_jobs(
             json!({"strategy": j.arm, "dataset_size": j.size, "seed": j.seed, "train": tj.json()}),
         );
     }
-    eprintln!(
+    crate::note!(
         "trained {} models in {:.1} min",
         jobs.len(),
         t0.elapsed().as_secs_f64() / 60.0
@@ -119,7 +119,7 @@ pub fn sampling_cmd(
     args: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let mut base = crate::util::load_config(args.common.config.as_deref())?;
+    let mut base = args.run.cfg.clone();
     let plan = Plan::new(args)?;
     plan.dp.validate()?;
     crate::ensure_usage!(
@@ -134,8 +134,8 @@ pub fn sampling_cmd(
     base.field.strategy = Strategy::Around;
     base.field.on_policy.epochs = plan.on_policy_epochs;
     base.validate()?;
-    let seed = args.seed.unwrap_or(base.run.seed);
-    let quiet = args.common.quiet;
+    let seed = args.run.seed;
+    let quiet = args.run.quiet;
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let t0 = Instant::now();

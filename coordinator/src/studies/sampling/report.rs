@@ -225,10 +225,11 @@ pub(crate) fn untrained_ablation(
     attempted: u64,
     wanted: u64,
 ) -> serde_json::Value {
-    eprintln!(
+    crate::note!(
         "ablation {} = {}: the field recovers {kept} of {attempted} starts, short of {wanted}; \
          no policy trained",
-        a.parameter, a.value
+        a.parameter,
+        a.value
     );
     serde_json::json!({
         "strategy": "around", "policy": "mlp", "parameter": a.parameter,

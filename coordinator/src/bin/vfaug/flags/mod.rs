@@ -1,10 +1,11 @@
-//! The command line (clap): flags, and their conversion into the library's option types, in
-//! this one place. No library module sees a type of this file.
+//! The command line (clap): the flags, and the resolve step that turns them into the library's
+//! options (`resolve.rs`), in this one place. No library module sees a type of this folder.
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
-mod convert;
+mod resolve;
+pub use resolve::Resolve;
 mod generate;
 mod policy;
 mod service;

@@ -68,15 +68,6 @@ pub struct DpArgs {
     /// [default: 0, never].
     #[arg(long, value_name = "METRES")]
     pub replan_jump: Option<f32>,
-    /// Diffusion Policy: append the cube's yaw relative to the gripper's, (cos 4Δψ, sin 4Δψ),
-    /// to every observation frame the network sees (a pilot, off by default:
-    /// docs/policies.md).
-    #[arg(long)]
-    pub rel_yaw: bool,
-    /// Diffusion Policy: the network does not see `gripper_target`, the commanded finger
-    /// opening (an input ablation, off by default: docs/policies.md).
-    #[arg(long)]
-    pub hide_gripper_target: bool,
 }
 
 /// A Diffusion Policy denoiser.
