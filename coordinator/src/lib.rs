@@ -10,13 +10,13 @@
 //! | 4 | [`generate`] | the plan of a run, demos, rollouts, sampling, the summary |
 //! | 5 | [`shard`] | shards, merge, verify |
 //! | 6 | [`serve`] | the generation service |
-//! | 7 | [`studies`], [`faults`], [`bench`] | Table I and the studies, fault injection, benchmarks |
+//! | 7 | [`studies`], [`faults`] | Table I and the studies, fault injection |
+//! | 8 | [`commands`] | the `vfaug` commands, one file a command, named as the command |
 //!
-//! The binary (`src/bin/vfaug`) turns flags into these modules' option types and prints what
-//! they return; no library function takes a command-line type.
+//! The binary (`src/bin/vfaug`) resolves the flags into the commands' options once and prints
+//! what they report; no library function takes a command-line type.
 
-pub mod bench;
-pub mod clean;
+pub mod commands;
 pub mod dataset;
 pub mod error;
 pub mod exec;

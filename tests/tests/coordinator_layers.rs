@@ -18,7 +18,8 @@ const LAYERS: &[&[&str]] = &[
     &["generate"],
     &["shard"],
     &["serve"],
-    &["studies", "faults", "bench", "clean"],
+    &["studies", "faults"],
+    &["commands"],
 ];
 
 fn src() -> PathBuf {
@@ -124,6 +125,17 @@ fn paths_after(text: &str, prefix: &str) -> Vec<Vec<String>> {
     out
 }
 
+/// Whether `text` has a path that starts with `name::` (not `x::name::`, not `my_name::`).
+fn names_child(text: &str, name: &str) -> bool {
+    let prefix = format!("{name}::");
+    text.match_indices(&prefix).any(|(i, _)| {
+        !text[..i]
+            .chars()
+            .last()
+            .is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':')
+    })
+}
+
 fn segments(s: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut rest = s;
@@ -177,10 +189,12 @@ fn graph() -> BTreeMap<String, BTreeSet<String>> {
             full.extend(p);
             targets.extend(resolve(&full, &modules));
         }
-        // A parent module's use of its children (`lerobot::write` in `export`).
+        // A parent module's use of its children (`lerobot::write` in `export`); not a longer
+        // path that passes through a name alike (`crate::generate::plan` in `commands::bench`,
+        // whose child `generate` it is not).
         for child in modules.iter().filter(|c| parent(c) == *m && !c.is_empty()) {
             let name = child.rsplit("::").next().unwrap_or(child);
-            if !paths_after(text, &format!("{name}::")).is_empty() {
+            if names_child(text, name) {
                 targets.insert(child.clone());
             }
         }
@@ -284,4 +298,7 @@ fn the_graph_reader_sees_use_groups_and_parents() {
     assert_eq!(module_of(Path::new("shard/mod.rs")), "shard");
     assert_eq!(module_of(Path::new("generate/plan.rs")), "generate::plan");
     assert_eq!(parent("dataset::export::zarr"), "dataset::export");
+    assert!(names_child("lerobot::write(x)", "lerobot"));
+    assert!(!names_child("crate::generate::plan::Variant", "generate"));
+    assert!(!names_child("regenerate::x", "generate"));
 }

@@ -1,13 +1,11 @@
 //! Layer 2: the dataset on disk: the MCAP writer and reader, its schemas and CDR encoding, its
-//! Foxglove scene messages and camera images, the exports, `inspect` and Fig. 1.
+//! Foxglove scene messages and camera images, and the exports.
 
 pub(crate) mod cameras;
 pub mod cdr;
 mod chunks;
 pub mod export;
-pub mod figure;
 pub mod foxglove;
-pub mod inspect;
 mod latched;
 pub mod mcap;
 mod pipe;

@@ -49,12 +49,19 @@ pub struct StressOptions {
     pub faults_per_round: u64,
     /// The pool's hang timeout (ms): a worker silent this long is killed and its shards redone.
     pub hang_timeout_ms: u64,
-    /// Run seed of the dataset (and of the fault schedule).
-    pub seed: u64,
-    /// The dataset's configuration (default: 4 demos, 24 rollouts, no scene topics).
-    pub config: Option<std::path::PathBuf>,
-    /// Only the summary.
-    pub quiet: bool,
+    /// The dataset's configuration (`--config`, else [`stress_config`]: 4 demos, 24 rollouts,
+    /// no scene topics), the run seed of the dataset and of the fault schedule, and whether
+    /// only the summary is shown.
+    pub run: crate::util::Run,
+}
+
+/// `vfaug stress`'s own configuration when no `--config` is given: 4 demos, 24 rollouts, no
+/// scene topics (rounds that finish in seconds).
+pub fn stress_config() -> crate::Result<Config> {
+    Ok(Config::from_toml_str(
+        STRESS_CONFIG,
+        "<vfaug stress default>",
+    )?)
 }
 
 /// The stress dataset unless `--config` is given: small, so a round takes seconds.
@@ -366,32 +373,21 @@ fn service_round(ctx: &Ctx<'_>, round: u64) -> crate::Result<Round> {
     })
 }
 
-/// The `vfaug stress` command.
-pub fn stress_cmd(
+/// Rounds of faults for `args.duration`: pool rounds (worker SIGKILL/SIGSTOP/SIGCONT, slow
+/// consumers) and service rounds (daemon restarts), every output checked against a fault-free
+/// reference. The worker count was checked by the caller.
+pub fn run_stress(
     args: &StressOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    let cfg = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::from_toml_str(STRESS_CONFIG, "<vfaug stress default>")?,
-    };
-    crate::exec::check_pool_workers(&cfg, args.workers)?;
-    crate::ensure_usage!(
-        args.fault_interval_ms >= 1,
-        "--fault-interval-ms must be at least 1"
-    );
-    crate::ensure_usage!(
-        args.faults_per_round >= 1,
-        "--faults-per-round must be at least 1"
-    );
-    let seed = args.seed;
+    let (cfg, seed) = (&args.run.cfg, args.run.seed);
     // Dead nodes are the point here: iceoryx2's warnings about cleaning them up are noise.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let dir = std::env::temp_dir().join(format!("vfaug-stress-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let _cleanup = crate::util::output::RemoveDirOnDrop(dir.clone());
     let say = |s: String| {
-        if !args.quiet {
+        if !args.run.quiet {
             crate::note!("{s}");
         }
     };
@@ -399,7 +395,7 @@ pub fn stress_cmd(
     let reference_path = dir.join("reference.mcap");
     let mut inproc = crate::exec::InProcess::default();
     let g = build_variant(
-        &cfg,
+        cfg,
         &mut inproc,
         seed,
         Variant::WAug,
@@ -416,7 +412,7 @@ pub fn stress_cmd(
         t0.elapsed().as_secs_f64()
     ));
     let ctx = Ctx {
-        cfg: &cfg,
+        cfg,
         seed,
         reference: reference.clone(),
         workers: args.workers,

@@ -2,7 +2,6 @@
 //! velocity-field and on-policy recoveries, the parts and walks that shards and the service
 //! share, and the summary every path writes.
 
-pub mod augment;
 pub mod demos;
 pub mod part;
 pub mod plan;

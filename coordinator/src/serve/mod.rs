@@ -342,11 +342,43 @@ impl Daemon {
     }
 }
 
-/// The `vfaug serve` command.
-pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
-    let workers = args.workers.unwrap_or_else(crate::util::cpu::cores);
-    crate::exec::check_pool_workers(&vfaug_protocol::Config::default(), workers)?;
-    crate::ensure_usage!(args.unit_items >= 1, "--unit-items must be at least 1");
+impl Daemon {
+    fn finish_cancel(&self, id: &str) -> crate::Result<()> {
+        let dir = self.job_dir(id);
+        let _ = std::fs::remove_dir_all(dir.join("units"));
+        remove_stale_tmp(&dir.join("out"));
+        self.set_state(id, &JobState::new("cancelled"))?;
+        crate::note!("vfaug serve: job {id} cancelled");
+        Ok(())
+    }
+}
+
+/// Sends `state` to systemd's notification socket (`$NOTIFY_SOCKET`, a path or an abstract
+/// `@name`), if there is one; without it (not under systemd) nothing happens. A failure to
+/// notify is not the daemon's failure: systemd times the start out on its own.
+fn sd_notify(state: &str) {
+    use std::os::unix::net::UnixDatagram;
+    let Some(addr) = std::env::var_os("NOTIFY_SOCKET") else {
+        return;
+    };
+    let Ok(sock) = UnixDatagram::unbound() else {
+        return;
+    };
+    let addr = addr.to_string_lossy().into_owned();
+    let _ = match addr.strip_prefix('@') {
+        Some(name) => {
+            use std::os::linux::net::SocketAddrExt;
+            std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes())
+                .and_then(|a| sock.send_to_addr(state.as_bytes(), &a))
+        }
+        None => sock.send_to(state.as_bytes(), &addr),
+    };
+}
+
+/// The daemon's life: its state dir taken (locked, one daemon a dir), the socket answering,
+/// jobs run in queue order on a warm pool of `workers` (checked by the caller), until SIGINT or
+/// SIGTERM drains it.
+pub fn run_daemon(args: &ServeOptions, workers: usize) -> crate::Result<()> {
     let dir = state_dir(args.state_dir.as_deref())?;
     std::fs::create_dir_all(dir.join("jobs"))
         .with_context(|| format!("creating {}", dir.display()))?;
@@ -467,37 +499,4 @@ pub fn serve_cmd(args: &ServeOptions) -> crate::Result<()> {
     let _ = std::fs::remove_file(&sock);
     crate::note!("vfaug serve: stopped ({})", d.dir.display());
     result
-}
-
-impl Daemon {
-    fn finish_cancel(&self, id: &str) -> crate::Result<()> {
-        let dir = self.job_dir(id);
-        let _ = std::fs::remove_dir_all(dir.join("units"));
-        remove_stale_tmp(&dir.join("out"));
-        self.set_state(id, &JobState::new("cancelled"))?;
-        crate::note!("vfaug serve: job {id} cancelled");
-        Ok(())
-    }
-}
-
-/// Sends `state` to systemd's notification socket (`$NOTIFY_SOCKET`, a path or an abstract
-/// `@name`), if there is one; without it (not under systemd) nothing happens. A failure to
-/// notify is not the daemon's failure: systemd times the start out on its own.
-fn sd_notify(state: &str) {
-    use std::os::unix::net::UnixDatagram;
-    let Some(addr) = std::env::var_os("NOTIFY_SOCKET") else {
-        return;
-    };
-    let Ok(sock) = UnixDatagram::unbound() else {
-        return;
-    };
-    let addr = addr.to_string_lossy().into_owned();
-    let _ = match addr.strip_prefix('@') {
-        Some(name) => {
-            use std::os::linux::net::SocketAddrExt;
-            std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes())
-                .and_then(|a| sock.send_to_addr(state.as_bytes(), &a))
-        }
-        None => sock.send_to(state.as_bytes(), &addr),
-    };
 }

@@ -56,7 +56,7 @@ struct ArmResult {
 }
 
 /// The `vfaug reproduce --study dp-curve` command.
-pub fn dp_curve_cmd(
+pub fn run(
     args: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

@@ -24,7 +24,7 @@ const PAPER: [(&str, [f64; 3]); 6] = [
 ];
 
 /// The `vfaug reproduce` command.
-pub fn table1_cmd(
+pub fn run(
     args: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

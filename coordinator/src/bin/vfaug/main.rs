@@ -7,43 +7,42 @@ mod flags;
 
 use clap::Parser;
 use flags::{BenchCommand, Cli, Command, PlotCommand, Resolve};
+use vfaug_coordinator as lib;
 use vfaug_coordinator::util::report::Report;
-use vfaug_coordinator::{self as lib, generate, serve, shard, studies, train};
 use vfaug_protocol::Config;
 
 fn run(command: Command, rep: &mut dyn Report) -> lib::Result<()> {
+    use lib::commands::{self as cmd, bench};
     match command {
-        Command::Sim(a) => generate::sim::cmd(&a.resolve()?, rep),
-        Command::Demos(a) => generate::demos::cmd(&a.resolve()?, rep),
-        Command::Augment(a) => generate::augment::augment_cmd(&a.resolve()?, rep),
-        Command::Generate(a) => shard::generate_cmd(&a.resolve()?, rep),
-        Command::Merge(a) => shard::merge::merge_cmd(&a.resolve()?, rep),
-        Command::Verify(a) => shard::verify::verify_cmd(&a.resolve()?, rep),
-        Command::Clean(a) => lib::clean::clean_cmd(&a.resolve()?, rep),
-        Command::Serve(a) => serve::serve_cmd(&a.resolve()?),
-        Command::Submit(a) => serve::client::submit_cmd(&a.resolve()?, rep),
-        Command::Status(a) => serve::client::status_cmd(&a.resolve()?, rep),
-        Command::Cancel(a) => serve::client::cancel_cmd(&a.resolve()?, rep),
-        Command::Inspect(a) => lib::dataset::inspect::inspect_cmd(&a.resolve()?, rep),
-        Command::Export(a) => lib::dataset::export::export_cmd(&a.resolve()?, rep),
-        Command::Train(a) => train::train_cmd(&a.resolve()?, rep),
-        Command::Eval(a) => train::eval::eval_cmd(&a.resolve()?, rep),
-        Command::Reproduce(a) => studies::reproduce_cmd(&a.resolve()?, rep),
-        Command::Stress(a) => lib::faults::stress_cmd(&a.resolve()?, rep),
-        Command::StressPolicy(a) => studies::stress_policy::stress_policy_cmd(&a.resolve()?, rep),
+        Command::Sim(a) => cmd::sim::run(&a.resolve()?, rep),
+        Command::Demos(a) => cmd::demos::run(&a.resolve()?, rep),
+        Command::Augment(a) => cmd::augment::run(&a.resolve()?, rep),
+        Command::Generate(a) => cmd::generate::run(&a.resolve()?, rep),
+        Command::Merge(a) => cmd::merge::run(&a.resolve()?, rep),
+        Command::Verify(a) => cmd::verify::run(&a.resolve()?, rep),
+        Command::Clean(a) => cmd::clean::run(&a.resolve()?, rep),
+        Command::Serve(a) => cmd::serve::run(&a.resolve()?),
+        Command::Submit(a) => cmd::submit::run(&a.resolve()?, rep),
+        Command::Status(a) => cmd::status::run(&a.resolve()?, rep),
+        Command::Cancel(a) => cmd::cancel::run(&a.resolve()?, rep),
+        Command::Inspect(a) => cmd::inspect::run(&a.resolve()?, rep),
+        Command::Export(a) => cmd::export::run(&a.resolve()?, rep),
+        Command::Train(a) => cmd::train::run(&a.resolve()?, rep),
+        Command::Eval(a) => cmd::eval::run(&a.resolve()?, rep),
+        Command::Reproduce(a) => cmd::reproduce::run(&a.resolve()?, rep),
+        Command::Stress(a) => cmd::stress::run(&a.resolve()?, rep),
+        Command::StressPolicy(a) => cmd::stress_policy::run(&a.resolve()?, rep),
         Command::Plot { what } => match what {
-            PlotCommand::Trajectories(a) => {
-                lib::dataset::figure::trajectories_cmd(&a.resolve()?, rep)
-            }
+            PlotCommand::Trajectories(a) => cmd::plot::run(&a.resolve()?, rep),
         },
         Command::Bench { what } => match what {
-            BenchCommand::Sim(a) => lib::bench::sim(&a.resolve()?, rep),
-            BenchCommand::Plan(a) => lib::bench::plan(&a.resolve()?, rep),
-            BenchCommand::Field(a) => lib::bench::field(&a.resolve()?, rep),
-            BenchCommand::Pool(a) => lib::bench::scaling::pool(&a.resolve()?, rep),
-            BenchCommand::Generate(a) => lib::bench::main_job::generate(&a.resolve()?, rep),
-            BenchCommand::Render(a) => lib::bench::render::render(&a.resolve()?, rep),
-            BenchCommand::Train(a) => lib::bench::train::train(&a.resolve()?, rep),
+            BenchCommand::Sim(a) => bench::sim::run(&a.resolve()?, rep),
+            BenchCommand::Plan(a) => bench::plan::run(&a.resolve()?, rep),
+            BenchCommand::Field(a) => bench::field::run(&a.resolve()?, rep),
+            BenchCommand::Pool(a) => bench::pool::run(&a.resolve()?, rep),
+            BenchCommand::Generate(a) => bench::generate::run(&a.resolve()?, rep),
+            BenchCommand::Render(a) => bench::render::run(&a.resolve()?, rep),
+            BenchCommand::Train(a) => bench::train::run(&a.resolve()?, rep),
         },
         Command::DefaultConfig(a) => {
             use vfaug_protocol::config_reference as reference;

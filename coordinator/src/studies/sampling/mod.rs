@@ -115,7 +115,7 @@ fn train_jobs(
 }
 
 /// The `vfaug reproduce --study sampling` command.
-pub fn sampling_cmd(
+pub fn run(
     args: &ReproduceOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

@@ -10,6 +10,7 @@ use super::service::*;
 use super::{Common, PoolArgs, RenderArgs};
 use vfaug_coordinator as lib;
 use vfaug_coordinator::Context;
+use vfaug_coordinator::commands as cmd;
 use vfaug_coordinator::util::Run;
 use vfaug_protocol::Config;
 
@@ -121,12 +122,12 @@ fn checked(placement: lib::exec::Placement, run: &Run) -> lib::Result<lib::exec:
 }
 
 impl Resolve for SimArgs {
-    type Options = lib::generate::sim::SimOptions;
+    type Options = cmd::sim::SimOptions;
 
-    fn resolve(self) -> lib::Result<lib::generate::sim::SimOptions> {
+    fn resolve(self) -> lib::Result<cmd::sim::SimOptions> {
         let a = self;
         let run = run(&a.common, a.seed, None, None)?;
-        Ok(lib::generate::sim::SimOptions {
+        Ok(cmd::sim::SimOptions {
             episodes: a.episodes,
             run,
         })
@@ -134,12 +135,12 @@ impl Resolve for SimArgs {
 }
 
 impl Resolve for DemosArgs {
-    type Options = lib::generate::demos::DemosOptions;
+    type Options = cmd::demos::DemosOptions;
 
-    fn resolve(self) -> lib::Result<lib::generate::demos::DemosOptions> {
+    fn resolve(self) -> lib::Result<cmd::demos::DemosOptions> {
         let a = self;
         let run = run(&a.common, a.seed, None, None)?;
-        Ok(lib::generate::demos::DemosOptions {
+        Ok(cmd::demos::DemosOptions {
             count: a.count,
             random_start: a.random_start,
             out: a.out,
@@ -151,9 +152,9 @@ impl Resolve for DemosArgs {
 }
 
 impl Resolve for AugmentArgs {
-    type Options = lib::generate::augment::AugmentOptions;
+    type Options = cmd::augment::AugmentOptions;
 
-    fn resolve(self) -> lib::Result<lib::generate::augment::AugmentOptions> {
+    fn resolve(self) -> lib::Result<cmd::augment::AugmentOptions> {
         let a = self;
         let demo_set =
             vfaug_protocol::episodes::EpisodeSet::read(&a.demos).context("reading --demos")?;
@@ -166,7 +167,7 @@ impl Resolve for AugmentArgs {
             )?),
         };
         let run = run(&a.common, a.seed, stored, Some(demo_set.seed))?;
-        Ok(lib::generate::augment::AugmentOptions {
+        Ok(cmd::augment::AugmentOptions {
             demo_set,
             demos: a.demos,
             per_demo: a.per_demo,
@@ -180,12 +181,12 @@ impl Resolve for AugmentArgs {
 }
 
 impl Resolve for GenerateArgs {
-    type Options = lib::shard::GenerateOptions;
+    type Options = cmd::generate::GenerateOptions;
 
-    fn resolve(self) -> lib::Result<lib::shard::GenerateOptions> {
+    fn resolve(self) -> lib::Result<cmd::generate::GenerateOptions> {
         let a = self;
         let run = run(&a.common, a.seed, None, None)?;
-        Ok(lib::shard::GenerateOptions {
+        Ok(cmd::generate::GenerateOptions {
             variant: a.variant.into(),
             out: a.out,
             force: a.force,
@@ -198,11 +199,11 @@ impl Resolve for GenerateArgs {
 }
 
 impl Resolve for MergeArgs {
-    type Options = lib::shard::merge::MergeOptions;
+    type Options = cmd::merge::MergeOptions;
 
-    fn resolve(self) -> lib::Result<lib::shard::merge::MergeOptions> {
+    fn resolve(self) -> lib::Result<cmd::merge::MergeOptions> {
         let a = self;
-        Ok(lib::shard::merge::MergeOptions {
+        Ok(cmd::merge::MergeOptions {
             shards: a.shards,
             out: a.out,
             force: a.force,
@@ -213,7 +214,7 @@ impl Resolve for MergeArgs {
 }
 
 impl Resolve for VerifyArgs {
-    type Options = lib::shard::verify::VerifyOptions;
+    type Options = cmd::verify::VerifyOptions;
 
     fn resolve(self) -> lib::Result<Self::Options> {
         Ok(Self::Options { path: self.path })
@@ -221,11 +222,11 @@ impl Resolve for VerifyArgs {
 }
 
 impl Resolve for CleanArgs {
-    type Options = lib::clean::CleanOptions;
+    type Options = cmd::clean::CleanOptions;
 
-    fn resolve(self) -> lib::Result<lib::clean::CleanOptions> {
+    fn resolve(self) -> lib::Result<cmd::clean::CleanOptions> {
         let a = self;
-        Ok(lib::clean::CleanOptions {
+        Ok(cmd::clean::CleanOptions {
             dirs: a.dirs,
             dry_run: a.dry_run,
         })
@@ -233,11 +234,11 @@ impl Resolve for CleanArgs {
 }
 
 impl Resolve for ServeArgs {
-    type Options = lib::serve::ServeOptions;
+    type Options = cmd::serve::ServeOptions;
 
-    fn resolve(self) -> lib::Result<lib::serve::ServeOptions> {
+    fn resolve(self) -> lib::Result<cmd::serve::ServeOptions> {
         let a = self;
-        Ok(lib::serve::ServeOptions {
+        Ok(cmd::serve::ServeOptions {
             state_dir: a.state_dir,
             workers: a.workers,
             unit_items: a.unit_items,
@@ -249,11 +250,11 @@ impl Resolve for ServeArgs {
 }
 
 impl Resolve for SubmitArgs {
-    type Options = lib::serve::client::SubmitOptions;
+    type Options = cmd::submit::SubmitOptions;
 
-    fn resolve(self) -> lib::Result<lib::serve::client::SubmitOptions> {
+    fn resolve(self) -> lib::Result<cmd::submit::SubmitOptions> {
         let a = self;
-        Ok(lib::serve::client::SubmitOptions {
+        Ok(cmd::submit::SubmitOptions {
             job: a.job,
             variant: a.variant.into(),
             seed: a.seed,
@@ -263,11 +264,11 @@ impl Resolve for SubmitArgs {
 }
 
 impl Resolve for StatusArgs {
-    type Options = lib::serve::client::StatusOptions;
+    type Options = cmd::status::StatusOptions;
 
-    fn resolve(self) -> lib::Result<lib::serve::client::StatusOptions> {
+    fn resolve(self) -> lib::Result<cmd::status::StatusOptions> {
         let a = self;
-        Ok(lib::serve::client::StatusOptions {
+        Ok(cmd::status::StatusOptions {
             job: a.job,
             state_dir: a.state_dir,
         })
@@ -275,11 +276,11 @@ impl Resolve for StatusArgs {
 }
 
 impl Resolve for CancelArgs {
-    type Options = lib::serve::client::CancelOptions;
+    type Options = cmd::cancel::CancelOptions;
 
-    fn resolve(self) -> lib::Result<lib::serve::client::CancelOptions> {
+    fn resolve(self) -> lib::Result<cmd::cancel::CancelOptions> {
         let a = self;
-        Ok(lib::serve::client::CancelOptions {
+        Ok(cmd::cancel::CancelOptions {
             job: a.job,
             state_dir: a.state_dir,
         })
@@ -287,7 +288,7 @@ impl Resolve for CancelArgs {
 }
 
 impl Resolve for InspectArgs {
-    type Options = lib::dataset::inspect::InspectOptions;
+    type Options = cmd::inspect::InspectOptions;
 
     fn resolve(self) -> lib::Result<Self::Options> {
         Ok(Self::Options { file: self.file })
@@ -295,11 +296,11 @@ impl Resolve for InspectArgs {
 }
 
 impl Resolve for ExportArgs {
-    type Options = lib::dataset::export::ExportOptions;
+    type Options = cmd::export::ExportOptions;
 
-    fn resolve(self) -> lib::Result<lib::dataset::export::ExportOptions> {
+    fn resolve(self) -> lib::Result<cmd::export::ExportOptions> {
         let a = self;
-        Ok(lib::dataset::export::ExportOptions {
+        Ok(cmd::export::ExportOptions {
             dataset: a.dataset,
             format: a.format.into(),
             out: a.out,
@@ -310,12 +311,12 @@ impl Resolve for ExportArgs {
 }
 
 impl Resolve for TrainArgs {
-    type Options = lib::train::TrainOptions;
+    type Options = cmd::train::TrainOptions;
 
-    fn resolve(self) -> lib::Result<lib::train::TrainOptions> {
+    fn resolve(self) -> lib::Result<cmd::train::TrainOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
-        Ok(lib::train::TrainOptions {
+        Ok(cmd::train::TrainOptions {
             steps: a.steps,
             dataset: a.dataset,
             policy: a.policy.into(),
@@ -333,12 +334,12 @@ impl Resolve for TrainArgs {
 }
 
 impl Resolve for EvalArgs {
-    type Options = lib::train::eval::EvalOptions;
+    type Options = cmd::eval::EvalOptions;
 
-    fn resolve(self) -> lib::Result<lib::train::eval::EvalOptions> {
+    fn resolve(self) -> lib::Result<cmd::eval::EvalOptions> {
         let a = self;
         let run = run(&a.common, a.seed, None, None)?;
-        Ok(lib::train::eval::EvalOptions {
+        Ok(cmd::eval::EvalOptions {
             model: a.model,
             perturb_steps: a.perturb_steps,
             triggers: a.triggers,
@@ -353,12 +354,12 @@ impl Resolve for EvalArgs {
 }
 
 impl Resolve for ReproduceArgs {
-    type Options = lib::studies::ReproduceOptions;
+    type Options = cmd::reproduce::ReproduceOptions;
 
-    fn resolve(self) -> lib::Result<lib::studies::ReproduceOptions> {
+    fn resolve(self) -> lib::Result<cmd::reproduce::ReproduceOptions> {
         let a = self;
         let run = run(&a.common, a.seed, None, None)?;
-        Ok(lib::studies::ReproduceOptions {
+        Ok(cmd::reproduce::ReproduceOptions {
             study: a.study.into(),
             quick: a.quick,
             min_perturbed: a.min_perturbed,
@@ -382,30 +383,35 @@ impl Resolve for ReproduceArgs {
 }
 
 impl Resolve for StressArgs {
-    type Options = lib::faults::StressOptions;
+    type Options = cmd::stress::StressOptions;
 
-    fn resolve(self) -> lib::Result<lib::faults::StressOptions> {
+    fn resolve(self) -> lib::Result<cmd::stress::StressOptions> {
         let a = self;
-        Ok(lib::faults::StressOptions {
+        // `stress` has no `Common` (its `--config` has its own default, its `--seed` a value).
+        let common = Common {
+            config: a.config,
+            json: a.json,
+            quiet: a.quiet,
+        };
+        let own = lib::faults::stress_config()?;
+        Ok(cmd::stress::StressOptions {
             duration: a.duration,
             workers: a.workers,
             fault_interval_ms: a.fault_interval_ms,
             faults_per_round: a.faults_per_round,
             hang_timeout_ms: a.hang_timeout_ms,
-            seed: a.seed,
-            config: a.config,
-            quiet: a.quiet,
+            run: run(&common, Some(a.seed), Some(own), None)?,
         })
     }
 }
 
 impl Resolve for StressPolicyArgs {
-    type Options = lib::studies::stress_policy::StressPolicyOptions;
+    type Options = cmd::stress_policy::StressPolicyOptions;
 
-    fn resolve(self) -> lib::Result<lib::studies::stress_policy::StressPolicyOptions> {
+    fn resolve(self) -> lib::Result<cmd::stress_policy::StressPolicyOptions> {
         let a = self;
         let run = run(&a.common, a.seed, None, None)?;
-        Ok(lib::studies::stress_policy::StressPolicyOptions {
+        Ok(cmd::stress_policy::StressPolicyOptions {
             model: a.model,
             steps: a.steps,
             radius: a.radius,
@@ -420,11 +426,11 @@ impl Resolve for StressPolicyArgs {
 }
 
 impl Resolve for PlotTrajectoriesArgs {
-    type Options = lib::dataset::figure::PlotTrajectoriesOptions;
+    type Options = cmd::plot::PlotTrajectoriesOptions;
 
-    fn resolve(self) -> lib::Result<lib::dataset::figure::PlotTrajectoriesOptions> {
+    fn resolve(self) -> lib::Result<cmd::plot::PlotTrajectoriesOptions> {
         let a = self;
-        Ok(lib::dataset::figure::PlotTrajectoriesOptions {
+        Ok(cmd::plot::PlotTrajectoriesOptions {
             dataset: a.dataset,
             out: a.out,
             demos: a.demos,
@@ -434,12 +440,12 @@ impl Resolve for PlotTrajectoriesArgs {
 }
 
 impl Resolve for BenchRenderArgs {
-    type Options = lib::bench::render::BenchRenderOptions;
+    type Options = cmd::bench::render::BenchRenderOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::render::BenchRenderOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::render::BenchRenderOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
-        Ok(lib::bench::render::BenchRenderOptions {
+        Ok(cmd::bench::render::BenchRenderOptions {
             episodes: a.episodes,
             repeats: a.repeats,
             save_png: a.save_png,
@@ -449,12 +455,12 @@ impl Resolve for BenchRenderArgs {
 }
 
 impl Resolve for BenchTrainArgs {
-    type Options = lib::bench::train::BenchTrainOptions;
+    type Options = cmd::bench::train::BenchTrainOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::train::BenchTrainOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::train::BenchTrainOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
-        Ok(lib::bench::train::BenchTrainOptions {
+        Ok(cmd::bench::train::BenchTrainOptions {
             dataset: a.dataset,
             epochs: a.epochs,
             calls: a.calls,
@@ -466,15 +472,15 @@ impl Resolve for BenchTrainArgs {
 }
 
 impl Resolve for BenchPoolArgs {
-    type Options = lib::bench::scaling::BenchPoolOptions;
+    type Options = cmd::bench::pool::BenchPoolOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::scaling::BenchPoolOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::pool::BenchPoolOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
         for &n in &a.workers {
             lib::exec::check_pool_workers(&run.cfg, n)?;
         }
-        Ok(lib::bench::scaling::BenchPoolOptions {
+        Ok(cmd::bench::pool::BenchPoolOptions {
             demos: a.demos,
             rollouts: a.rollouts,
             workers: a.workers,
@@ -486,9 +492,9 @@ impl Resolve for BenchPoolArgs {
 }
 
 impl Resolve for BenchGenerateArgs {
-    type Options = lib::bench::main_job::BenchGenerateOptions;
+    type Options = cmd::bench::generate::BenchGenerateOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::main_job::BenchGenerateOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::generate::BenchGenerateOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
         for &n in &a.workers {
@@ -498,7 +504,7 @@ impl Resolve for BenchGenerateArgs {
             Some(path) => Some((path.clone(), lib::util::load_config(Some(path))?)),
             None => None,
         };
-        Ok(lib::bench::main_job::BenchGenerateOptions {
+        Ok(cmd::bench::generate::BenchGenerateOptions {
             workers: a.workers,
             repeats: a.repeats,
             reference: !a.no_reference,
@@ -510,12 +516,12 @@ impl Resolve for BenchGenerateArgs {
 }
 
 impl Resolve for BenchFieldArgs {
-    type Options = lib::bench::BenchFieldOptions;
+    type Options = cmd::bench::field::BenchFieldOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::BenchFieldOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::field::BenchFieldOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
-        Ok(lib::bench::BenchFieldOptions {
+        Ok(cmd::bench::field::BenchFieldOptions {
             demos: a.demos,
             repeats: a.repeats,
             run,
@@ -524,12 +530,12 @@ impl Resolve for BenchFieldArgs {
 }
 
 impl Resolve for BenchPlanArgs {
-    type Options = lib::bench::BenchPlanOptions;
+    type Options = cmd::bench::plan::BenchPlanOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::BenchPlanOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::plan::BenchPlanOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
-        Ok(lib::bench::BenchPlanOptions {
+        Ok(cmd::bench::plan::BenchPlanOptions {
             count: a.count,
             run,
         })
@@ -537,12 +543,12 @@ impl Resolve for BenchPlanArgs {
 }
 
 impl Resolve for BenchSimArgs {
-    type Options = lib::bench::BenchSimOptions;
+    type Options = cmd::bench::sim::BenchSimOptions;
 
-    fn resolve(self) -> lib::Result<lib::bench::BenchSimOptions> {
+    fn resolve(self) -> lib::Result<cmd::bench::sim::BenchSimOptions> {
         let a = self;
         let run = run(&a.common, None, None, None)?;
-        Ok(lib::bench::BenchSimOptions {
+        Ok(cmd::bench::sim::BenchSimOptions {
             episodes: a.episodes,
             repeats: a.repeats,
             run,

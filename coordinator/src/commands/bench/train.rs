@@ -24,7 +24,7 @@ pub struct BenchTrainOptions {
 /// on one dataset in one run. An epoch is one pass over every transition at the class's batch
 /// size (MLP 256, DP 256 windows); a DP inference call is one chunk plan (DDIM), an MLP call one
 /// action.
-pub fn train(
+pub fn run(
     args: &BenchTrainOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

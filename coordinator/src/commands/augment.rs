@@ -32,10 +32,7 @@ pub struct AugmentOptions {
 }
 
 /// The `vfaug augment` command.
-pub fn augment_cmd(
-    args: &AugmentOptions,
-    rep: &mut dyn crate::util::report::Report,
-) -> crate::Result<()> {
+pub fn run(args: &AugmentOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let (demos, cfg, seed) = (&args.demo_set, &args.run.cfg, args.run.seed);
     output::check_writable(&args.out, args.force)?;
     crate::ensure!(

@@ -17,10 +17,7 @@ pub struct CleanOptions {
 }
 
 /// The `vfaug clean` command.
-pub fn clean_cmd(
-    args: &CleanOptions,
-    rep: &mut dyn crate::util::report::Report,
-) -> crate::Result<()> {
+pub fn run(args: &CleanOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     for d in &args.dirs {
         crate::ensure_usage!(d.is_dir(), "{} is not a directory", d.display());
     }

@@ -120,7 +120,7 @@ struct PoolSide {
 }
 
 /// The `vfaug bench pool` command.
-pub fn pool(
+pub fn run(
     args: &BenchPoolOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

@@ -53,10 +53,7 @@ fn inspect_episode_file(
 /// first, then the mcap reader checks the chunk CRCs while decoding; our reader checks order,
 /// lengths, finite values and counts), then a summary. An episode (demo) file is recognised by
 /// its magic and verified by its SHA-256.
-pub fn inspect_cmd(
-    args: &InspectOptions,
-    rep: &mut dyn crate::util::report::Report,
-) -> crate::Result<()> {
+pub fn run(args: &InspectOptions, rep: &mut dyn crate::util::report::Report) -> crate::Result<()> {
     let size = std::fs::metadata(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?
         .len();

@@ -26,7 +26,7 @@ pub struct BenchRenderOptions {
 /// and depth when configured) at the configured size over those states against one control
 /// step of the environment. With `--save-png DIR`, writes the scene and wrist frames of the
 /// state just after the grasp closes (the frame in docs/).
-pub fn render(
+pub fn run(
     args: &BenchRenderOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

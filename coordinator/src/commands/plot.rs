@@ -52,7 +52,7 @@ fn path(e: &Episode, a: usize, b: usize) -> Vec<(f64, f64)> {
 }
 
 /// The `vfaug plot trajectories` command.
-pub fn trajectories_cmd(
+pub fn run(
     args: &PlotTrajectoriesOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

@@ -65,7 +65,7 @@ fn on_pool(
 }
 
 /// The `vfaug bench generate` command.
-pub fn generate(
+pub fn run(
     args: &BenchGenerateOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {

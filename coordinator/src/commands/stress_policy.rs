@@ -78,7 +78,7 @@ pub fn parse_radii(s: &str) -> crate::Result<Vec<f32>> {
 }
 
 /// The `vfaug stress-policy` command.
-pub fn stress_policy_cmd(
+pub fn run(
     args: &StressPolicyOptions,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
