@@ -62,7 +62,6 @@ pub fn run(
 ) -> crate::Result<()> {
     let cfg = args.config()?;
     let q = args.quick;
-    cfg.validate()?;
     args.dp.validate()?;
     let episodes = args.episodes.unwrap_or(if q { 4 } else { 50 });
     let budget = Budget::of(None, args.dp_steps, if q { 16 } else { 5_000 });
@@ -73,10 +72,8 @@ pub fn run(
         .map(|f| ((total as f64 * f).round() as usize).max(1))
         .collect();
     let seed = args.run.seed;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
     let t0 = Instant::now();
-    let mut exec = args.pool.executor(&cfg)?;
+    let mut exec = args.start(&cfg)?;
     let data = args.out.join("datasets").join("w-aug");
     std::fs::create_dir_all(&data)?;
     let path = data.join("dataset.mcap");

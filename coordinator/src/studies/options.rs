@@ -48,7 +48,7 @@ pub struct ReproduceOptions {
 
 impl ReproduceOptions {
     /// The configuration of `--config`, with the small datasets of `--quick` (20 demos, 50
-    /// recoveries, 70 random-start demos).
+    /// recoveries, 70 random-start demos), validated.
     pub(crate) fn config(&self) -> crate::Result<vfaug_protocol::Config> {
         let mut cfg = self.run.cfg.clone();
         if self.quick {
@@ -56,7 +56,20 @@ impl ReproduceOptions {
             cfg.dataset.rollouts = 50;
             cfg.dataset.rnd_demos = 70;
         }
+        cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// A study's start, once its options are checked: `--out` created and the executor
+    /// started for `cfg`.
+    pub(crate) fn start(
+        &self,
+        cfg: &vfaug_protocol::Config,
+    ) -> crate::Result<Box<dyn crate::exec::Executor>> {
+        use crate::Context;
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("creating {}", self.out.display()))?;
+        self.pool.executor(cfg)
     }
 }
 

@@ -1,7 +1,6 @@
 //! `vfaug reproduce`: the paper's Table I. Builds the three datasets, trains each policy class
 //! on each, and evaluates them under cube re-placement at fixed steps and event triggers.
 
-use crate::Context;
 use crate::generate::plan::Variant;
 use crate::studies::options::{Budget, ReproduceOptions};
 use crate::train::eval::{Cell, CellBudget, evaluate_until, record};
@@ -94,7 +93,6 @@ pub fn run(
         !args.policies.is_empty(),
         "--policies needs at least one class"
     );
-    cfg.validate()?;
     let steps = [0u32, 30, 70];
     // The paper's fixed steps, then the event triggers: a re-placement at the same phase of
     // every episode, whatever the policy's speed.
@@ -104,10 +102,8 @@ pub fn run(
         .chain(Trigger::EVENTS)
         .collect();
     let seed = args.run.seed;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
     let t0 = Instant::now();
-    let mut exec = args.pool.executor(&cfg)?;
+    let mut exec = args.start(&cfg)?;
     let mut results = Vec::new();
     let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
     let mut train_log = Vec::new();
