@@ -62,10 +62,8 @@ pub fn run(
 ) -> crate::Result<()> {
     let cfg = args.config()?;
     let q = args.quick;
-    args.dp.validate()?;
     let episodes = args.episodes.unwrap_or(if q { 4 } else { 50 });
     let budget = Budget::of(None, args.dp_steps, if q { 16 } else { 5_000 });
-    crate::ensure!(budget.count() >= 8, "--dp-steps must be at least 8");
     let total = budget.count();
     let at: Vec<usize> = POINTS
         .iter()

@@ -65,13 +65,7 @@ pub fn run(
             PolicyClass::Dp.default_steps()
         },
     );
-    crate::ensure_usage!(
-        mlp_budget.count() > 0 && dp_budget.count() > 0,
-        "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
-    );
     let n_seeds = args.seeds.unwrap_or(if q { 1 } else { 3 });
-    crate::ensure_usage!(n_seeds > 0, "--seeds must be at least 1");
-    args.dp.validate()?;
     let budget_of = |class: Option<PolicyClass>| {
         let seeds = if class.is_some() { n_seeds } else { 1 };
         match args.episodes {
@@ -85,14 +79,6 @@ pub fn run(
             },
         }
     };
-    crate::ensure_usage!(
-        budget_of(None).max_episodes > 0 && budget_of(None).min_perturbed > 0,
-        "--episodes, --min-perturbed and --max-episodes must be at least 1"
-    );
-    crate::ensure!(
-        !args.policies.is_empty(),
-        "--policies needs at least one class"
-    );
     let steps = [0u32, 30, 70];
     // The paper's fixed steps, then the event triggers: a re-placement at the same phase of
     // every episode, whatever the policy's speed.

@@ -347,3 +347,46 @@ fn flag_augment_needs_one_target() {
     fails(&o, 2, &["give exactly one of --per-demo K or --total M"]);
     assert!(!out.exists(), "nothing written");
 }
+
+/// The studies' counts are checked once, in `commands::reproduce`, before any dataset is
+/// generated: a 0 of any study, and the learning curve's too few points.
+#[test]
+fn reproduce_refuses_zero_counts_before_any_work() {
+    let dir = TempDir::new("bi-reproduce-zero");
+    let out = dir.join("study");
+    for (study, flag, value, msg) in [
+        ("table1", "--seeds", "0", "--seeds must be at least 1"),
+        (
+            "sampling",
+            "--max-episodes",
+            "0",
+            "--max-episodes must be at least 1",
+        ),
+        (
+            "table1",
+            "--dp-steps",
+            "0",
+            "--dp-epochs must be at least 1",
+        ),
+        (
+            "dp-curve",
+            "--dp-steps",
+            "4",
+            "--dp-steps must be at least 8",
+        ),
+    ] {
+        let o = run(&[
+            "reproduce",
+            "--study",
+            study,
+            "--quick",
+            flag,
+            value,
+            "--out",
+            s(&out),
+            "-q",
+        ]);
+        fails(&o, 2, &[msg]);
+        assert!(!out.exists(), "{study} {flag} {value}: nothing written");
+    }
+}

@@ -121,16 +121,6 @@ pub fn run(
 ) -> crate::Result<()> {
     let mut base = args.run.cfg.clone();
     let plan = Plan::new(args)?;
-    plan.dp.validate()?;
-    crate::ensure_usage!(
-        plan.mlp_train.count() > 0 && plan.dp_train.count() > 0,
-        "--steps, --dp-steps, --epochs and --dp-epochs must be at least 1"
-    );
-    crate::ensure_usage!(plan.seeds > 0, "--seeds must be at least 1");
-    crate::ensure_usage!(
-        plan.mlp_budget.min_perturbed > 0 && plan.mlp_budget.max_episodes > 0,
-        "--min-perturbed and --max-episodes must be at least 1"
-    );
     base.field.strategy = Strategy::Around;
     base.field.on_policy.epochs = plan.on_policy_epochs;
     base.validate()?;
