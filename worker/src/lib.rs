@@ -10,6 +10,7 @@ pub mod job;
 pub mod leaks;
 pub mod math;
 pub mod onpolicy;
+pub mod order;
 pub mod planner;
 pub mod pool_worker;
 pub mod procs;

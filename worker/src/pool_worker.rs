@@ -5,9 +5,8 @@
 //! when the coordinator process is gone, or when a send cannot be delivered within the deadline.
 
 use crate::CubeLiftEnv;
-use crate::eval::{Perturbation, Trigger};
 use crate::ipc::{self, Ipc, IpcError, PoolSizes, ice};
-use crate::job::{Cache, EvalSpec, ItemResult, JobKind, run_item};
+use crate::job::{Cache, ItemResult, JobKind, run_item};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use std::cell::Cell;
@@ -158,7 +157,7 @@ impl Worker {
         *s.user_header_mut() = h;
         match item.and_then(|r| r.outcome.as_ref().ok()) {
             Some(ep) => wire::write_item_payload(s.payload_mut(), ep),
-            None => wire::write_item_payload(s.payload_mut(), &empty_episode()),
+            None => wire::write_item_payload(s.payload_mut(), &crate::order::empty_episode()),
         }
         // SAFETY: write_item_payload initialises every byte of the payload.
         let s = unsafe { s.assume_init() };
@@ -256,20 +255,6 @@ impl Worker {
     }
 }
 
-fn empty_episode() -> vfaug_protocol::episodes::Episode {
-    vfaug_protocol::episodes::Episode {
-        id: vfaug_protocol::episodes::EpisodeId {
-            source: vfaug_protocol::episodes::Source::Demo,
-            demo_id: 0,
-            k: 0,
-        },
-        success: false,
-        init: [0.0; 8],
-        obs: Vec::new(),
-        actions: Vec::new(),
-    }
-}
-
 /// What one received order asks for.
 enum Order {
     Go,
@@ -285,68 +270,9 @@ fn decode_order(w: &Worker, h: &OrderHeader, payload: &[u8]) -> Order {
     match h.kind {
         order_kind::GO => Order::Go,
         order_kind::SHUTDOWN => Order::Shutdown,
-        order_kind::DEMOS => Order::Shard(
-            *h,
-            JobKind::Demos {
-                random_start: h.random_start != 0,
-            },
-        ),
-        order_kind::EVAL => {
-            let controller = match h.controller {
-                wire::controller::SCRIPTED => EvalSpec::Scripted,
-                wire::controller::FIELD => EvalSpec::Field,
-                _ => {
-                    let n = (h.n_refs as usize).min(payload.len());
-                    match std::str::from_utf8(&payload[..n]) {
-                        Ok(p) => EvalSpec::Model(p.into()),
-                        Err(_) => return Order::Rejected("checkpoint path is not UTF-8".into()),
-                    }
-                }
-            };
-            let Some(trigger) = Trigger::from_code(h.eval_step) else {
-                return Order::Rejected(format!("trigger code {}", h.eval_step));
-            };
-            let perturbation = Perturbation {
-                trigger,
-                cube_distance: (h.eval_radius >= 0.0).then_some(h.eval_radius),
-                push: h.eval_push,
-            };
-            Order::Shard(
-                *h,
-                JobKind::Eval {
-                    controller,
-                    perturbation,
-                },
-            )
-        }
-        _ => match wire::decode_refs(h, payload, w.sizes.max_steps) {
-            Err(e) => Order::Rejected(e.to_string()),
-            Ok((refs, model)) => {
-                // Rebuild the job's demo list: only the referenced entries are needed, placed at
-                // their index so item i → demo i mod n finds them.
-                let n = h.n_demos as usize;
-                let mut demos = vec![empty_episode(); n];
-                for (i, ep) in refs {
-                    demos[i as usize] = ep;
-                }
-                let first = h.first_index;
-                let needed_ok = (first..first + h.count)
-                    .all(|i| !demos[(i % n as u64) as usize].actions.is_empty());
-                if !needed_ok {
-                    Order::Rejected("a rollout needs a reference the order does not carry".into())
-                } else if let Some(model) = model {
-                    Order::Shard(
-                        *h,
-                        JobKind::OnPolicy {
-                            demos,
-                            model: model.into(),
-                            beta: h.beta,
-                        },
-                    )
-                } else {
-                    Order::Shard(*h, JobKind::Rollouts { demos })
-                }
-            }
+        _ => match crate::order::decode(h, payload, w.sizes.max_steps) {
+            Ok(kind) => Order::Shard(*h, kind),
+            Err(why) => Order::Rejected(why),
         },
     }
 }

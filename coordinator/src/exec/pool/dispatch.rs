@@ -6,9 +6,9 @@ use crate::exec::executor::{ExecStats, Executor, Target};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
-use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, order_kind, result_kind};
+use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, result_kind};
 use vfaug_worker::eval::{EvalOutcome, Phase};
-use vfaug_worker::job::{EvalSpec, ItemResult, JobKind, RolloutInfo, item_id};
+use vfaug_worker::job::{ItemResult, JobKind, RolloutInfo, item_id};
 
 /// How a job's items are cut into shards: `s` items a shard, except single-item shards for the
 /// last `tail` items before the job's expected end (its target when every item is kept).
@@ -392,49 +392,7 @@ impl Pool {
                     config_hash: self.config_hash,
                     ..Default::default()
                 };
-                let mut refs = Vec::new();
-                let mut path = Vec::new();
-                let mut tail = Vec::new();
-                match st.kind {
-                    JobKind::Eval {
-                        controller,
-                        perturbation,
-                    } => {
-                        h.kind = order_kind::EVAL;
-                        h.eval_step = perturbation.trigger.code();
-                        h.eval_radius = perturbation.cube_distance.unwrap_or(-1.0);
-                        h.eval_push = perturbation.push;
-                        h.controller = match controller {
-                            EvalSpec::Model(p) => {
-                                path = p.display().to_string().into_bytes();
-                                h.n_refs = path.len() as u32;
-                                wire::controller::MODEL
-                            }
-                            EvalSpec::Scripted => wire::controller::SCRIPTED,
-                            EvalSpec::Field => wire::controller::FIELD,
-                        };
-                    }
-                    JobKind::Demos { random_start } => {
-                        h.kind = order_kind::DEMOS;
-                        h.random_start = *random_start as u32;
-                    }
-                    JobKind::Rollouts { demos } | JobKind::OnPolicy { demos, .. } => {
-                        h.kind = order_kind::ROLLOUTS;
-                        if let JobKind::OnPolicy { model, beta, .. } = st.kind {
-                            tail = model.display().to_string().into_bytes();
-                            h.model_len = tail.len() as u32;
-                            h.beta = *beta;
-                        }
-                        let n = demos.len() as u64;
-                        h.n_demos = n as u32;
-                        let idx: BTreeSet<u64> = (first..first + count).map(|i| i % n).collect();
-                        refs = idx
-                            .into_iter()
-                            .map(|j| (j as u32, &demos[j as usize]))
-                            .collect();
-                        h.n_refs = refs.len() as u32;
-                    }
-                }
+                let payload = vfaug_worker::order::encode(st.kind, &mut h, first, count);
                 let slot = &mut self.slots[i];
                 if slot.outstanding.is_empty() {
                     let now = Instant::now();
@@ -443,10 +401,10 @@ impl Pool {
                     st.idle.tick(now, busy);
                 }
                 slot.outstanding.push((h.shard, attempt));
-                let sent = if path.is_empty() {
-                    slot.send_order(&h, &refs, &tail)?
+                let sent = if payload.path.is_empty() {
+                    slot.send_order(&h, &payload.refs, &payload.tail)?
                 } else {
-                    slot.send_bytes(&h, &path)?
+                    slot.send_bytes(&h, &payload.path)?
                 };
                 if !sent {
                     // Not delivered: the worker is gone; the health check restarts it and
