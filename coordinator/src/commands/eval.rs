@@ -83,7 +83,7 @@ pub fn run(args: &EvalOptions, rep: &mut dyn crate::util::report::Report) -> cra
             ),
         }
     }
-    let mut controller = controller_of(&args.model)?;
+    let mut controller = controller_of(&args.model).context("--model")?;
     // Held until the evaluation is done: the workers load the copy by path.
     let _copy = match (args.action_horizon, &controller) {
         (None, _) => None,
@@ -101,7 +101,7 @@ pub fn run(args: &EvalOptions, rep: &mut dyn crate::util::report::Report) -> cra
     let seed = args.run.seed;
     let t0 = Instant::now();
     let (cells, workers) = if let Some(dir) = &args.trace {
-        crate::train::trace::check_dir(dir)?;
+        crate::train::trace::check_dir(dir).context("--trace")?;
         let pb = progress::bar(
             triggers.len() as u64 * args.episodes,
             "episodes",

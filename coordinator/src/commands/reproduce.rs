@@ -35,7 +35,6 @@ pub fn run(
         opts.study != Study::DpCurve || opts.dp_steps.is_none_or(|n| n >= 8),
         "--dp-steps must be at least 8 (the learning curve's points)"
     );
-    opts.dp.validate()?;
     match opts.study {
         Study::Table1 => table1::run(opts, rep),
         Study::Sampling => sampling::run(opts, rep),

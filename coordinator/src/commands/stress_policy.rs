@@ -97,7 +97,7 @@ pub fn run(
             cfg.task.horizon
         );
     }
-    let spec = controller_of(&args.model)?;
+    let spec = controller_of(&args.model).context("--model")?;
     let seed = args.run.seed;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

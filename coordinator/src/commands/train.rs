@@ -42,7 +42,6 @@ pub fn run(args: &TrainOptions, rep: &mut dyn crate::util::report::Report) -> cr
         args.obs_horizon.is_none_or(|h| (1..=16).contains(&h)),
         "--obs-horizon must be in 1..=16"
     );
-    args.dp.validate()?;
     crate::ensure_usage!(
         args.snapshot_at.is_empty() || args.policy == PolicyClass::Dp,
         "--snapshot-at is for the Diffusion Policy (--policy dp)"

@@ -37,26 +37,6 @@ impl Default for DpChoice {
 }
 
 impl DpChoice {
-    /// Checks the action horizon (1..=16, the chunk's length) and the jump share ([0, 1]).
-    pub fn validate(&self) -> crate::Result<()> {
-        crate::ensure_usage!(
-            (1..=16).contains(&self.action_horizon),
-            "--action-horizon {} must be in 1..=16 (the chunk's length)",
-            self.action_horizon
-        );
-        crate::ensure_usage!(
-            (0.0..=1.0).contains(&self.history_jump),
-            "--history-jump {} must be in [0, 1]",
-            self.history_jump
-        );
-        crate::ensure_usage!(
-            self.replan_jump.is_finite() && self.replan_jump >= 0.0,
-            "--replan-jump {} must be a distance of at least 0 m",
-            self.replan_jump
-        );
-        Ok(())
-    }
-
     /// As recorded in results files.
     pub fn json(&self) -> serde_json::Value {
         serde_json::json!({

@@ -236,12 +236,12 @@ pub fn controller_of(model: &str) -> crate::Result<EvalSpec> {
         "field" => EvalSpec::Field,
         dir => {
             let p = std::fs::canonicalize(dir)
-                .with_context(|| format!("--model {dir}: no such checkpoint directory"))?;
+                .with_context(|| format!("{dir}: no such checkpoint directory"))?;
             // Fail here, with the reason, rather than in every worker.
             let policy = Policy::load(&p, LAYOUT_VERSION)?;
             crate::ensure!(
                 policy.dims() == (OBS_DIM, ACTION_DIM),
-                "--model {dir}: a policy of {:?} (observation, action) floats; this task has {:?}",
+                "{dir}: a policy of {:?} (observation, action) floats; this task has {:?}",
                 policy.dims(),
                 (OBS_DIM, ACTION_DIM)
             );

@@ -23,11 +23,10 @@ pub fn file_name(trigger: Trigger) -> String {
 pub fn check_dir(dir: &Path) -> crate::Result<()> {
     if dir.exists() {
         let mut entries = std::fs::read_dir(dir)
-            .with_context(|| format!("--trace {}: not a readable directory", dir.display()))?;
+            .with_context(|| format!("{}: not a readable directory", dir.display()))?;
         crate::ensure_usage!(
             entries.next().is_none(),
-            "--trace {}: the directory is not empty (a trace is never written over; choose \
-             another)",
+            "{}: the directory is not empty (a trace is never written over; choose another)",
             dir.display()
         );
     }

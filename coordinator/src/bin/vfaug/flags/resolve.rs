@@ -24,19 +24,35 @@ impl From<Variant> for lib::generate::plan::Variant {
     }
 }
 
-impl From<DpArgs> for lib::train::DpChoice {
-    fn from(a: DpArgs) -> Self {
-        let d = Self::default();
-        Self {
-            denoiser: a.denoiser.map_or(d.denoiser, |v| match v {
-                Denoiser::Unet => vfaug_policy::DenoiserKind::Unet,
-                Denoiser::Resmlp => vfaug_policy::DenoiserKind::Resmlp,
-            }),
-            action_horizon: a.action_horizon.map_or(d.action_horizon, |h| h as usize),
-            history_jump: a.history_jump.unwrap_or(d.history_jump),
-            replan_jump: a.replan_jump.unwrap_or(d.replan_jump),
-        }
-    }
+/// The Diffusion Policy's choices: the library's defaults where a flag is not given, each given
+/// value checked.
+fn dp_choice(a: DpArgs) -> lib::Result<lib::train::DpChoice> {
+    let d = lib::train::DpChoice::default();
+    let c = lib::train::DpChoice {
+        denoiser: a.denoiser.map_or(d.denoiser, |v| match v {
+            Denoiser::Unet => vfaug_policy::DenoiserKind::Unet,
+            Denoiser::Resmlp => vfaug_policy::DenoiserKind::Resmlp,
+        }),
+        action_horizon: a.action_horizon.map_or(d.action_horizon, |h| h as usize),
+        history_jump: a.history_jump.unwrap_or(d.history_jump),
+        replan_jump: a.replan_jump.unwrap_or(d.replan_jump),
+    };
+    lib::ensure_usage!(
+        (1..=16).contains(&c.action_horizon),
+        "--action-horizon {} must be in 1..=16 (the chunk's length)",
+        c.action_horizon
+    );
+    lib::ensure_usage!(
+        (0.0..=1.0).contains(&c.history_jump),
+        "--history-jump {} must be in [0, 1]",
+        c.history_jump
+    );
+    lib::ensure_usage!(
+        c.replan_jump.is_finite() && c.replan_jump >= 0.0,
+        "--replan-jump {} must be a distance of at least 0 m",
+        c.replan_jump
+    );
+    Ok(c)
 }
 
 impl From<PolicyClass> for lib::train::PolicyClass {
@@ -324,7 +340,7 @@ impl Resolve for TrainArgs {
             epochs: a.epochs,
             seed: a.seed,
             obs_horizon: a.obs_horizon,
-            dp: a.dp.into(),
+            dp: dp_choice(a.dp)?,
             snapshot_at: a.snapshot_at,
             lr: a.lr,
             force: a.force,
@@ -375,7 +391,7 @@ impl Resolve for ReproduceArgs {
             seeds: a.seeds,
             policies: a.policies.into_iter().map(Into::into).collect(),
             reuse_models: a.reuse_models,
-            dp: a.dp.into(),
+            dp: dp_choice(a.dp)?,
             pool: checked(placement(a.pool, a.render), &run)?,
             run,
         })
@@ -464,7 +480,7 @@ impl Resolve for BenchTrainArgs {
             dataset: a.dataset,
             epochs: a.epochs,
             calls: a.calls,
-            dp: a.dp.into(),
+            dp: dp_choice(a.dp)?,
             policies: a.policies.into_iter().map(Into::into).collect(),
             run,
         })
