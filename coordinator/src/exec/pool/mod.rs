@@ -30,7 +30,6 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use vfaug_protocol::Config;
 use vfaug_protocol::wire::{self, OrderHeader, WIRE_VERSION, WireError, order_kind, result_kind};
@@ -169,28 +168,6 @@ impl std::fmt::Debug for Pool {
     }
 }
 
-/// The `vfaug-worker` binary: `VFAUG_WORKER`, else next to this executable.
-pub fn worker_binary() -> crate::Result<PathBuf> {
-    if let Some(p) = std::env::var_os("VFAUG_WORKER") {
-        let p = PathBuf::from(p);
-        crate::ensure!(
-            p.is_file(),
-            "the worker binary {} (from VFAUG_WORKER) is missing",
-            p.display()
-        );
-        return Ok(p);
-    }
-    let exe = std::env::current_exe()?;
-    let p = exe.with_file_name("vfaug-worker");
-    crate::ensure!(
-        p.exists(),
-        "the worker binary {} is missing (build it with `cargo build --workspace --bins`, \
-         set VFAUG_WORKER, or run with --in-process)",
-        p.display()
-    );
-    Ok(p)
-}
-
 fn random_tag() -> u64 {
     // Isolation only (never enters the data): time and pid are fine here.
     let t = std::time::SystemTime::now()
@@ -251,78 +228,6 @@ impl Pool {
         }
         pool.wait_ready(false)?;
         Ok(pool)
-    }
-
-    fn spawn(&mut self, slot: usize, generation: u32) -> crate::Result<Slot> {
-        let tag = ipc::worker_tag(slot, generation);
-        let orders_svc = ipc::orders_service(&self.node, &tag, &self.sizes, true)?;
-        let results_svc = ipc::results_service(&self.node, &tag, &self.sizes, true)?;
-        let wake_svc = ipc::wake_service(&self.node, &tag, true)?;
-        let results = results_svc
-            .subscriber_builder()
-            .buffer_size(self.sizes.result_buffer)
-            .create()
-            .map_err(ipc::ice("result subscriber"))?;
-        let orders = ipc::publisher(
-            &orders_svc,
-            self.sizes.order_bytes(),
-            Duration::from_secs(5),
-        )?;
-        let wake = wake_svc
-            .notifier_builder()
-            .create()
-            .map_err(ipc::ice("wake notifier"))?;
-        let mut cmd = Command::new(&self.worker_bin);
-        if self.opts.replay_starts {
-            cmd.env(vfaug_worker::starts::REPLAY_ENV, "1");
-        }
-        let mut child = cmd
-            .args([
-                "--run",
-                &format!("{:x}", self.run_id),
-                "--prefix",
-                &self.prefix,
-                "--slot",
-                &slot.to_string(),
-                "--generation",
-                &generation.to_string(),
-                "--config",
-                "-",
-                "--parent",
-                &std::process::id().to_string(),
-                "--slots",
-                &self.sizes.slots.to_string(),
-                "--shard-size",
-                &self.sizes.shard_size.to_string(),
-                "--result-buffer",
-                &self.sizes.result_buffer.to_string(),
-            ])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .map_err(|e| crate::err!("starting {}: {e}", self.worker_bin.display()))?;
-        // The configuration goes through the pipe (a few kB: well under the pipe's buffer, so
-        // this does not wait for the worker); closing it ends the worker's read.
-        if let Some(mut stdin) = child.stdin.take() {
-            let _ = std::io::Write::write_all(&mut stdin, self.config_toml.as_bytes());
-        }
-        self.stats.workers_started += 1;
-        let now = Instant::now();
-        Ok(Slot {
-            generation,
-            child,
-            orders,
-            results,
-            wake,
-            _services: (orders_svc, results_svc, wake_svc),
-            ready: false,
-            started: now,
-            last_seen: now,
-            outstanding: Vec::new(),
-            misbehaved: false,
-            last_progress: now,
-            self_exits: 0,
-        })
     }
 
     /// Removes the rollout starts the workers saved so far (`vfaug_worker::starts`): between
@@ -601,6 +506,8 @@ impl Drop for Pool {
 mod dispatch;
 pub mod limits;
 mod slot;
+
+pub use slot::worker_binary;
 mod stale;
 
 use slot::{Slot, go_header};
