@@ -230,6 +230,22 @@ impl Pool {
         Ok(pool)
     }
 
+    /// Starts the worker of `slot`, incarnation `generation` ([`slot::Launch::spawn`]).
+    fn spawn(&mut self, slot: usize, generation: u32) -> crate::Result<Slot> {
+        let s = slot::Launch {
+            node: &self.node,
+            sizes: &self.sizes,
+            worker_bin: &self.worker_bin,
+            replay_starts: self.opts.replay_starts,
+            run_id: self.run_id,
+            prefix: &self.prefix,
+            config_toml: &self.config_toml,
+        }
+        .spawn(slot, generation)?;
+        self.stats.workers_started += 1;
+        Ok(s)
+    }
+
     /// Removes the rollout starts the workers saved so far (`vfaug_worker::starts`): between
     /// the jobs of a long-lived pool.
     pub fn clear_starts(&self) {

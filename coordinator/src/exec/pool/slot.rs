@@ -139,14 +139,25 @@ pub fn worker_binary() -> crate::Result<PathBuf> {
     Ok(p)
 }
 
-impl super::Pool {
+/// What starting a worker takes: the run's node, sizes, binary, id, prefix and configuration.
+pub(super) struct Launch<'a> {
+    pub(super) node: &'a iceoryx2::node::Node<Ipc>,
+    pub(super) sizes: &'a ipc::PoolSizes,
+    pub(super) worker_bin: &'a Path,
+    pub(super) replay_starts: bool,
+    pub(super) run_id: u64,
+    pub(super) prefix: &'a str,
+    pub(super) config_toml: &'a str,
+}
+
+impl Launch<'_> {
     /// Starts the worker process of `slot` (incarnation `generation`) with its orders, results
     /// and wake services; the worker reads the configuration from its stdin.
-    pub(super) fn spawn(&mut self, slot: usize, generation: u32) -> crate::Result<Slot> {
+    pub(super) fn spawn(&self, slot: usize, generation: u32) -> crate::Result<Slot> {
         let tag = ipc::worker_tag(slot, generation);
-        let orders_svc = ipc::orders_service(&self.node, &tag, &self.sizes, true)?;
-        let results_svc = ipc::results_service(&self.node, &tag, &self.sizes, true)?;
-        let wake_svc = ipc::wake_service(&self.node, &tag, true)?;
+        let orders_svc = ipc::orders_service(self.node, &tag, self.sizes, true)?;
+        let results_svc = ipc::results_service(self.node, &tag, self.sizes, true)?;
+        let wake_svc = ipc::wake_service(self.node, &tag, true)?;
         let results = results_svc
             .subscriber_builder()
             .buffer_size(self.sizes.result_buffer)
@@ -161,8 +172,8 @@ impl super::Pool {
             .notifier_builder()
             .create()
             .map_err(ipc::ice("wake notifier"))?;
-        let mut cmd = Command::new(&self.worker_bin);
-        if self.opts.replay_starts {
+        let mut cmd = Command::new(self.worker_bin);
+        if self.replay_starts {
             cmd.env(vfaug_worker::starts::REPLAY_ENV, "1");
         }
         let mut child = cmd
@@ -170,7 +181,7 @@ impl super::Pool {
                 "--run",
                 &format!("{:x}", self.run_id),
                 "--prefix",
-                &self.prefix,
+                self.prefix,
                 "--slot",
                 &slot.to_string(),
                 "--generation",
@@ -195,7 +206,6 @@ impl super::Pool {
         if let Some(mut stdin) = child.stdin.take() {
             let _ = std::io::Write::write_all(&mut stdin, self.config_toml.as_bytes());
         }
-        self.stats.workers_started += 1;
         let now = Instant::now();
         Ok(Slot {
             generation,
