@@ -557,7 +557,9 @@ pub fn order_input(h: &OrderHeader, payload: &[u8]) -> Vec<u8> {
     [&[1u8][..], &head, payload].concat()
 }
 
-fn episode(source: Source, demo_id: u64, k: u32, steps: usize) -> Episode {
+/// A deterministic episode of `steps` steps with finite, distinct values: the corpus's, and a
+/// fixture for tests of the wire's users.
+pub fn episode(source: Source, demo_id: u64, k: u32, steps: usize) -> Episode {
     let f = |t: usize, i: usize| (t as f32 * 0.01 + i as f32 * 0.1).sin();
     Episode {
         id: crate::episodes::EpisodeId { source, demo_id, k },

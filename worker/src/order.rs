@@ -146,25 +146,6 @@ mod tests {
     use super::*;
     use std::mem::MaybeUninit;
 
-    fn demo(demo_id: u64, steps: usize) -> Episode {
-        let f = |t: usize, i: usize| (t as f32 * 0.01 + i as f32 * 0.1).sin();
-        Episode {
-            id: EpisodeId {
-                source: Source::Demo,
-                demo_id,
-                k: 0,
-            },
-            success: true,
-            init: [0.0, 0.1, 0.35, 0.0, 0.08, 0.45, -0.05, 0.3],
-            obs: (0..steps)
-                .map(|t| std::array::from_fn(|i| f(t, i)))
-                .collect(),
-            actions: (0..steps)
-                .map(|t| std::array::from_fn(|i| -f(t, i)))
-                .collect(),
-        }
-    }
-
     /// The bytes the coordinator's slot sends for `p` (`pool::slot::send_order`/`send_bytes`).
     fn bytes(p: &Payload<'_>) -> Vec<u8> {
         if !p.path.is_empty() {
@@ -184,7 +165,9 @@ mod tests {
     /// demonstrations its items use).
     #[test]
     fn every_job_kind_survives_its_order() {
-        let demos: Vec<Episode> = (0..5).map(|i| demo(i, 3 + i as usize)).collect();
+        let demos: Vec<Episode> = (0..5)
+            .map(|i| vfaug_protocol::fuzz::episode(Source::Demo, i, 0, 3 + i as usize))
+            .collect();
         let p = Perturbation {
             trigger: Trigger::Grasp,
             cube_distance: Some(0.05),
