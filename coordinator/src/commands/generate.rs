@@ -123,12 +123,14 @@ fn run_shard(
     shard: &Resolved,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    crate::note!(
-        "shard {} of {} (from {})",
-        shard.spec.index,
-        shard.spec.count,
-        shard.source
-    );
+    if !args.run.quiet {
+        crate::note!(
+            "shard {} of {} (from {})",
+            shard.spec.index,
+            shard.spec.count,
+            shard.source
+        );
+    }
     let t0 = std::time::Instant::now();
     let mut exec = args.pool.executor(cfg)?;
     let (workers, active) = (exec.workers(), exec.active_workers());
