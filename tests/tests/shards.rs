@@ -239,35 +239,3 @@ fn merge_computes_what_shards_of_a_low_acceptance_run_lack() {
     assert!(computed > 0 && attempted > 19, "{mj}");
     assert_eq!(mj["rollouts"]["rollouts_attempted"], attempted);
 }
-
-/// `--quiet` means no progress on stderr: a shard's "shard I of N" note too (it was printed
-/// whatever the flag said).
-#[test]
-fn quiet_shard_prints_nothing_on_stderr() {
-    let dir = TempDir::new("shard-quiet");
-    std::fs::write(dir.join("small.toml"), SMALL).expect("config");
-    let run = |out: &str, quiet: bool| {
-        let cfg = dir.join("small.toml");
-        let out = dir.join(out);
-        let mut a = vec![
-            "generate",
-            "--config",
-            s(&cfg),
-            "--out",
-            s(&out),
-            "--in-process",
-            "--shard-index",
-            "0",
-            "--shard-count",
-            "2",
-        ];
-        if quiet {
-            a.push("--quiet");
-        }
-        let o = vfaug(&a);
-        assert!(o.status.success(), "{}", stderr(&o));
-        stderr(&o)
-    };
-    assert!(run("loud", false).contains("shard 0 of 2"));
-    assert_eq!(run("quiet", true), "");
-}

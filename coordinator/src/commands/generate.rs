@@ -123,14 +123,14 @@ fn run_shard(
     shard: &Resolved,
     rep: &mut dyn crate::util::report::Report,
 ) -> crate::Result<()> {
-    if !args.run.quiet {
-        crate::note!(
-            "shard {} of {} (from {})",
-            shard.spec.index,
-            shard.spec.count,
-            shard.source
-        );
-    }
+    // Even with --quiet: a scheduler's log says which shard this is and where that came from
+    // (a Slurm array, a Kubernetes index, the flags); `one_shard_and_many_shards_…` holds it.
+    crate::note!(
+        "shard {} of {} (from {})",
+        shard.spec.index,
+        shard.spec.count,
+        shard.source
+    );
     let t0 = std::time::Instant::now();
     let mut exec = args.pool.executor(cfg)?;
     let (workers, active) = (exec.workers(), exec.active_workers());
