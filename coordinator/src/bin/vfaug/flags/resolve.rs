@@ -112,8 +112,9 @@ pub trait Resolve {
 }
 
 /// The one place a run's configuration is loaded and its seed defaulted: `--config`, else the
-/// command's own configuration (`augment`'s demo file), else the built-in one; `--seed`, else
-/// the command's own seed (the demo file's), else the configuration's `run.seed`.
+/// command's own configuration (`augment`'s demo file, `stress`'s small job), else the built-in
+/// one; `--seed`, else the command's own seed (the demo file's), else the configuration's
+/// `run.seed`.
 fn run(
     common: &Common,
     seed: Option<u64>,
